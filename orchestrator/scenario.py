@@ -573,9 +573,6 @@ def _check_on_line(s: Scenario, line, where: str) -> None:
                                 f"{i} ({lo:.1f} - {hi:.1f} m); move the section inside or change x_start_m/x_end_m")
 
 
-RESULT_FILES = ("results.csv", "results.parquet", "run.json", "stats.json", "spectra.json")
-
-
 def check_out(out: str | Path, option: str = "--out") -> Path:
     """The results folder, created and writable, with no result file name taken by a folder;
     ScenarioError naming the option, the value and the rule otherwise."""
@@ -592,6 +589,8 @@ def check_out(out: str | Path, option: str = "--out") -> Path:
     except OSError as e:
         raise ScenarioError(f"{option} = {str(out)!r}: cannot write results there ({e.strerror or e}); give a "
                             "writable folder") from None
+    from .results import RESULT_FILES  # pyarrow is loaded only by a command that writes results
+
     for name in RESULT_FILES:
         if (out / name).is_dir():
             raise ScenarioError(f"{option} = {str(out)!r}: {name} there is a folder, where the run writes a file; "

@@ -81,7 +81,7 @@ def _out_cases(tmp_path):
     afile = tmp_path / "afile"
     afile.write_text("x")
     taken = {}
-    for name in ("results.csv", "run.json", "stats.json"):
+    for name in ("results.arrows", "results.csv", "run.json", "stats.json"):
         d = tmp_path / f"taken-{name}"
         (d / name).mkdir(parents=True)
         taken[name] = d
@@ -91,7 +91,7 @@ def _out_cases(tmp_path):
             *((f"{name} is a folder", str(d), f"{name} there is a folder") for name, d in taken.items())]
 
 
-@pytest.mark.parametrize("index", range(6))
+@pytest.mark.parametrize("index", range(7))
 def test_bad_results_folder_is_one_error_line(capsys, tmp_path, index):
     case, out, rule = _out_cases(tmp_path)[index]
     rc, err = run(capsys, tmp_path, out=out)
