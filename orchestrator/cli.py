@@ -23,6 +23,7 @@ HANDLERS = {
     "compare": "orchestrator.plots",
     "paper": "orchestrator.paper",
     "line": "orchestrator.line_report",
+    "route": "orchestrator.route_report",
     "rt-bench": "orchestrator.rtbench",
     "sweep": "orchestrator.sweep",
     "hil": "orchestrator.hil",
@@ -91,6 +92,11 @@ def parser() -> argparse.ArgumentParser:
     ln.add_argument("--preset", default="3s-75-115", help="modal catenary preset of the modal stiffness and bound")
     ln.add_argument("--out", default="out/line", help="output folder")
     ln.add_argument("--no-plots", action="store_true", help="do not draw the plots")
+
+    ro = sub.add_parser("route", help="static design and profile of a route (tension sections joined by overlaps)")
+    ro.add_argument("route", help="route preset name or route file")
+    ro.add_argument("--out", default="out/route", help="output folder (route.json, profile.png)")
+    ro.add_argument("--no-plots", action="store_true", help="do not draw the profile")
 
     pa = sub.add_parser("paper", help="reproduce the reference paper's numerical experiments (section 4)")
     pa.add_argument("--out", default="out/paper")
