@@ -248,7 +248,7 @@ def check(route: Route, source: str = "route") -> None:
             raise RouteError(f"{where}: ends at x = {b.end:g} m, inside section {a.name!r} (ends at {a.end:g} m): a "
                              "section must reach beyond the one before it")
         # masts of the overlap: every support of either section in it is a support of the other
-        for s1, s2 in ((a, b), (b, a)):
+        for s1, s2 in ((b, a), (a, b)):
             x1, x2 = s1.support_x, s2.support_x
             inside = np.flatnonzero((x1 >= b.start - MAST_TOLERANCE) & (x1 <= a.end + MAST_TOLERANCE))
             for i in inside:
