@@ -285,10 +285,11 @@ def test_a_wire_below_operating_height_is_refused():
 def test_an_overlap_where_no_wire_is_in_running_is_refused():
     t = reference_table()
     t["section"][0]["height_offset"][10] = 0.15  # A raised at x = 600 m, where B is at +0.15 m
-    refused(t, "mast x = 600 m", "no contact wire in running", "A +0.15 m, B +0.15 m")
+    refused(t, "mast x = 600 m", "no contact wire in running",
+            "section 'A' height_offset[10] = 0.15 m, section 'B' height_offset[1] = 0.15 m", "an overlap")
     t = reference_table()
     t["section"][1]["height_offset"][6] = 0.1  # a raised support outside any overlap
-    refused(t, "mast x = 900 m", "B +0.1 m")
+    refused(t, "mast x = 900 m", "section 'B' height_offset[6] = 0.1 m", "a section")
 
 
 @pytest.mark.parametrize("change, words", [
@@ -304,8 +305,8 @@ def test_an_overlap_where_no_wire_is_in_running_is_refused():
     (lambda t: t["section"][0].pop("position"), ["misses position"]),
     (lambda t: t["section"][1].update(name="A"), ["'A' is given twice"]),
     (lambda t: t["section"][0].update(encumbrance=0.0), ["encumbrance[0] = 0.0"]),
-    (lambda t: t["section"][0].update(line="no-such-line"), ["line:", "no-such-line", "neither a line preset"]),
-    (lambda t: t["section"][0].update(line={"base": "en50318", "presag": -1.0}), ["presag = -1.0"]),
+    (lambda t: t["section"][0].update(line="no-such-line"), ["'A': line: ", "no-such-line", "neither a line preset"]),
+    (lambda t: t["section"][0].update(line={"base": "en50318", "presag": -1.0}), ["my.toml: [[route.section]] 'A' [line]: ", "presag = -1.0"]),
     (lambda t: t["section"][0].update(line={"base": "en50318", "dropper_height_error_std": 0.002}),
      ["dropper_height_error_std = 0.002", "not drawn on a route"]),
     (lambda t: t.update(colour="red"), ["unknown key 'colour'"]),

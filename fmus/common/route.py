@@ -266,13 +266,14 @@ def check(route: Route, source: str = "route") -> None:
                                  f"{sec.support_x[i]:g} m puts the contact wire below operating height in the running "
                                  "zone; offsets are >= 0 (an out-of-running wire is raised)")
     for x in route.masts():
-        wires = [(sec.name, sec.height_offset[int(np.argmin(np.abs(sec.support_x - x)))]) for sec in secs
-                 if sec.start - MAST_TOLERANCE <= x <= sec.end + MAST_TOLERANCE]
-        if all(abs(h) > RUNNING_TOLERANCE for _, h in wires):
-            kind = "the overlap" if len(wires) > 1 else "section"
-            got = ", ".join(f"{n} +{h:g} m" for n, h in wires)
-            raise RouteError(f"{source}: {kind} at the mast x = {x:g} m has no contact wire in running "
-                             f"(height_offset: {got}): at every mast one wire is at operating height (offset 0)")
+        wires = [(sec.name, i, sec.height_offset[i]) for sec in secs
+                 if sec.start - MAST_TOLERANCE <= x <= sec.end + MAST_TOLERANCE
+                 for i in [int(np.argmin(np.abs(sec.support_x - x)))]]
+        if all(abs(h) > RUNNING_TOLERANCE for *_, h in wires):
+            kind = "an overlap" if len(wires) > 1 else "a section"
+            got = ", ".join(f"section {n!r} height_offset[{i}] = {h:g} m" for n, i, h in wires)
+            raise RouteError(f"{source}: {got}: no contact wire in running at the mast x = {x:g} m in {kind}; at "
+                             "every mast one wire is at operating height (offset 0)")
 
 
 # --- the static design -------------------------------------------------------------------------------
@@ -523,10 +524,10 @@ def _section(t, k: int, default_line, source: str, base_dir) -> Section:
     if spec is None:
         raise RouteError(f"{where}: misses line (a preset, a line file or a [line] table; or give [route] line)")
     try:
-        line = (line_from_table(spec, f"{source} {label} [line]", base_dir) if isinstance(spec, dict)
+        line = (line_from_table(spec, f"{source}: {label} [line]", base_dir) if isinstance(spec, dict)
                 else load_line(spec, base_dir))
     except LineError as e:
-        raise RouteError(f"{where}: line: {e}") from None
+        raise RouteError(str(e) if isinstance(spec, dict) else f"{where}: line: {e}") from None
     spans = t.get("span_length", line.span_length)
     if isinstance(spans, list):
         if "n_spans" in t and t["n_spans"] != len(spans):
