@@ -84,9 +84,12 @@ class Mesh:
 def build_mesh(line: Line, element_length: float) -> Mesh:
     """Nodes at every support and dropper; each interval between them split into equal elements
     no longer than element_length."""
-    supports = line.support_positions()
-    droppers = line.dropper_x()
-    key = np.unique(np.concatenate([supports, droppers]))
+    return mesh_on(line.support_positions(), line.dropper_x(), element_length)
+
+
+def mesh_on(supports: np.ndarray, droppers: np.ndarray, element_length: float, extra=()) -> Mesh:
+    """The mesh of build_mesh through any supports and droppers (and `extra` nodes, e.g. clamps)."""
+    key = np.unique(np.concatenate([supports, droppers, np.asarray(extra, dtype=float)]))
     pieces = [key[:1]]
     for a, b in zip(key[:-1], key[1:]):
         n = max(1, int(np.ceil((b - a) / element_length - 1e-9)))

@@ -1,0 +1,148 @@
+"""FE static design of a route (fmus/common/route.py): every tension section its own mesh, with
+the wires' bending stiffness, as assembly.design_statics does for a line.
+
+Each section is meshed through its supports, droppers and stitch clamps (assembly.mesh_on). The
+contact wire (Hermite tensioned beam, its weight, the clamps' and the steady arms' weights) is held
+at the section's design height at every dropper and at its height offset at every support; the
+reactions are the dropper tensions and the steady-arm forces (at the section's ends the pinned
+terminations'). The messenger and the stitch wires are one system: each stitch wire a tensioned
+beam over the mesh nodes between its clamps, with its end deflections those of the messenger
+there (hinged to it) and no bending stiffness (a thin stranded wire); loaded by their weights, the
+dropper tensions and the messenger clamps, held at offset + encumbrance at every support. Dropper
+lengths follow as in the string design. With no bending stiffness this is the string design
+exactly (Hermite cubics hold the piecewise parabolas of a string under nodal and uniform loads).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from ..common.line import GRAVITY
+from ..common.route import Route, RouteError, Section, load as load_route
+from .assembly import DropperLaw, Mesh, _prescribed_solve, mesh_on, wire_matrices
+from .parameters import FEParameters
+
+
+@dataclass(frozen=True)
+class SectionStatics:
+    """FE static design of one section (heights upward from operating height, forces in N upward
+    on the wire they hold)."""
+
+    section: Section
+    mesh: Mesh
+    contact: np.ndarray  # (n_nodes, 2) contact-wire height and slope
+    messenger: np.ndarray  # (n_nodes, 2) messenger height and slope
+    dropper_tension: np.ndarray  # N
+    dropper_upper_height: np.ndarray  # m, the wire each dropper hangs from (messenger or stitch wire)
+    dropper_length: np.ndarray  # m, unstretched
+    steady_arm_force: np.ndarray  # N, at each support (ends: the termination's reaction)
+    messenger_support_force: np.ndarray  # N, at each support
+    stitches: tuple  # per stitch wire: (node x, height) over its nodes
+
+
+def _law(section: Section, params: FEParameters) -> DropperLaw:
+    n = section.dropper_x().size
+    if params.dropper_curve is not None:
+        pts = np.asarray(params.dropper_curve, dtype=float)
+        e, F = pts[:, 0], pts[:, 1]
+        return DropperLaw(e[:-1].copy(), F[:-1].copy(), np.diff(F) / np.diff(e), np.ones(n))
+    line = section.line
+    if line.dropper_stiffness is not None:
+        return DropperLaw(np.zeros(1), np.zeros(1), np.ones(1), section.per_dropper("dropper_stiffness"))
+    return None  # axial stiffness EA: k = EA / L from the design itself
+
+
+def _nodes(mesh: Mesh, xs) -> np.ndarray:
+    idx = np.searchsorted(mesh.x, np.asarray(xs, dtype=float) - 1e-9)
+    assert np.allclose(mesh.x[idx], xs, atol=1e-9)
+    return idx
+
+
+def section_statics(section: Section, params: FEParameters | None = None) -> SectionStatics:
+    """The FE static design of one section (module docstring)."""
+    params = params or FEParameters()
+    line = section.line
+    sx, xd = section.support_x, section.dropper_x()
+    stitched = section.stitched_droppers()
+    clamps = [] if section.stitch is None else \
+        [sx[k] + h * 0.5 * section.stitch.length for k in section.stitch.supports for h in (-1.0, 1.0)]
+    mesh = mesh_on(sx, xd, params.element_length, clamps)
+    nn, sn, dn = mesh.n_nodes, mesh.support_nodes, mesh.dropper_nodes
+    off = np.asarray(section.height_offset, dtype=float)
+    zc = section.design_height(xd)
+    mc, mm = section.per_dropper("contact_clamp_mass"), section.per_dropper("messenger_clamp_mass")
+    where = f"section {section.name!r} (line {line.name!r}), FE design"
+
+    # contact wire held at every hanger: the reactions are the dropper tensions and the steady arms
+    cw = line.contact_wire
+    Kc, _, fc = wire_matrices(mesh.x, cw.tension, cw.mass_per_length, cw.bending_stiffness)
+    fc[2 * dn] -= mc * GRAVITY
+    fc[2 * sn[1:-1]] -= line.steady_arm_mass * GRAVITY
+    fixed = np.concatenate([sn, dn])
+    order = np.argsort(fixed)
+    uc, rc = _prescribed_solve(Kc.tocsc(), fc, 2 * fixed[order], np.concatenate([off, zc])[order])
+    reaction = np.empty(fixed.size)
+    reaction[order] = rc
+    steady, tension = reaction[:sn.size], reaction[sn.size:]
+    if np.any(tension <= 0):
+        bad = int(np.argmin(tension))
+        raise RouteError(f"{where}: the dropper at x = {xd[bad]:.3f} m would need a compressive static force "
+                         f"({tension[bad]:.1f} N) to hold the design height; droppers cannot push")
+
+    # messenger and stitch wires: messenger dofs first, then each stitch wire's own dofs
+    mw = line.messenger
+    Km, _, fm = wire_matrices(mesh.x, mw.tension, mw.mass_per_length, mw.bending_stiffness)
+    on_stitch = np.zeros(xd.size, dtype=bool)
+    blocks, f_parts, places = [Km.tocoo()], [fm], [np.arange(2 * nn)]
+    n_dof = 2 * nn
+    p = tension + mm * GRAVITY
+    upper_dof = 2 * dn.copy()
+    stitch_dofs = []
+    for s_i, idx in enumerate(stitched):
+        on_stitch[idx] = True
+        a, b = _nodes(mesh, clamps[2 * s_i:2 * s_i + 2])
+        xs = mesh.x[a:b + 1]
+        Ks, _, fs = wire_matrices(xs, section.stitch.tension, section.stitch.mass_per_length, 0.0)
+        place = np.concatenate([[2 * a], n_dof + np.arange(2 * xs.size - 2)])
+        place = np.insert(place, place.size - 1, 2 * b)  # the end deflection is the messenger's at b
+        n_dof += 2 * xs.size - 2
+        local = 2 * (dn[idx] - a)
+        fs[local] -= p[idx]
+        upper_dof[idx] = place[local]
+        blocks.append(Ks.tocoo())
+        f_parts.append(fs)
+        places.append(place)
+        stitch_dofs.append((xs, place[0::2]))
+    fm[2 * dn[~on_stitch]] -= p[~on_stitch]
+    fm[2 * sn[1:-1]] -= line.messenger_support_mass * GRAVITY
+    rows = np.concatenate([pl[B.row] for pl, B in zip(places, blocks)])
+    cols = np.concatenate([pl[B.col] for pl, B in zip(places, blocks)])
+    K = sp.coo_matrix((np.concatenate([B.data for B in blocks]), (rows, cols)), shape=(n_dof, n_dof)).tocsc()
+    f = np.zeros(n_dof)
+    for pl, fp in zip(places, f_parts):
+        np.add.at(f, pl, fp)
+    um, rm = _prescribed_solve(K, f, 2 * sn, off + np.asarray(section.encumbrance))
+    upper = um[upper_dof]
+    stretched = upper - zc
+    law = _law(section, params)
+    if law is None:
+        length = stretched / (1.0 + tension / section.per_dropper("dropper_axial_stiffness"))
+    else:
+        length = stretched - law.elongation(tension)
+    if np.any(length <= 0):
+        bad = int(np.argmin(length))
+        raise RouteError(f"{where}: the dropper at x = {xd[bad]:.3f} m gets a non-positive length "
+                         f"({length[bad]:.3f} m): the wire above sags below the contact wire")
+    return SectionStatics(section=section, mesh=mesh, contact=uc.reshape(nn, 2), messenger=um[:2 * nn].reshape(nn, 2),
+                          dropper_tension=tension, dropper_upper_height=upper, dropper_length=length,
+                          steady_arm_force=steady, messenger_support_force=rm,
+                          stitches=tuple((xs, um[w]) for xs, w in stitch_dofs))
+
+
+def route_statics(route, params: FEParameters | None = None) -> list[SectionStatics]:
+    """The FE static design of every section of a route (a Route, a preset name, a file or its TOML)."""
+    route = load_route(route) if not isinstance(route, Route) else route
+    return [section_statics(s, params) for s in route.sections]
