@@ -15,7 +15,10 @@ from pathlib import Path
 
 import numpy as np
 
-from fmus.common.route import RouteError, design, design_table, load
+from fmus.common.line import GRAVITY
+from fmus.common.route import RouteError, design, design_table, load, sag_profile
+
+OVERLAPS_PER_ROW = 3  # magnified overlaps under the route's profile
 
 
 def format_report(t: dict) -> str:
@@ -52,8 +55,10 @@ def plot(route, t: dict, path: Path) -> Path:
 
     designs = [design(s) for s in route.sections]
     n_ov = len(t["overlaps"])
-    fig = plt.figure(figsize=(13, 7.5 if n_ov else 4.5))
-    grid = fig.add_gridspec(2 if n_ov else 1, max(n_ov, 1), height_ratios=[1.3, 1] if n_ov else [1])
+    cols = min(max(n_ov, 1), OVERLAPS_PER_ROW)
+    rows = -(-n_ov // cols)
+    fig = plt.figure(figsize=(13, 4.5 + 3.0 * rows))
+    grid = fig.add_gridspec(1 + rows, cols, height_ratios=[1.5] + [1] * rows)
     top = fig.add_subplot(grid[0, :])
     for x in t["masts_m"]:
         top.axvline(x, color="0.88", lw=0.6, zorder=0)
@@ -63,20 +68,22 @@ def plot(route, t: dict, path: Path) -> Path:
         c = f"C{k % 10}"
         sec = d.section
         x = np.linspace(sec.start, sec.end, max(200, int(4 * (sec.end - sec.start))))
-        top.plot(x, d.contact_static_height(x), color=c, lw=1.2, label=f"{sec.name}: contact wire")
-        top.plot(x, d.messenger_static_height(x), color=c, lw=0.9, ls="--", label=f"{sec.name}: messenger")
+        top.plot(x, d.contact_static_height(x), color=c, lw=1.2, label=f"section {sec.name}")
+        top.plot(x, d.messenger_static_height(x), color=c, lw=0.9, ls="--")
         top.vlines(d.dropper_x, d.contact_height, d.upper_height, color="0.6", lw=0.4)
         for st in d.stitches:
             xs = np.linspace(st.x[0], st.x[-1], 60)
-            top.plot(xs, np.interp(xs, st.x, st.z), color=c, lw=0.7, ls=":")
+            curv = sec.stitch.mass_per_length * GRAVITY / sec.stitch.tension
+            top.plot(xs, sag_profile(st.x, st.z, curv, xs), color=c, lw=0.7, ls=":")
     top.set_xlabel("position along the route (m)")
     top.set_ylabel("height above operating height (m)")
-    top.set_title(f"Static profile of route {t['route']} (droppers grey, overlaps shaded, masts light)")
+    top.set_title(f"Static profile of route {t['route']}: contact wires solid, messengers dashed, stitch wires "
+                  "dotted, droppers grey, overlaps shaded", fontsize=10)
     lo, hi = top.get_ylim()
     top.set_ylim(lo, hi + 0.3 * (hi - lo))  # room for the legend above the wires
-    top.legend(fontsize=7, ncol=min(len(designs), 6), loc="upper right")
+    top.legend(fontsize=7, ncol=min(len(designs), 8), loc="upper right")
     for j, o in enumerate(t["overlaps"]):
-        ax = fig.add_subplot(grid[1, j])
+        ax = fig.add_subplot(grid[1 + j // cols, j % cols])
         a, b = designs[j], designs[j + 1]
         x = np.linspace(o["from_m"], o["to_m"], 800)
         for k, d in ((j, a), (j + 1, b)):

@@ -352,6 +352,27 @@ def test_catenary_hil_route_refuses_a_bad_file_in_one_line(tmp_path):
     assert p.returncode == 2 and p.stderr.count("\n") == 1 and "one [route] table" in p.stderr
 
 
+def test_a_section_line_from_a_file_beside_the_route_or_a_table(tmp_path):
+    (tmp_path / "lines").mkdir()
+    (tmp_path / "lines" / "stiff.toml").write_text('[line]\nbase = "en50318"\nname = "stiff"\n'
+                                                  '[line.contact_wire]\ntension = 27000.0\n')
+    (tmp_path / "r.toml").write_text(
+        '[route]\nline = "lines/stiff.toml"\n'
+        '[[route.section]]\nname = "A"\nposition = 0.0\nn_spans = 6\n'
+        '[[route.section]]\nname = "B"\nposition = 240.0\nn_spans = 6\n'
+        '[route.section.line]\nbase = "en50318"\nencumbrance = 1.4\n')
+    route = R.load("r.toml", base_dir=tmp_path)
+    assert route.name == "r"
+    a, b = route.sections
+    assert a.line.name == "stiff" and a.line.contact_wire.tension == 27000.0 and a.encumbrance == (1.2,) * 7
+    assert b.line.contact_wire.tension == 20000.0 and b.encumbrance == (1.4,) * 7
+    # each section's design is its own line's: B's droppers longer by the extra encumbrance
+    da, db = R.design(a), R.design(b)
+    ref = load_line("en50318").design()
+    np.testing.assert_allclose(db.dropper_length[:9] - ref.dropper_length, 0.2, atol=TOL_M)
+    assert np.all(da.dropper_tension[9:18] > 0)
+
+
 def test_route_errors_are_line_errors():
     # a caller that refuses bad lines in one line refuses bad routes the same way
     assert issubclass(R.RouteError, LineError)
