@@ -373,6 +373,22 @@ def test_a_section_line_from_a_file_beside_the_route_or_a_table(tmp_path):
     assert np.all(da.dropper_tension[9:18] > 0)
 
 
+def test_a_route_round_trips_through_its_toml_bit_for_bit(tmp_path):
+    long = tmp_path / "r.toml"
+    long.write_text(R._PRESET_TEXT["en50318-3sections"].replace(
+        'name = "B"\nposition = 540.0\nspan_length = 60.0',
+        'name = "B"\nposition = 540.0\nspan_length = [60.0, 60.0, 60.0, 57.5, 62.5, 60.0, 55.0, 65.0, 60.0, 60.0, 60.0, 60.0]'
+    ) + '[route.section.stitch]\nlength = 18.0\ntension = 3500.0\nmass_per_length = 0.31\nsupports = [2, 5, 9]\n'
+      '[route.section.line]\nbase = "highspeed-27kn-65m"\nspan_length = 60.0\nencumbrance = 1.2\n'
+      'dropper_positions = [5.0, 10.5, 17.0, 23.5, 30.0, 36.5, 43.0, 49.5, 55.0]\n')
+    for route in (R.load("en50318-3sections"), R.load(long)):
+        back = R.load(route.to_toml())
+        assert back == route and back.sources == route.sources
+        for a, b in zip(route.sections, back.sections):
+            assert np.array_equal(R.design(a).dropper_length, R.design(b).dropper_length)
+    assert R.load(long).sections[2].stitch.supports == (2, 5, 9)
+
+
 def test_route_errors_are_line_errors():
     # a caller that refuses bad lines in one line refuses bad routes the same way
     assert issubclass(R.RouteError, LineError)

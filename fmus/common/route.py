@@ -45,7 +45,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from .line import GRAVITY, Line, LineError, from_table as line_from_table, load as load_line
+from .line import GRAVITY, Line, LineError, _toml_value, from_table as line_from_table, load as load_line
 
 ROUTES_DIR = Path(__file__).with_name("routes")
 MAST_TOLERANCE = 1e-3  # m: two supports closer than this are one mast
@@ -155,6 +155,30 @@ class Route:
     def overlaps(self) -> list[tuple[int, float, float]]:
         """(index of the outgoing section, first, last route position) of every overlap."""
         return [(k, self.sections[k + 1].start, self.sections[k].end) for k in range(len(self.sections) - 1)]
+
+    def to_toml(self) -> str:
+        """The route as a route file with every section's line written out in it (`load` reads it
+        back to an equal Route, bit for bit): what a model gets when it is handed the route."""
+        out = ["[route]", f"name = {_toml_value(self.name)}"]
+        if self.sources:
+            out += ["", "[route.sources]"] + [f"{json.dumps(str(k))} = {_toml_value(str(v))}"
+                                              for k, v in self.sources.items()]
+        for sec in self.sections:
+            out += ["", "[[route.section]]", f"name = {_toml_value(sec.name)}",
+                    f"position = {_toml_value(float(sec.position))}",
+                    f"span_length = {_toml_value([float(v) for v in sec.spans])}",
+                    f"height_offset = {_toml_value([float(v) for v in sec.height_offset])}",
+                    f"encumbrance = {_toml_value([float(v) for v in sec.encumbrance])}"]
+            if sec.stitch is not None:
+                st = sec.stitch
+                out += ["", "[route.section.stitch]", f"length = {_toml_value(float(st.length))}",
+                        f"tension = {_toml_value(float(st.tension))}",
+                        f"mass_per_length = {_toml_value(float(st.mass_per_length))}",
+                        f"supports = {_toml_value([int(k) for k in st.supports])}"]
+            line = sec.line.to_toml().splitlines()
+            out += [""] + [ln.replace("[line", "[route.section.line", 1) if ln.startswith("[line") else ln
+                           for ln in line]
+        return "\n".join(out) + "\n"
 
     def masts(self) -> np.ndarray:
         """Route position of every mast (supports of overlapping sections are one mast)."""
