@@ -19,10 +19,12 @@ from fmus.common.line import GRAVITY, load as load_line
 TOL_M, TOL_N = 1e-9, 1e-6  # one sparse solve per wire, heights ~1 m: round-off ~1e-12
 
 
-def test_a_route_of_a_line_section_repeated_is_the_fe_design_of_that_line():
-    line = load_line("en50318")
-    t = {"name": "same", "line": "en50318", "section": [{"name": k, "position": i * 540.0, "n_spans": 12}
-                                                        for i, k in enumerate("AB")]}
+@pytest.mark.parametrize("name", ["en50318", "highspeed-27kn-65m"])  # droppers by k, by EA
+def test_a_route_of_a_line_section_repeated_is_the_fe_design_of_that_line(name):
+    line = load_line(name)
+    L = line.span_length
+    t = {"name": "same", "line": name, "section": [{"name": k, "position": i * 9 * L, "n_spans": 12}
+                                                   for i, k in enumerate("AB")]}
     ref = fe_static.design(line.with_overrides(n_spans=12))
     for s in fe_route.route_statics(R.from_table(t)):
         np.testing.assert_allclose(s.dropper_length, ref.dropper_length, atol=TOL_M, rtol=0)
@@ -31,6 +33,41 @@ def test_a_route_of_a_line_section_repeated_is_the_fe_design_of_that_line():
         np.testing.assert_allclose(s.messenger_support_force, ref.messenger_support_force, atol=TOL_N, rtol=0)
         np.testing.assert_allclose(s.mesh.x - s.section.start, assemble(
             line.with_overrides(n_spans=12), FEParameters()).mesh.x, atol=1e-9)
+
+
+@pytest.mark.parametrize("name", ["en50318", "highspeed-27kn-65m"])
+def test_the_fe_system_of_a_repeated_section_is_the_lines(name):
+    line = load_line(name)
+    n = line.n_spans
+    sec = R.Section(name="S", line=line, position=0.0, spans=(line.span_length,) * n, height_offset=(0.0,) * (n + 1),
+                    encumbrance=(line.encumbrance,) * (n + 1))
+    a, b = fe_route.assemble_section(sec), assemble(line, FEParameters())
+    for m in ("M", "K", "C", "K_wires"):
+        assert abs(getattr(a, m) - getattr(b, m)).max() <= 1e-9 * abs(getattr(b, m)).max(), m
+    np.testing.assert_allclose(a.dropper_e0, b.dropper_e0, atol=TOL_M, rtol=0)
+
+
+def test_a_wire_raised_with_its_messenger_has_the_flat_wires_linear_dynamics():
+    # a linear ramp of both wires changes no dropper (test_route.py), and the matrices do not see heights
+    line = load_line("highspeed-27kn-65m")
+    flat = R.Section(name="S", line=line, position=0.0, spans=(65.0, 58.0, 70.0, 65.0), height_offset=(0.0,) * 5,
+                     encumbrance=(1.6,) * 5)
+    up = R.Section(name="S", line=line, position=0.0, spans=flat.spans, height_offset=(0.0, 0.0, 0.15, 0.5, 0.5),
+                   encumbrance=flat.encumbrance)
+    a, b = fe_route.assemble_section(flat), fe_route.assemble_section(up)
+    for m in ("M", "K", "C"):
+        assert abs(getattr(a, m) - getattr(b, m)).max() <= 1e-9 * abs(getattr(a, m)).max(), m
+    # kept level instead, the droppers shorten and the EA droppers stiffen: K changes there only
+    kept = R.Section(name="S", line=line, position=0.0, spans=flat.spans, height_offset=up.height_offset,
+                     encumbrance=tuple(1.6 - h for h in up.height_offset))
+    c = fe_route.assemble_section(kept)
+    stiffer = c.dropper_k / a.dropper_k
+    raised = np.interp(kept.dropper_x(), kept.support_x, kept.height_offset) > 0
+    assert np.all(stiffer[raised] > 1) and np.allclose(stiffer[~raised], 1, rtol=1e-9)
+    stitched = R.Section(name="S", line=line, position=0.0, spans=flat.spans, height_offset=flat.height_offset,
+                         encumbrance=flat.encumbrance, stitch=R.Stitch(18.0, 3500.0, 0.31, (1, 2, 3)))
+    with pytest.raises(R.RouteError, match="no stitch wires yet"):
+        fe_route.assemble_section(stitched)
 
 
 def test_without_bending_stiffness_the_fe_design_converges_to_the_string_design_at_first_order():

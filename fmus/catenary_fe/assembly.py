@@ -237,6 +237,16 @@ def add_supports(line: Line, nodes: np.ndarray, lump_m: np.ndarray, k_disc: np.n
 def assemble(line: Line, params: FEParameters) -> System:
     """Assemble mass, stiffness and damping on the free dofs and compute the static design."""
     mesh = build_mesh(line, params.element_length)
+    mc, mm = (np.tile(m, line.n_spans) for m in line.clamp_masses())
+    law = DropperLaw.of(line, params)
+    return assemble_on(line, params, mesh, mc, mm, law, lambda K_w, fg: design_statics(line, mesh, K_w, fg, law))
+
+
+def assemble_on(line: Line, params: FEParameters, mesh: Mesh, mc: np.ndarray, mm: np.ndarray, law: DropperLaw,
+                statics_of) -> System:
+    """assemble on any mesh: `line` gives the wires, the supports and the damping, mc and mm the
+    contact and messenger clamp mass of each dropper, `law` the droppers' law and
+    statics_of(K_wires_full, f_gravity_full) the static design."""
     nn = mesh.n_nodes
     N = NDOF_NODE * nn
     K_w, M_w, fg = _assemble_wires(mesh, line)
@@ -245,7 +255,6 @@ def assemble(line: Line, params: FEParameters) -> System:
     k_disc = np.zeros(N)
     c_disc = np.zeros(N)
     dn = mesh.dropper_nodes
-    mc, mm = (np.tile(m, line.n_spans) for m in line.clamp_masses())
     lump_m[NDOF_NODE * dn + WC] += mc
     lump_m[NDOF_NODE * dn + WM] += mm
     inner = mesh.support_nodes[1:-1]  # end supports are terminations
@@ -269,8 +278,7 @@ def assemble(line: Line, params: FEParameters) -> System:
     drop_c = dof[dn, WC]
     drop_m = dof[dn, WM]
     n = free.size
-    law = DropperLaw.of(line, params)
-    statics = design_statics(line, mesh, K_w, fg, law)
+    statics = statics_of(K_w, fg)
     e0 = law.elongation(statics.dropper_tension)
     seg0 = law.segment(e0).astype(np.int64)
     kj = law.tangent(seg0)

@@ -9,8 +9,14 @@ terminations'). The messenger and the stitch wires are one system: each stitch w
 beam over the mesh nodes between its clamps, with its end deflections those of the messenger
 there (hinged to it) and no bending stiffness (a thin stranded wire); loaded by their weights, the
 dropper tensions and the messenger clamps, held at offset + encumbrance at every support. Dropper
-lengths follow as in the string design. With no bending stiffness this is the string design
-exactly (Hermite cubics hold the piecewise parabolas of a string under nodal and uniform loads).
+lengths follow as in the line's FE design: the stretched length less T / k, with k of EA droppers
+EA / L from the section's string design (as Line.dropper_k). Without bending stiffness it tends to the string design
+at first order in the element length (the Hermite elements keep the slope continuous, so each
+kink of the string is spread over one element).
+
+`assemble_section` is the FE system of one unstitched section about that design (mass, stiffness,
+damping on the free dofs: assembly.assemble_on, the same matrices as a line's), the start of the
+section's dynamics; its `line` gives the wires, supports and damping, its mesh the geometry.
 """
 
 from __future__ import annotations
@@ -21,8 +27,8 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..common.line import GRAVITY
-from ..common.route import Route, RouteError, Section, load as load_route
-from .assembly import DropperLaw, Mesh, _prescribed_solve, mesh_on, wire_matrices
+from ..common.route import Route, RouteError, Section, design as string_design, load as load_route
+from .assembly import DropperLaw, Mesh, Statics, System, _prescribed_solve, assemble_on, mesh_on, wire_matrices
 from .parameters import FEParameters
 
 
@@ -49,10 +55,8 @@ def _law(section: Section, params: FEParameters) -> DropperLaw:
         pts = np.asarray(params.dropper_curve, dtype=float)
         e, F = pts[:, 0], pts[:, 1]
         return DropperLaw(e[:-1].copy(), F[:-1].copy(), np.diff(F) / np.diff(e), np.ones(n))
-    line = section.line
-    if line.dropper_stiffness is not None:
-        return DropperLaw(np.zeros(1), np.zeros(1), np.ones(1), section.per_dropper("dropper_stiffness"))
-    return None  # axial stiffness EA: k = EA / L from the design itself
+    # bilinear: each dropper's stiffness, for EA droppers EA / L with L from the string design (as Line.dropper_k)
+    return DropperLaw(np.zeros(1), np.zeros(1), np.ones(1), string_design(section).dropper_k)
 
 
 def _nodes(mesh: Mesh, xs) -> np.ndarray:
@@ -127,11 +131,7 @@ def section_statics(section: Section, params: FEParameters | None = None) -> Sec
     um, rm = _prescribed_solve(K, f, 2 * sn, off + np.asarray(section.encumbrance))
     upper = um[upper_dof]
     stretched = upper - zc
-    law = _law(section, params)
-    if law is None:
-        length = stretched / (1.0 + tension / section.per_dropper("dropper_axial_stiffness"))
-    else:
-        length = stretched - law.elongation(tension)
+    length = stretched - _law(section, params).elongation(tension)
     if np.any(length <= 0):
         bad = int(np.argmin(length))
         raise RouteError(f"{where}: the dropper at x = {xd[bad]:.3f} m gets a non-positive length "
@@ -140,6 +140,21 @@ def section_statics(section: Section, params: FEParameters | None = None) -> Sec
                           dropper_tension=tension, dropper_upper_height=upper, dropper_length=length,
                           steady_arm_force=steady, messenger_support_force=rm,
                           stitches=tuple((xs, um[w]) for xs, w in stitch_dofs))
+
+
+def assemble_section(section: Section, params: FEParameters | None = None) -> System:
+    """The FE system of one section about its static design (module docstring)."""
+    params = params or FEParameters()
+    if section.stitch is not None:
+        raise RouteError(f"section {section.name!r}: stitch = {section.stitch}: the FE's dynamics have no stitch "
+                         "wires yet (a node holds two wires); its static design is section_statics")
+    st = section_statics(section, params)
+    law = _law(section, params)
+    statics = Statics(contact=st.contact, messenger=st.messenger, dropper_tension=st.dropper_tension,
+                      dropper_length=st.dropper_length, steady_arm_force=st.steady_arm_force,
+                      messenger_support_force=st.messenger_support_force)
+    return assemble_on(section.line, params, st.mesh, section.per_dropper("contact_clamp_mass"),
+                       section.per_dropper("messenger_clamp_mass"), law, lambda *_: statics)
 
 
 def route_statics(route, params: FEParameters | None = None) -> list[SectionStatics]:
