@@ -350,6 +350,12 @@ def test_catenary_hil_route_refuses_a_bad_file_in_one_line(tmp_path):
     p = subprocess.run([sys.executable, "-m", "orchestrator.cli", "route", str(f)], capture_output=True, text=True,
                        cwd=tmp_path)
     assert p.returncode == 2 and p.stderr.count("\n") == 1 and "one [route] table" in p.stderr
+    blocker = tmp_path / "a-file"
+    blocker.write_text("")
+    p = subprocess.run([sys.executable, "-m", "orchestrator.cli", "route", "en50318-3sections", "--out", str(blocker)],
+                       capture_output=True, text=True)
+    assert p.returncode == 2 and p.stderr == (f"error: --out = {str(blocker)!r}: {str(blocker)!r} is a file, not a "
+                                              "folder; the results go into a folder: give a folder path\n")
 
 
 def test_a_section_line_from_a_file_beside_the_route_or_a_table(tmp_path):
