@@ -120,3 +120,31 @@ def test_the_fe_stitch_wire_carries_its_droppers_and_refuses_a_slack_design():
                       encumbrance=(1.2,) * 5, stitch=R.Stitch(18.0, 200.0, 0.31, (1, 2, 3)))
     with pytest.raises(R.RouteError, match="non-positive length"):
         fe_route.section_statics(slack)
+
+
+def test_the_static_stiffness_of_a_repeated_section_is_the_line_fe_models():
+    line = load_line("en50318")
+    n = line.n_spans
+    sec = R.Section(name="S", line=line, position=0.0, spans=(60.0,) * n, height_offset=(0.0,) * (n + 1),
+                    encumbrance=(1.2,) * (n + 1))
+    x = fe_static.middle_span(line) + np.linspace(0.0, 60.0, 9)
+    k_route = fe_route.section_stiffness(fe_route.assemble_section(sec), x, 100.0)
+    k_line = fe_static.stiffness(line, x, 100.0)  # FECatenary.static_response: the same droppers slacken
+    np.testing.assert_allclose(k_route, k_line, rtol=1e-9)
+
+
+def test_the_stiffness_along_the_reference_route_through_its_overlaps():
+    route = R.load("en50318-3sections")
+    x = np.array([330.0, 360.0, 630.0, 690.0, 900.0])
+    k = fe_route.stiffness(route, x, 100.0)
+    a, b = k[0], k[1]
+    assert np.isnan(k[0, 4]) and np.isnan(k[1, 0]) and np.all(np.isnan(k[2]))  # outside the sections
+    # a wire raised together with its messenger keeps its flat stiffness: sections A and B differ only in
+    # their raised supports, so at their support 6 (A at 360 m, B at 900 m) they are the same to round-off
+    assert b[4] == pytest.approx(a[1], rel=1e-9)
+    assert a[1] > a[0]  # stiffer at a support than at mid-span
+    # near its pinned end the outgoing wire stiffens: at mid-span of its last but one span (690 m) more
+    # than in the middle of the section
+    assert a[3] > 1.02 * a[0]
+    # in the overlap's middle span both wires are there to be pushed
+    assert np.isfinite(a[2]) and np.isfinite(b[2])

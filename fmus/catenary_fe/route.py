@@ -17,6 +17,9 @@ kink of the string is spread over one element).
 `assemble_section` is the FE system of one unstitched section about that design (mass, stiffness,
 damping on the free dofs: assembly.assemble_on, the same matrices as a line's), the start of the
 section's dynamics; its `line` gives the wires, supports and damping, its mesh the geometry.
+`stiffness(route, x, force)` is the static stiffness of every section's contact wire along the
+route (the elasticity through the overlaps): the nonlinear static response with slackening
+droppers (the FE kernels' dropper_correction, as FECatenary.static_response) to an upward force.
 """
 
 from __future__ import annotations
@@ -25,10 +28,12 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
+import scipy.sparse.linalg as spla
 
 from ..common.line import GRAVITY
 from ..common.route import Route, RouteError, Section, design as string_design, load as load_route
-from .assembly import DropperLaw, Mesh, Statics, System, _prescribed_solve, assemble_on, mesh_on, wire_matrices
+from .assembly import (TC, WC, DropperLaw, Mesh, Statics, System, _prescribed_solve, assemble_on, hermite, mesh_on,
+                       wire_matrices)
 from .parameters import FEParameters
 
 
@@ -161,3 +166,61 @@ def route_statics(route, params: FEParameters | None = None) -> list[SectionStat
     """The FE static design of every section of a route (a Route, a preset name, a file or its TOML)."""
     route = load_route(route) if not isinstance(route, Route) else route
     return [section_statics(s, params) for s in route.sections]
+
+
+def _contact_dofs(sysm: System, x: float) -> tuple[np.ndarray, np.ndarray]:
+    """Free dofs of the contact-wire element holding x and the Hermite weights of its deflection
+    there (constrained dofs get weight 0)."""
+    xn, dof = sysm.mesh.x, sysm.dof
+    e = int(np.clip(np.searchsorted(xn, x, side="right") - 1, 0, xn.size - 2))
+    l = xn[e + 1] - xn[e]
+    d = np.array([dof[e, WC], dof[e, TC], dof[e + 1, WC], dof[e + 1, TC]])
+    N = hermite((x - xn[e]) / l, l)
+    return np.maximum(d, 0), np.where(d >= 0, N, 0.0)
+
+
+def section_stiffness(sysm: System, x, force: float, max_it: int = 200) -> np.ndarray:
+    """Static stiffness (N/m) of a section's contact wire (its FE system, `assemble_section`) for an
+    upward `force` at each route position x inside the section, droppers slackening."""
+    from .kernels_loader import kernels
+
+    k = kernels()
+    lu = spla.splu(sysm.K.tocsc())
+    Z = np.ascontiguousarray(lu.solve(sysm.dropper_matrix().toarray()).T)
+    G = Z[:, sysm.drop_m] - Z[:, sysm.drop_c]
+    G = np.ascontiguousarray(0.5 * (G + G.T))
+    law = sysm.dropper_law
+    T0 = np.ascontiguousarray(sysm.statics.dropper_tension)
+    nd, n = T0.size, sysm.n
+    args = (T0, np.ascontiguousarray(sysm.dropper_e0), np.ascontiguousarray(sysm.dropper_k), law.eb, law.Fb, law.ks,
+            sysm.dropper_seg0)
+    xs = np.atleast_1d(np.asarray(x, dtype=float))
+    out = np.empty(xs.size)
+    for i, xi in enumerate(xs):
+        d, N = _contact_dofs(sysm, xi)
+        f = np.zeros(n)
+        np.add.at(f, d, force * N)
+        u = lu.solve(f)
+        seg = sysm.dropper_seg0.copy()
+        it = k.dropper_correction(u, sysm.drop_c, sysm.drop_m, *args, Z, np.zeros(nd, dtype=np.int64),
+                                  np.full(nd, n, dtype=np.int64), G, seg, max_it, np.zeros(nd, dtype=np.int64),
+                                  np.zeros((nd, nd)), np.zeros(nd))
+        if it > max_it:
+            raise RouteError(f"section at x = {xi:g} m: the static dropper iterations did not converge")
+        out[i] = force / float(N @ u[d])
+    return out
+
+
+def stiffness(route, x, force: float, params: FEParameters | None = None) -> np.ndarray:
+    """(n_sections, n_x) static stiffness (N/m) of each section's contact wire at route positions x
+    for an upward `force` (N); NaN where x is outside a section or at its pinned ends."""
+    route = load_route(route) if not isinstance(route, Route) else route
+    if not (np.isfinite(force) and force > 0):
+        raise ValueError(f"force = {force!r} N: the static contact force must be finite and positive")
+    xs = np.atleast_1d(np.asarray(x, dtype=float))
+    out = np.full((len(route.sections), xs.size), np.nan)
+    for j, sec in enumerate(route.sections):
+        inside = (xs > sec.start) & (xs < sec.end)
+        if inside.any():
+            out[j, inside] = section_stiffness(assemble_section(sec, params), xs[inside], force)
+    return out
