@@ -96,6 +96,8 @@ def parser() -> argparse.ArgumentParser:
     ro = sub.add_parser("route", help="static design and profile of a route (tension sections joined by overlaps)")
     ro.add_argument("route", help="route preset name or route file")
     ro.add_argument("--out", default="out/route", help="output folder (route.json, profile.png)")
+    ro.add_argument("--stiffness", type=float, default=None, metavar="N",
+                    help="also the FE static stiffness of every contact wire along the route at this force (N)")
     ro.add_argument("--no-plots", action="store_true", help="do not draw the profile")
 
     pa = sub.add_parser("paper", help="reproduce the reference paper's numerical experiments (section 4)")

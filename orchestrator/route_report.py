@@ -4,7 +4,9 @@ Per section its supports, steady-arm and messenger-support heights and forces, d
 tensions and its stitch wires; per overlap its masts and the static handover point (where the
 incoming contact wire comes down to the outgoing one). Writes route.json (the design) and
 profile.png (both wires of every section along the route, the droppers, the masts, the overlaps
-shaded, and each overlap's contact wires magnified) into --out.
+shaded, and each overlap's contact wires magnified) into --out. With --stiffness FORCE also the FE
+static stiffness of every section's contact wire along the route at that force, every
+STIFFNESS_STEP m (fmus/catenary_fe/route.py): stiffness.csv and stiffness.png.
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ from fmus.common.line import GRAVITY
 from fmus.common.route import RouteError, design, design_table, load, sag_profile
 
 OVERLAPS_PER_ROW = 3  # magnified overlaps under the route's profile
+STIFFNESS_STEP = 2.0  # m between the points of --stiffness (about three per dropper bay)
 
 
 def format_report(t: dict) -> str:
@@ -104,10 +107,46 @@ def plot(route, t: dict, path: Path) -> Path:
     return path
 
 
+def stiffness(route, force: float) -> tuple[np.ndarray, np.ndarray]:
+    """Route positions and the FE static stiffness (N/m, NaN outside) of each section's contact wire."""
+    from fmus.catenary_fe.route import stiffness as fe_stiffness
+
+    x = np.arange(route.start, route.end + 1e-9, STIFFNESS_STEP)
+    return x, fe_stiffness(route, x, force)
+
+
+def plot_stiffness(route, t: dict, x: np.ndarray, k: np.ndarray, force: float, path: Path) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(13, 4.5))
+    for m in t["masts_m"]:
+        ax.axvline(m, color="0.88", lw=0.6, zorder=0)
+    for o in t["overlaps"]:
+        ax.axvspan(o["from_m"], o["to_m"], color="C1", alpha=0.08, zorder=0)
+    for j, sec in enumerate(route.sections):
+        ax.plot(x, k[j], color=f"C{j % 10}", lw=1.0, label=f"section {sec.name}")
+    ax.set_xlabel("position along the route (m)")
+    ax.set_ylabel("static stiffness (N/m)")
+    ax.set_title(f"FE static stiffness of each contact wire at {force:g} N, route {t['route']} (overlaps shaded)",
+                 fontsize=10)
+    ax.legend(fontsize=7, ncol=min(len(route.sections), 8), loc="upper right")
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
 def main(args) -> int:
     from orchestrator.scenario import ScenarioError, check_out
 
+    force = getattr(args, "stiffness", None)
     try:
+        if force is not None and not (np.isfinite(force) and force > 0):
+            raise RouteError(f"--stiffness = {force!r} N must be a positive number (the static contact force)")
         route = load(args.route)
         out = check_out(args.out)
         t = design_table(route)
@@ -115,9 +154,21 @@ def main(args) -> int:
         print(f"error: {e}", file=sys.stderr)
         return 2
     print(format_report(t))
-    (out / "route.json").write_text(json.dumps(t, indent=1))
     files = [out / "route.json"]
+    if force is not None:
+        x, k = stiffness(route, force)
+        t["stiffness"] = {"force_N": force, "x_m": x.tolist(),
+                          "sections": {s.name: [None if np.isnan(v) else float(v) for v in row]
+                                       for s, row in zip(route.sections, k)}}
+        np.savetxt(out / "stiffness.csv", np.column_stack([x, k.T]), delimiter=",", comments="", fmt="%.6f",
+                   header=",".join(["x_m"] + [f"stiffness_{s.name}_N_per_m" for s in route.sections]))
+        files.append(out / "stiffness.csv")
+        for s, row in zip(route.sections, k):
+            print(f"  section {s.name}: static stiffness at {force:g} N {np.nanmin(row):.0f} ... {np.nanmax(row):.0f} N/m")
+    (out / "route.json").write_text(json.dumps(t, indent=1))
     if not args.no_plots:
         files.append(plot(route, t, out / "profile.png"))
+        if force is not None:
+            files.append(plot_stiffness(route, t, x, k, force, out / "stiffness.png"))
     print("wrote " + ", ".join(str(f) for f in files))
     return 0

@@ -148,3 +148,28 @@ def test_the_stiffness_along_the_reference_route_through_its_overlaps():
     assert a[3] > 1.02 * a[0]
     # in the overlap's middle span both wires are there to be pushed
     assert np.isfinite(a[2]) and np.isfinite(b[2])
+
+
+def test_catenary_hil_route_stiffness_writes_each_wires_stiffness(tmp_path):
+    import subprocess
+    import sys
+
+    f = tmp_path / "short.toml"
+    f.write_text('[route]\nline = "en50318"\n'
+                 '[[route.section]]\nname = "A"\nposition = 0.0\nn_spans = 5\nheight_offset = [0, 0, 0, 0, 0.15, 0.5]\n'
+                 '[[route.section]]\nname = "B"\nposition = 120.0\nn_spans = 5\nheight_offset = [0.5, 0.15, 0, 0, 0, 0]\n')
+    out = tmp_path / "out"
+    p = subprocess.run([sys.executable, "-m", "orchestrator.cli", "route", str(f), "--out", str(out), "--stiffness", "100"],
+                       capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    data = np.loadtxt(out / "stiffness.csv", delimiter=",", skiprows=1)
+    assert (out / "stiffness.csv").read_text().splitlines()[0] == "x_m,stiffness_A_N_per_m,stiffness_B_N_per_m"
+    x, k = data[:, 0], data[:, 1:].T
+    np.testing.assert_allclose(x, np.arange(0.0, 420.0 + 1e-9, 2.0))
+    assert np.all(np.isnan(k[0][x >= 300])) and np.all(np.isnan(k[1][x <= 120]))
+    sel = (x > 140) & (x < 280)  # both wires there
+    np.testing.assert_allclose(k[:, sel], fe_route.stiffness(R.load(f), x[sel], 100.0), rtol=1e-6)  # CSV: 6 decimals
+    assert (out / "stiffness.png").stat().st_size > 10_000
+    p = subprocess.run([sys.executable, "-m", "orchestrator.cli", "route", str(f), "--out", str(out), "--stiffness", "-5"],
+                       capture_output=True, text=True)
+    assert p.returncode == 2 and p.stderr == "error: --stiffness = -5.0 N must be a positive number (the static contact force)\n"
