@@ -84,9 +84,12 @@ class Mesh:
 def build_mesh(line: Line, element_length: float) -> Mesh:
     """Nodes at every support and dropper; each interval between them split into equal elements
     no longer than element_length."""
-    supports = line.support_positions()
-    droppers = line.dropper_x()
-    key = np.unique(np.concatenate([supports, droppers]))
+    return mesh_on(line.support_positions(), line.dropper_x(), element_length)
+
+
+def mesh_on(supports: np.ndarray, droppers: np.ndarray, element_length: float, extra=()) -> Mesh:
+    """The mesh of build_mesh through any supports and droppers (and `extra` nodes, e.g. clamps)."""
+    key = np.unique(np.concatenate([supports, droppers, np.asarray(extra, dtype=float)]))
     pieces = [key[:1]]
     for a, b in zip(key[:-1], key[1:]):
         n = max(1, int(np.ceil((b - a) / element_length - 1e-9)))
@@ -234,6 +237,16 @@ def add_supports(line: Line, nodes: np.ndarray, lump_m: np.ndarray, k_disc: np.n
 def assemble(line: Line, params: FEParameters) -> System:
     """Assemble mass, stiffness and damping on the free dofs and compute the static design."""
     mesh = build_mesh(line, params.element_length)
+    mc, mm = (np.tile(m, line.n_spans) for m in line.clamp_masses())
+    law = DropperLaw.of(line, params)
+    return assemble_on(line, params, mesh, mc, mm, law, lambda K_w, fg: design_statics(line, mesh, K_w, fg, law))
+
+
+def assemble_on(line: Line, params: FEParameters, mesh: Mesh, mc: np.ndarray, mm: np.ndarray, law: DropperLaw,
+                statics_of) -> System:
+    """assemble on any mesh: `line` gives the wires, the supports and the damping, mc and mm the
+    contact and messenger clamp mass of each dropper, `law` the droppers' law and
+    statics_of(K_wires_full, f_gravity_full) the static design."""
     nn = mesh.n_nodes
     N = NDOF_NODE * nn
     K_w, M_w, fg = _assemble_wires(mesh, line)
@@ -242,7 +255,6 @@ def assemble(line: Line, params: FEParameters) -> System:
     k_disc = np.zeros(N)
     c_disc = np.zeros(N)
     dn = mesh.dropper_nodes
-    mc, mm = (np.tile(m, line.n_spans) for m in line.clamp_masses())
     lump_m[NDOF_NODE * dn + WC] += mc
     lump_m[NDOF_NODE * dn + WM] += mm
     inner = mesh.support_nodes[1:-1]  # end supports are terminations
@@ -266,8 +278,7 @@ def assemble(line: Line, params: FEParameters) -> System:
     drop_c = dof[dn, WC]
     drop_m = dof[dn, WM]
     n = free.size
-    law = DropperLaw.of(line, params)
-    statics = design_statics(line, mesh, K_w, fg, law)
+    statics = statics_of(K_w, fg)
     e0 = law.elongation(statics.dropper_tension)
     seg0 = law.segment(e0).astype(np.int64)
     kj = law.tangent(seg0)
