@@ -132,7 +132,7 @@ def test_the_last_net_turns_an_unexpected_exception_into_one_line(capsys, monkey
 
 @pytest.mark.parametrize("argv", [
     ["validate", "en50318"], ["paper"], ["paper", "--sweep"], ["hil", "default"], ["rt-bench", "--seconds", "1"],
-    ["sweep", str(Path(__file__).resolve().parents[1] / "orchestrator" / "studies" / "en50318-speed-quick.toml")],
+    ["route", "en50318-3sections"], ["sweep", str(Path(__file__).resolve().parents[1] / "orchestrator" / "studies" / "en50318-speed-quick.toml")],
 ], ids=lambda a: " ".join(a[:2]))
 def test_every_command_refuses_an_out_that_is_a_file_before_it_runs(capsys, tmp_path, argv):
     """--out naming a file: one error line with the option, the value and the rule, nothing run."""
