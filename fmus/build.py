@@ -4,7 +4,7 @@ REGISTRY maps an FMU name (the .fmu file name) to its builder:
 - 'catenary_modal'        pythonfmu, fmus/catenary_modal/fmu.py, class CatenaryModal (without native/)
 - 'catenary_fe'           pythonfmu, fmus/catenary_fe/fmu.py (its one PortSlave subclass)
 - 'catenary_fe_window'    pythonfmu, fmus/catenary_fe_window/fmu.py (imports fmus/catenary_fe)
-- 'pantograph_lumped'     pythonfmu, fmus/pantograph_lumped/fmu.py, class PantographLumped
+- 'pantograph_lumped'     pythonfmu, fmus/pantograph_lumped/fmu.py, class PantographLumped (without native/)
 - 'hil_rig'               pythonfmu, fmus/hil_rig/fmu.py, class HilRigFmu
 - 'catenary_modal_native' native C, `fmus.catenary_modal.native.build.build(out_dir, preset=None,
                           overrides=None[, embedded=True][, platforms=...]) -> Path` (imported only
@@ -12,6 +12,8 @@ REGISTRY maps an FMU name (the .fmu file name) to its builder:
                           no resources/; fmi_version=3: the FMI 3.0 build, `<name>_fmi3.fmu`)
 - 'catenary_fe_window_native' native C, `fmus.catenary_fe_window.native.build.build` (same signature;
                           the line and the window's parameters as overrides)
+- 'pantograph_lumped_native' native C, `fmus.pantograph_lumped.native.build.build` (same signature;
+                          the pantograph preset, its body, uplift and hw.* parameters as overrides)
 
 `ensure(names, out, options)` returns {name: path}. The build options (a native build's preset,
 overrides and platforms) are the only truth of which FMU a caller gets: the FMU of the default
@@ -130,12 +132,14 @@ REGISTRY: dict[str, PythonFmu | NativeFmu] = {
     "catenary_modal": PythonFmu("catenary_modal", "CatenaryModal", exclude=("native",), uses=("catenary_fe",)),
     "catenary_fe": PythonFmu("catenary_fe"),
     "catenary_fe_window": PythonFmu("catenary_fe_window", uses=("catenary_fe",), exclude=("native",)),
-    "pantograph_lumped": PythonFmu("pantograph_lumped", "PantographLumped"),
+    "pantograph_lumped": PythonFmu("pantograph_lumped", "PantographLumped", exclude=("native",)),
     "catenary_modal_native": NativeFmu("fmus.catenary_modal.native.build"),
     "hil_rig": PythonFmu("hil_rig", "HilRigFmu"),
     # --preset names its line preset; --preset/--set reach it only when it is named with --only
     "catenary_fe_window_native": NativeFmu("fmus.catenary_fe_window.native.build",
                                            sources=("catenary_fe_window", "catenary_fe")),
+    # --preset names the pantograph preset; --set fixes its body, uplift and hw.* parameters
+    "pantograph_lumped_native": NativeFmu("fmus.pantograph_lumped.native.build", sources=("pantograph_lumped",)),
 }
 
 

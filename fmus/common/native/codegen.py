@@ -57,7 +57,8 @@ CFLAGS = ["-std=c99", "-O2", "-ffp-contract=off", "-Wall", "-Wextra", "-Wpedanti
 UNBOUNDED = float(np.finfo(float).max)
 # SI base-unit exponents (kg, m, s) of the units the ports use
 BASE_UNITS = {"m": (0, 1, 0), "s": (0, 0, 1), "m/s": (0, 1, -1), "N": (1, 1, -2), "kg/m": (1, -1, 0),
-              "N.m2": (1, 3, -2), "N/m": (1, 0, -2), "1/s": (0, 0, -1), "1/m": (0, -1, 0), "kg": (1, 0, 0)}
+              "N.m2": (1, 3, -2), "N/m": (1, 0, -2), "1/s": (0, 0, -1), "1/m": (0, -1, 0), "kg": (1, 0, 0),
+              "N.s/m": (1, 0, -1), "N.s2/m2": (1, -1, 0)}
 
 
 class NativeBuildError(BuildError):
