@@ -1,8 +1,9 @@
 """The real-time runner (orchestrator/rtbench): a short periodic run gives a well-formed rt.json,
-and its closed loop (native catenary through the FMI API + the C pantograph) is the system our
-master couples: the same contact force, step by step, as the master's run of the native catenary
-with the pantograph FMU. That proves the C pantograph: its parameters come from
-fmus/pantograph_lumped/parameters.py and its arithmetic is the numba kernel's.
+and its closed loop (the native catenary and the native pantograph FMU, both through the FMI API)
+is the system our master couples: the same contact force, step by step, as the master's run of the
+native catenary with the pythonfmu pantograph. That proves the native pantograph in the loop: its
+parameters come from fmus/pantograph_lumped/parameters.py and its arithmetic is the numba kernel's.
+A run longer than the line's tension section runs on the periodic modal window.
 """
 
 import json
@@ -93,18 +94,26 @@ def test_bad_input_is_one_error_line(capsys, tmp_path, argv, start):
 
 
 def test_pantograph_parameters_come_from_the_python_presets(tmp_path):
+    """The runner's pantograph is the native FMU built for the scenario's preset: its constants are
+    the Python preset's values, and the runner sets only what the build leaves open."""
+    from fmpy import read_model_description
     sc = rtbench.scenario(seconds=0.01)
     sc.pantographs[0].preset = "en50318"
     p = preset("en50318", n_strips=1, step=sc.step_s)
-    path = rtbench.write_input(sc, ensure_fmus(sc)["catenary_modal_native"], tmp_path, steps=20)
-    text = dict(line.split(" ", 1) for line in path.read_text().splitlines())
-    assert [float(v) for v in text["pan_mass"].split()] == list(p.mass)
-    assert [float(v) for v in text["pan_stiffness"].split()] == list(p.stiffness)
-    assert float(text["pan_static_force"]) == p.static_force
-    assert int(text["pan_bodies"]) == 2
+    fmu = rtbench.pantograph_fmu(sc)
+    by = {v.name: v for v in read_model_description(str(fmu)).modelVariables}
+    assert by["preset"].variability == "constant" and by["preset"].start == "en50318"
+    assert [float(by[f"body[{i}].mass"].start) for i in (1, 2)] == list(p.mass)
+    assert [float(by[f"body[{i}].stiffness"].start) for i in (1, 2)] == list(p.stiffness)
+    assert float(by["static_force"].start) == p.static_force
+    path = rtbench.write_input(sc, rtbench.catenary_fmu(sc), tmp_path, steps=20, pantograph=fmu)
+    pan = [line.split() for line in path.read_text().splitlines() if line.startswith("pan_") and
+           line.split()[0] in ("pan_real", "pan_integer", "pan_boolean", "pan_string")]
+    set_names = {next(n for n, v in by.items() if v.valueReference == int(vr)): val for _, vr, val in pan}
+    assert set_names == {"extrapolate_wire": "0", "n_strips": "1", "step": repr(sc.step_s)}
 
 
-def test_two_strips_on_the_c_pantograph_equal_the_masters(tmp_path):
+def test_two_strips_on_the_native_pantograph_equal_the_masters(tmp_path):
     """Two strips 0.6 m apart on the EN 50318 pantograph, free-running (no deadlines): the strips
     share the uplift at rest (model.head_height_at_rest in C) and each follows its own wire."""
     sc = rtbench.scenario(seconds=0.3)

@@ -1,14 +1,14 @@
-"""`catenary-hil rt-bench`: the native catenary in a closed loop with a C pantograph, at 2 kHz, measured.
+"""`catenary-hil rt-bench`: the native catenary and the native pantograph in a closed loop at 2 kHz, measured.
 
-The runner (runner.c, pantograph.c; no Python in the loop) loads the native catenary FMU with dlopen
-and drives it through the FMI 2.0 API only, coupled to the lumped pantograph of
-fmus/pantograph_lumped in C, with absolute deadlines on CLOCK_MONOTONIC. This module builds the
-runner with the system C compiler, writes its input (the FMU's value references and the scenario's
-parameters from the model descriptions, the pantograph's parameters from
-fmus/pantograph_lumped/parameters.py: one truth for both), runs it and reduces its per-step samples:
+The runner (runner.c; no Python in the loop) loads the native catenary FMU and the native pantograph
+FMU (`pantograph_lumped_native`, built for the scenario's preset and parameters) with dlopen and
+drives both through the FMI 2.0 API only, with absolute deadlines on CLOCK_MONOTONIC. This module
+builds the runner with the system C compiler, writes its input (the FMUs' value references and the
+scenario's parameters from the model descriptions, less the constants each build fixes), runs it
+and reduces its per-step samples:
 
 - `wakeup_us`: time from a step's release (its place on the 0.5 ms grid) to the thread running;
-- `compute_us`: time from waking to the end of the step (catenary doStep, get/set, pantograph);
+- `compute_us`: time from waking to the end of the step (both doSteps and their gets/sets);
 - `missed_deadlines`: steps that ended after the next release.
 
 `rt.json` holds both as {p50, p99, p99_9, p99_99, max}, the steps, the misses, what the system
@@ -34,8 +34,9 @@ import numpy as np
 
 from fmus.common import ports
 
-SOURCES = ("runner.c", "pantograph.c")
-HEADERS = ("pantograph.h",)
+SOURCES = ("runner.c",)
+HEADERS = ()
+PANTOGRAPH_FMU = "pantograph_lumped_native"
 PERCENTILES = {"p50": 50.0, "p99": 99.0, "p99_9": 99.9, "p99_99": 99.99}
 DEFAULT_PRIORITY = 80
 
@@ -53,8 +54,7 @@ def _fmi_headers() -> Path:
 
 
 def build(work: Path) -> Path:
-    """Compile the runner into work/rt_runner (strict warnings as errors, no FMA contraction: the C
-    pantograph then does the numba kernel's arithmetic to the bit)."""
+    """Compile the runner into work/rt_runner (strict warnings as errors)."""
     cc = shutil.which(os.environ.get("CC", "cc")) or shutil.which("gcc")
     if cc is not None:
         compiler = [cc]
@@ -92,60 +92,95 @@ def scenario(name: str | None = None, seconds: float | None = None):
     return sc
 
 
-def _pantograph(sc, p: int = 1):
-    from fmus.pantograph_lumped import assembly
-    from fmus.pantograph_lumped.parameters import PantographParameterError, preset
-    pan = sc.pantographs[p - 1]
+def catenary_fmu(sc) -> Path:
+    """The scenario's native catenary FMU, built (or reused) for its build options (orchestrator.run)."""
+    from fmus import build
+    from ..master import MasterError
+    from ..run import build_options, fmu_dir
+    if sc.catenary_fmu:
+        return Path(sc.catenary_fmu)
+    name = sc.catenary_fmu_name
     try:
-        par = preset(pan.preset, n_strips=int(pan.n_strips), step=float(sc.step_s), **pan.parameters)
-    except PantographParameterError as e:
-        raise RtBenchError(f"scenario {sc.name!r}: pantograph {p}: {e}") from None
-    bound = assembly.stability_bound(par)
-    if not par.step <= bound:
-        raise RtBenchError(f"pantograph {par.name!r}: step = {par.step!r} s exceeds the stability bound {bound:.4g} s")
-    return par
+        return build.ensure([name], fmu_dir(), build_options(sc, name))[name]
+    except (build.BuildError, OSError) as e:
+        raise MasterError(f"cannot build the FMU {name}: {type(e).__name__}: {e}") from e
 
 
-def write_input(sc, fmu_path: Path, work: Path, steps: int, realtime: bool = True, trace: bool = False,
-                cpu: int | None = None, priority: int = DEFAULT_PRIORITY) -> Path:
-    """The runner's input file for scenario sc (one pantograph) with the catenary FMU at fmu_path."""
+def pantograph_fmu(sc, out: Path | None = None) -> Path:
+    """The native pantograph FMU of the scenario's pantograph 1, built (or reused) by fmus.build for
+    its preset and parameters (constants of that build)."""
+    from fmus import build
+    from ..run import fmu_dir
+    pan = sc.pantographs[0]
+    options = {"preset": pan.preset, "overrides": dict(pan.parameters)}
+    try:
+        return build.ensure([PANTOGRAPH_FMU], Path(out or fmu_dir()), options)[PANTOGRAPH_FMU]
+    except (build.BuildError, OSError) as e:
+        raise RtBenchError(f"scenario {sc.name!r}: pantograph 1 (preset {pan.preset!r}, parameters {pan.parameters}): "
+                           f"cannot build {PANTOGRAPH_FMU}: {e}") from None
+
+
+def _unpack(fmu_path: Path, unzip: Path):
     from fmpy import extract, read_model_description
-    if len(sc.pantographs) != 1:
-        raise RtBenchError(f"scenario {sc.name!r}: the runner couples one pantograph, the scenario has "
-                           f"{len(sc.pantographs)}")
-    work = Path(work)
     md = read_model_description(str(fmu_path))
-    unzip = work / "fmu"
     if unzip.exists():
         shutil.rmtree(unzip)
     extract(str(fmu_path), unzipdir=str(unzip))
-    vars_ = {v.name: v for v in md.modelVariables}
-    par = _pantograph(sc)
-    K = len(sc.contacts())
-    lines = [f"fmu_dir {unzip.resolve()}", f"model_identifier {md.coSimulation.modelIdentifier}", f"guid {md.guid}",
-             f"period {sc.step_s!r}", f"steps {int(steps)}", f"speed {sc.speed!r}", f"realtime {int(realtime)}",
-             f"lock_memory {int(realtime)}", f"cpu {-1 if cpu is None else int(cpu)}",
-             f"priority {int(priority) if realtime else 0}", f"n_contacts {K}",
-             f"vr_speed {vars_['speed'].valueReference}", f"vr_x_train {vars_['x_train'].valueReference}"]
-    for k in range(1, K + 1):
-        lines.append(f"vr_contact {k} " + " ".join(str(vars_[ports.contact(k, f)].valueReference)
-                                                  for f in ("force", "z", "vz")))
-    for name, value in sc.catenary_fmu_parameters().items():
-        v = vars_.get(name)
-        if v is None or v.causality != "parameter":
-            continue  # as the master: a parameter the FMU does not declare is dropped
+    return md, {v.name: v for v in md.modelVariables}
+
+
+def _parameter_lines(prefix: str, variables: dict, role: str, fmu_name: str, params: dict) -> list[str]:
+    """`[prefix]real|integer|boolean|string VR VALUE` of the parameters to set (master.settable_parameters:
+    a constant of the build that holds the value already is left out)."""
+    from ..master import settable_parameters
+    lines = []
+    for name, value in settable_parameters(variables, role, fmu_name, params).items():
+        v = variables[name]
         kind = {"Real": "real", "Integer": "integer", "Enumeration": "integer", "Boolean": "boolean",
                 "String": "string"}[v.type]
         text = (repr(float(value)) if kind == "real" else str(int(value)) if kind in ("integer", "boolean")
                 else str(value))
-        lines.append(f"{kind} {v.valueReference} {text}")
-    lines += [f"pan_bodies {par.n_bodies}", "pan_mass " + " ".join(repr(m) for m in par.mass),
-              "pan_stiffness " + " ".join(repr(k) for k in par.stiffness),
-              "pan_damping " + " ".join(repr(c) for c in par.damping),
-              f"pan_static_force {par.static_force!r}", f"pan_aero_coefficient {par.aero_coefficient!r}",
-              f"pan_contact_stiffness {par.contact_stiffness!r}", f"pan_strips {par.n_strips}",
-              f"pan_step {par.step!r}",
-              f"samples {(work / 'samples.bin').resolve()}", f"report {(work / 'report.json').resolve()}"]
+        lines.append(f"{prefix}{kind} {v.valueReference} {text}")
+    return lines
+
+
+def write_input(sc, fmu_path: Path, work: Path, steps: int, realtime: bool = True, trace: bool = False,
+                cpu: int | None = None, priority: int = DEFAULT_PRIORITY, pantograph: Path | None = None) -> Path:
+    """The runner's input file for scenario sc (one pantograph) with the catenary FMU at fmu_path and
+    the native pantograph FMU at `pantograph` (default: pantograph_fmu(sc))."""
+    from ..master import MasterError
+    if len(sc.pantographs) != 1:
+        raise RtBenchError(f"scenario {sc.name!r}: the runner couples one pantograph, the scenario has "
+                           f"{len(sc.pantographs)}")
+    work = Path(work)
+    md, vars_ = _unpack(Path(fmu_path), work / "fmu")
+    pan_path = Path(pantograph) if pantograph is not None else pantograph_fmu(sc)
+    pmd, pvars = _unpack(pan_path, work / "pantograph_fmu")
+    K = len(sc.contacts())
+    lines = [f"fmu_dir {(work / 'fmu').resolve()}", f"model_identifier {md.coSimulation.modelIdentifier}",
+             f"guid {md.guid}", f"pan_fmu_dir {(work / 'pantograph_fmu').resolve()}",
+             f"pan_model_identifier {pmd.coSimulation.modelIdentifier}", f"pan_guid {pmd.guid}",
+             f"period {sc.step_s!r}", f"steps {int(steps)}", f"speed {sc.speed!r}", f"realtime {int(realtime)}",
+             f"lock_memory {int(realtime)}", f"cpu {-1 if cpu is None else int(cpu)}",
+             f"priority {int(priority) if realtime else 0}", f"n_contacts {K}",
+             f"vr_speed {vars_['speed'].valueReference}", f"vr_x_train {vars_['x_train'].valueReference}",
+             f"pan_vr_speed {pvars['speed'].valueReference}"]
+    for k in range(1, K + 1):
+        lines.append(f"vr_contact {k} " + " ".join(str(vars_[ports.contact(k, f)].valueReference)
+                                                  for f in ("force", "z", "vz")))
+        lines.append(f"pan_vr_strip {k} " + " ".join(str(pvars[ports.strip(k, f)].valueReference)
+                                                     for f in ("z_wire", "vz_wire", "force", "in_contact")))
+    # as the master: a catenary parameter the FMU does not declare is dropped
+    cat = {n: v for n, v in sc.catenary_fmu_parameters().items()
+           if n in vars_ and vars_[n].causality in ("parameter", "local")}
+    try:
+        lines += _parameter_lines("", vars_, "catenary", Path(fmu_path).name, cat)
+        # Gauss-Seidel, catenary first: the pantograph holds the wire of the step's end
+        lines += _parameter_lines("pan_", pvars, "pantograph1", pan_path.name,
+                                  {"extrapolate_wire": False, **sc.pantograph_fmu_parameters(1)})
+    except MasterError as e:  # a parameter the FMU refuses, named with its value and rule
+        raise RtBenchError(str(e)) from None
+    lines += [f"samples {(work / 'samples.bin').resolve()}", f"report {(work / 'report.json').resolve()}"]
     if trace:
         lines.append(f"trace {(work / 'trace.bin').resolve()}")
     path = work / "input.txt"
@@ -168,21 +203,25 @@ def _kernel_info() -> dict:
 
 
 def run(seconds: float, out: Path, scenario_name: str | None = None, realtime: bool = True, trace: bool = False,
-        cpu: int | None = -1, priority: int = DEFAULT_PRIORITY, fmu: Path | None = None, system=None) -> dict:
+        cpu: int | None = -1, priority: int = DEFAULT_PRIORITY, fmu: Path | None = None, system=None,
+        pantograph: Path | None = None) -> dict:
     """Build and run the runner for `seconds` of simulated (and, in real time, wall) time; write
     out/rt.json (returned) and out/rt_hist.png. cpu = -1 pins to the last CPU this process may use,
-    None pins nowhere. system: a Scenario to run instead of scenario(scenario_name, seconds)."""
-    from ..run import ensure_fmus
+    None pins nowhere. system: a Scenario to run instead of scenario(scenario_name, seconds);
+    pantograph: a native pantograph FMU instead of pantograph_fmu(system)."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     sc = scenario(scenario_name, seconds) if system is None else system
     if fmu is None:
-        fmu = ensure_fmus(sc)[sc.catenary_fmu_name]
+        fmu = catenary_fmu(sc)
     steps = sc.n_steps
     if cpu == -1:
         cpu = max(os.sched_getaffinity(0))
     exe = build(out / "build")
-    inp = write_input(sc, Path(fmu), out, steps, realtime=realtime, trace=trace, cpu=cpu, priority=priority)
+    if pantograph is None:
+        pantograph = pantograph_fmu(sc)
+    inp = write_input(sc, Path(fmu), out, steps, realtime=realtime, trace=trace, cpu=cpu, priority=priority,
+                      pantograph=pantograph)
     for name in ("report.json", "samples.bin", "trace.bin", "rt.json"):  # never read a previous run's
         (out / name).unlink(missing_ok=True)
     load_before = os.getloadavg()
@@ -208,8 +247,8 @@ def run(seconds: float, out: Path, scenario_name: str | None = None, realtime: b
            "compute_p99_99_of_budget": percentiles(comp)["p99_99"] / budget if n else None,
            "compute_max_of_budget": float(comp.max()) / budget if n else None,
            "realtime": rep["realtime"], "permitted": rep["permitted"], "machine": machine,
-           "system": {"scenario": sc.name, "catenary_fmu": str(fmu), "speed_kmh": sc.speed_kmh,
-                      "pantograph": sc.pantographs[0].preset, "pantograph_substeps": rep["pantograph_substeps"],
+           "system": {"scenario": sc.name, "catenary_fmu": str(fmu), "pantograph_fmu": str(pantograph),
+                      "speed_kmh": sc.speed_kmh, "pantograph": sc.pantographs[0].preset,
                       "x_start_m": sc.x_start_m, "coupling": "gauss-seidel, catenary first"},
            "loss_of_contact_events": rep["loss_of_contact_events"]}
     if trace:

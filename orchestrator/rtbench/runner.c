@@ -1,16 +1,19 @@
-/* Real-time runner: the native catenary FMU (loaded by dlopen, driven through the FMI 2.0 API only)
- * in a closed loop with the lumped pantograph in C (pantograph.c), on a periodic schedule.
+/* Real-time runner: the native catenary FMU and the native pantograph FMU (each loaded by dlopen,
+ * driven through the FMI 2.0 API only) in a closed loop, on a periodic schedule.
  *
  *   rt_runner INPUT
  *
  * INPUT is a text file written by orchestrator/rtbench/__init__.py, one `key value...` per line:
- * where the FMU is unpacked, its value references, the parameters to set (`real|integer|boolean|string
- * VR VALUE`, set in file order), the pantograph's parameters, the period, the number of steps,
- * the CPU and priority to ask for, and the output files.
+ * where each FMU is unpacked (`fmu_dir`, `model_identifier`, `guid`; the pantograph's with `pan_`),
+ * their value references, the parameters to set (`real|integer|boolean|string VR VALUE` for the
+ * catenary, `pan_real|pan_integer|pan_boolean VR VALUE` for the pantograph, set in file order),
+ * the period, the number of steps, the CPU and priority to ask for, and the output files.
  *
  * Coupling (as orchestrator/master.py, Gauss-Seidel, catenary first): the catenary steps t -> t+h
  * holding the strip forces of time t, then the pantograph steps holding the wire height of time t+h
- * (no extrapolation over the step), and its forces go back to the catenary.
+ * (its extrapolate_wire = false, set by the input file), and its forces go back to the catenary.
+ * At initialisation the catenary starts unloaded, the pantograph at static equilibrium on the wire
+ * the catenary reports, and its forces are the catenary's first inputs.
  *
  * Schedule: step n is released at T0 + n h (clock_nanosleep on CLOCK_MONOTONIC, TIMER_ABSTIME) and
  * its deadline is the next release. Per step it records the wake-up latency (the time the thread
@@ -37,10 +40,10 @@
 #include <time.h>
 
 #include "fmi2Functions.h"
-#include "pantograph.h"
 
 #define MAX_PARAMS 128
 #define LINE 4096
+#define MAX_STRIPS 2
 
 typedef struct {
     char kind;  /* r i b s */
@@ -49,17 +52,25 @@ typedef struct {
     char str[256];
 } param;
 
+/* one FMU: where it is unpacked and the parameters to set */
 typedef struct {
-    char fmu_dir[LINE], model_identifier[256], guid[256];
+    char dir[LINE], model_identifier[256], guid[256];
+    param params[MAX_PARAMS];
+    int n_params;
+} fmu_input;
+
+typedef struct {
+    fmu_input cat, pan;
     char samples[LINE], trace[LINE], report[LINE];
     double period, speed;
     long steps;
     int realtime, cpu, priority, lock_memory;
     int n_contacts;
-    fmi2ValueReference vr_speed, vr_x_train, vr_force[LP_MAX_STRIPS], vr_z[LP_MAX_STRIPS], vr_vz[LP_MAX_STRIPS];
-    param params[MAX_PARAMS];
-    int n_params;
-    lp_params pan;
+    fmi2ValueReference vr_speed, vr_x_train, vr_force[MAX_STRIPS], vr_z[MAX_STRIPS], vr_vz[MAX_STRIPS];
+    /* the pantograph's: speed, and per strip z_wire, vz_wire, force, in_contact */
+    fmi2ValueReference pvr_speed, pvr_z_wire[MAX_STRIPS], pvr_vz_wire[MAX_STRIPS], pvr_force[MAX_STRIPS],
+        pvr_in_contact[MAX_STRIPS];
+    int n_pan_strips;
 } input;
 
 static char fmu_message[1024] = "";
@@ -86,16 +97,19 @@ static int die(const char *fmt, ...) {
     return 2;
 }
 
-static int parse_doubles(const char *s, double *out, int max) {
-    int n = 0;
-    char *end;
-    while (n < max) {
-        double v = strtod(s, &end);
-        if (end == s) break;
-        out[n++] = v;
-        s = end;
-    }
-    return n;
+/* `VR VALUE` of a parameter line for fmu; kind is r, i, b or s */
+static int add_param(fmu_input *fmu, char kind, const char *val, const char *path, int lineno) {
+    param *p;
+    unsigned vr;
+    int o2 = 0;
+    if (fmu->n_params >= MAX_PARAMS) return die("%s:%d: more than %d parameters", path, lineno, MAX_PARAMS);
+    p = &fmu->params[fmu->n_params++];
+    if (sscanf(val, "%u %n", &vr, &o2) != 1) return die("%s:%d: a parameter needs a value reference", path, lineno);
+    p->kind = kind;
+    p->vr = vr;
+    p->num = strtod(val + o2, NULL);
+    snprintf(p->str, sizeof(p->str), "%s", val + o2);
+    return 0;
 }
 
 static int read_input(const char *path, input *in) {
@@ -114,9 +128,12 @@ static int read_input(const char *path, input *in) {
         if (sscanf(line, "%63s %n", key, &off) != 1) continue;
         val = line + off;
 #define IS(k) (strcmp(key, k) == 0)
-        if (IS("fmu_dir")) snprintf(in->fmu_dir, sizeof(in->fmu_dir), "%s", val);
-        else if (IS("model_identifier")) snprintf(in->model_identifier, sizeof(in->model_identifier), "%s", val);
-        else if (IS("guid")) snprintf(in->guid, sizeof(in->guid), "%s", val);
+        if (IS("fmu_dir")) snprintf(in->cat.dir, sizeof(in->cat.dir), "%s", val);
+        else if (IS("model_identifier")) snprintf(in->cat.model_identifier, sizeof(in->cat.model_identifier), "%s", val);
+        else if (IS("guid")) snprintf(in->cat.guid, sizeof(in->cat.guid), "%s", val);
+        else if (IS("pan_fmu_dir")) snprintf(in->pan.dir, sizeof(in->pan.dir), "%s", val);
+        else if (IS("pan_model_identifier")) snprintf(in->pan.model_identifier, sizeof(in->pan.model_identifier), "%s", val);
+        else if (IS("pan_guid")) snprintf(in->pan.guid, sizeof(in->pan.guid), "%s", val);
         else if (IS("samples")) snprintf(in->samples, sizeof(in->samples), "%s", val);
         else if (IS("trace")) snprintf(in->trace, sizeof(in->trace), "%s", val);
         else if (IS("report")) snprintf(in->report, sizeof(in->report), "%s", val);
@@ -130,34 +147,30 @@ static int read_input(const char *path, input *in) {
         else if (IS("n_contacts")) in->n_contacts = atoi(val);
         else if (IS("vr_speed")) in->vr_speed = (fmi2ValueReference)strtoul(val, NULL, 10);
         else if (IS("vr_x_train")) in->vr_x_train = (fmi2ValueReference)strtoul(val, NULL, 10);
+        else if (IS("pan_vr_speed")) in->pvr_speed = (fmi2ValueReference)strtoul(val, NULL, 10);
         else if (IS("vr_contact")) {  /* k force z vz */
             unsigned k, a, b, c;
-            if (sscanf(val, "%u %u %u %u", &k, &a, &b, &c) != 4 || k < 1 || k > LP_MAX_STRIPS)
+            if (sscanf(val, "%u %u %u %u", &k, &a, &b, &c) != 4 || k < 1 || k > MAX_STRIPS)
                 return die("%s:%d: vr_contact needs k (1..%d) and the force, z, vz references", path, lineno,
-                           LP_MAX_STRIPS);
+                           MAX_STRIPS);
             in->vr_force[k - 1] = a;
             in->vr_z[k - 1] = b;
             in->vr_vz[k - 1] = c;
+        } else if (IS("pan_vr_strip")) {  /* s z_wire vz_wire force in_contact */
+            unsigned k, a, b, c, d;
+            if (sscanf(val, "%u %u %u %u %u", &k, &a, &b, &c, &d) != 5 || k < 1 || k > MAX_STRIPS)
+                return die("%s:%d: pan_vr_strip needs s (1..%d) and the z_wire, vz_wire, force, in_contact references",
+                           path, lineno, MAX_STRIPS);
+            in->pvr_z_wire[k - 1] = a;
+            in->pvr_vz_wire[k - 1] = b;
+            in->pvr_force[k - 1] = c;
+            in->pvr_in_contact[k - 1] = d;
+            if ((int)k > in->n_pan_strips) in->n_pan_strips = (int)k;
         } else if (IS("real") || IS("integer") || IS("boolean") || IS("string")) {
-            param *p;
-            unsigned vr;
-            int o2 = 0;
-            if (in->n_params >= MAX_PARAMS) return die("%s:%d: more than %d parameters", path, lineno, MAX_PARAMS);
-            p = &in->params[in->n_params++];
-            if (sscanf(val, "%u %n", &vr, &o2) != 1) return die("%s:%d: %s needs a value reference", path, lineno, key);
-            p->kind = key[0];
-            p->vr = vr;
-            p->num = strtod(val + o2, NULL);
-            snprintf(p->str, sizeof(p->str), "%s", val + o2);
-        } else if (IS("pan_bodies")) in->pan.n_bodies = atoi(val);
-        else if (IS("pan_mass")) parse_doubles(val, in->pan.mass, LP_MAX_BODIES);
-        else if (IS("pan_stiffness")) parse_doubles(val, in->pan.stiffness, LP_MAX_BODIES);
-        else if (IS("pan_damping")) parse_doubles(val, in->pan.damping, LP_MAX_BODIES);
-        else if (IS("pan_static_force")) in->pan.static_force = strtod(val, NULL);
-        else if (IS("pan_aero_coefficient")) in->pan.aero_coefficient = strtod(val, NULL);
-        else if (IS("pan_contact_stiffness")) in->pan.contact_stiffness = strtod(val, NULL);
-        else if (IS("pan_strips")) in->pan.n_strips = atoi(val);
-        else if (IS("pan_step")) in->pan.step = strtod(val, NULL);
+            if (add_param(&in->cat, key[0], val, path, lineno)) return 2;
+        } else if (IS("pan_real") || IS("pan_integer") || IS("pan_boolean") || IS("pan_string")) {
+            if (add_param(&in->pan, key[4], val, path, lineno)) return 2;
+        }
         else {
             fclose(f);
             return die("%s:%d: unknown key %s", path, lineno, key);
@@ -165,11 +178,11 @@ static int read_input(const char *path, input *in) {
 #undef IS
     }
     fclose(f);
-    if (!(in->period > 0) || in->steps < 1 || in->n_contacts < 1 || in->n_contacts > LP_MAX_STRIPS ||
-        in->n_contacts != in->pan.n_strips || !in->fmu_dir[0] || !in->report[0])
-        return die("%s: period = %g s, steps = %ld, n_contacts = %d, pan_strips = %d: need period > 0, steps >= 1, "
-                   "one contact per strip (1..%d), fmu_dir and report", path, in->period, in->steps, in->n_contacts,
-                   in->pan.n_strips, LP_MAX_STRIPS);
+    if (!(in->period > 0) || in->steps < 1 || in->n_contacts < 1 || in->n_contacts > MAX_STRIPS ||
+        in->n_contacts != in->n_pan_strips || !in->cat.dir[0] || !in->pan.dir[0] || !in->report[0])
+        return die("%s: period = %g s, steps = %ld, n_contacts = %d, pantograph strips = %d: need period > 0, steps >= 1, "
+                   "one contact per strip (1..%d), fmu_dir, pan_fmu_dir and report", path, in->period, in->steps,
+                   in->n_contacts, in->n_pan_strips, MAX_STRIPS);
     return 0;
 }
 
@@ -224,6 +237,7 @@ typedef struct {
     fmi2ExitInitializationModeTYPE *exit_init;
     fmi2DoStepTYPE *do_step;
     fmi2GetRealTYPE *get_real;
+    fmi2GetBooleanTYPE *get_boolean;
     fmi2SetRealTYPE *set_real;
     fmi2SetIntegerTYPE *set_integer;
     fmi2SetBooleanTYPE *set_boolean;
@@ -245,6 +259,7 @@ static int load(void *lib, const char *path, api *a) {
     SYM(exit_init, fmi2ExitInitializationMode);
     SYM(do_step, fmi2DoStep);
     SYM(get_real, fmi2GetReal);
+    SYM(get_boolean, fmi2GetBoolean);
     SYM(set_real, fmi2SetReal);
     SYM(set_integer, fmi2SetInteger);
     SYM(set_boolean, fmi2SetBoolean);
@@ -271,22 +286,69 @@ static void refused(permit *p, const char *what) {
     snprintf(p->error, sizeof(p->error), "%s: %s", what, strerror(errno));
 }
 
+/* Load an unpacked FMU's linux64 binary, instantiate it, set up the experiment and its parameters
+ * (in file order). NULL after a message on stderr. */
+static fmi2Component open_fmu(const fmu_input *fmu, const char *name, api *a, const fmi2CallbackFunctions *cb,
+                              double stop) {
+    char lib_path[LINE + 300], uri[LINE + 32];
+    void *lib;
+    fmi2Component c;
+    int k;
+    snprintf(lib_path, sizeof(lib_path), "%s/binaries/linux64/%s.so", fmu->dir, fmu->model_identifier);
+    lib = dlopen(lib_path, RTLD_NOW | RTLD_LOCAL);
+    if (!lib) {
+        die("cannot load %s: %s", lib_path, dlerror());
+        return NULL;
+    }
+    if (load(lib, lib_path, a)) return NULL;
+    snprintf(uri, sizeof(uri), "file://%s/resources", fmu->dir);
+    c = a->instantiate(name, fmi2CoSimulation, fmu->guid, uri, cb, fmi2False, fmi2False);
+    if (!c) {
+        die("%s: fmi2Instantiate failed: %s", name, fmu_message);
+        return NULL;
+    }
+    if (a->setup(c, fmi2False, 0.0, 0.0, fmi2True, stop) > fmi2Warning) {
+        die("%s: fmi2SetupExperiment failed: %s", name, fmu_message);
+        return NULL;
+    }
+    for (k = 0; k < fmu->n_params; k++) {
+        const param *p = &fmu->params[k];
+        fmi2Status s;
+        if (p->kind == 'r') s = a->set_real(c, &p->vr, 1, &p->num);
+        else if (p->kind == 'i') {
+            fmi2Integer v = (fmi2Integer)p->num;
+            s = a->set_integer(c, &p->vr, 1, &v);
+        } else if (p->kind == 'b') {
+            fmi2Boolean v = p->num != 0.0;
+            s = a->set_boolean(c, &p->vr, 1, &v);
+        } else {
+            fmi2String v = p->str;
+            s = a->set_string(c, &p->vr, 1, &v);
+        }
+        if (s > fmi2Warning) {
+            die("%s: setting parameter of value reference %u to %s failed: %s", name, p->vr, p->str, fmu_message);
+            return NULL;
+        }
+    }
+    return c;
+}
+
 int main(int argc, char **argv) {
     static input in;
-    char lib_path[LINE + 300], uri[LINE + 32], err[1400] = "", cpu[256];
-    void *lib;
-    api a = {0};
-    fmi2Component c;
+    char err[1400] = "", cpu[256];
+    api a = {0}, pa = {0};
+    fmi2Component c, pc;
     fmi2CallbackFunctions cb = {fmi_logger, calloc, free, NULL, NULL};
-    lp_pantograph pan;
-    double zv[2 * LP_MAX_STRIPS], zw[LP_MAX_STRIPS], vzw0[LP_MAX_STRIPS] = {0.0}, forces[LP_MAX_STRIPS];
+    double zv[2 * MAX_STRIPS], forces[MAX_STRIPS];
     double x_train = 0.0;
-    fmi2ValueReference vr_zv[2 * LP_MAX_STRIPS], vr_in[1 + LP_MAX_STRIPS];
-    double in_vals[1 + LP_MAX_STRIPS];
+    fmi2ValueReference vr_zv[2 * MAX_STRIPS], vr_in[1 + MAX_STRIPS], pvr_in[1 + 2 * MAX_STRIPS];
+    double in_vals[1 + MAX_STRIPS], pin_vals[1 + 2 * MAX_STRIPS];
+    fmi2Boolean touching[MAX_STRIPS], touched[MAX_STRIPS];
+    long losses = 0;
     int64_t *wake, *compute, period_ns, t0, release;
     double *trace = NULL;
     long n, done = 0, missed = 0, skipped = 0;
-    int k, K, n_sub, trace_cols;
+    int k, K, trace_cols;
     permit p_lock = {1, ""}, p_fifo = {1, ""}, p_cpu = {1, ""};
     const char *status = "completed";
     struct utsname un;
@@ -298,55 +360,38 @@ int main(int argc, char **argv) {
     }
     if (read_input(argv[1], &in)) return 2;
     K = in.n_contacts;
-    n_sub = (int)(in.period / in.pan.step + 0.5);
-    if (n_sub < 1 || (n_sub * in.pan.step - in.period) > 1e-6 * in.pan.step ||
-        (in.period - n_sub * in.pan.step) > 1e-6 * in.pan.step)
-        return die("period = %g s must be a whole multiple of the pantograph step %g s", in.period, in.pan.step);
     period_ns = (int64_t)(in.period * 1e9 + 0.5);
 
-    /* ---- the FMU: load, instantiate, parameters, initialisation ------------------------------ */
-    snprintf(lib_path, sizeof(lib_path), "%s/binaries/linux64/%s.so", in.fmu_dir, in.model_identifier);
-    lib = dlopen(lib_path, RTLD_NOW | RTLD_LOCAL);
-    if (!lib) return die("cannot load %s: %s", lib_path, dlerror());
-    if (load(lib, lib_path, &a)) return 2;
-    snprintf(uri, sizeof(uri), "file://%s/resources", in.fmu_dir);
-    c = a.instantiate("catenary", fmi2CoSimulation, in.guid, uri, &cb, fmi2False, fmi2False);
-    if (!c) return die("fmi2Instantiate failed: %s", fmu_message);
-    if (a.setup(c, fmi2False, 0.0, 0.0, fmi2True, in.steps * in.period) > fmi2Warning)
-        return die("fmi2SetupExperiment failed: %s", fmu_message);
-    for (k = 0; k < in.n_params; k++) {
-        param *p = &in.params[k];
-        fmi2Status s;
-        if (p->kind == 'r') s = a.set_real(c, &p->vr, 1, &p->num);
-        else if (p->kind == 'i') {
-            fmi2Integer v = (fmi2Integer)p->num;
-            s = a.set_integer(c, &p->vr, 1, &v);
-        } else if (p->kind == 'b') {
-            fmi2Boolean v = p->num != 0.0;
-            s = a.set_boolean(c, &p->vr, 1, &v);
-        } else {
-            fmi2String v = p->str;
-            s = a.set_string(c, &p->vr, 1, &v);
-        }
-        if (s > fmi2Warning) return die("setting parameter of value reference %u to %s failed: %s", p->vr, p->str,
-                                        fmu_message);
-    }
-    /* the catenary starts unloaded; the pantograph is then put on the wire it reports */
+    /* ---- the FMUs: load, instantiate, parameters, initialisation ----------------------------- */
+    if (!(c = open_fmu(&in.cat, "catenary", &a, &cb, in.steps * in.period))) return 2;
+    if (!(pc = open_fmu(&in.pan, "pantograph", &pa, &cb, in.steps * in.period))) return 2;
+    /* the catenary starts unloaded; the pantograph then starts on the wire it reports */
     vr_in[0] = in.vr_speed;
     in_vals[0] = in.speed;
+    pvr_in[0] = in.pvr_speed;
+    pin_vals[0] = in.speed;
     for (k = 0; k < K; k++) {
         vr_in[1 + k] = in.vr_force[k];
         in_vals[1 + k] = 0.0;
         vr_zv[2 * k] = in.vr_z[k];
         vr_zv[2 * k + 1] = in.vr_vz[k];
+        pvr_in[1 + 2 * k] = in.pvr_z_wire[k];
+        pvr_in[2 + 2 * k] = in.pvr_vz_wire[k];
     }
     if (a.set_real(c, vr_in, (size_t)(1 + K), in_vals) > fmi2Warning) return die("fmi2SetReal (inputs) failed: %s",
                                                                                  fmu_message);
-    if (a.enter(c) > fmi2Warning || a.exit_init(c) > fmi2Warning) return die("initialisation failed: %s", fmu_message);
+    if (a.enter(c) > fmi2Warning || a.exit_init(c) > fmi2Warning) return die("catenary initialisation failed: %s",
+                                                                             fmu_message);
     if (a.get_real(c, vr_zv, (size_t)(2 * K), zv) > fmi2Warning) return die("fmi2GetReal failed: %s", fmu_message);
-    for (k = 0; k < K; k++) zw[k] = zv[2 * k];
-    if (lp_init(&pan, &in.pan, zw, in.speed, err, sizeof(err))) return die("%s", err);
-    for (k = 0; k < K; k++) in_vals[1 + k] = pan.force[k];
+    for (k = 0; k < 2 * K; k++) pin_vals[1 + k] = zv[k];
+    if (pa.set_real(pc, pvr_in, (size_t)(1 + 2 * K), pin_vals) > fmi2Warning)
+        return die("pantograph fmi2SetReal (inputs) failed: %s", fmu_message);
+    if (pa.enter(pc) > fmi2Warning || pa.exit_init(pc) > fmi2Warning)
+        return die("pantograph initialisation failed: %s", fmu_message);
+    if (pa.get_real(pc, in.pvr_force, (size_t)K, forces) > fmi2Warning ||
+        pa.get_boolean(pc, in.pvr_in_contact, (size_t)K, touched) > fmi2Warning)
+        return die("pantograph fmi2GetReal failed: %s", fmu_message);
+    for (k = 0; k < K; k++) in_vals[1 + k] = forces[k];
     if (a.set_real(c, vr_in, (size_t)(1 + K), in_vals) > fmi2Warning) return die("fmi2SetReal failed: %s", fmu_message);
 
     /* ---- buffers, touched before the loop so no page fault falls into it --------------------- */
@@ -410,9 +455,20 @@ int main(int argc, char **argv) {
             status = "error";
             break;
         }
-        for (k = 0; k < K; k++) zw[k] = zv[2 * k];
-        lp_advance(&pan, n_sub, zw, vzw0);
-        for (k = 0; k < K; k++) in_vals[1 + k] = forces[k] = pan.force[k];
+        for (k = 0; k < 2 * K; k++) pin_vals[1 + k] = zv[k];
+        if (pa.set_real(pc, pvr_in, (size_t)(1 + 2 * K), pin_vals) > fmi2Warning ||
+            pa.do_step(pc, t, in.period, fmi2True) > fmi2Warning ||
+            pa.get_real(pc, in.pvr_force, (size_t)K, forces) > fmi2Warning ||
+            pa.get_boolean(pc, in.pvr_in_contact, (size_t)K, touching) > fmi2Warning) {
+            snprintf(err, sizeof(err), "pantograph step %ld (t = %.6g s): %s", n, t, fmu_message);
+            status = "error";
+            break;
+        }
+        for (k = 0; k < K; k++) {
+            in_vals[1 + k] = forces[k];
+            if (touched[k] && !touching[k]) losses++;
+            touched[k] = touching[k];
+        }
         if (a.set_real(c, vr_in, (size_t)(1 + K), in_vals) > fmi2Warning) {
             snprintf(err, sizeof(err), "catenary fmi2SetReal at step %ld: %s", n, fmu_message);
             status = "error";
@@ -444,6 +500,8 @@ int main(int argc, char **argv) {
     }
     a.terminate(c);
     a.free_instance(c);
+    pa.terminate(pc);
+    pa.free_instance(pc);
 
     /* ---- outputs ----------------------------------------------------------------------------- */
     if (in.samples[0]) {
@@ -467,9 +525,10 @@ int main(int argc, char **argv) {
     json_str(f, err);
     fprintf(f, ",\n \"steps\": %ld, \"steps_asked\": %ld, \"missed_deadlines\": %ld, \"skipped_periods\": %ld,\n", done,
             in.steps, missed, skipped);
-    fprintf(f, " \"period_s\": %.17g, \"pantograph_substeps\": %d, \"realtime\": %s, \"trace_columns\": %d,\n",
-            in.period, n_sub, in.realtime ? "true" : "false", trace_cols);
-    fprintf(f, " \"loss_of_contact_events\": %ld,\n", pan.events[0]);
+    fprintf(f, " \"period_s\": %.17g, \"realtime\": %s, \"trace_columns\": %d,\n", in.period,
+            in.realtime ? "true" : "false", trace_cols);
+    /* strips that touched the wire at one communication step and not at the next */
+    fprintf(f, " \"loss_of_contact_events\": %ld,\n", losses);
     fprintf(f, " \"permitted\": {\"mlockall\": %s, \"mlockall_error\": ", p_lock.ok ? "true" : "false");
     json_str(f, p_lock.error);
     fprintf(f, ", \"sched_fifo\": %s, \"sched_fifo_priority\": %d, \"sched_fifo_error\": ", p_fifo.ok ? "true" : "false",
