@@ -78,6 +78,10 @@ START_SPANS, END_SPANS = 2, 8  # a run's default start and end, in spans of its 
 # catenary model word -> FMU name (fmus.build)
 CATENARY_FMUS = {"modal": "catenary_modal", "fe": "catenary_fe", "fe-window": "catenary_fe_window",
                  "native": "catenary_modal_native", "fe-window-native": "catenary_fe_window_native"}
+# catenary model words whose line is periodic by construction: the modal window shifts span by span
+# over identical spans, so a run may go on past the tension section's length (the FE models the
+# section itself and must leave it before its last span)
+PERIODIC_CATENARIES = ("modal", "native")
 PANTOGRAPH_FMU = "pantograph_lumped"
 COUPLINGS = ("gauss-seidel", "jacobi")
 STARTS = ("rest", "equilibrium")
@@ -551,19 +555,22 @@ def _check_on_line(s: Scenario, line, where: str) -> None:
     if first < 0:
         raise ScenarioError(f"{where}: a contact point starts at x = {first:.1f} m, before the first support; raise "
                             f"[run] x_start_m by at least {-first:.1f} m")
-    # every model runs on the line's tension section: the run ends before its last span (the FE
-    # models the whole section; the modal window reaches at least one span ahead of the contact)
+    # the FE models run on the line's tension section: the run ends before its last span (they model
+    # the whole section); the modal window repeats the line's span, so it runs as long as asked
+    periodic = s.catenary_model in PERIODIC_CATENARIES
     limit = line.length - line.span_length
     last = s.x_end + max(offs)
-    if last > limit + 1e-9:
+    if not periodic and last > limit + 1e-9:
         raise ScenarioError(f"{where}: a contact point reaches x = {last:.1f} m but line {line.name!r} "
                             f"({line.n_spans} spans of {line.span_length} m) must be left before its last span "
-                            f"at {limit:.1f} m; shorten the run (x_end_m) or use a longer line (n_spans)")
+                            f"at {limit:.1f} m; shorten the run (x_end_m) or use a longer line (n_spans); the "
+                            f"periodic modal catenaries ({', '.join(PERIODIC_CATENARIES)}) run past it")
     a, b = s.analysis()
     for key, v in (("x_from_m", a), ("x_to_m", b)):
-        if not 0.0 <= v <= line.length:
-            raise ScenarioError(f"{where}: [analysis] {key} = {v:g} m is not on line {line.name!r} (0 - "
-                                f"{line.length:g} m, {line.n_spans} spans of {line.span_length} m)")
+        if not 0.0 <= v <= (math.inf if periodic else line.length):
+            on = "from 0 m on" if periodic else f"0 - {line.length:g} m"
+            raise ScenarioError(f"{where}: [analysis] {key} = {v:g} m is not on line {line.name!r} ({on}, "
+                                f"{line.n_spans} spans of {line.span_length} m)")
     if not a < b:
         raise ScenarioError(f"{where}: [analysis] x_from_m = {a} must be below x_to_m = {b}")
     for i, p in enumerate(s.pantographs, 1):

@@ -130,3 +130,41 @@ def test_two_strips_on_the_native_pantograph_equal_the_masters(tmp_path):
         assert np.max(np.abs(tr[f"contact[{s}].force"] - F[1:])) <= 1e-9 * np.max(np.abs(F)), s
     # at rest the two strips carry the 120 N static force between them
     assert d["pantograph1.strip[1].force"][0] + d["pantograph1.strip[2].force"][0] == pytest.approx(120.0)
+
+
+# --- runs as long as asked ---------------------------------------------------------------------
+
+def test_the_periodic_modal_catenaries_run_past_the_tension_section_and_the_fe_keeps_the_check():
+    from orchestrator.scenario import ScenarioError, check
+    sc = rtbench.scenario(seconds=600.0)  # 50 km on a 1.14 km section
+    line = sc.line_obj()
+    assert sc.x_end > 40 * line.length
+    for model in ("modal", "native"):
+        assert isinstance(check(sc.with_changes(catenary=model)), list)
+    for model in ("fe", "fe-window", "fe-window-native"):
+        with pytest.raises(ScenarioError, match=r"x = 50114\.0 m but line 'c270' \(20 spans of 57\.0 m\) must be left "
+                                                r"before its last span"):
+            check(sc.with_changes(catenary=model))
+
+
+def test_the_closed_loop_runs_past_the_tension_section(tmp_path):
+    """14 s at 300 km/h free-running: the contact point leaves c270's 1.14 km section at about 12.3 s
+    and the loop goes on over the repeated spans. Periodic by construction: the same run on a c270
+    of 40 spans, which it never leaves, gives the same contact force to the bit."""
+    res = rtbench.run(14.0, tmp_path / "rt", realtime=False, trace=True, cpu=None)
+    assert res["status"] == "completed" and res["steps"] == 28000
+    tr = rtbench.read_trace(tmp_path / "rt")
+    sc = rtbench.scenario(seconds=14.0)
+    line = sc.line_obj()
+    assert tr["x_train"][-1] > line.length + sc.speed  # a second beyond the section's end
+    F = tr["contact[1].force"]
+    mean = preset("3mass-hs").uplift(sc.speed)
+    late = tr["x_train"] > line.length
+    assert abs(F[late].mean() - mean) < 0.1 * mean and F[late].std() > 1.0
+    long = rtbench.scenario(seconds=14.0)
+    long.line, long.line_table = "[line]", {"base": "c270", "n_spans": 40}
+    assert long.line_obj().length > tr["x_train"][-1] + 2 * line.span_length
+    rtbench.run(14.0, tmp_path / "rt40", realtime=False, trace=True, cpu=None, system=long)
+    tr40 = rtbench.read_trace(tmp_path / "rt40")
+    np.testing.assert_array_equal(tr40["contact[1].force"], F)
+    np.testing.assert_array_equal(tr40["contact[1].z"], tr["contact[1].z"])

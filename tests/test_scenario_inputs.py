@@ -55,7 +55,9 @@ SCENARIO_CASES = [
     ("unknown key", edit("coupling = ", "speed = 300.0\ncoupling = "), "speed", "speed_kmh"),
     ("line file missing", edit('line = "c270"', 'line = "lines/nowhere.toml"'), "lines/nowhere.toml",
      "neither a line preset"),
-    ("run beyond the line", edit("x_end_m = 684.0", "x_end_m = 1130.0"), "x = 1130.0 m", "before its last span"),
+    # the FE models the tension section itself (the modal window is periodic and runs past it)
+    ("run beyond the line", edit("x_end_m = 684.0", "x_end_m = 1130.0").replace('model = "modal"', 'model = "fe"', 1),
+     "x = 1130.0 m", "before its last span"),
 ]
 SCENARIO_CASES[6] = ("pantograph not a table", "pantograph = [1]\n" + SCENARIO_CASES[6][1], "[[pantograph]] 1 = 1",
                      "must be a table")

@@ -69,8 +69,9 @@ def test_one_word_switches_the_model_and_the_window_preset_goes_only_to_the_moda
 
 
 def test_the_analysis_section_must_lie_on_the_line(tmp_path):
+    # on the FE's tension section (the periodic modal window has no end of line)
     (tmp_path / "s.toml").write_text(SCENARIO.format(catenary_line=f'line = "{LINE}"', line_table="")
-                                     .replace("x_to_m = 400.0", "x_to_m = 1500.0"))
+                                     .replace("x_to_m = 400.0", "x_to_m = 1500.0").replace('model = "modal"', 'model = "fe"'))
     with pytest.raises(scenario.ScenarioError, match=r"\[analysis\] x_to_m = 1500 m is not on line"):
         scenario.check(scenario.load(tmp_path / "s.toml"))
 
