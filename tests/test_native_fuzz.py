@@ -154,10 +154,23 @@ CHILD = textwrap.dedent(r'''
 ''')
 
 
+def native_pantograph(tmp_path_factory):
+    from test_native_pantograph import native
+    return native(tmp_path_factory, "3mass-hw")
+
+
+FMUS = {"catenary_modal_native": native_fmu, "pantograph_lumped_native": native_pantograph}
+
+
+@pytest.fixture(scope="module", params=sorted(FMUS))
+def fmu(request, tmp_path_factory):
+    return FMUS[request.param](tmp_path_factory)
+
+
 @pytest.fixture(scope="module")
-def unzipped(tmp_path_factory):
+def unzipped(fmu, tmp_path_factory):
     d = tmp_path_factory.mktemp("native-fuzz")
-    with zipfile.ZipFile(native_fmu(tmp_path_factory)) as z:
+    with zipfile.ZipFile(fmu) as z:
         z.extractall(d)
     return d
 
@@ -171,11 +184,11 @@ def test_random_call_sequences_never_crash_or_hang(unzipped, tmp_path):
     assert f"DONE {SEQUENCES} errors without a message: 0" in proc.stdout, proc.stdout + proc.stderr[-2000:]
 
 
-def test_a_fresh_instance_after_the_storm_gives_the_reference_numbers(unzipped, tmp_path_factory):
+def test_a_fresh_instance_after_the_storm_gives_the_reference_numbers(unzipped, fmu):
     import fmpy
     import numpy as np
 
     a = fmpy.simulate_fmu(str(unzipped), stop_time=0.5, output_interval=1e-3)
-    b = fmpy.simulate_fmu(str(native_fmu(tmp_path_factory)), stop_time=0.5, output_interval=1e-3)
+    b = fmpy.simulate_fmu(str(fmu), stop_time=0.5, output_interval=1e-3)
     for name in b.dtype.names:
         assert np.array_equal(a[name], b[name]), name

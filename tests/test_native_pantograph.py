@@ -123,6 +123,24 @@ def test_model_description_is_the_pythonfmu_pantographs(tmp_path_factory, tmp_pa
     assert all(u.dependencies == [] for u in md.outputs)
 
 
+def test_model_description_matches_the_built_pythonfmu_fmus(tmp_path_factory, pythonfmu):
+    """Against the pythonfmu FMU's own modelDescription.xml: the same variables, value references,
+    types, units and start values (the default build); what the build fixes is a constant."""
+    py = read_model_description(str(pythonfmu)).modelVariables
+    nat = read_model_description(str(native(tmp_path_factory))).modelVariables
+    assert [(v.name, v.valueReference, v.type, v.unit) for v in nat] == [(v.name, v.valueReference, v.type, v.unit)
+                                                                          for v in py]
+    for a, b in zip(py, nat):
+        if a.type == "Real" and a.start is not None:
+            # pythonfmu writes 16 significant digits (not always the double itself: aero_coefficient
+            # 0.0125712 for 0.012571200000000001), the native build the shortest exact repr
+            assert float(a.start) == pytest.approx(float(b.start), rel=2.0 ** -52, abs=0.0), a.name
+        else:
+            assert a.start == b.start, a.name
+        if b.variability != "constant":
+            assert (a.causality, a.variability, a.initial) == (b.causality, b.variability, b.initial), a.name
+
+
 def test_fmi3_build_validates_with_the_same_variables(tmp_path_factory):
     from fmpy.validation import validate_fmu
     fmu3 = native(tmp_path_factory, fmi_version=3)
