@@ -111,8 +111,11 @@ def pantograph_fmu(sc, out: Path | None = None) -> Path:
     its preset and parameters (constants of that build)."""
     from fmus import build
     from ..run import fmu_dir
+    from fmus.pantograph_lumped.parameters import DEFAULT_PRESET
     pan = sc.pantographs[0]
-    options = {"preset": pan.preset, "overrides": dict(pan.parameters)}
+    # the default preset without parameters is the default build (`catenary-hil build` makes it too)
+    options = ({} if pan.preset == DEFAULT_PRESET and not pan.parameters else
+               {"preset": pan.preset, "overrides": dict(pan.parameters)})
     try:
         return build.ensure([PANTOGRAPH_FMU], Path(out or fmu_dir()), options)[PANTOGRAPH_FMU]
     except (build.BuildError, OSError) as e:
