@@ -144,9 +144,9 @@ void CFG_PREFIX(model_explain)(const void *model, const FmuValues *v, int code, 
     const Model *m = (const Model *)model;
     if (code == ERR_NOT_FINITE)
         snprintf(err, errlen,
-                 "the pantograph's state is no longer finite after t = %g s (speed %g m/s, strip[1].z_wire %g m, head "
-                 "height %g m)",
-                 t, v->r.speed, v->r.strip_z_wire[0], m->z_head0 + m->x[0]);
+                 "the pantograph's state is no longer finite after t = %g s (speed %g m/s, strip[1].z_wire %g m, "
+                 "strip[1].force %g N)",
+                 t, v->r.speed, v->r.strip_z_wire[0], m->force[0]);
     else
         snprintf(err, errlen, "model error %d", code);
 }

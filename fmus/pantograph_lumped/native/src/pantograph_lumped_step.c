@@ -83,17 +83,17 @@ void CFG_PREFIX(pl_advance_hardware)(Model *m, long n_steps, double h, double f_
             double fz = 0.0, mt = 0.0, pen, fc;
             for (e = 0; e < 2; e++) {
                 const double y = e == 0 ? b : -b;
-                const double dd_ = m->zs[s] + m->th[s] * y - xf[0];
-                const double ddv = m->vs[s] + m->ths[s] * y - vf[0];
+                const double dl = m->zs[s] + m->th[s] * y - xf[0];
+                const double dlv = m->vs[s] + m->ths[s] * y - vf[0];
                 const double half = 0.5 * d->gap;
                 double el, fl;
-                if (dd_ > half) el = dd_ - half;
-                else if (dd_ < -half) el = dd_ + half;
+                if (dl > half) el = dl - half;
+                else if (dl < -half) el = dl + half;
                 else el = 0.0;
-                fl = ke * el + ce * ddv;
+                fl = ke * el + ce * dlv;
                 if (d->bump) {
-                    if (dd_ > d->s_bump) fl += d->k_bump * (dd_ - d->s_bump);
-                    else if (dd_ < -d->s_bump) fl += d->k_bump * (dd_ + d->s_bump);
+                    if (dl > d->s_bump) fl += d->k_bump * (dl - d->s_bump);
+                    else if (dl < -d->s_bump) fl += d->k_bump * (dl + d->s_bump);
                 }
                 fz += fl;
                 mt += fl * y;
