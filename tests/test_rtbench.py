@@ -1,8 +1,9 @@
 """The real-time runner (orchestrator/rtbench): a short periodic run gives a well-formed rt.json,
-and its closed loop (native catenary through the FMI API + the C pantograph) is the system our
-master couples: the same contact force, step by step, as the master's run of the native catenary
-with the pantograph FMU. That proves the C pantograph: its parameters come from
-fmus/pantograph_lumped/parameters.py and its arithmetic is the numba kernel's.
+and its closed loop (the native catenary and the native pantograph FMU, both through the FMI API)
+is the system our master couples: the same contact force, step by step, as the master's run of the
+native catenary with the pythonfmu pantograph. That proves the native pantograph in the loop: its
+parameters come from fmus/pantograph_lumped/parameters.py and its arithmetic is the numba kernel's.
+A run longer than the line's tension section runs on the periodic modal window.
 """
 
 import json
@@ -93,18 +94,26 @@ def test_bad_input_is_one_error_line(capsys, tmp_path, argv, start):
 
 
 def test_pantograph_parameters_come_from_the_python_presets(tmp_path):
+    """The runner's pantograph is the native FMU built for the scenario's preset: its constants are
+    the Python preset's values, and the runner sets only what the build leaves open."""
+    from fmpy import read_model_description
     sc = rtbench.scenario(seconds=0.01)
     sc.pantographs[0].preset = "en50318"
     p = preset("en50318", n_strips=1, step=sc.step_s)
-    path = rtbench.write_input(sc, ensure_fmus(sc)["catenary_modal_native"], tmp_path, steps=20)
-    text = dict(line.split(" ", 1) for line in path.read_text().splitlines())
-    assert [float(v) for v in text["pan_mass"].split()] == list(p.mass)
-    assert [float(v) for v in text["pan_stiffness"].split()] == list(p.stiffness)
-    assert float(text["pan_static_force"]) == p.static_force
-    assert int(text["pan_bodies"]) == 2
+    fmu = rtbench.pantograph_fmu(sc)
+    by = {v.name: v for v in read_model_description(str(fmu)).modelVariables}
+    assert by["preset"].variability == "constant" and by["preset"].start == "en50318"
+    assert [float(by[f"body[{i}].mass"].start) for i in (1, 2)] == list(p.mass)
+    assert [float(by[f"body[{i}].stiffness"].start) for i in (1, 2)] == list(p.stiffness)
+    assert float(by["static_force"].start) == p.static_force
+    path = rtbench.write_input(sc, rtbench.catenary_fmu(sc), tmp_path, steps=20, pantograph=fmu)
+    pan = [line.split() for line in path.read_text().splitlines() if line.startswith("pan_") and
+           line.split()[0] in ("pan_real", "pan_integer", "pan_boolean", "pan_string")]
+    set_names = {next(n for n, v in by.items() if v.valueReference == int(vr)): val for _, vr, val in pan}
+    assert set_names == {"extrapolate_wire": "0", "n_strips": "1", "step": repr(sc.step_s)}
 
 
-def test_two_strips_on_the_c_pantograph_equal_the_masters(tmp_path):
+def test_two_strips_on_the_native_pantograph_equal_the_masters(tmp_path):
     """Two strips 0.6 m apart on the EN 50318 pantograph, free-running (no deadlines): the strips
     share the uplift at rest (model.head_height_at_rest in C) and each follows its own wire."""
     sc = rtbench.scenario(seconds=0.3)
@@ -121,3 +130,41 @@ def test_two_strips_on_the_c_pantograph_equal_the_masters(tmp_path):
         assert np.max(np.abs(tr[f"contact[{s}].force"] - F[1:])) <= 1e-9 * np.max(np.abs(F)), s
     # at rest the two strips carry the 120 N static force between them
     assert d["pantograph1.strip[1].force"][0] + d["pantograph1.strip[2].force"][0] == pytest.approx(120.0)
+
+
+# --- runs as long as asked ---------------------------------------------------------------------
+
+def test_the_periodic_modal_catenaries_run_past_the_tension_section_and_the_fe_keeps_the_check():
+    from orchestrator.scenario import ScenarioError, check
+    sc = rtbench.scenario(seconds=600.0)  # 50 km on a 1.14 km section
+    line = sc.line_obj()
+    assert sc.x_end > 40 * line.length
+    for model in ("modal", "native"):
+        assert isinstance(check(sc.with_changes(catenary=model)), list)
+    for model in ("fe", "fe-window", "fe-window-native"):
+        with pytest.raises(ScenarioError, match=r"x = 50114\.0 m but line 'c270' \(20 spans of 57\.0 m\) must be left "
+                                                r"before its last span"):
+            check(sc.with_changes(catenary=model))
+
+
+def test_the_closed_loop_runs_past_the_tension_section(tmp_path):
+    """14 s at 300 km/h free-running: the contact point leaves c270's 1.14 km section at about 12.3 s
+    and the loop goes on over the repeated spans. Periodic by construction: the same run on a c270
+    of 40 spans, which it never leaves, gives the same contact force to the bit."""
+    res = rtbench.run(14.0, tmp_path / "rt", realtime=False, trace=True, cpu=None)
+    assert res["status"] == "completed" and res["steps"] == 28000
+    tr = rtbench.read_trace(tmp_path / "rt")
+    sc = rtbench.scenario(seconds=14.0)
+    line = sc.line_obj()
+    assert tr["x_train"][-1] > line.length + sc.speed  # a second beyond the section's end
+    F = tr["contact[1].force"]
+    mean = preset("3mass-hs").uplift(sc.speed)
+    late = tr["x_train"] > line.length
+    assert abs(F[late].mean() - mean) < 0.1 * mean and F[late].std() > 1.0
+    long = rtbench.scenario(seconds=14.0)
+    long.line, long.line_table = "[line]", {"base": "c270", "n_spans": 40}
+    assert long.line_obj().length > tr["x_train"][-1] + 2 * line.span_length
+    rtbench.run(14.0, tmp_path / "rt40", realtime=False, trace=True, cpu=None, system=long)
+    tr40 = rtbench.read_trace(tmp_path / "rt40")
+    np.testing.assert_array_equal(tr40["contact[1].force"], F)
+    np.testing.assert_array_equal(tr40["contact[1].z"], tr["contact[1].z"])
