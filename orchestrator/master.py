@@ -42,7 +42,8 @@ from .clock import NoClock, Progress, RealTimeClock
 from .coupling import Exchange, NonFinite, Plan, plan_for, scheme as make_scheme
 from .recorder import Recorder
 from .scenario import Scenario, check
-from .session import FmuCallError, Instance, Session, SessionError, status_name
+from . import portmap
+from .session import FmuCallError, Instance, Session, SessionError, describe, status_name
 from .stop import StopRequest
 
 
@@ -192,19 +193,68 @@ def _check_ports(inst: Instance, table: list) -> None:
                           f"{kind} FMU")
 
 
-def _open(session: Session, paths: dict[str, Path], params: dict[str, dict]) -> dict[str, Instance]:
-    """Load every FMU and check its ports and the scenario's parameters, before any is instantiated."""
+def _open(session: Session, paths: dict[str, Path], params: dict[str, dict], sc: Scenario | None = None,
+          notes: list | None = None) -> dict[str, Instance]:
+    """Load every FMU and check its ports and the scenario's parameters, before any is instantiated.
+    A catenary or pantograph with a port map (or of FMI 3.0) is bound to our ports first
+    (orchestrator.portmap), every failure one line, before any FMU is loaded."""
+    bindings = _bindings(paths, sc, notes if notes is not None else [])
     try:
-        insts = {role: session.open(role, path) for role, path in paths.items()}
+        insts = {role: session.open(role, path, bindings.get(role)) for role, path in paths.items()}
     except SessionError as e:
         raise MasterError(str(e)) from None
     for role, inst in insts.items():
-        if role == "catenary" or role.startswith("pantograph"):  # an inserted FMU has ports of its own
+        if role in bindings:
+            params[role] = _bound_parameters(inst, params[role], sc, notes)
+        elif role == "catenary" or role.startswith("pantograph"):  # an inserted FMU has ports of its own
             _check_ports(inst, ports.catenary_ports() if role == "catenary" else ports.pantograph_ports())
         if role == "catenary":
             _check_static_start(inst, params[role])
         params[role] = check_parameters(inst, params[role])
     return insts
+
+
+def _bindings(paths: dict[str, Path], sc: Scenario | None, notes: list) -> dict:
+    """{role: portmap.Binding} of the catenary and pantographs that have a port map or are FMI 3.0."""
+    out, errors = {}, []
+    for role, path in paths.items():
+        if sc is None or not (role == "catenary" or role.startswith("pantograph")):
+            continue
+        kind, entries, n = portmap.for_role(sc, role)
+        try:
+            md = describe(role, path)
+        except SessionError as e:
+            raise MasterError(str(e)) from None
+        if not portmap.needs_binding(md, entries):
+            continue
+        try:
+            out[role] = portmap.bind(md, kind, entries or {}, n, _where(role), Path(path).name)
+        except portmap.PortMapError as e:
+            errors += e.lines
+            continue
+        notes += [n for n in out[role].notes if n not in notes]
+    if errors:
+        raise MasterError("\nerror: ".join(errors), role=None)
+    return out
+
+
+def _bound_parameters(inst: Instance, params: dict, sc: Scenario, notes: list | None) -> dict:
+    """The parameters of a bound FMU: the master's own settings of our ports (preset, step, n_strips,
+    line, ...) where the FMU has that port, mapped or by our name, else left out (said in the notes);
+    every [*.parameters] entry by the FMU's own name, checked as for any FMU."""
+    ours = portmap.our_ports(portmap.for_role(sc, inst.role)[0])
+    given = sc.catenary_parameters if inst.role == "catenary" else sc.pantographs[
+        int(inst.role.removeprefix("pantograph")) - 1].parameters
+    out, dropped = {}, []
+    for name, value in params.items():
+        if name in ours and name not in inst.vars and name not in given and not name.endswith(".static_force"):
+            dropped.append(name)
+            continue
+        out[name] = value
+    if dropped and notes is not None:
+        notes.append(f"{_where(inst.role)}: {inst.path.name} has no port for the master's {', '.join(dropped)} "
+                     f"(not in its port map): not set")
+    return out
 
 
 def _check_static_start(inst: Instance, params: dict) -> None:
@@ -233,13 +283,14 @@ def _start(insts: dict[str, Instance], plan: Plan, exchange: Exchange, params: d
         inst, phase = insts[role], "instantiation"
         try:
             inst.instantiate()
-            inst.fmu.setupExperiment(startTime=0.0, stopTime=stop_time)
+            inst.setup(stop_time)
             phase = "setting parameters"
             inst.set_values(params.get(role, {}))
-            inst.set_values(exchange.start_inputs(role))
+            # the plan's constants (the speed) reach a bound FMU only where it has that port
+            inst.set_values({k: v for k, v in exchange.start_inputs(role).items() if k in inst.vars})
             phase = "initialisation"
-            inst.fmu.enterInitializationMode()
-            inst.fmu.exitInitializationMode()
+            inst.enter_initialization()
+            inst.exit_initialization()
             exchange.read(role)
         except FMICallException as e:
             err = _fmi_error(e, inst, -1, 0.0, phase)
@@ -254,7 +305,7 @@ def _warm_up(insts: list[Instance], h: float) -> None:
     """Before the clock starts: one step of every FMU that can save its state, then its state back,
     so one-time costs of the first step (e.g. loading numba kernels) do not hit a deadline."""
     for inst in insts:
-        if not getattr(inst.md.coSimulation, "canGetAndSetFMUstate", False):
+        if inst.fmi3 or not getattr(inst.md.coSimulation, "canGetAndSetFMUstate", False):
             continue
         try:
             state = inst.fmu.getFMUstate()
@@ -311,7 +362,7 @@ def started(scenario: Scenario, fmus: dict[str, Path], out: Path | None, overwri
     claim = results_mod.Claim(out, overwrite) if out is not None else None  # before any FMU is loaded
     try:
         with Session() as session:
-            system = _System.start(scenario, plan, session, paths)
+            system = _System.start(scenario, plan, session, paths, notes)
             writer = None
             if claim is not None:
                 names, units = columns(system) if columns else (system.recorder.columns, system.recorder.units)
@@ -335,11 +386,15 @@ class _System:
     recorder: Recorder
 
     @classmethod
-    def start(cls, sc: Scenario, plan: Plan, session: Session, paths: dict[str, Path]) -> "_System":
+    def start(cls, sc: Scenario, plan: Plan, session: Session, paths: dict[str, Path],
+              notes: list | None = None) -> "_System":
         """Load, check, instantiate and initialise every FMU, then the first exchange."""
         params = _parameters(sc)
         given = {r: {**params.get(r, {}), **plan.constants.get(r, {})} for r in plan.order}
-        insts = _open(session, {r: paths[r] for r in plan.order}, given)
+        insts = _open(session, {r: paths[r] for r in plan.order}, given, sc, notes)
+        # a bound FMU gets only the master's settings it has a port for (_bound_parameters)
+        params = {r: {k: v for k, v in p.items() if insts[r].binding is None or k in given[r]}
+                  for r, p in params.items()}
         exchange = Exchange(plan, insts)
         _start(insts, plan, exchange, params, sc.n_steps * sc.step_s)
         scheme = make_scheme(sc.coupling, exchange)

@@ -18,8 +18,9 @@ KINDS = ("Real", "Integer", "Boolean")
 
 
 def recorded_ports(instance, n_contacts: int, n_strips: int) -> list[str]:
-    return [v.name for v in instance.md.modelVariables if v.causality in ("input", "output") and v.type in KINDS
-            and schema.is_active(v.name, n_contacts, n_strips)]
+    # by the master's names: our port names for an FMU behind a port map (orchestrator.portmap)
+    return [n for n, v in instance.vars.items() if v.causality in ("input", "output") and v.type in KINDS
+            and schema.is_active(n, n_contacts, n_strips)]
 
 
 class Recorder:

@@ -98,6 +98,7 @@ class Pantograph:
     position_m: float = 0.0
     parameters: dict = field(default_factory=dict)
     fmu: str | None = None  # explicit FMU file; None = the built pantograph_lumped.fmu
+    ports: dict | None = None  # [pantograph.ports]: our port -> portmap.Entry (their variable)
 
     def strip_offsets(self) -> list[float]:
         """Offsets of the strips from the train reference point, strip 1 leading, centred on position_m."""
@@ -115,6 +116,7 @@ class Scenario:
     catenary_preset: str | None = None
     catenary_parameters: dict = field(default_factory=dict)
     catenary_fmu: str | None = None  # explicit FMU file; None = the built one for the model
+    catenary_ports: dict | None = None  # [catenary.ports]: our port -> portmap.Entry (their variable)
     pantographs: list[Pantograph] = field(default_factory=lambda: [Pantograph()])
     speed_kmh: float = 300.0
     x_start_m: float = START_SPANS * 57.0  # START_SPANS and END_SPANS spans of the default line (c270)
@@ -239,10 +241,12 @@ class Scenario:
              "catenary": {"model": self.catenary_model, **({"line": self.line} if self.line_table is None else {}),
                           **({"preset": self.catenary_preset} if self.catenary_preset is not None else {}),
                           **({"fmu": self.catenary_fmu} if self.catenary_fmu else {}),
+                          **({"ports": _ports_table(self.catenary_ports)} if self.catenary_ports else {}),
                           "parameters": dict(self.catenary_parameters)},
              "pantograph": [{"preset": p.preset, "n_strips": p.n_strips, "strip_spacing_m": p.strip_spacing_m,
                              "position_m": p.position_m, "parameters": dict(p.parameters),
-                             **({"fmu": p.fmu} if p.fmu else {})} for p in self.pantographs],
+                             **({"fmu": p.fmu} if p.fmu else {}),
+                             **({"ports": _ports_table(p.ports)} if p.ports else {})} for p in self.pantographs],
              "run": {"speed_kmh": self.speed_kmh, "x_start_m": self.x_start_m, "step_s": self.step_s,
                      "coupling": self.coupling, **({"start": self.start} if self.start != "rest" else {}),
                      **({"duration_s": self.duration_s} if self.duration_s is not None else {"x_end_m": self.x_end_m})},
@@ -263,6 +267,7 @@ class Scenario:
                 s.catenary_preset = None  # a preset is the modal model's (python and native); the FE has none
             s.catenary_model = catenary
             s.catenary_fmu = None
+            s.catenary_ports = None
         if speed_kmh is not None:
             s.speed_kmh = float(speed_kmh)
         if coupling is not None:
@@ -270,12 +275,16 @@ class Scenario:
         return s
 
 
+def _ports_table(entries: dict) -> dict:
+    return {port: e.to_toml() for port, e in entries.items()}
+
+
 # --- reading ---------------------------------------------------------------------------------
 
 _KEYS = {
     "": {"name", "description", "catenary", "line", "pantograph", "run", "analysis", "outputs", "rig"},
-    "catenary": {"model", "line", "preset", "parameters", "fmu"},
-    "pantograph": {"preset", "n_strips", "strip_spacing_m", "position_m", "parameters", "fmu"},
+    "catenary": {"model", "line", "preset", "parameters", "fmu", "ports"},
+    "pantograph": {"preset", "n_strips", "strip_spacing_m", "position_m", "parameters", "fmu", "ports"},
     "run": {"speed_kmh", "x_start_m", "x_end_m", "duration_s", "step_s", "coupling", "start"},
     "analysis": {"x_from_m", "x_to_m", "filter_order"},
     "outputs": {"every", "plots"},
@@ -341,6 +350,21 @@ def _parameters(d: dict, key: str, where: str, table: str) -> dict:
     return dict(params)
 
 
+def _port_map(d: dict, kind: str, where: str, table: str) -> dict | None:
+    """A `ports` sub-table (orchestrator.portmap); only beside `fmu`, the FMU it maps."""
+    if "ports" not in d:
+        return None
+    from .portmap import PortMapError, parse
+
+    if "fmu" not in d:
+        raise ScenarioError(f"{where}: {table} maps our ports to the variables of an FMU of your own: give its "
+                            f"file as fmu = PATH in the same table")
+    try:
+        return parse(d["ports"], kind, f"{where}: {table}")
+    except PortMapError as e:
+        raise ScenarioError(str(e)) from None
+
+
 def from_dict(d: dict, source: str = "") -> Scenario:
     where = source or "scenario"
     if not isinstance(d, dict):
@@ -370,7 +394,8 @@ def from_dict(d: dict, source: str = "") -> Scenario:
                                       strip_spacing_m=_get(p, "strip_spacing_m", "number", where, t, 0.0),
                                       position_m=_get(p, "position_m", "number", where, t, 0.0),
                                       parameters=_parameters(p, "parameters", where, t),
-                                      fmu=_get(p, "fmu", "path", where, t, None)))
+                                      fmu=_get(p, "fmu", "path", where, t, None),
+                                      ports=_port_map(p, "pantograph", where, f"[pantograph.ports] of pantograph {i}")))
     if "x_end_m" in run and "duration_s" in run:
         raise ScenarioError(f"{where}: [run] gives both x_end_m and duration_s; give one")
     line_table = d.get("line")
@@ -388,6 +413,7 @@ def from_dict(d: dict, source: str = "") -> Scenario:
         catenary_preset=_get(cat, "preset", "str", where, "catenary", None),
         catenary_parameters=_parameters(cat, "parameters", where, "catenary"),
         catenary_fmu=_get(cat, "fmu", "path", where, "catenary", None), pantographs=pantographs,
+        catenary_ports=_port_map(cat, "catenary", where, "[catenary.ports]"),
         speed_kmh=_get(run, "speed_kmh", "number", where, "run", D.speed_kmh),
         x_end_m=None, duration_s=_get(run, "duration_s", "number", where, "run", None),
         step_s=_get(run, "step_s", "number", where, "run", D.step_s),
@@ -465,6 +491,7 @@ def check(s: Scenario) -> list[str]:
                      "none and models the whole tension section")
     _check_run(s, line, where, notes)
     _check_pantographs(s, where)
+    notes += _check_port_maps(s, where)
     _check_on_line(s, line, where)
     return notes
 
@@ -486,6 +513,28 @@ def _check_fmu_files(s: Scenario, where: str) -> None:
         if not is_fmu:
             raise ScenarioError(f"{where}: {key} = {val!r} is not an FMU: an FMU is a zip archive holding "
                                 "modelDescription.xml")
+
+
+def _check_port_maps(s: Scenario, where: str) -> list[str]:
+    """Every FMU of the scenario with a port map (or of FMI 3.0) bound to our ports; ScenarioError
+    with one `error:` line per failure (port and rule) otherwise; the bindings' notes."""
+    from .portmap import PortMapError, check_file
+
+    notes, errors = [], []
+    roles = [("catenary", "[catenary]", s.catenary_fmu, s.catenary_ports, len(s.contacts()))]
+    roles += [("pantograph", f"[[pantograph]] {i}", p.fmu, p.ports, p.n_strips) for i, p in enumerate(s.pantographs, 1)]
+    for kind, key, path, entries, n in roles:
+        if path is None:
+            continue
+        try:
+            notes += check_file(path, kind, entries, n, key)
+        except PortMapError as e:
+            errors += e.lines
+        except Exception as e:  # fmpy raises bare Exceptions for a model description it cannot read
+            errors.append(f"{key} fmu = {path!r}: cannot read its model description: {type(e).__name__}: {e}")
+    if errors:
+        raise ScenarioError(f"{where}: " + "\nerror: ".join(errors))
+    return notes
 
 
 def _check_run(s: Scenario, line, where: str, notes: list[str]) -> None:

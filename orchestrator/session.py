@@ -33,6 +33,8 @@ from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (FMU2Slave, fmi2Boolean, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2CoSimulation, fmi2False, fmi2Integer,
                        fmi2Real, fmi2ValueReference)
+from fmpy.fmi3 import (FMU3Slave, fmi3Boolean, fmi3Float64, fmi3Int32, fmi3IntermediateUpdateCallback,
+                       fmi3LogMessageCallback, fmi3ValueReference)
 from fmpy.logging import addLoggerProxy
 
 STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
@@ -77,9 +79,15 @@ def _route(env, instance, status, category, message) -> None:
         warnings.warn(f"{name}: {text}", FmuWarning, stacklevel=1)
 
 
+def _route3(env, status, category, message) -> None:
+    _route(env, None, status, category, message)
+
+
 _LOGGER = fmi2CallbackLoggerTYPE(_route)  # module level: an FMU may log until its library is unloaded
 _ALLOCATE = fmi2CallbackAllocateMemoryTYPE(calloc)
 _FREE = fmi2CallbackFreeMemoryTYPE(free)
+_LOGGER3 = fmi3LogMessageCallback(_route3)
+_NO_UPDATE = fmi3IntermediateUpdateCallback()  # a null callback: no intermediate updates
 
 
 # --- unpacked FMUs ---------------------------------------------------------------------------
@@ -114,21 +122,37 @@ PROCESS_UNZIP_CACHE = UnzipCache()
 # --- one FMU instance ------------------------------------------------------------------------
 
 _CTYPES = {"Real": fmi2Real, "Integer": fmi2Integer, "Boolean": fmi2Boolean}
+# FMI 3.0: the function suffix and C type of each FMI 2.0 type the master exchanges
+_FMI3 = {"Real": ("Float64", fmi3Float64), "Integer": ("Int32", fmi3Int32), "Boolean": ("Boolean", fmi3Boolean)}
 
 
 class Block:
     """One group of variables of one type of one instance: get/set through prebuilt ctypes arrays
-    (`values` is a numpy view of the buffer)."""
+    (`values` is a numpy view of the buffer). Variables of a port map with a unit or sign of their
+    own are converted (`values` in our SI units, the buffer in theirs: portmap.PortVar)."""
 
     def __init__(self, instance: "Instance", names: list[str], kind: str, timed: bool = True):
         self.instance, self.names, self.kind, self.n = instance, list(names), kind, len(names)
         self.timed = timed  # count the wall time in the instance's io_s
-        self.vr = (fmi2ValueReference * self.n)(*[instance.vars[n].valueReference for n in names])
-        self.buf = (_CTYPES[kind] * self.n)()
-        self.values = np.ctypeslib.as_array(self.buf) if self.n else np.empty(0)
+        variables = [instance.vars[n] for n in names]
+        self.vr = (fmi2ValueReference * self.n)(*[v.valueReference for v in variables])
         fmu = instance.fmu
-        self._get = getattr(fmu, f"fmi2Get{kind}")
-        self._set = getattr(fmu, f"fmi2Set{kind}")
+        if instance.fmi3:
+            suffix, ctype = _FMI3[kind]
+            get, put = getattr(fmu, f"fmi3Get{suffix}"), getattr(fmu, f"fmi3Set{suffix}")
+            self.buf = (ctype * self.n)()
+            self._get = lambda c, vr, n, buf: get(c, vr, n, buf, n)
+            self._set = lambda c, vr, n, buf: put(c, vr, n, buf, n)
+        else:
+            self.buf = (_CTYPES[kind] * self.n)()
+            self._get = getattr(fmu, f"fmi2Get{kind}")
+            self._set = getattr(fmu, f"fmi2Set{kind}")
+        raw = np.ctypeslib.as_array(self.buf) if self.n else np.empty(0)
+        self.scale = np.array([getattr(v, "scale", 1.0) for v in variables])
+        self.shift = np.array([getattr(v, "shift", 0.0) for v in variables])
+        self.converted = kind == "Real" and bool(np.any(self.scale != 1.0) or np.any(self.shift != 0.0))
+        self._raw = raw
+        self.values = np.empty(self.n) if self.converted else raw
 
     def get(self) -> np.ndarray:
         if self.n:
@@ -137,6 +161,9 @@ class Block:
                 self._get(self.instance.fmu.component, self.vr, self.n, self.buf)
             except FMICallException as e:
                 raise FmuCallError(self.instance, e.function, e.status) from None
+            if self.converted:  # ours = scale * theirs + shift
+                np.multiply(self._raw, self.scale, out=self.values)
+                self.values += self.shift
             if self.timed:
                 self.instance.io_s += time.perf_counter() - t0
         return self.values
@@ -147,6 +174,9 @@ class Block:
             t0 = time.perf_counter()
             if values is not None:
                 self.values[:] = values
+            if self.converted:  # theirs = (ours - shift) / scale
+                np.subtract(self.values, self.shift, out=self._raw)
+                self._raw /= self.scale
             try:
                 self._set(self.instance.fmu.component, self.vr, self.n, self.buf)
             except FMICallException as e:
@@ -155,24 +185,31 @@ class Block:
 
 
 class Instance:
-    """One FMU instance of a session (`role` is its instance name)."""
+    """One FMI 2.0 FMU instance of a session (`role` is its instance name). With a `binding`
+    (orchestrator.portmap) its variables are those of the binding, by our port names."""
 
-    def __init__(self, role: str, path: Path, unzipdir: str, md):
-        self.role, self.path, self.md = role, Path(path), md
-        self.vars = {v.name: v for v in md.modelVariables}
+    fmi3 = False
+
+    def __init__(self, role: str, path: Path, unzipdir: str, md, binding=None):
+        self.role, self.path, self.md, self.binding = role, Path(path), md, binding
+        self.vars = dict(binding.vars) if binding is not None else {v.name: v for v in md.modelVariables}
         self.messages: deque[str] = deque(maxlen=100)
         self.warnings: list[str] = []
         self.step_s = 0.0  # wall time inside doStep
         self.io_s = 0.0  # wall time inside get/set
-        self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipdir, modelIdentifier=md.coSimulation.modelIdentifier,
-                             instanceName=role)
         self.token = next(_TOKENS)
+        self._instantiated = False
+        self._load(unzipdir)
+        _ROUTES[self.token] = self
+
+    def _load(self, unzipdir: str) -> None:
+        md = self.md
+        self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipdir, modelIdentifier=md.coSimulation.modelIdentifier,
+                             instanceName=self.role)
         self.callbacks = fmi2CallbackFunctions()
         self.callbacks.logger, self.callbacks.allocateMemory, self.callbacks.freeMemory = _LOGGER, _ALLOCATE, _FREE
         self.callbacks.componentEnvironment = ctypes.c_void_p(self.token)
         addLoggerProxy(ctypes.byref(self.callbacks))  # formats the printf-style message in C
-        _ROUTES[self.token] = self
-        self._instantiated = False
 
     def log(self, status: int, category: str, text: str) -> None:
         self.messages.append(f"[{status_name(status)}] {text}")
@@ -190,19 +227,38 @@ class Instance:
         self.fmu.component = component
         self._instantiated = True
 
+    def setup(self, stop_time: float) -> None:
+        """The experiment: from t = 0 to stop_time."""
+        self.fmu.setupExperiment(startTime=0.0, stopTime=stop_time)
+
+    def enter_initialization(self) -> None:
+        self.fmu.enterInitializationMode()
+
+    def exit_initialization(self) -> None:
+        self.fmu.exitInitializationMode()
+
     def set_values(self, values: dict) -> None:
-        """Set variables by name, each by its declared type (parameters and start inputs)."""
+        """Set variables by name, each by its declared type (parameters and start inputs), a Real
+        of a port map in their unit."""
         for name, value in values.items():
             v = self.vars[name]
             vr = [v.valueReference]
-            if v.type == "Real":
-                self.fmu.setReal(vr, [float(value)])
-            elif v.type in ("Integer", "Enumeration"):
-                self.fmu.setInteger(vr, [int(value)])
-            elif v.type == "Boolean":
-                self.fmu.setBoolean(vr, [bool(value)])
-            else:
-                self.fmu.setString(vr, [str(value)])
+            kind = "Integer" if v.type == "Enumeration" else v.type
+            if kind == "Real":
+                value = float(value)
+                if getattr(v, "converted", False):
+                    value = (value - v.shift) / v.scale
+            self._set_one(kind, vr, value)
+
+    def _set_one(self, kind: str, vr: list, value) -> None:
+        if kind == "Real":
+            self.fmu.setReal(vr, [float(value)])
+        elif kind == "Integer":
+            self.fmu.setInteger(vr, [int(value)])
+        elif kind == "Boolean":
+            self.fmu.setBoolean(vr, [bool(value)])
+        else:
+            self.fmu.setString(vr, [str(value)])
 
     def do_step(self, t: float, h: float) -> None:
         t0 = time.perf_counter()
@@ -227,9 +283,68 @@ class Instance:
                 self.fmu.terminate()
             except FMICallException:
                 pass
-            self.fmu.fmi2FreeInstance(self.fmu.component)
+            self._free_instance()
         self.fmu.freeLibrary()
         _ROUTES.pop(self.token, None)
+
+    def _free_instance(self) -> None:
+        self.fmu.fmi2FreeInstance(self.fmu.component)
+
+
+class Instance3(Instance):
+    """One FMI 3.0 co-simulation FMU instance, always through a binding (FMI 3.0 types as FMI 2.0's:
+    Float64 as Real, Int32 as Integer)."""
+
+    fmi3 = True
+
+    def _load(self, unzipdir: str) -> None:
+        md = self.md
+        self.fmu = FMU3Slave(guid=md.guid, unzipDirectory=unzipdir, modelIdentifier=md.coSimulation.modelIdentifier,
+                             instanceName=self.role)
+        self._stop_time = None
+        self._flags = [fmi3Boolean() for _ in range(3)] + [fmi3Float64()]
+        self._refs = [ctypes.byref(f) for f in self._flags]
+
+    def instantiate(self) -> None:
+        """fmi3InstantiateCoSimulation with logging off, no event mode, no early return."""
+        resources = str(Path(self.fmu.unzipDirectory) / "resources") + "/"
+        component = self.fmu.fmi3InstantiateCoSimulation(
+            self.role.encode(), self.md.guid.encode(), resources.encode(), False, False, False, False,
+            (fmi3ValueReference * 0)(), 0, ctypes.c_void_p(self.token), _LOGGER3, _NO_UPDATE)
+        if not component:
+            raise FMICallException(function="fmi3InstantiateCoSimulation", status=3)
+        self.fmu.component = component
+        self._instantiated = True
+
+    def setup(self, stop_time: float) -> None:
+        self._stop_time = stop_time  # FMI 3.0 takes the experiment with fmi3EnterInitializationMode
+
+    def enter_initialization(self) -> None:
+        self.fmu.enterInitializationMode(startTime=0.0, stopTime=self._stop_time)
+
+    def _set_one(self, kind: str, vr: list, value) -> None:
+        if kind == "Real":
+            self.fmu.setFloat64(vr, [float(value)])
+        elif kind == "Integer":
+            self.fmu.setInt32(vr, [int(value)])
+        elif kind == "Boolean":
+            self.fmu.setBoolean(vr, [bool(value)])
+        else:
+            self.fmu.setString(vr, [str(value)])
+
+    def do_step(self, t: float, h: float) -> None:
+        t0 = time.perf_counter()
+        try:
+            self.fmu.fmi3DoStep(self.fmu.component, t, h, True, *self._refs)
+        except FMICallException as e:
+            raise FmuCallError(self, e.function, e.status) from None
+        if self._flags[1].value:  # terminateSimulation: the FMU cannot go on
+            self.log(3, "", f"fmi3DoStep asked to terminate the simulation at t = {t + h:.6g} s")
+            raise FmuCallError(self, "fmi3DoStep", 3)
+        self.step_s += time.perf_counter() - t0
+
+    def _free_instance(self) -> None:
+        self.fmu.fmi3FreeInstance(self.fmu.component)
 
 
 class Session:
@@ -239,13 +354,18 @@ class Session:
         self.unzip = unzip
         self.instances: dict[str, Instance] = {}
 
-    def open(self, role: str, path: Path) -> Instance:
-        """Load FMU file `path` as instance `role` (not yet instantiated)."""
+    def open(self, role: str, path: Path, binding=None) -> Instance:
+        """Load FMU file `path` as instance `role` (not yet instantiated), through `binding`
+        (orchestrator.portmap.bind) when given; an FMI 3.0 FMU needs one."""
         if role in self.instances:
             raise SessionError(f"{role}: this session has an instance of that name already")
         md = describe(role, path)
+        fmi3 = md.fmiVersion.startswith("3")
+        if fmi3 and binding is None:
+            raise SessionError(f"{role}: {path} is an FMI 3.0 FMU: it is opened through a port binding "
+                               "(orchestrator.portmap.bind)")
         try:
-            inst = Instance(role, path, self.unzip.folder(path), md)
+            inst = (Instance3 if fmi3 else Instance)(role, path, self.unzip.folder(path), md, binding)
         except Exception as e:  # fmpy raises a bare Exception for a shared library missing or not loading
             raise SessionError(f"{role}: cannot load the FMU {path}: {e}") from None
         self.instances[role] = inst
