@@ -21,7 +21,8 @@ checks for SIGINT / SIGTERM (stop.StopRequest) and, with `out`, appends the bloc
 (results.ResultsWriter.append_columns: the master's format, run.json included, with `loop` =
 `fast`). A run stopped by a signal keeps every completed step and run.json says so. No real-time
 pacing, progress bar, per-FMU timing or inserted FMUs: for those, the master (`unsupported` says
-which a call asks for).
+which a call asks for). An FMU behind a port map (orchestrator.portmap) is converted to our
+units inside the loop; an FMI 3.0 FMU runs by the master (`master_only`).
 """
 
 from __future__ import annotations
@@ -38,7 +39,7 @@ from fmus.common import ports
 from fmus.common.numba_cache import load_kernels
 from . import master, results as results_mod, schema
 from .scenario import Scenario
-from .session import Instance
+from .session import Instance, SessionError, describe
 from .stop import StopRequest
 
 _CALLS = ["fmi2DoStep", "fmi2GetReal", "fmi2SetReal"]
@@ -88,6 +89,22 @@ def unsupported(realtime: bool = False, progress: bool | None = None, inject=Non
     return None
 
 
+def master_only(scenario: Scenario, fmus: dict[str, Path]) -> str | None:
+    """What of the scenario's FMUs the fast loop cannot step (it calls FMI 2.0 by address), or None."""
+    try:
+        paths = master._fmu_paths(scenario, fmus)
+    except master.MasterError:
+        return None  # the master's own error, raised by the run
+    for role, path in paths.items():
+        try:
+            version = describe(role, path).fmiVersion
+        except SessionError:
+            return None
+        if not version.startswith("2"):
+            return f"FMI {version} ({role}: {Path(path).name})"
+    return None
+
+
 def _addresses(inst: Instance) -> np.ndarray:
     """The addresses of an instance's fmi2DoStep, fmi2GetReal, fmi2SetReal (fmpy's loaded functions)."""
     f = inst.fmu._functions
@@ -115,7 +132,13 @@ def run(scenario: Scenario, fmus: dict[str, Path], out: Path | None = None, bloc
         stop_at_step: int | None = None, overwrite: bool = False, notes: list[str] | tuple = ()) -> FastRun:
     """Run a scenario with the given FMU files ({fmu name: path}), its results into `out` when
     given (see the module docstring); errors as master.run. stop_at_step is for tests: stop as
-    SIGINT would, before that step. `notes`: said in run.json besides the scenario check's."""
+    SIGINT would, before that step. `notes`: said in run.json besides the scenario check's.
+    A system the loop cannot call by fmi2 address (an FMI 3.0 FMU) runs by the master instead,
+    and run.json says so (the master's report then, without `data`)."""
+    why = master_only(scenario, fmus)
+    if why is not None:
+        return master.run(scenario, fmus, out=out, progress=False, stop_at_step=stop_at_step, overwrite=overwrite,
+                          notes=[*notes, f"run by the master, not the fast loop: it does not do {why}"])
     notes = master.checked_notes(scenario, notes)
     k = kernels()  # compiled (or loaded) before any FMU starts
     with master.started(scenario, fmus, out, overwrite, notes, columns=_units, meta={"loop": LOOP},
@@ -141,11 +164,24 @@ class _Kernel:
     pan_force: np.ndarray
     contact_of: np.ndarray  # (P, S): catenary contact index of each strip
     n_strips: np.ndarray
+    # units of an FMU behind a port map (orchestrator.portmap): ours = scale * theirs + shift,
+    # [0] the scales, [1] the shifts, and the buffers in their units; flags False for our FMUs
+    cat_conv: bool = False
+    zv_conv: np.ndarray = None  # (2, len(zv))
+    zv_raw: np.ndarray = None
+    force_conv: np.ndarray = None  # (2, K)
+    force_raw: np.ndarray = None
+    pan_conv: np.ndarray = None  # (P,) bool
+    pan_in_conv: np.ndarray = None  # (P, 2, 2 S)
+    pan_in_raw: np.ndarray = None
+    pan_force_conv: np.ndarray = None  # (P, 2, S)
+    pan_force_raw: np.ndarray = None
 
     def args(self) -> tuple:
         return (self.cat_fn, self.cat_comp, self.zv_vr, self.zv, self.force_vr, self.forces, self.pan_fn,
                 self.pan_comp, self.pan_in_vr, self.pan_in, self.pan_force_vr, self.pan_force, self.contact_of,
-                self.n_strips)
+                self.n_strips, self.cat_conv, self.zv_conv, self.zv_raw, self.force_conv, self.force_raw,
+                self.pan_conv, self.pan_in_conv, self.pan_in_raw, self.pan_force_conv, self.pan_force_raw)
 
     def first_row(self, K: int) -> np.ndarray:
         """The recorded values after initialisation and the first exchange (all columns but time)."""
@@ -161,24 +197,45 @@ class _Kernel:
         def vr(inst, names):
             return np.array([inst.vars[n].valueReference for n in names], dtype=np.uint32)
 
+        def conv(inst, names, width):  # rows: scale, shift (identity past the names)
+            c = np.zeros((2, width))
+            c[0] = 1.0
+            for j, n in enumerate(names):
+                c[:, j] = getattr(inst.vars[n], "scale", 1.0), getattr(inst.vars[n], "shift", 0.0)
+            return c
+
         n_strips = np.array([sum(1 for p, _, _ in contacts if p == q) for q in range(1, P + 1)], dtype=np.int64)
         S = int(n_strips.max())
         contact_of = np.zeros((P, S), dtype=np.int64)
         pan_in_vr = np.zeros((P, 2 * S), dtype=np.uint32)
         pan_force_vr = np.zeros((P, S), dtype=np.uint32)
+        pan_in_conv, pan_force_conv = np.zeros((P, 2, 2 * S)), np.zeros((P, 2, S))
         forces = np.zeros(K)
         for p, s in enumerate(pans):
             ks = [i for i, (q, _, _) in enumerate(contacts) if q == p + 1]
             ns = len(ks)
             contact_of[p, :ns] = ks
-            pan_in_vr[p, :2 * ns] = vr(s, [ports.strip(j, f) for j in range(1, ns + 1) for f in ("z_wire", "vz_wire")])
-            pan_force_vr[p, :ns] = vr(s, [ports.strip(j, "force") for j in range(1, ns + 1)])
-            forces[ks] = s.fmu.getReal(list(map(int, pan_force_vr[p, :ns])))
-        zv_vr = vr(cat, [ports.contact(i, f) for i in range(1, K + 1) for f in ("z", "vz")]
-                   + ["x_train"] + [ports.contact(i, "x") for i in range(1, K + 1)] + ["uplift_support"])
+            names_in = [ports.strip(j, f) for j in range(1, ns + 1) for f in ("z_wire", "vz_wire")]
+            names_f = [ports.strip(j, "force") for j in range(1, ns + 1)]
+            pan_in_vr[p, :2 * ns] = vr(s, names_in)
+            pan_force_vr[p, :ns] = vr(s, names_f)
+            pan_in_conv[p], pan_force_conv[p] = conv(s, names_in, 2 * S), conv(s, names_f, S)
+            forces[ks] = s.block(names_f, timed=False).get()  # in our units
+        zv_names = ([ports.contact(i, f) for i in range(1, K + 1) for f in ("z", "vz")]
+                    + ["x_train"] + [ports.contact(i, "x") for i in range(1, K + 1)] + ["uplift_support"])
+        force_names = [ports.contact(i, "force") for i in range(1, K + 1)]
+        zv_vr = vr(cat, zv_names)
+        zv_conv, force_conv = conv(cat, zv_names, len(zv_names)), conv(cat, force_names, K)
+        identity = np.array([[1.0], [0.0]])
         return cls(cat_fn=_addresses(cat), cat_comp=int(cat.fmu.component), zv_vr=zv_vr,
-                   zv=np.array(cat.fmu.getReal(list(map(int, zv_vr)))),
-                   force_vr=vr(cat, [ports.contact(i, "force") for i in range(1, K + 1)]), forces=forces,
+                   zv=np.array(cat.block(zv_names, timed=False).get()),
+                   force_vr=vr(cat, force_names), forces=forces,
+                   cat_conv=bool(np.any(zv_conv != identity) or np.any(force_conv != identity)),
+                   zv_conv=zv_conv, zv_raw=np.zeros(len(zv_names)), force_conv=force_conv, force_raw=np.zeros(K),
+                   pan_conv=np.array([bool(np.any(pan_in_conv[p] != identity) or np.any(pan_force_conv[p] != identity))
+                                      for p in range(P)], dtype=np.bool_),
+                   pan_in_conv=pan_in_conv, pan_in_raw=np.zeros((P, 2 * S)), pan_force_conv=pan_force_conv,
+                   pan_force_raw=np.zeros((P, S)),
                    pan_fn=np.array([_addresses(s) for s in pans], dtype=np.int64).reshape(P, 3),
                    pan_comp=np.array([int(s.fmu.component) for s in pans], dtype=np.int64),
                    pan_in_vr=pan_in_vr, pan_in=np.zeros((P, 2 * S)), pan_force_vr=pan_force_vr,

@@ -64,13 +64,18 @@ CALL_DO_STEP, CALL_GET, CALL_SET = 0, 1, 2
 
 
 @njit(cache=True)
-def set_strip_inputs(p, pan_fn, pan_comp, pan_in_vr, pan_in, contact_of, n_strips, zv):
+def set_strip_inputs(p, pan_fn, pan_comp, pan_in_vr, pan_in, contact_of, n_strips, zv, pan_conv, pan_in_conv, pan_in_raw):
     """Copies the catenary's contact height and vertical speed under each strip of pantograph p
-    into pan_in[p] and sets them on it through fmi2SetReal; returns that call's status."""
+    into pan_in[p] and sets them on it through fmi2SetReal (in its own units where pan_conv[p]:
+    theirs = (ours - shift) / scale); returns that call's status."""
     for s in range(n_strips[p]):
         k = contact_of[p, s]
         pan_in[p, 2 * s] = zv[2 * k]
         pan_in[p, 2 * s + 1] = zv[2 * k + 1]
+    if pan_conv[p]:
+        for j in range(2 * n_strips[p]):
+            pan_in_raw[p, j] = (pan_in[p, j] - pan_in_conv[p, 1, j]) / pan_in_conv[p, 0, j]
+        return real_values(pan_fn[p, 2], pan_comp[p], pan_in_vr[p], 2 * n_strips[p], pan_in_raw[p])
     return real_values(pan_fn[p, 2], pan_comp[p], pan_in_vr[p], 2 * n_strips[p], pan_in[p])
 
 
@@ -78,11 +83,16 @@ def set_strip_inputs(p, pan_fn, pan_comp, pan_in_vr, pan_in, contact_of, n_strip
 def run_block(step0, n_steps, h, jacobi, record_every, last_step,
               cat_fn, cat_comp, zv_vr, zv, force_vr, forces,
               pan_fn, pan_comp, pan_in_vr, pan_in, pan_force_vr, pan_force, contact_of, n_strips,
+              cat_conv, zv_conv, zv_raw, force_conv, force_raw,
+              pan_conv, pan_in_conv, pan_in_raw, pan_force_conv, pan_force_raw,
               out, row0):
     """Steps step0 .. step0 + n_steps - 1. cat_fn / pan_fn[p]: addresses of fmi2DoStep, fmi2GetReal,
     fmi2SetReal. zv_vr / zv: the catenary's contact[k].z, contact[k].vz (k = 1..K), then the recorded
     x_train, contact[k].x, uplift_support, read with them in one call on a recorded step.
     contact_of[p, s]: the catenary contact index of pantograph p's strip s.
+    An FMU behind a port map with units of its own (cat_conv, pan_conv[p]) is read into and set
+    from the *_raw buffers, converted by the *_conv rows (ours = scale * theirs + shift: row 0 the
+    scale, row 1 the shift).
     Writes recorded rows into out from row0. Returns (steps done, rows written, status, who, call):
     status 0 or the FMI status > 1 / NON_FINITE; who -1 for the catenary, p for pantograph p."""
     P = pan_comp.shape[0]
@@ -94,13 +104,20 @@ def run_block(step0, n_steps, h, jacobi, record_every, last_step,
         recording = (step + 1) % record_every == 0 or step == last_step
         if jacobi:
             for p in range(P):
-                st = set_strip_inputs(p, pan_fn, pan_comp, pan_in_vr, pan_in, contact_of, n_strips, zv)
+                st = set_strip_inputs(p, pan_fn, pan_comp, pan_in_vr, pan_in, contact_of, n_strips, zv,
+                                      pan_conv, pan_in_conv, pan_in_raw)
                 if st > 1:
                     return i, row - row0, st, p, CALL_SET
         st = do_step(cat_fn[0], cat_comp, t, h)
         if st > 1:
             return i, row - row0, st, -1, CALL_DO_STEP
-        st = real_values(cat_fn[1], cat_comp, zv_vr, zv.shape[0] if recording else 2 * K, zv)
+        n_zv = zv.shape[0] if recording else 2 * K
+        if cat_conv:
+            st = real_values(cat_fn[1], cat_comp, zv_vr, n_zv, zv_raw)
+            for j in range(n_zv):
+                zv[j] = zv_conv[0, j] * zv_raw[j] + zv_conv[1, j]
+        else:
+            st = real_values(cat_fn[1], cat_comp, zv_vr, n_zv, zv)
         if st > 1:
             return i, row - row0, st, -1, CALL_GET
         for j in range(2 * K):
@@ -108,13 +125,19 @@ def run_block(step0, n_steps, h, jacobi, record_every, last_step,
                 return i, row - row0, NON_FINITE, -1, CALL_GET
         for p in range(P):
             if not jacobi:
-                st = set_strip_inputs(p, pan_fn, pan_comp, pan_in_vr, pan_in, contact_of, n_strips, zv)
+                st = set_strip_inputs(p, pan_fn, pan_comp, pan_in_vr, pan_in, contact_of, n_strips, zv,
+                                      pan_conv, pan_in_conv, pan_in_raw)
                 if st > 1:
                     return i, row - row0, st, p, CALL_SET
             st = do_step(pan_fn[p, 0], pan_comp[p], t, h)
             if st > 1:
                 return i, row - row0, st, p, CALL_DO_STEP
-            st = real_values(pan_fn[p, 1], pan_comp[p], pan_force_vr[p], n_strips[p], pan_force[p])
+            if pan_conv[p]:
+                st = real_values(pan_fn[p, 1], pan_comp[p], pan_force_vr[p], n_strips[p], pan_force_raw[p])
+                for s in range(n_strips[p]):
+                    pan_force[p, s] = pan_force_conv[p, 0, s] * pan_force_raw[p, s] + pan_force_conv[p, 1, s]
+            else:
+                st = real_values(pan_fn[p, 1], pan_comp[p], pan_force_vr[p], n_strips[p], pan_force[p])
             if st > 1:
                 return i, row - row0, st, p, CALL_GET
             for s in range(n_strips[p]):
@@ -122,7 +145,12 @@ def run_block(step0, n_steps, h, jacobi, record_every, last_step,
                 if not math.isfinite(f):
                     return i, row - row0, NON_FINITE, p, CALL_GET
                 forces[contact_of[p, s]] = f
-        st = real_values(cat_fn[2], cat_comp, force_vr, K, forces)
+        if cat_conv:
+            for k in range(K):
+                force_raw[k] = (forces[k] - force_conv[1, k]) / force_conv[0, k]
+            st = real_values(cat_fn[2], cat_comp, force_vr, K, force_raw)
+        else:
+            st = real_values(cat_fn[2], cat_comp, force_vr, K, forces)
         if st > 1:
             return i, row - row0, st, -1, CALL_SET
         if recording:
@@ -143,6 +171,9 @@ def warm_up():
     f = np.zeros(1)
     a = np.zeros((1, 2), dtype=np.uint32)
     b = np.zeros((1, 2))
+    c = np.zeros((1, 2, 2))
     run_block(0, 0, 0.0005, False, 1, 0, np.zeros(3, dtype=np.int64), 0, u, f, u, f,
               np.zeros((1, 3), dtype=np.int64), np.zeros(1, dtype=np.int64), a, b, a, b,
-              np.zeros((1, 2), dtype=np.int64), np.zeros(1, dtype=np.int64), np.zeros((1, 4)), 0)
+              np.zeros((1, 2), dtype=np.int64), np.zeros(1, dtype=np.int64),
+              False, np.zeros((2, 1)), f, np.zeros((2, 1)), f, np.zeros(1, dtype=np.bool_), c, b, c, b,
+              np.zeros((1, 4)), 0)

@@ -217,6 +217,8 @@ def bind(md, kind: str, entries: dict[str, Entry], n_active: int, where: str, fm
             continue
         line = _rule(md, ours, v, e)
         if line and port not in entries and port not in required(kind, n_active):
+            if _variability(md, v) == "constant":
+                continue  # a constant of their build (a native FMU's line): kept by its name, checked as a parameter
             # a variable of theirs that happens to bear our name: left out, not an error
             notes.append(f"{where}: their {e.name} is not our port {port} ({line.split(':')[0]}); not coupled")
             names.pop(e.name, None)
