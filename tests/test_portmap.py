@@ -1,0 +1,266 @@
+"""Any tool's FMU in the loop (orchestrator/portmap.py): FMUs this project did not generate from
+its port table, behind a port map, against our own FMUs.
+
+- Parity: a pythonfmu pantograph (tests/foreign_fmus.py) whose ports are named otherwise and
+  scaled in kN, mm, mm/s and km/h, with its height from the rail and its wire velocity downward
+  positive, wraps our lumped model; behind the map it gives our pantograph's contact force and
+  statistics to round-off, through the master, the fast loop (`sweep`'s job) and the HIL rig's
+  coupling. An FMI 3.0 catenary (the native build, its variables renamed) gives the FMI 2.0
+  build's numbers bit for bit; the fast loop hands it to the master and says so.
+- Conversion: the units of their model description give the scale of each port (closed form).
+- Refusals: every bad map is one `error:` line naming our port and the rule, before any FMU loads.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from foreign_fmus import NOMINAL_MM, renamed_fmi3, their_pantograph
+from orchestrator import fastloop, hil_coupling, master, portmap, results, scenario, sweep
+from orchestrator.run import ensure_fmus, run_scenario
+
+MAP = {"strip[1].force": "F_contact",
+       "strip[1].z_wire": {"name": "wire_height", "offset": -NOMINAL_MM / 1000},
+       "strip[1].vz_wire": {"name": "wire_sink_rate", "sign": -1},
+       "strip[1].z": {"name": "head_height", "offset": -NOMINAL_MM / 1000},
+       "speed": "v_train", "step": "h_int", "extrapolate_wire": "extrapolate", "preset": "variant"}
+# Round-off of the conversions: the offset of 5.3 m rounds each wire height to 5.3 * 2^-52 = 1.2e-15 m;
+# through the contact spring (5e4 N/m) that is 6e-11 N per exchange, and the damped system does not
+# accumulate it (measured over 2000 steps: 6e-11 N). The bound is 100 times that; statistics of
+# forces near 160 N agree to the same relative 1e-10.
+FORCE_ATOL = 1e-8  # N
+STATS_RTOL = 1e-10
+
+
+def _scenario(coupling="gauss-seidel", seconds=1.0, catenary="native", pantograph=None, ports=None):
+    d = scenario.load("default").with_changes(catenary=catenary, coupling=coupling).to_dict()
+    d["run"].pop("x_end_m")
+    d["run"]["duration_s"] = seconds
+    d["analysis"] = {"x_from_m": 150.0, "x_to_m": 114.0 + 300 / 3.6 * seconds}
+    d["outputs"]["plots"] = False
+    if pantograph is not None:
+        d["pantograph"][0]["fmu"] = str(pantograph)
+    if ports is not None:
+        d["pantograph"][0]["ports"] = ports
+    return scenario.from_dict(d)
+
+
+@pytest.fixture(scope="module")
+def theirs():
+    return their_pantograph("kn")
+
+
+@pytest.fixture(scope="module")
+def fmus():
+    return ensure_fmus(_scenario())
+
+
+def _close_stats(a: dict, b: dict) -> None:
+    for key, value in a["pantograph1"].items():
+        assert value == pytest.approx(b["pantograph1"][key], rel=STATS_RTOL, abs=1e-9), key
+    assert a["uplift_at_support_max_mm"] == pytest.approx(b["uplift_at_support_max_mm"], rel=STATS_RTOL)
+
+
+# --- conversion -----------------------------------------------------------------------------
+
+def test_their_units_give_the_scale_of_each_port(theirs):
+    """ours = sign * (factor * theirs + unit offset) + offset: kN -> N is 1000, mm from the rail ->
+    m from the nominal wire is 1e-3 and -5.3 m, mm/s downward -> m/s upward is -1e-3, km/h is 1/3.6."""
+    from fmpy import read_model_description
+
+    md = read_model_description(str(theirs))
+    entries = portmap.parse(MAP, "pantograph", "[pantograph.ports]")
+    b = portmap.bind(md, "pantograph", entries, 1, "[[pantograph]] 1", theirs.name)
+    v = b.vars
+    assert (v["strip[1].force"].scale, v["strip[1].force"].shift) == (1000.0, 0.0)
+    assert (v["strip[1].z_wire"].scale, v["strip[1].z_wire"].shift) == (1e-3, -5.3)
+    assert (v["strip[1].vz_wire"].scale, v["strip[1].vz_wire"].shift) == (-1e-3, 0.0)
+    assert v["speed"].scale == pytest.approx(1 / 3.6, rel=1e-15) and v["step"].scale == 1.0
+    assert v["strip[1].force"].unit == "N" and v["strip[1].z_wire"].unit == "m"
+    assert not v["extrapolate_wire"].converted and v["preset"].type == "String"
+    assert b.mapped["strip[1].force"] == "F_contact" and b.notes == []
+
+
+# --- parity: the same physics behind our ports and theirs -----------------------------------
+
+@pytest.mark.parametrize("coupling", ["gauss-seidel", "jacobi"])
+def test_their_pantograph_gives_our_contact_force_and_statistics(tmp_path, fmus, theirs, coupling):
+    ours = run_scenario(_scenario(coupling), tmp_path / "ours", plots=False, progress=False, fmus=fmus)
+    mapped = run_scenario(_scenario(coupling, pantograph=theirs, ports=MAP), tmp_path / "theirs", plots=False,
+                          progress=False, fmus=fmus)
+    assert ours.report.ok and mapped.report.ok, mapped.report.reason
+    a, b = results.read(tmp_path / "ours"), results.read(tmp_path / "theirs")
+    for col in ("pantograph1.strip[1].force", "catenary.contact[1].z", "pantograph1.strip[1].z"):
+        assert np.max(np.abs(a[col] - b[col])) <= (FORCE_ATOL if col.endswith("force") else 1e-12), col
+    assert a["pantograph1.strip[1].force"].max() > 200.0  # a dynamic run, not a flat line
+    _close_stats(ours.stats, mapped.stats)
+    meta = results.read_meta(tmp_path / "theirs")
+    assert meta["fmus"]["pantograph1"]["file"] == str(theirs)
+    assert meta["scenario"]["pantograph"][0]["ports"]["strip[1].force"] == "F_contact"
+    # the master's own settings their FMU has no port for are said, not silently dropped
+    assert any("n_strips" in n and "not set" in n for n in meta["notes"])
+    # recorded by our names, in SI: their head height in mm from the rail is our strip height in m
+    assert "pantograph1.F_contact" not in b.dtype.names
+    assert dict(zip(meta["columns"], meta["units"]))["pantograph1.strip[1].force"] == "N"
+
+
+def test_the_fast_loop_converts_in_the_loop_as_the_master(tmp_path, fmus, theirs):
+    """The sweep's job (the fast loop) on the mapped pantograph: the master's numbers to the bit,
+    and our pantograph's statistics to round-off."""
+    sc = _scenario(pantograph=theirs, ports=MAP)
+    fast = fastloop.run(sc, fmus)
+    assert isinstance(fast, fastloop.FastRun) and fast.ok, fast.reason
+    ref = master.run(sc, fmus, out=tmp_path / "m")
+    m = results.read(tmp_path / "m")
+    assert np.array_equal(fast.data["pantograph1.strip[1].force"], m["pantograph1.strip[1].force"])
+    assert np.array_equal(fast.data["catenary.contact[1].z"], m["catenary.contact[1].z"]) and ref.ok
+    job = sweep.scenario_job(sc.to_dict(), sc.source, {k: str(v) for k, v in fmus.items()}, str(tmp_path / "f"))
+    ours = sweep.scenario_job(_scenario().to_dict(), "", {k: str(v) for k, v in fmus.items()}, str(tmp_path / "o"))
+    assert results.read_meta(tmp_path / "f")["loop"] == "fast"
+    _close_stats(job["stats"], ours["stats"])
+
+
+def test_the_hil_rig_couples_their_pantograph_as_ours(fmus, theirs):
+    """`hil`: the rig between the catenary and their pantograph gives what it gives with ours."""
+    from fmus import build
+    from orchestrator.run import fmu_dir
+
+    all_fmus = {**fmus, **build.ensure(["hil_rig"], fmu_dir())}
+    a = hil_coupling.couple(_scenario(seconds=0.5), all_fmus, rig={})
+    b = hil_coupling.couple(_scenario(seconds=0.5, pantograph=theirs, ports=MAP), all_fmus, rig={})
+    assert a.status == b.status == "completed", b.reason
+    assert np.max(np.abs(a.force - b.force)) <= FORCE_ATOL and a.force.max() > 150.0
+    assert np.max(np.abs(a.force_catenary - b.force_catenary)) <= FORCE_ATOL
+
+
+def test_an_fmi3_catenary_of_other_names_gives_the_fmi2_numbers(tmp_path, fmus):
+    from fmus.catenary_modal.native import build as nb
+
+    fmi3 = nb.build(tmp_path, "3s-75-115", platforms=("linux64",), fmi_version=3, use_system_compiler=True)
+    names = {"contact[1].force": "Fc", "contact[1].z": "zc", "contact[1].vz": "vzc", "contact[1].x": "xc",
+             "x_train": "s_train", "uplift_support": "uplift"}
+    their = renamed_fmi3(fmi3, names, tmp_path / "their_catenary.fmu")
+
+    def with_catenary(fmu, ports=None):
+        sc = _scenario()
+        sc.catenary_fmu, sc.catenary_ports = str(fmu), portmap.parse(ports, "catenary", "[catenary.ports]") if ports else None
+        return sc
+
+    master.run(_scenario(), fmus, out=tmp_path / "fmi2")
+    master.run(with_catenary(fmi3), fmus, out=tmp_path / "fmi3")
+    rep = master.run(with_catenary(their, names), fmus, out=tmp_path / "theirs")
+    assert rep.ok, rep.reason
+    ref = results.read(tmp_path / "fmi2")
+    for run in ("fmi3", "theirs"):
+        d = results.read(tmp_path / run)
+        assert d.dtype.names == ref.dtype.names, run
+        for col in ref.dtype.names:
+            assert np.array_equal(d[col], ref[col]), (run, col)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        fast = fastloop.run(with_catenary(their, names), fmus, out=tmp_path / "fast")
+    note = "run by the master, not the fast loop: it does not do FMI 3.0 (catenary: their_catenary.fmu)"
+    assert fast.ok and note in results.read_meta(tmp_path / "fast")["notes"]
+    assert any(note in str(w.message) for w in caught)
+    assert np.array_equal(results.read(tmp_path / "fast")["pantograph1.strip[1].force"],
+                          ref["pantograph1.strip[1].force"])
+
+
+# --- refusals: one error line per failure, naming our port and the rule ----------------------
+
+def _errors(theirs, ports) -> list[str]:
+    with pytest.raises(scenario.ScenarioError) as e:
+        scenario.check(_scenario(pantograph=theirs, ports=ports))
+    return f"error: {e.value}".splitlines()
+
+
+@pytest.mark.parametrize("change, port, rule", [
+    ({"strip[1].vz_wire": None}, "strip[1].vz_wire", "not mapped: the run needs it"),
+    ({"strip[1].force": "wire_height"}, "strip[1].force", "causality: our strip[1].force is an output, their "
+                                                           "wire_height is an input"),
+    ({"strip[1].vz_wire": "wire_height"}, "strip[1].vz_wire", "unit: their wire_height is in 'mm' (dimension m), "
+                                                              "our strip[1].vz_wire in m/s (dimension m.s-1)"),
+    ({"strip[1].force": "F_kontakt"}, "strip[1].force", "unknown variable: their_pantograph_kn.fmu has no variable "
+                                                        "'F_kontakt'; did you mean F_contact?"),
+    ({"step": "extrapolate"}, "step", "type: our step is Real, their extrapolate is Boolean"),
+])
+def test_a_bad_map_is_one_error_line_naming_the_port_and_the_rule(theirs, change, port, rule):
+    # one variable serves one port: the ports that mapped the variable now used elsewhere are left out
+    used = set(change.values())
+    ports = {k: v for k, v in MAP.items() if (v if isinstance(v, str) else v["name"]) not in used}
+    ports = {k: v for k, v in {**ports, **change}.items() if v is not None}
+    lines = _errors(theirs, ports)
+    bad = [line for line in lines if f"port {port!r}" in line]
+    assert len(bad) == 1 and rule in bad[0], lines
+    assert all(line.startswith("error: ") for line in lines)
+
+
+def test_every_failure_is_its_own_line_and_the_command_says_them_before_running(tmp_path, theirs):
+    ports = {**MAP, "strip[1].force": "F_kontakt", "strip[1].vz_wire": "wire_height"}
+    sc = _scenario(pantograph=theirs, ports=ports)
+    path = tmp_path / "bad.toml"
+    path.write_text(_toml(sc.to_dict()))
+    res = subprocess.run([sys.executable, "-m", "orchestrator.cli", "run", str(path), "--out", str(tmp_path / "o")],
+                         capture_output=True, text=True)
+    lines = res.stderr.strip().splitlines()
+    assert res.returncode == 2 and len(lines) == 2, res.stderr
+    assert all(line.startswith("error: ") for line in lines) and "Traceback" not in res.stderr
+    assert "'strip[1].force'" in lines[0] and "unknown variable" in lines[0]
+    assert "'strip[1].vz_wire'" in lines[1] and "unit:" in lines[1]
+    assert not (tmp_path / "o" / "run.json").exists()
+
+
+@pytest.mark.parametrize("ports, text", [
+    ({"strip[1].forse": "F_contact"}, "'strip[1].forse': not a port of our pantograph (fmus/common/ports.py); "
+                                      "did you mean strip[1].force"),
+    ({"strip[1].force": {"name": "F_contact", "sign": 2}}, "sign = 2 must be 1 or -1"),
+    ({"strip[1].force": {"name": "F_contact", "offset": "0"}}, "offset = '0' must be a finite number in our "
+                                                               "port's SI unit (N)"),
+    ({"strip[1].force": "F_contact", "strip[1].z": "F_contact"}, "their variable 'F_contact' is mapped from "
+                                                                 "'strip[1].force' already"),
+])
+def test_a_map_that_cannot_be_read_is_refused_with_the_scenario(ports, text):
+    d = _scenario().to_dict()
+    d["pantograph"][0].update(fmu="x.fmu", ports=ports)
+    with pytest.raises(scenario.ScenarioError, match="") as e:
+        scenario.from_dict(d)
+    assert text in str(e.value)
+
+
+def test_a_map_without_its_fmu_and_an_undefined_unit_are_refused():
+    d = _scenario().to_dict()
+    d["pantograph"][0]["ports"] = {"strip[1].force": "F"}
+    with pytest.raises(scenario.ScenarioError, match=r"\[pantograph.ports\] of pantograph 1 maps our ports to the "
+                                                     r"variables of an FMU of your own: give its file as fmu = PATH"):
+        scenario.from_dict(d)
+    odd = their_pantograph("kn", extra_units={"wire_height": "furlong"})
+    lines = _errors(odd, MAP)
+    assert len(lines) == 1 and "port 'strip[1].z_wire'" in lines[0]
+    assert "unit: their wire_height is in 'furlong', which their model description does not define" in lines[0]
+
+
+def _toml(d: dict) -> str:
+    """A scenario dict as TOML (tables and inline tables; enough for to_dict's layout)."""
+    def value(v):
+        if isinstance(v, dict):
+            return "{ " + ", ".join(f"{json.dumps(k)} = {value(x)}" for k, x in v.items()) + " }"
+        if isinstance(v, bool):
+            return "true" if v else "false"
+        return json.dumps(v)
+
+    out = []
+    for key, table in d.items():
+        if not isinstance(table, (dict, list)):
+            out.append(f"{key} = {value(table)}")
+    for key, table in d.items():
+        for t in (table if isinstance(table, list) else [table] if isinstance(table, dict) else []):
+            out.append(f"[[{key}]]" if isinstance(table, list) else f"[{key}]")
+            out += [f"{json.dumps(k)} = {value(v)}" for k, v in t.items()]
+    return "\n".join(out) + "\n"
