@@ -531,7 +531,8 @@ def _check_port_maps(s: Scenario, where: str) -> list[str]:
         except PortMapError as e:
             errors += e.lines
         except Exception as e:  # fmpy raises bare Exceptions for a model description it cannot read
-            errors.append(f"{key} fmu = {path!r}: cannot read its model description: {type(e).__name__}: {e}")
+            text = "; ".join(t.strip("- ") for t in str(e).splitlines() if t.strip())
+            errors.append(f"{key} fmu = {path!r}: cannot read its model description: {type(e).__name__}: {text}")
     if errors:
         raise ScenarioError(f"{where}: " + "\nerror: ".join(errors))
     return notes

@@ -168,10 +168,10 @@ def _with_units(fmu: Path, units: dict) -> None:
                 used.append(units[sv.get("name")])
         defs = ET.Element("UnitDefinitions")
         for u in dict.fromkeys(used):
-            if u not in _DEFS:
-                continue  # a unit the test leaves undefined
-            kg, m, s, factor = _DEFS[u]
             unit = ET.SubElement(defs, "Unit", {"name": u})
+            if u not in _DEFS:
+                continue  # a unit the test declares without its BaseUnit
+            kg, m, s, factor = _DEFS[u]
             ET.SubElement(unit, "BaseUnit", {k: str(e) for k, e in (("kg", kg), ("m", m), ("s", s)) if e}
                           | ({"factor": repr(factor)} if factor != 1.0 else {}))
         pos = next(i for i, c in enumerate(list(root)) if c.tag == "CoSimulation") + 1

@@ -108,7 +108,7 @@ def test_their_pantograph_gives_our_contact_force_and_statistics(tmp_path, fmus,
     assert any("n_strips" in n and "not set" in n for n in meta["notes"])
     # recorded by our names, in SI: their head height in mm from the rail is our strip height in m
     assert "pantograph1.F_contact" not in b.dtype.names
-    assert dict(zip(meta["columns"], meta["units"]))["pantograph1.strip[1].force"] == "N"
+    assert results.units(meta)["pantograph1.strip[1].force"] == "N"
 
 
 def test_the_fast_loop_converts_in_the_loop_as_the_master(tmp_path, fmus, theirs):
@@ -203,7 +203,8 @@ def test_a_bad_map_is_one_error_line_naming_the_port_and_the_rule(theirs, change
 
 
 def test_every_failure_is_its_own_line_and_the_command_says_them_before_running(tmp_path, theirs):
-    ports = {**MAP, "strip[1].force": "F_kontakt", "strip[1].vz_wire": "wire_height"}
+    ports = {k: v for k, v in MAP.items() if k != "strip[1].z"}
+    ports.update({"strip[1].force": "F_kontakt", "strip[1].vz_wire": "head_height"})
     sc = _scenario(pantograph=theirs, ports=ports)
     path = tmp_path / "bad.toml"
     path.write_text(_toml(sc.to_dict()))
@@ -212,8 +213,8 @@ def test_every_failure_is_its_own_line_and_the_command_says_them_before_running(
     lines = res.stderr.strip().splitlines()
     assert res.returncode == 2 and len(lines) == 2, res.stderr
     assert all(line.startswith("error: ") for line in lines) and "Traceback" not in res.stderr
-    assert "'strip[1].force'" in lines[0] and "unknown variable" in lines[0]
-    assert "'strip[1].vz_wire'" in lines[1] and "unit:" in lines[1]
+    assert any("'strip[1].force'" in line and "unknown variable" in line for line in lines)
+    assert any("'strip[1].vz_wire'" in line and "causality:" in line for line in lines)
     assert not (tmp_path / "o" / "run.json").exists()
 
 
@@ -229,7 +230,7 @@ def test_every_failure_is_its_own_line_and_the_command_says_them_before_running(
 def test_a_map_that_cannot_be_read_is_refused_with_the_scenario(ports, text):
     d = _scenario().to_dict()
     d["pantograph"][0].update(fmu="x.fmu", ports=ports)
-    with pytest.raises(scenario.ScenarioError, match="") as e:
+    with pytest.raises(scenario.ScenarioError) as e:
         scenario.from_dict(d)
     assert text in str(e.value)
 
@@ -240,7 +241,7 @@ def test_a_map_without_its_fmu_and_an_undefined_unit_are_refused():
     with pytest.raises(scenario.ScenarioError, match=r"\[pantograph.ports\] of pantograph 1 maps our ports to the "
                                                      r"variables of an FMU of your own: give its file as fmu = PATH"):
         scenario.from_dict(d)
-    odd = their_pantograph("kn", extra_units={"wire_height": "furlong"})
+    odd = their_pantograph("kn", extra_units={"wire_height": "furlong"})  # a Unit without its BaseUnit
     lines = _errors(odd, MAP)
     assert len(lines) == 1 and "port 'strip[1].z_wire'" in lines[0]
     assert "unit: their wire_height is in 'furlong', which their model description does not define" in lines[0]
