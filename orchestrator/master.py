@@ -1,7 +1,8 @@
 """The co-simulation master: runs a scenario's FMUs by the coupling plan and streams the results.
 
 The master knows the FMUs only by the shared port tables (fmus.common.ports) and talks to them
-only through fmpy. Its pieces, each in its own module:
+only through fmpy. An FMU of another tool comes behind a port map (orchestrator.portmap: our
+port names and SI units, FMI 2.0 or 3.0), bound and checked before any FMU is loaded. Its pieces, each in its own module:
 
 - `session`  the FMU instances of a run (fmpy), their log messages, callbacks and unpacking;
 - `coupling` the plan (which output feeds which input) and the Gauss-Seidel and Jacobi schemes;

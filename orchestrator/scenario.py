@@ -533,6 +533,12 @@ def _check_port_maps(s: Scenario, where: str) -> list[str]:
         except Exception as e:  # fmpy raises bare Exceptions for a model description it cannot read
             text = "; ".join(t.strip("- ") for t in str(e).splitlines() if t.strip())
             errors.append(f"{key} fmu = {path!r}: cannot read its model description: {type(e).__name__}: {text}")
+    if s.start == "equilibrium":
+        for i, p in enumerate(s.pantographs, 1):
+            if p.ports:
+                errors.append(f"[run] start = 'equilibrium' with [[pantograph]] {i} fmu = {p.fmu!r}: the static "
+                              f"uplift the catenary starts under is our preset {p.preset!r}'s, not that FMU's; use "
+                              "start = 'rest'")
     if errors:
         raise ScenarioError(f"{where}: " + "\nerror: ".join(errors))
     return notes

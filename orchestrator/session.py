@@ -1,17 +1,20 @@
 """FMU sessions: the FMU instances of one run, their log messages, their callbacks and the folders
 their FMUs are unpacked to. The only module of the master that talks to fmpy.
 
-- `Session` opens FMU files as `Instance`s (one fmpy FMU2Slave each) with callbacks of its own,
+- `Session` opens FMU files as `Instance`s (one fmpy FMU2Slave or FMU3Slave each) with callbacks of its own,
   and frees every instance it opened when it closes (a `with` block).
 - `Instance` is one FMU instance: model description, typed get/set of groups of variables
   without allocation (`Block`), doStep, the FMU's last log messages. It keeps the wall time spent
   in doStep and in get/set, so the loop that calls it carries no timing of its own.
+- An FMU behind a port map (orchestrator.portmap.bind) is opened with its binding: its variables
+  by our port names, FMI 2.0 types and SI units, each Real converted on get and set. An FMI 3.0
+  FMU (`Instance3`, fmpy's FMU3Slave) is always opened so: Float64 as Real, Int32 as Integer.
 - Log messages reach the instance that logged them through the component environment the
   session gives each instance. Warnings are shown to the user as Python warnings (`FmuWarning`)
   and kept; errors are carried by the exception they cause.
 
-Every call goes through fmpy's public API (`FMU2Slave.fmi2GetReal` and kin), which raises
-`FMICallException` (function and status) on a status above warning.
+Every call goes through fmpy's public API (`FMU2Slave.fmi2GetReal`, `FMU3Slave.fmi3GetFloat64`
+and kin), which raises `FMICallException` (function and status) on a status above warning.
 """
 
 from __future__ import annotations

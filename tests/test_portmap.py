@@ -265,3 +265,12 @@ def _toml(d: dict) -> str:
             out.append(f"[[{key}]]" if isinstance(table, list) else f"[{key}]")
             out += [f"{json.dumps(k)} = {value(v)}" for k, v in t.items()]
     return "\n".join(out) + "\n"
+
+
+def test_a_start_from_equilibrium_is_refused_with_their_pantograph(theirs):
+    """The catenary's static start takes our preset's uplift: not that of their FMU."""
+    sc = _scenario(pantograph=theirs, ports=MAP)
+    sc.start = "equilibrium"
+    with pytest.raises(scenario.ScenarioError, match=r"\[run\] start = 'equilibrium' with \[\[pantograph\]\] 1 "
+                                                     r"fmu = .*: the static uplift .* use start = 'rest'"):
+        scenario.check(sc)
