@@ -199,3 +199,161 @@ def renamed_fmi3(fmu: Path, names: dict[str, str], out: Path) -> Path:
 
     _rewrite(out, edit)
     return out
+
+
+# --- an FMI 3.0 pantograph in C, written by hand --------------------------------------------------
+# The one-mass pantograph of tests/test_orchestrator_doubles.py (spring_pantograph: constant uplift,
+# damper to ground, penalty contact, semi-implicit Euler, the wire held over the step), with one strip,
+# as a tool would export it: its own names, kN and mm at its ports, its own FMI 3.0 layer.
+_C3 = r'''
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+/* fmi3Boolean is C's bool (_Bool), fmi3Status an int, fmi3ValueReference an unsigned int */
+typedef void (*log_fn)(void *env, int status, const char *category, const char *message);
+enum { VR_TIME, VR_ZWIRE, VR_VWIRE, VR_FC, VR_ZHEAD, VR_M, VR_FUP, VR_C, VR_K, VR_DT, N_VR };
+typedef struct { double v[N_VR]; double z, vz; void *env; log_fn log; } Inst;
+
+static double force_n(const Inst *s) {  /* contact force (N) on the wire at zWire (mm) */
+    double f = s->v[VR_K] * (s->z - s->v[VR_ZWIRE] * 1e-3);
+    return f > 0.0 ? f : 0.0;
+}
+
+static void outputs(Inst *s) {
+    s->v[VR_FC] = force_n(s) / 1000.0;
+    s->v[VR_ZHEAD] = s->z * 1000.0;
+}
+
+const char *fmi3GetVersion(void) { return "3.0"; }
+int fmi3SetDebugLogging(void *i, _Bool on, size_t n, const char *const c[]) { (void)i; (void)on; (void)n; (void)c; return 0; }
+
+void *fmi3InstantiateCoSimulation(const char *name, const char *token, const char *res, _Bool visible, _Bool logging,
+                                  _Bool event_mode, _Bool early_return, const unsigned *req, size_t n_req, void *env,
+                                  log_fn log, void *update) {
+    (void)name; (void)res; (void)visible; (void)logging; (void)req; (void)n_req; (void)update;
+    if (strcmp(token, "{5f0c5a3e-7d2b-4c55-9a61-3c1e2b7d9f40}") != 0 || event_mode || early_return) return NULL;
+    Inst *s = calloc(1, sizeof(Inst));
+    if (!s) return NULL;
+    s->v[VR_M] = 10.0; s->v[VR_FUP] = 120.0; s->v[VR_C] = 50.0; s->v[VR_K] = 5.0e4; s->v[VR_DT] = 0.5e-3;
+    s->env = env; s->log = log;
+    return s;
+}
+
+void fmi3FreeInstance(void *i) { free(i); }
+int fmi3EnterInitializationMode(void *i, _Bool tol_defined, double tol, double t0, _Bool stop_defined, double stop) {
+    (void)i; (void)tol_defined; (void)tol; (void)t0; (void)stop_defined; (void)stop; return 0;
+}
+int fmi3ExitInitializationMode(void *i) {  /* static equilibrium pressed on the wire */
+    Inst *s = i;
+    s->z = s->v[VR_ZWIRE] * 1e-3 + s->v[VR_FUP] / (1 * s->v[VR_K]);
+    s->vz = 0.0;
+    outputs(s);
+    return 0;
+}
+int fmi3Terminate(void *i) { (void)i; return 0; }
+int fmi3Reset(void *i) { (void)i; return 3; }
+
+int fmi3GetFloat64(void *i, const unsigned *vr, size_t n, double *values, size_t nv) {
+    Inst *s = i;
+    if (nv != n) return 3;
+    for (size_t j = 0; j < n; j++) {
+        if (vr[j] >= N_VR) return 3;
+        values[j] = s->v[vr[j]];
+    }
+    return 0;
+}
+
+int fmi3SetFloat64(void *i, const unsigned *vr, size_t n, const double *values, size_t nv) {
+    Inst *s = i;
+    if (nv != n) return 3;
+    for (size_t j = 0; j < n; j++) {
+        if (vr[j] == VR_TIME || vr[j] == VR_FC || vr[j] == VR_ZHEAD || vr[j] >= N_VR || !isfinite(values[j])) {
+            if (s->log) s->log(s->env, 3, "logStatusError", "fmi3SetFloat64: not a settable variable or not finite");
+            return 3;
+        }
+        s->v[vr[j]] = values[j];
+    }
+    return 0;
+}
+
+int fmi3DoStep(void *i, double t, double dt, _Bool no_set_prior, _Bool *event, _Bool *terminate, _Bool *early,
+               double *last) {
+    Inst *s = i;
+    (void)no_set_prior;
+    int n_sub = (int)lround(dt / s->v[VR_DT]);
+    if (n_sub < 1) n_sub = 1;
+    double h = dt / n_sub;
+    for (int k = 0; k < n_sub; k++) {
+        double f = force_n(s);
+        s->vz += h * (s->v[VR_FUP] - s->v[VR_C] * s->vz - f) / s->v[VR_M];
+        s->z += h * s->vz;
+    }
+    outputs(s);
+    s->v[VR_TIME] = t + dt;
+    *event = 0; *terminate = 0; *early = 0; *last = t + dt;
+    return 0;
+}
+'''
+
+_XML3 = '''<?xml version="1.0" encoding="UTF-8"?>
+<fmiModelDescription fmiVersion="3.0" modelName="their_pantograph3" description="one-mass pantograph (test)"
+  instantiationToken="{5f0c5a3e-7d2b-4c55-9a61-3c1e2b7d9f40}" generationTool="hand-written C">
+  <CoSimulation modelIdentifier="their_pantograph3" canHandleVariableCommunicationStepSize="true"/>
+  <UnitDefinitions>
+    <Unit name="kN"><BaseUnit kg="1" m="1" s="-2" factor="1000"/></Unit>
+    <Unit name="N"><BaseUnit kg="1" m="1" s="-2"/></Unit>
+    <Unit name="mm"><BaseUnit m="1" factor="0.001"/></Unit>
+    <Unit name="mm/s"><BaseUnit m="1" s="-1" factor="0.001"/></Unit>
+    <Unit name="kg"><BaseUnit kg="1"/></Unit>
+    <Unit name="N.s/m"><BaseUnit kg="1" s="-1"/></Unit>
+    <Unit name="N/m"><BaseUnit kg="1" s="-2"/></Unit>
+    <Unit name="s"><BaseUnit s="1"/></Unit>
+  </UnitDefinitions>
+  <ModelVariables>
+    <Float64 name="time" valueReference="0" causality="independent" variability="continuous"/>
+    <Float64 name="zWire" valueReference="1" causality="input" unit="mm" start="0"/>
+    <Float64 name="vWire" valueReference="2" causality="input" unit="mm/s" start="0"/>
+    <Float64 name="Fc" valueReference="3" causality="output" unit="kN" initial="calculated"/>
+    <Float64 name="zHead" valueReference="4" causality="output" unit="mm" initial="calculated"/>
+    <Float64 name="m" valueReference="5" causality="parameter" variability="fixed" unit="kg" start="10"/>
+    <Float64 name="F_up" valueReference="6" causality="parameter" variability="fixed" unit="N" start="120"/>
+    <Float64 name="c" valueReference="7" causality="parameter" variability="fixed" unit="N.s/m" start="50"/>
+    <Float64 name="k" valueReference="8" causality="parameter" variability="fixed" unit="N/m" start="50000"/>
+    <Float64 name="dt_int" valueReference="9" causality="parameter" variability="fixed" unit="s" start="0.0005"/>
+  </ModelVariables>
+  <ModelStructure>
+    <Output valueReference="3"/>
+    <Output valueReference="4"/>
+    <InitialUnknown valueReference="3"/>
+    <InitialUnknown valueReference="4"/>
+  </ModelStructure>
+</fmiModelDescription>
+'''
+
+
+def their_pantograph_fmi3(out: Path) -> Path:
+    """The hand-written FMI 3.0 C pantograph (gcc), as out/their_pantograph3.fmu. fmpy binds every
+    FMI 3.0 function at load: those this model does not implement return fmi3Error."""
+    import subprocess
+
+    from fmpy.fmi3 import _FMU3
+
+    out = Path(out)
+    work = out / "their_pantograph3"
+    (work / "binaries" / "x86_64-linux").mkdir(parents=True, exist_ok=True)
+    done = {"fmi3GetVersion", "fmi3SetDebugLogging", "fmi3InstantiateCoSimulation", "fmi3FreeInstance",
+            "fmi3EnterInitializationMode", "fmi3ExitInitializationMode", "fmi3Terminate", "fmi3Reset",
+            "fmi3GetFloat64", "fmi3SetFloat64", "fmi3DoStep"}
+    stubs = "".join(f"int {n}(void) {{ return 3; }}\n" for n in sorted(dir(_FMU3)) if n.startswith("fmi3")
+                    and n not in done)
+    src = work / "their_pantograph3.c"
+    src.write_text(_C3 + "\n/* not implemented: fmi3Error */\n" + stubs)
+    lib = work / "binaries" / "x86_64-linux" / "their_pantograph3.so"
+    subprocess.run(["gcc", "-shared", "-fPIC", "-O2", "-std=c99", "-o", str(lib), str(src), "-lm"], check=True)
+    fmu = out / "their_pantograph3.fmu"
+    with zipfile.ZipFile(fmu, "w", zipfile.ZIP_DEFLATED) as z:
+        z.writestr("modelDescription.xml", _XML3)
+        z.write(lib, "binaries/x86_64-linux/their_pantograph3.so")
+        z.write(src, "sources/their_pantograph3.c")
+    return fmu

@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from foreign_fmus import NOMINAL_MM, renamed_fmi3, their_pantograph
+from foreign_fmus import NOMINAL_MM, renamed_fmi3, their_pantograph, their_pantograph_fmi3
 from orchestrator import fastloop, hil_coupling, master, portmap, results, scenario, sweep
 from orchestrator.run import ensure_fmus, run_scenario
 
@@ -171,6 +171,36 @@ def test_an_fmi3_catenary_of_other_names_gives_the_fmi2_numbers(tmp_path, fmus):
     assert any(note in str(w.message) for w in caught)
     assert np.array_equal(results.read(tmp_path / "fast")["pantograph1.strip[1].force"],
                           ref["pantograph1.strip[1].force"])
+
+
+def test_a_hand_written_fmi3_pantograph_in_kn_and_mm_gives_the_same_physics_behind_our_ports(tmp_path, fmus):
+    """A C FMI 3.0 pantograph of its own (tests/foreign_fmus.py: kN, mm, its own FMI layer) against
+    the same one-mass model behind our ports (the pythonfmu double spring_pantograph, FMI 2.0)."""
+    from test_orchestrator_doubles import build
+
+    c3 = their_pantograph_fmi3(tmp_path)
+    ports = {"strip[1].force": "Fc", "strip[1].z_wire": "zWire", "strip[1].vz_wire": "vWire", "strip[1].z": "zHead",
+             "step": "dt_int"}
+
+    def with_pantograph(fmu, ports=None):
+        sc = _scenario(pantograph=fmu, ports=ports)
+        sc.pantographs[0].preset = "test"  # the double's only preset
+        return sc
+
+    ours = run_scenario(with_pantograph(build("spring_pantograph")), tmp_path / "ours", plots=False, progress=False,
+                        fmus=fmus)
+    mapped = run_scenario(with_pantograph(c3, ports), tmp_path / "theirs", plots=False, progress=False, fmus=fmus,
+                          loop="fast")
+    assert ours.report.ok and mapped.report.ok, mapped.report.reason
+    a, b = results.read(tmp_path / "ours"), results.read(tmp_path / "theirs")
+    assert np.max(np.abs(a["pantograph1.strip[1].force"] - b["pantograph1.strip[1].force"])) <= FORCE_ATOL
+    assert np.max(np.abs(a["pantograph1.strip[1].z"] - b["pantograph1.strip[1].z"])) <= 1e-12
+    assert np.ptp(a["pantograph1.strip[1].force"]) > 20.0  # the span passing moves it
+    _close_stats(ours.stats, mapped.stats)
+    meta = results.read_meta(tmp_path / "theirs")
+    assert meta["fmus"]["pantograph1"]["generation_tool"] == "hand-written C"
+    assert "run by the master, not the fast loop: it does not do FMI 3.0 (pantograph1: their_pantograph3.fmu)" \
+        in meta["notes"]
 
 
 # --- refusals: one error line per failure, naming our port and the rule ----------------------
