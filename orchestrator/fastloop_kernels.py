@@ -64,7 +64,8 @@ CALL_DO_STEP, CALL_GET, CALL_SET = 0, 1, 2
 
 
 @njit(cache=True)
-def set_strip_inputs(p, pan_fn, pan_comp, pan_in_vr, pan_in, contact_of, n_strips, zv, pan_conv, pan_in_conv, pan_in_raw):
+def set_strip_inputs(p, pan_fn, pan_comp, pan_in_vr, pan_in, contact_of, n_strips, zv, pan_conv, pan_in_conv,
+                     pan_in_raw):
     """Copies the catenary's contact height and vertical speed under each strip of pantograph p
     into pan_in[p] and sets them on it through fmi2SetReal (in its own units where pan_conv[p]:
     theirs = (ours - shift) / scale); returns that call's status."""

@@ -1,8 +1,9 @@
 """The co-simulation master: runs a scenario's FMUs by the coupling plan and streams the results.
 
 The master knows the FMUs only by the shared port tables (fmus.common.ports) and talks to them
-only through fmpy. An FMU of another tool comes behind a port map (orchestrator.portmap: our
-port names and SI units, FMI 2.0 or 3.0), bound and checked before any FMU is loaded. Its pieces, each in its own module:
+only through fmpy; an FMU of another tool comes behind a port map (`portmap`: our port names and
+SI units, FMI 2.0 or 3.0), bound and checked before any FMU is loaded. Its pieces, each in its
+own module:
 
 - `session`  the FMU instances of a run (fmpy), their log messages, callbacks and unpacking;
 - `coupling` the plan (which output feeds which input) and the Gauss-Seidel and Jacobi schemes;
@@ -38,12 +39,11 @@ from pathlib import Path
 from fmpy.fmi1 import FMICallException
 
 from fmus.common import ports
-from . import results as results_mod, schema
+from . import portmap, results as results_mod, schema
 from .clock import NoClock, Progress, RealTimeClock
 from .coupling import Exchange, NonFinite, Plan, plan_for, scheme as make_scheme
 from .recorder import Recorder
 from .scenario import Scenario, check
-from . import portmap
 from .session import FmuCallError, Instance, Session, SessionError, describe, status_name
 from .stop import StopRequest
 

@@ -226,7 +226,9 @@ static void outputs(Inst *s) {
 }
 
 const char *fmi3GetVersion(void) { return "3.0"; }
-int fmi3SetDebugLogging(void *i, _Bool on, size_t n, const char *const c[]) { (void)i; (void)on; (void)n; (void)c; return 0; }
+int fmi3SetDebugLogging(void *i, _Bool on, size_t n, const char *const c[]) {
+    (void)i; (void)on; (void)n; (void)c; return 0;
+}
 
 void *fmi3InstantiateCoSimulation(const char *name, const char *token, const char *res, _Bool visible, _Bool logging,
                                   _Bool event_mode, _Bool early_return, const unsigned *req, size_t n_req, void *env,

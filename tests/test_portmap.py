@@ -150,7 +150,8 @@ def test_an_fmi3_catenary_of_other_names_gives_the_fmi2_numbers(tmp_path, fmus):
 
     def with_catenary(fmu, ports=None):
         sc = _scenario()
-        sc.catenary_fmu, sc.catenary_ports = str(fmu), portmap.parse(ports, "catenary", "[catenary.ports]") if ports else None
+        sc.catenary_fmu = str(fmu)
+        sc.catenary_ports = portmap.parse(ports, "catenary", "[catenary.ports]") if ports else None
         return sc
 
     master.run(_scenario(), fmus, out=tmp_path / "fmi2")
