@@ -3,7 +3,8 @@
 `run(scenario, fmus)` runs the coupled system of orchestrator.master.run and starts it the same
 way (master.started: the results folder claimed, the FMUs loaded, checked, instantiated and
 initialised through orchestrator.session, the first exchange), then steps it in a numba loop
-(fastloop_kernels.run_block) that calls the FMUs' fmi2DoStep / fmi2GetReal / fmi2SetReal through
+(fastloop_kernels.run_block) that calls the FMUs' fmi2DoStep / fmi2GetReal / fmi2SetReal (or their
+FMI 3.0 fmi3DoStep / fmi3GetFloat64 / fmi3SetFloat64) through
 their function pointers, with fewer calls per step than the master (the constant speed is not set
 again, the recorded catenary outputs come in the coupling's fmi2GetReal; the FMUs have no direct
 feedthrough, so the order of those reads does not matter). The same inputs reach the FMUs in the
@@ -22,7 +23,8 @@ checks for SIGINT / SIGTERM (stop.StopRequest) and, with `out`, appends the bloc
 `fast`). A run stopped by a signal keeps every completed step and run.json says so. No real-time
 pacing, progress bar, per-FMU timing or inserted FMUs: for those, the master (`unsupported` says
 which a call asks for). An FMU behind a port map (orchestrator.portmap) is converted to our
-units inside the loop; an FMI 3.0 FMU runs by the master (`master_only`).
+units inside the loop; an FMI 3.0 FMU is called by its fmi3DoStep / fmi3GetFloat64 /
+fmi3SetFloat64 (`master_only` names what the loop cannot call: nothing of FMI 2.0 or 3.0).
 """
 
 from __future__ import annotations
@@ -43,6 +45,7 @@ from .session import Instance, SessionError, describe
 from .stop import StopRequest
 
 _CALLS = ["fmi2DoStep", "fmi2GetReal", "fmi2SetReal"]
+_CALLS3 = ["fmi3DoStep", "fmi3GetFloat64", "fmi3SetFloat64"]
 LOOP = "fast"
 _kernels = None
 
@@ -90,7 +93,7 @@ def unsupported(realtime: bool = False, progress: bool | None = None, inject=Non
 
 
 def master_only(scenario: Scenario, fmus: dict[str, Path]) -> str | None:
-    """What of the scenario's FMUs the fast loop cannot step (it calls FMI 2.0 by address), or None."""
+    """What of the scenario's FMUs the fast loop cannot step (it calls FMI 2.0 and 3.0 by address), or None."""
     try:
         paths = master._fmu_paths(scenario, fmus)
     except master.MasterError:
@@ -100,15 +103,17 @@ def master_only(scenario: Scenario, fmus: dict[str, Path]) -> str | None:
             version = describe(role, path).fmiVersion
         except SessionError:
             return None
-        if not version.startswith("2"):
+        if not version.startswith(("2", "3")):
             return f"FMI {version} ({role}: {Path(path).name})"
     return None
 
 
 def _addresses(inst: Instance) -> np.ndarray:
-    """The addresses of an instance's fmi2DoStep, fmi2GetReal, fmi2SetReal (fmpy's loaded functions)."""
+    """The addresses of an instance's fmi2DoStep, fmi2GetReal, fmi2SetReal (FMI 3.0: fmi3DoStep,
+    fmi3GetFloat64, fmi3SetFloat64; fmpy's loaded functions)."""
     f = inst.fmu._functions
-    return np.array([ctypes.cast(f[name], ctypes.c_void_p).value for name in _CALLS], dtype=np.int64)
+    return np.array([ctypes.cast(f[name], ctypes.c_void_p).value for name in (_CALLS3 if inst.fmi3 else _CALLS)],
+                    dtype=np.int64)
 
 
 # --- the run ---------------------------------------------------------------------------------
@@ -133,8 +138,8 @@ def run(scenario: Scenario, fmus: dict[str, Path], out: Path | None = None, bloc
     """Run a scenario with the given FMU files ({fmu name: path}), its results into `out` when
     given (see the module docstring); errors as master.run. stop_at_step is for tests: stop as
     SIGINT would, before that step. `notes`: said in run.json besides the scenario check's.
-    A system the loop cannot call by fmi2 address (an FMI 3.0 FMU) runs by the master instead,
-    and run.json says so (the master's report then, without `data`)."""
+    A system the loop cannot call by address (`master_only`) runs by the master instead, and
+    run.json says so (the master's report then, without `data`)."""
     why = master_only(scenario, fmus)
     if why is not None:
         return master.run(scenario, fmus, out=out, progress=False, stop_at_step=stop_at_step, overwrite=overwrite,
@@ -176,12 +181,15 @@ class _Kernel:
     pan_in_raw: np.ndarray = None
     pan_force_conv: np.ndarray = None  # (P, 2, S)
     pan_force_raw: np.ndarray = None
+    cat3: bool = False  # FMI 3.0 FMUs
+    pan3: np.ndarray = None  # (P,) bool
 
     def args(self) -> tuple:
         return (self.cat_fn, self.cat_comp, self.zv_vr, self.zv, self.force_vr, self.forces, self.pan_fn,
                 self.pan_comp, self.pan_in_vr, self.pan_in, self.pan_force_vr, self.pan_force, self.contact_of,
                 self.n_strips, self.cat_conv, self.zv_conv, self.zv_raw, self.force_conv, self.force_raw,
-                self.pan_conv, self.pan_in_conv, self.pan_in_raw, self.pan_force_conv, self.pan_force_raw)
+                self.pan_conv, self.pan_in_conv, self.pan_in_raw, self.pan_force_conv, self.pan_force_raw, self.cat3,
+                self.pan3)
 
     def first_row(self, K: int) -> np.ndarray:
         """The recorded values after initialisation and the first exchange (all columns but time)."""
@@ -235,7 +243,7 @@ class _Kernel:
                    pan_conv=np.array([bool(np.any(pan_in_conv[p] != identity) or np.any(pan_force_conv[p] != identity))
                                       for p in range(P)], dtype=np.bool_),
                    pan_in_conv=pan_in_conv, pan_in_raw=np.zeros((P, 2 * S)), pan_force_conv=pan_force_conv,
-                   pan_force_raw=np.zeros((P, S)),
+                   pan_force_raw=np.zeros((P, S)), cat3=cat.fmi3, pan3=np.array([s.fmi3 for s in pans], dtype=np.bool_),
                    pan_fn=np.array([_addresses(s) for s in pans], dtype=np.int64).reshape(P, 3),
                    pan_comp=np.array([int(s.fmu.component) for s in pans], dtype=np.int64),
                    pan_in_vr=pan_in_vr, pan_in=np.zeros((P, 2 * S)), pan_force_vr=pan_force_vr,
@@ -253,7 +261,9 @@ def _failure(k, kern: _Kernel, st: int, who: int, call: int, step: int, h: float
             bad = [schema.force_column(who + 1, s + 1) for s in range(int(kern.n_strips[who]))
                    if not np.isfinite(kern.pan_force[who, s])]
         return master.End.non_finite(bad, step, h)
-    return master.End.fmi_error(FMICallException(function=_CALLS[call], status=st), insts[who + 1], step, h)
+    inst = insts[who + 1]
+    return master.End.fmi_error(FMICallException(function=(_CALLS3 if inst.fmi3 else _CALLS)[call], status=st), inst,
+                                step, h)
 
 
 def _run(system, k, writer, block_steps: int, stop: StopRequest, notes: list) -> FastRun:

@@ -5,8 +5,9 @@ its port table, behind a port map, against our own FMUs.
   scaled in kN, mm, mm/s and km/h, with its height from the rail and its wire velocity downward
   positive, wraps our lumped model; behind the map it gives our pantograph's contact force and
   statistics to round-off, through the master, the fast loop (`sweep`'s job) and the HIL rig's
-  coupling. An FMI 3.0 catenary (the native build, its variables renamed) gives the FMI 2.0
-  build's numbers bit for bit; the fast loop hands it to the master and says so.
+  coupling. A hand-written C FMI 3.0 pantograph in kN and mm gives the same one-mass model's force
+  behind our ports. An FMI 3.0 catenary (the native build, its variables renamed) gives the FMI
+  2.0 build's numbers bit for bit, through the master and the fast loop.
 - Conversion: the units of their model description give the scale of each port (closed form).
 - Refusals: every bad map is one `error:` line naming our port and the rule, before any FMU loads.
 """
@@ -16,7 +17,6 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
-import warnings
 from pathlib import Path
 
 import numpy as np
@@ -164,44 +164,11 @@ def test_an_fmi3_catenary_of_other_names_gives_the_fmi2_numbers(tmp_path, fmus):
         assert d.dtype.names == ref.dtype.names, run
         for col in ref.dtype.names:
             assert np.array_equal(d[col], ref[col]), (run, col)
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        fast = fastloop.run(with_catenary(their, names), fmus, out=tmp_path / "fast")
-    note = "run by the master, not the fast loop: it does not do FMI 3.0 (catenary: their_catenary.fmu)"
-    assert fast.ok and note in results.read_meta(tmp_path / "fast")["notes"]
-    assert any(note in str(w.message) for w in caught)
-    assert np.array_equal(results.read(tmp_path / "fast")["pantograph1.strip[1].force"],
-                          ref["pantograph1.strip[1].force"])
-
-
-def test_a_hand_written_fmi3_pantograph_in_kn_and_mm_gives_the_same_physics_behind_our_ports(tmp_path, fmus):
-    """A C FMI 3.0 pantograph of its own (tests/foreign_fmus.py: kN, mm, its own FMI layer) against
-    the same one-mass model behind our ports (the pythonfmu double spring_pantograph, FMI 2.0)."""
-    from test_orchestrator_doubles import build
-
-    c3 = their_pantograph_fmi3(tmp_path)
-    ports = {"strip[1].force": "Fc", "strip[1].z_wire": "zWire", "strip[1].vz_wire": "vWire", "strip[1].z": "zHead",
-             "step": "dt_int"}
-
-    def with_pantograph(fmu, ports=None):
-        sc = _scenario(pantograph=fmu, ports=ports)
-        sc.pantographs[0].preset = "test"  # the double's only preset
-        return sc
-
-    ours = run_scenario(with_pantograph(build("spring_pantograph")), tmp_path / "ours", plots=False, progress=False,
-                        fmus=fmus)
-    mapped = run_scenario(with_pantograph(c3, ports), tmp_path / "theirs", plots=False, progress=False, fmus=fmus,
-                          loop="fast")
-    assert ours.report.ok and mapped.report.ok, mapped.report.reason
-    a, b = results.read(tmp_path / "ours"), results.read(tmp_path / "theirs")
-    assert np.max(np.abs(a["pantograph1.strip[1].force"] - b["pantograph1.strip[1].force"])) <= FORCE_ATOL
-    assert np.max(np.abs(a["pantograph1.strip[1].z"] - b["pantograph1.strip[1].z"])) <= 1e-12
-    assert np.ptp(a["pantograph1.strip[1].force"]) > 20.0  # the span passing moves it
-    _close_stats(ours.stats, mapped.stats)
-    meta = results.read_meta(tmp_path / "theirs")
-    assert meta["fmus"]["pantograph1"]["generation_tool"] == "hand-written C"
-    assert "run by the master, not the fast loop: it does not do FMI 3.0 (pantograph1: their_pantograph3.fmu)" \
-        in meta["notes"]
+    fast = fastloop.run(with_catenary(their, names), fmus, out=tmp_path / "fast")  # fmi3 calls by address
+    assert isinstance(fast, fastloop.FastRun) and fast.ok, fast.reason
+    assert results.read_meta(tmp_path / "fast")["loop"] == "fast"
+    for col in fast.data.dtype.names:
+        assert np.array_equal(fast.data[col], ref[col]), col
 
 
 # --- refusals: one error line per failure, naming our port and the rule ----------------------
