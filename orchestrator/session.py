@@ -156,6 +156,8 @@ class Block:
         self.converted = kind == "Real" and bool(np.any(self.scale != 1.0) or np.any(self.shift != 0.0))
         self._raw = raw
         self.values = np.empty(self.n) if self.converted else raw
+        # (index, scale, shift) per converted variable: scalar arithmetic, cheaper than numpy on a few ports
+        self._conv = [(j, float(a), float(b)) for j, (a, b) in enumerate(zip(self.scale, self.shift))]
 
     def get(self) -> np.ndarray:
         if self.n:
@@ -165,8 +167,9 @@ class Block:
             except FMICallException as e:
                 raise FmuCallError(self.instance, e.function, e.status) from None
             if self.converted:  # ours = scale * theirs + shift
-                np.multiply(self._raw, self.scale, out=self.values)
-                self.values += self.shift
+                buf, vals = self.buf, self.values
+                for j, a, b in self._conv:
+                    vals[j] = a * buf[j] + b
             if self.timed:
                 self.instance.io_s += time.perf_counter() - t0
         return self.values
@@ -178,8 +181,9 @@ class Block:
             if values is not None:
                 self.values[:] = values
             if self.converted:  # theirs = (ours - shift) / scale
-                np.subtract(self.values, self.shift, out=self._raw)
-                self._raw /= self.scale
+                buf, vals = self.buf, self.values
+                for j, a, b in self._conv:
+                    buf[j] = (float(vals[j]) - b) / a
             try:
                 self._set(self.instance.fmu.component, self.vr, self.n, self.buf)
             except FMICallException as e:
