@@ -272,3 +272,23 @@ def test_a_start_from_equilibrium_is_refused_with_their_pantograph(theirs):
     with pytest.raises(scenario.ScenarioError, match=r"\[run\] start = 'equilibrium' with \[\[pantograph\]\] 1 "
                                                      r"fmu = .*: the static uplift .* use start = 'rest'"):
         scenario.check(sc)
+
+
+def test_variability_and_fmi3_types_are_checked(tmp_path):
+    """Their output declared constant cannot be our continuous force; an FMI 3.0 Float32 is not our
+    Real (the loops exchange Float64)."""
+    from fmpy import read_model_description
+
+    md = read_model_description(str(their_pantograph_fmi3(tmp_path)))
+    ports = {"strip[1].force": "Fc", "strip[1].z_wire": "zWire", "strip[1].vz_wire": "vWire"}
+    entries = portmap.parse(ports, "pantograph", "[pantograph.ports]")
+    v = {x.name: x for x in md.modelVariables}
+    v["Fc"].variability = "constant"
+    v["zWire"].type = "Float32"
+    with pytest.raises(portmap.PortMapError) as e:
+        portmap.bind(md, "pantograph", entries, 1, "[[pantograph]] 1", "their_pantograph3.fmu")
+    assert e.value.lines == [
+        "[[pantograph]] 1 port 'strip[1].z_wire' = 'zWire': type: our strip[1].z_wire is Float64, their zWire is "
+        "Float32",
+        "[[pantograph]] 1 port 'strip[1].force' = 'Fc': variability: their Fc is constant; our output "
+        "strip[1].force needs continuous or discrete"]
