@@ -22,7 +22,7 @@ import time
 import numpy as np
 
 from fmus.catenary_fe.model import FECatenary
-from fmus.catenary_fe.parameters import FEParameters
+from fmus.common.fe.parameters import FEParameters
 from fmus.common.line import preset
 
 STEP = 0.5e-3

@@ -37,7 +37,7 @@ from pathlib import Path
 import numpy as np
 
 from fmus.catenary_fe.model import FECatenary
-from fmus.catenary_fe.parameters import FEParameters
+from fmus.common.fe.parameters import FEParameters
 from fmus.catenary_fe_window.model import FEWindowCatenary
 from fmus.catenary_fe_window.parameters import WindowParameters
 from fmus.common.line import preset as line_preset

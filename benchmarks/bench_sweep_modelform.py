@@ -53,7 +53,7 @@ def bay_sag(x: float, line) -> tuple[float, float]:
 
 def coupled(case: str) -> tuple[str, list[float]]:
     from fmus.catenary_fe.model import FECatenary
-    from fmus.catenary_fe.parameters import preset as fe_preset
+    from fmus.common.fe.parameters import preset as fe_preset
     from fmus.catenary_modal.model import ModalCatenary
     from fmus.catenary_modal.parameters import ModalParameters
     from fmus.pantograph_lumped.model import LumpedPantograph
@@ -110,7 +110,7 @@ def coupled(case: str) -> tuple[str, list[float]]:
 def settled_fe_output() -> list[tuple[float, float, float]]:
     """(s, FE contact z output, displacement of the settled state) at points of a bay, 40 N held."""
     from fmus.catenary_fe.model import FECatenary
-    from fmus.catenary_fe.parameters import preset as fe_preset
+    from fmus.common.fe.parameters import preset as fe_preset
 
     line, params = fe_preset("c270")
     line = line.with_overrides(damping_alpha=8.0)  # settle in a few seconds

@@ -3,7 +3,7 @@
 REGISTRY maps an FMU name (the .fmu file name) to its builder:
 - 'catenary_modal'        pythonfmu, fmus/catenary_modal/fmu.py, class CatenaryModal (without native/)
 - 'catenary_fe'           pythonfmu, fmus/catenary_fe/fmu.py (its one PortSlave subclass)
-- 'catenary_fe_window'    pythonfmu, fmus/catenary_fe_window/fmu.py (imports fmus/catenary_fe)
+- 'catenary_fe_window'    pythonfmu, fmus/catenary_fe_window/fmu.py (the FE library is fmus/common/fe)
 - 'pantograph_lumped'     pythonfmu, fmus/pantograph_lumped/fmu.py, class PantographLumped
 - 'hil_rig'               pythonfmu, fmus/hil_rig/fmu.py, class HilRigFmu
 - 'catenary_modal_native' native C, `fmus.catenary_modal.native.build.build(out_dir, preset=None,
@@ -126,16 +126,16 @@ class NativeFmu:
 
 
 REGISTRY: dict[str, PythonFmu | NativeFmu] = {
-    # native/: the C build; the FE's static design gives a line's installed contact-wire heights
-    "catenary_modal": PythonFmu("catenary_modal", "CatenaryModal", exclude=("native",), uses=("catenary_fe",)),
+    # native/: the C build
+    "catenary_modal": PythonFmu("catenary_modal", "CatenaryModal", exclude=("native",)),
     "catenary_fe": PythonFmu("catenary_fe"),
-    "catenary_fe_window": PythonFmu("catenary_fe_window", uses=("catenary_fe",), exclude=("native",)),
+    "catenary_fe_window": PythonFmu("catenary_fe_window", exclude=("native",)),
     "pantograph_lumped": PythonFmu("pantograph_lumped", "PantographLumped"),
     "catenary_modal_native": NativeFmu("fmus.catenary_modal.native.build"),
     "hil_rig": PythonFmu("hil_rig", "HilRigFmu"),
     # --preset names its line preset; --preset/--set reach it only when it is named with --only
     "catenary_fe_window_native": NativeFmu("fmus.catenary_fe_window.native.build",
-                                           sources=("catenary_fe_window", "catenary_fe")),
+                                           sources=("catenary_fe_window",)),
 }
 
 

@@ -21,7 +21,7 @@ from fmus.common.line import LineError, load
 
 def report(line, speed_kmh: float = 300.0, force: float = 100.0, points: int = 58, preset: str = "3s-75-115",
            step: float = 0.5e-3) -> dict:
-    from fmus.catenary_fe import static as fe_static
+    from fmus.common.fe import static as fe_static
     from fmus.catenary_modal import static as modal_static
 
     d = line.design()

@@ -157,7 +157,7 @@ def stiffness_job(study: Study, label: str, model: str, preset: str | None, forc
         else np.asarray(study.stiffness_s_m, dtype=float)
     t0 = time.perf_counter()
     if model == "fe":
-        from fmus.catenary_fe import static as fe_static
+        from fmus.common.fe import static as fe_static
         from fmus.common.line import load
         line = load(study.line)
         x0 = fe_static.middle_span(line)

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from fmus.catenary_fe.model import FECatenary
-from fmus.catenary_fe.parameters import FEParameterError, FEParameters
+from fmus.common.fe.parameters import FEParameterError, FEParameters
 from fmus.common.line import preset
 
 LINE = preset("en50318").with_overrides(n_spans=4)

@@ -12,7 +12,7 @@ from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
 
 from fmus.catenary_fe.model import FECatenary
-from fmus.catenary_fe.parameters import FEParameters
+from fmus.common.fe.parameters import FEParameters
 from fmus.common.line import preset
 from fmus.common.ports import catenary_ports, static_force_ports
 

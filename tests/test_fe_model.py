@@ -7,7 +7,7 @@ import pytest
 from fmus.common.line import preset
 from fmus.common.ports import catenary_ports
 from fmus.catenary_fe.model import FECatenary, FECatenaryError
-from fmus.catenary_fe.parameters import FEParameterError, FEParameters
+from fmus.common.fe.parameters import FEParameterError, FEParameters
 
 
 @pytest.fixture(scope="module")

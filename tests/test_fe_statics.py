@@ -6,7 +6,7 @@ import pytest
 
 from fmus.common.line import GRAVITY, LineError, preset, static_loads
 from fmus.catenary_fe.model import FECatenary
-from fmus.catenary_fe.parameters import FEParameters
+from fmus.common.fe.parameters import FEParameters
 
 
 @pytest.fixture(scope="module")

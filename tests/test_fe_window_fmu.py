@@ -17,7 +17,7 @@ from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
 
 from fmus.catenary_fe.model import FECatenary
-from fmus.catenary_fe.parameters import FEParameters
+from fmus.common.fe.parameters import FEParameters
 from fmus.catenary_fe_window.model import FEWindowCatenary
 from fmus.catenary_fe_window.parameters import WindowParameters
 from fmus.common.line import preset

@@ -17,9 +17,9 @@ import pytest
 
 import fmus.common
 
-from fmus.catenary_fe.assembly import NDOF_NODE
+from fmus.common.fe.assembly import NDOF_NODE
 from fmus.catenary_fe.model import FECatenary
-from fmus.catenary_fe.parameters import FEParameters
+from fmus.common.fe.parameters import FEParameters
 from fmus.catenary_fe_window.assembly import assemble_window
 from fmus.catenary_fe_window.model import FEWindowCatenary, FEWindowError
 from fmus.catenary_fe_window.parameters import WindowParameterError, WindowParameters

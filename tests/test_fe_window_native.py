@@ -10,7 +10,7 @@ import math
 import numpy as np
 import pytest
 
-from fmus.catenary_fe.parameters import FEParameters
+from fmus.common.fe.parameters import FEParameters
 from fmus.catenary_fe_window.model import FEWindowCatenary
 from fmus.catenary_fe_window.native.binding import NativeBuildError, NativeWindow, compile_library, load_library
 from fmus.catenary_fe_window.parameters import WindowParameters

@@ -24,7 +24,7 @@ from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
 
-from fmus.catenary_fe.parameters import FEParameters
+from fmus.common.fe.parameters import FEParameters
 from fmus.catenary_fe_window.model import FEWindowCatenary
 from fmus.catenary_fe_window.native import build as native
 from fmus.catenary_fe_window.parameters import WindowParameters

@@ -8,8 +8,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from fmus.catenary_fe.assembly import assemble as fe_assemble
-from fmus.catenary_fe.parameters import FEParameters
+from fmus.common.fe.assembly import assemble as fe_assemble
+from fmus.common.fe.parameters import FEParameters
 from fmus.catenary_modal.model import ModalCatenary, kernels
 from fmus.catenary_modal.parameters import ModalParameters
 from fmus.common.line import LineError, from_table, load, preset

@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fmus.catenary_fe import static as fe_static
+from fmus.common.fe import static as fe_static
 from fmus.catenary_fe.model import FECatenary
 from fmus.catenary_modal import static as modal_static
 from fmus.catenary_modal.assembly import assemble, dense_matrices

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from fmus.catenary_fe.model import FECatenary
-from fmus.catenary_fe.parameters import FEParameters
+from fmus.common.fe.parameters import FEParameters
 from fmus.catenary_modal.assembly import shapes
 from fmus.catenary_modal.model import ModalCatenary, kernels
 from fmus.catenary_modal.parameters import ModalParameters

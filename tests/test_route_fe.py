@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 from fmus.catenary_fe import route as fe_route
-from fmus.catenary_fe import static as fe_static
-from fmus.catenary_fe.assembly import assemble
-from fmus.catenary_fe.parameters import FEParameters
+from fmus.common.fe import static as fe_static
+from fmus.common.fe.assembly import assemble
+from fmus.common.fe.parameters import FEParameters
 from fmus.common import route as R
 from fmus.common.line import GRAVITY, load as load_line
 

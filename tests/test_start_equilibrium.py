@@ -15,7 +15,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from fmus.catenary_fe import static as fe_static
+from fmus.common.fe import static as fe_static
 from fmus.catenary_fe.model import FECatenary
 from fmus.catenary_modal import static as modal_static
 from fmus.catenary_modal.model import ModalCatenary

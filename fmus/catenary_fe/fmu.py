@@ -8,7 +8,7 @@ otherwise the line preset's and the FE preset's values hold.
 Initialisation starts from the static equilibrium under `contact[k].static_force` when one of
 them is not 0 (FECatenary.start_in_static_equilibrium). Stepping, outputs, the unconverged-step
 warnings, the kernels' warm-up in initialisation (a throwaway copy of the model takes one step)
-and the restored state's checks are fmus/catenary_fe/slave.py's `FESlave`, shared with the
+and the restored state's checks are the FE library's `FESlave` (fmus/common/fe/slave.py), shared with the
 moving-window FE.
 
 Default experiment: a constant 120 N upward force at 300 km/h (the ports' start values) on the
@@ -19,11 +19,11 @@ from __future__ import annotations
 
 from pythonfmu import DefaultExperiment
 
+from ..common.fe.slave import FESlave
 from ..common.fmi import PortSlave
 from ..common.ports import Port, catenary_ports, contact, static_force_ports
 from .model import FECatenary
 from .parameters import check_size, preset as fe_preset
-from .slave import FESlave
 
 _LINE, _FE = fe_preset("c270")  # start values: the default preset's (it holds unless they are set)
 FE_PORTS = [

@@ -24,10 +24,10 @@ import scipy.sparse.linalg as spla
 from ..common.line import Line
 from ..common.ports import MAX_CONTACTS, contact
 from ..common.timestep import step_count
-from .assembly import TC, WC, WM, System, assemble, build_integrator
-from .contacts import ContactOutputs, checked_speed, read_forces
-from .kernels_loader import kernels
-from .parameters import FEParameters, preset as fe_preset
+from ..common.fe.assembly import TC, WC, WM, System, assemble, build_integrator
+from ..common.fe.contacts import ContactOutputs, checked_speed, read_forces
+from ..common.fe.kernels_loader import kernels
+from ..common.fe.parameters import FEParameters, preset as fe_preset
 
 
 class FECatenaryError(ValueError):

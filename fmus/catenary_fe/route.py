@@ -32,9 +32,9 @@ import scipy.sparse.linalg as spla
 
 from ..common.line import GRAVITY
 from ..common.route import Route, RouteError, Section, design as string_design, load as load_route
-from .assembly import (TC, WC, DropperLaw, Mesh, Statics, System, _prescribed_solve, assemble_on, hermite, mesh_on,
-                       wire_matrices)
-from .parameters import FEParameters
+from ..common.fe.assembly import TC, WC, DropperLaw, Mesh, Statics, System, _prescribed_solve, assemble_on, mesh_on
+from ..common.fe.element import hermite, wire_matrices
+from ..common.fe.parameters import FEParameters
 
 
 @dataclass(frozen=True)
@@ -182,7 +182,7 @@ def _contact_dofs(sysm: System, x: float) -> tuple[np.ndarray, np.ndarray]:
 def section_stiffness(sysm: System, x, force: float, max_it: int = 200) -> np.ndarray:
     """Static stiffness (N/m) of a section's contact wire (its FE system, `assemble_section`) for an
     upward `force` at each route position x inside the section, droppers slackening."""
-    from .kernels_loader import kernels
+    from ..common.fe.kernels_loader import kernels
 
     k = kernels()
     lu = spla.splu(sysm.K.tocsc())

@@ -1,5 +1,5 @@
 """Parameters to matrices for the FE moving-window catenary: the FE model's discretisation
-(fmus/catenary_fe/assembly.py, used as is) on a window of N whole spans.
+(the FE library's fmus/common/fe/assembly.py, used as is) on a window of N whole spans.
 
 Dofs: the window mesh is `build_mesh` of an N-span line, node i carrying (w_c, theta_c, w_m,
 theta_m) as in the FE model, and every node keeps its four dofs, so the state of every window
@@ -26,9 +26,9 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from ..catenary_fe.assembly import (NDOF_NODE, TC, WC, WM, DropperLaw, Integrator, Mesh, Statics, _assemble_wires,
-                                    add_supports, build_mesh, design_statics, make_integrator)
-from ..catenary_fe.parameters import FEParameters
+from ..common.fe.assembly import (NDOF_NODE, TC, WC, WM, DropperLaw, Integrator, Mesh, Statics, _assemble_wires,
+                                  add_supports, build_mesh, design_statics, make_integrator)
+from ..common.fe.parameters import FEParameters
 from ..common.line import Line
 from .parameters import WindowParameters
 

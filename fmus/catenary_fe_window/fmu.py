@@ -11,7 +11,7 @@ C270 line for 5 s, from two spans into the 20-span section.
 
 Stepping, outputs, the unconverged-step warnings, the kernels' warm-up in initialisation (a
 throwaway copy of the model takes one step) and the checks of a restored state's dropper segments
-and counters are the full FE's (fmus/catenary_fe/slave.py: `FESlave`); this slave adds the checks
+and counters are the FE library's (fmus/common/fe/slave.py: `FESlave`), shared with the full FE; this slave adds the checks
 of the window's position.
 """
 
@@ -22,7 +22,7 @@ from dataclasses import replace
 import numpy as np
 from pythonfmu import DefaultExperiment
 
-from ..catenary_fe.slave import FESlave
+from ..common.fe.slave import FESlave
 from ..common.fmi import PortSlave
 from ..common.ports import Port, catenary_ports
 from .model import FEWindowCatenary

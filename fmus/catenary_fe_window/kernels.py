@@ -1,6 +1,6 @@
 """Numba kernels of the FE moving-window catenary: the shift of the window's state.
 
-The Newmark step itself is the FE model's kernel (fmus/catenary_fe/kernels.py: advance,
+The Newmark step itself is the FE library's kernel (fmus/common/fe/kernels.py: advance,
 contact_outputs), called on the window's arrays. Arrays and scalars only; imports only numpy
 and numba (loaded through fmus/common/numba_cache.py).
 

@@ -1,6 +1,6 @@
 """The FE moving-window catenary as a plain Python object, usable without any FMU.
 
-`FEWindowCatenary` is the FE model of fmus/catenary_fe (its elements, static design and Newmark
+`FEWindowCatenary` is the FE library's model (fmus/common/fe: its elements, static design and Newmark
 kernel) on a window of N whole spans that moves with the train. The window's first span s0 is
 chosen so that the span holding the leading contact point has `spans_ahead` spans ahead of it:
 
@@ -33,9 +33,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ..catenary_fe.contacts import ContactOutputs, checked_speed, read_forces
-from ..catenary_fe.kernels_loader import kernels as fe_kernels
-from ..catenary_fe.parameters import FEParameters
+from ..common.fe.contacts import ContactOutputs, checked_speed, read_forces
+from ..common.fe.element import shape_at
+from ..common.fe.kernels_loader import kernels as fe_kernels
+from ..common.fe.parameters import FEParameters
 from ..common.line import Line
 from ..common.numba_cache import load_kernels
 from ..common.ports import MAX_CONTACTS, contact
@@ -261,10 +262,7 @@ class FEWindowCatenary(ContactOutputs):
         xn = self._xn
         out = np.zeros(xl.size)
         inside = (xl >= 0) & (xl <= xn[-1])
-        e = np.clip(np.searchsorted(xn, xl, side="right") - 1, 0, xn.size - 2)
-        l = xn[e + 1] - xn[e]
-        s = (xl - xn[e]) / l
-        N = (1 - 3 * s**2 + 2 * s**3, l * (s - 2 * s**2 + s**3), 3 * s**2 - 2 * s**3, l * (-s**2 + s**3))
+        e, N = shape_at(xn, xl)
         for Nm, nodes, c in zip(N, (e, e, e + 1, e + 1), (0, 1, 0, 1)):
             out += Nm * self.u[NDOF_NODE * nodes + off + c]
         return np.where(inside, out, 0.0)

@@ -1,7 +1,7 @@
 """Parameters of the FE moving-window catenary and its named presets.
 
 The physical line is a `fmus.common.line.Line` and the discretisation (element length, step,
-Newmark constants, dropper law) an `fmus.catenary_fe.parameters.FEParameters`, both shared with
+Newmark constants, dropper law) an `fmus.common.fe.parameters.FEParameters`, both shared with
 the full FE model; this module owns only what the window adds: how many whole spans it holds,
 how many of them lie ahead of the pantograph, and what its ends are where they are not the
 section's own.
@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from ..catenary_fe.parameters import FEParameters, preset as fe_preset
+from ..common.fe.parameters import FEParameters, preset as fe_preset
 from ..common.line import Line
 
 MIN_SPANS, MAX_SPANS = 3, 7

@@ -107,7 +107,7 @@ def main(args) -> int:
         L = line.span_length
         s = np.linspace(0.0, L, int(args.points))
         if model == "fe":
-            from ..catenary_fe import static as fe_static
+            from ..common.fe import static as fe_static
             x0 = fe_static.middle_span(line)
             k, slack_x = fe_static.stiffness(line, x0 + s, float(args.force), slack=True)
             res = {"stiffness": k, "n_slack": np.array([len(v) for v in slack_x])}

@@ -35,7 +35,7 @@ tension and the messenger clamp's weight, hangs at e - M(x) / T_m (M the bending
 supported span under those loads). A dropper's stretched length is the messenger height minus the
 contact wire's design height; its unstretched length L is that minus its static elongation T / k
 (for an axial stiffness EA: L = stretched / (1 + T / EA), and k = EA / L). Every model uses these
-per-dropper stiffnesses (`Line.dropper_k`). The FE's static design (fmus.catenary_fe.static.design,
+per-dropper stiffnesses (`Line.dropper_k`). The FE's static design (fmus.common.fe.static.design,
 with bending stiffness) gives dropper lengths within 5 mm of these on the shipped lines: the
 messenger's bending stiffness rounds its kink at each support over sqrt(EJ / T), about 9 cm
 (tests/test_line.py).
@@ -50,7 +50,7 @@ sqrt(EJ / T) long at each hanger); both catenaries' `contact[k].z` output it.
 Installation tolerances (`dropper_height_error_std` m, at most 0.05; `dropper_height_error_seed`):
 each dropper of the section has its unstretched length off by an error drawn from
 N(0, std) with numpy's Generator(PCG64(seed)) (`Line.dropper_length_errors`). The FE static design
-hangs both wires by the droppers of the changed lengths (fmus.catenary_fe.assembly: Newton on the
+hangs both wires by the droppers of the changed lengths (fmus.common.fe.assembly: Newton on the
 piecewise-linear dropper law from the design state), so the contact wire is not at its design
 height at the droppers: a dropper shorter by e lifts the contact wire and pulls the messenger down,
 together by about e (on EN 50318 the contact wire takes 43 % of it); a dropper slack at rest is
@@ -259,7 +259,7 @@ class Line:
     def dropper_height_errors(self) -> np.ndarray:
         """Static contact-wire height (m, upward, from its design height) at every dropper of the
         section when the droppers have their length errors: the FE static design
-        (fmus.catenary_fe.static.design) with each dropper's design length changed by its error.
+        (fmus.common.fe.static.design) with each dropper's design length changed by its error.
         About minus the length error (a dropper shorter by e lifts the wire by about e); the rest is
         the wires' and droppers' elastic response to the changed dropper forces."""
         if self.dropper_height_error_std == 0:
@@ -424,7 +424,7 @@ class Line:
 
 @functools.lru_cache(maxsize=16)
 def _installed_heights(text: str) -> np.ndarray:
-    from ..catenary_fe.static import design
+    from .fe.static import design
 
     line = load(text)
     d = design(line)

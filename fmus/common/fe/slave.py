@@ -13,8 +13,8 @@ from __future__ import annotations
 import copy
 from dataclasses import replace
 
-from ..common.line import Line, LineError
-from ..common.ports import LINE_OVERRIDES, MAX_CONTACTS, contact
+from ..line import Line, LineError
+from ..ports import LINE_OVERRIDES, MAX_CONTACTS, contact
 from .parameters import FEParameters
 
 

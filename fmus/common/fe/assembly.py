@@ -1,6 +1,6 @@
-"""Parameters to matrices for the FE reference catenary (paper section 3.1): mesh, Hermite
-tensioned-beam elements, lumped clamp/arm/support elements, droppers, the static design and the
-banded effective matrix of the implicit integrator.
+"""Parameters to matrices for the FE catenaries (paper section 3.1): mesh, the wires of Hermite
+tensioned-beam elements (element.py), lumped clamp/arm/support elements, the dropper law, the
+static design and the banded effective matrix of the Newmark integrator.
 
 Degrees of freedom: one mesh of nodes shared by both wires (nodes at every support and dropper,
 equal elements in between no longer than `element_length`); node i carries, in this order,
@@ -26,46 +26,13 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from ..common.line import GRAVITY, Line, LineError
+from ..line import GRAVITY, Line, LineError
+from .element import wire_matrices
 from .parameters import FEParameters
 
 NDOF_NODE = 4
 WC, TC, WM, TM = 0, 1, 2, 3  # dof offsets inside a node: contact w, theta; messenger w, theta
 BANDWIDTH = 5
-
-
-# --- elements (Hermite cubic tensioned Euler-Bernoulli beam) ---------------------------------------
-
-def beam_stiffness(l: float, tension: float, ej: float) -> np.ndarray:
-    """4x4 stiffness of a tensioned beam element [w1, t1, w2, t2]: bending EJ w'''' plus the tension
-    (geometric) part -T w'', both from the Hermite cubics."""
-    kb = ej / l**3 * np.array([[12, 6 * l, -12, 6 * l],
-                               [6 * l, 4 * l * l, -6 * l, 2 * l * l],
-                               [-12, -6 * l, 12, -6 * l],
-                               [6 * l, 2 * l * l, -6 * l, 4 * l * l]])
-    kt = tension / (30 * l) * np.array([[36, 3 * l, -36, 3 * l],
-                                        [3 * l, 4 * l * l, -3 * l, -l * l],
-                                        [-36, -3 * l, 36, -3 * l],
-                                        [3 * l, -l * l, -3 * l, 4 * l * l]])
-    return kb + kt
-
-
-def beam_mass(l: float, rho_a: float) -> np.ndarray:
-    """4x4 consistent mass of a Hermite beam element."""
-    return rho_a * l / 420.0 * np.array([[156, 22 * l, 54, -13 * l],
-                                         [22 * l, 4 * l * l, 13 * l, -3 * l * l],
-                                         [54, 13 * l, 156, -22 * l],
-                                         [-13 * l, -3 * l * l, -22 * l, 4 * l * l]])
-
-
-def beam_uniform_load(l: float, q: float) -> np.ndarray:
-    """Consistent nodal loads of a uniform load q (N/m) on one element."""
-    return q * l * np.array([0.5, l / 12.0, 0.5, -l / 12.0])
-
-
-def hermite(xi: float, l: float) -> np.ndarray:
-    """Hermite cubic shape functions at xi in [0, 1] of an element of length l."""
-    return np.array([1 - 3 * xi**2 + 2 * xi**3, l * (xi - 2 * xi**2 + xi**3), 3 * xi**2 - 2 * xi**3, l * (-xi**2 + xi**3)])
 
 
 # --- mesh ------------------------------------------------------------------------------------------
@@ -182,26 +149,6 @@ class System:
                            (np.concatenate([self.drop_m, self.drop_c]), np.concatenate([cols, cols]))),
                           shape=(self.n, nd))
         return B.tocsc()
-
-
-def wire_matrices(x: np.ndarray, tension: float, mass_per_length: float, bending_stiffness: float):
-    """Stiffness, consistent mass (sparse, 2 dofs per node: deflection, rotation) and gravity load
-    vector of one tensioned beam on the nodes x."""
-    nn = x.size
-    lengths = np.diff(x)
-    rows, cols, kv, mv = [], [], [], []
-    fg = np.zeros(2 * nn)
-    for e, l in enumerate(lengths):
-        idx = np.array([2 * e, 2 * e + 1, 2 * e + 2, 2 * e + 3])
-        rows.append(np.repeat(idx, 4))
-        cols.append(np.tile(idx, 4))
-        kv.append(beam_stiffness(l, tension, bending_stiffness).ravel())
-        mv.append(beam_mass(l, mass_per_length).ravel())
-        fg[idx] += beam_uniform_load(l, -mass_per_length * GRAVITY)
-    r, c = np.concatenate(rows), np.concatenate(cols)
-    K = sp.coo_matrix((np.concatenate(kv), (r, c)), shape=(2 * nn, 2 * nn)).tocsc()
-    M = sp.coo_matrix((np.concatenate(mv), (r, c)), shape=(2 * nn, 2 * nn)).tocsc()
-    return K, M, fg
 
 
 def _assemble_wires(mesh: Mesh, line: Line):

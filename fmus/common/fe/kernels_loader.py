@@ -1,9 +1,9 @@
-"""The FE kernels (fmus/catenary_fe/kernels.py), loaded once per process through
+"""The FE kernels (fmus/common/fe/kernels.py), loaded once per process through
 fmus/common/numba_cache.py, so numba's on-disk cache survives a fresh FMU unpacking."""
 
 from __future__ import annotations
 
-from ..common.numba_cache import kernels_beside
+from ..numba_cache import kernels_beside
 
 
 def kernels():

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..common.line import Line, load
+from ..line import Line, load
 from .assembly import assemble
 from .parameters import FEParameters
 
@@ -60,7 +60,7 @@ def middle_span(line: Line) -> float:
 def stiffness(line, x, force: float, params: FEParameters | None = None, slack: bool = False):
     """Static stiffness (N/m) of the contact wire for an upward `force` (N) at each line position x;
     with slack=True also the positions of the slack droppers of each solve."""
-    from .model import FECatenary
+    from ...catenary_fe.model import FECatenary
 
     line = load(line) if not isinstance(line, Line) else line
     if not (np.isfinite(force) and force > 0):

@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-from ..common.ports import MAX_CONTACTS, contact
+from ..ports import MAX_CONTACTS, contact
 
 
 def checked_speed(speed, wave_speed: float, line_name: str, error: type[Exception], forward_only: str = "") -> float:

@@ -1,0 +1,78 @@
+"""The FE library's element (paper section 3.1): the Hermite cubic tensioned Euler-Bernoulli beam.
+
+`hermite` is the one Python definition of the shape functions on [0, 1] of an element of length
+l, for interpolation of a wire's deflection (N1 w1 + N2 t1 + N3 w2 + N4 t2) and for consistent
+point loads; `shape_at` finds the element of a mesh holding x and evaluates them there. The
+element matrices (tension + bending stiffness, consistent mass, consistent uniform load) are their
+integrals. The numba kernels (kernels.py: `shape`, `shape_dx`) carry their own copy of the same
+polynomials, because a kernels file is loaded outside its package and imports nothing of it;
+tests/test_fe_beam.py checks the two against each other.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+
+from ..line import GRAVITY
+
+
+def hermite(xi, l):
+    """Hermite cubic shape functions at xi in [0, 1] (a number or an array) of an element of length
+    l: the array (N1, N2, N3, N4) of the dofs (w1, theta1, w2, theta2)."""
+    return np.array([1 - 3 * xi**2 + 2 * xi**3, l * (xi - 2 * xi**2 + xi**3), 3 * xi**2 - 2 * xi**3, l * (-xi**2 + xi**3)])
+
+
+def shape_at(xn: np.ndarray, x):
+    """(e, N): the element e of the mesh nodes xn holding each x (clamped to the mesh; a number
+    or an array) and the Hermite shape functions of that element at x."""
+    e = np.clip(np.searchsorted(xn, x, side="right") - 1, 0, xn.size - 2)
+    l = xn[e + 1] - xn[e]
+    return e, hermite((x - xn[e]) / l, l)
+
+
+def beam_stiffness(l: float, tension: float, ej: float) -> np.ndarray:
+    """4x4 stiffness of a tensioned beam element [w1, t1, w2, t2]: bending EJ w'''' plus the tension
+    (geometric) part -T w'', both from the Hermite cubics."""
+    kb = ej / l**3 * np.array([[12, 6 * l, -12, 6 * l],
+                               [6 * l, 4 * l * l, -6 * l, 2 * l * l],
+                               [-12, -6 * l, 12, -6 * l],
+                               [6 * l, 2 * l * l, -6 * l, 4 * l * l]])
+    kt = tension / (30 * l) * np.array([[36, 3 * l, -36, 3 * l],
+                                        [3 * l, 4 * l * l, -3 * l, -l * l],
+                                        [-36, -3 * l, 36, -3 * l],
+                                        [3 * l, -l * l, -3 * l, 4 * l * l]])
+    return kb + kt
+
+
+def beam_mass(l: float, rho_a: float) -> np.ndarray:
+    """4x4 consistent mass of a Hermite beam element."""
+    return rho_a * l / 420.0 * np.array([[156, 22 * l, 54, -13 * l],
+                                         [22 * l, 4 * l * l, 13 * l, -3 * l * l],
+                                         [54, 13 * l, 156, -22 * l],
+                                         [-13 * l, -3 * l * l, -22 * l, 4 * l * l]])
+
+
+def beam_uniform_load(l: float, q: float) -> np.ndarray:
+    """Consistent nodal loads of a uniform load q (N/m) on one element."""
+    return q * l * np.array([0.5, l / 12.0, 0.5, -l / 12.0])
+
+
+def wire_matrices(x: np.ndarray, tension: float, mass_per_length: float, bending_stiffness: float):
+    """Stiffness, consistent mass (sparse, 2 dofs per node: deflection, rotation) and gravity load
+    vector of one tensioned beam on the nodes x."""
+    nn = x.size
+    lengths = np.diff(x)
+    rows, cols, kv, mv = [], [], [], []
+    fg = np.zeros(2 * nn)
+    for e, l in enumerate(lengths):
+        idx = np.array([2 * e, 2 * e + 1, 2 * e + 2, 2 * e + 3])
+        rows.append(np.repeat(idx, 4))
+        cols.append(np.tile(idx, 4))
+        kv.append(beam_stiffness(l, tension, bending_stiffness).ravel())
+        mv.append(beam_mass(l, mass_per_length).ravel())
+        fg[idx] += beam_uniform_load(l, -mass_per_length * GRAVITY)
+    r, c = np.concatenate(rows), np.concatenate(cols)
+    K = sp.coo_matrix((np.concatenate(kv), (r, c)), shape=(2 * nn, 2 * nn)).tocsc()
+    M = sp.coo_matrix((np.concatenate(mv), (r, c)), shape=(2 * nn, 2 * nn)).tocsc()
+    return K, M, fg
