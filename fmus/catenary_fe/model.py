@@ -1,6 +1,6 @@
 """The FE reference catenary as a plain Python object (paper section 3.1), usable without any FMU.
 
-`FECatenary` owns the assembled system (assembly.py), the Newmark integrator with its factorised
+`FECatenary` owns the assembled system (fmus/common/fe/assembly.py), the Newmark integrator with its factorised
 effective matrix and the dynamic state (displacements, velocities, accelerations from the static
 design configuration, the slack set of the droppers, the train position). Inputs: `speed` and the
 contact forces at K contact points x_train + offset_k; outputs follow fmus/common/ports.py
@@ -16,32 +16,20 @@ The whole tension section is modelled (no shift forward): a contact point must s
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-
 import numpy as np
-import scipy.sparse.linalg as spla
 
-from ..common.line import Line
-from ..common.ports import MAX_CONTACTS, contact
-from ..common.timestep import step_count
 from ..common.fe.assembly import TC, WC, WM, System, assemble, build_integrator
 from ..common.fe.contacts import ContactOutputs, checked_speed, read_forces
 from ..common.fe.kernels_loader import kernels
 from ..common.fe.parameters import FEParameters, preset as fe_preset
+from ..common.fe.static import StaticSolution, dropper_arrays, point_load_vector, static_operators, static_response, wire_field
+from ..common.line import Line
+from ..common.ports import MAX_CONTACTS, contact
+from ..common.timestep import step_count
 
 
 class FECatenaryError(ValueError):
     """A refused input or setting; the message names the quantity, its value and the rule."""
-
-
-@dataclass
-class StaticSolution:
-    """Static response to point loads on the contact wire, from the static design configuration."""
-
-    u: np.ndarray  # free-dof displacement from the design configuration
-    slack: np.ndarray  # bool per dropper
-    dropper_tension: np.ndarray  # N
-    segment: np.ndarray  # segment of the dropper law each dropper is on (-1: slack)
 
 
 class FECatenary(ContactOutputs):
@@ -112,9 +100,7 @@ class FECatenary(ContactOutputs):
         ig = self.integ
         self._kargs_a = (ig.a, self.u, self.v, self.acc, ig.M_band, ig.KwB_band, ig.c_diag, line.damping_alpha,
                          ig.chol_R, ig.chol_C, ig.chol_invd, self._xn, self._dw, self._dt)
-        law = sysm.dropper_law
-        self._law = (self._T0, np.ascontiguousarray(sysm.dropper_e0), np.ascontiguousarray(sysm.dropper_k),
-                     law.eb, law.Fb, law.ks, sysm.dropper_seg0)
+        self._law = dropper_arrays(sysm)
         self._kargs_b = (sysm.drop_c, sysm.drop_m, *self._law, ig.Z, ig.z_lo, ig.z_hi, ig.G, self.seg,
                          params.max_slack_iterations, self._rhs, self._p, self._q, self._widx, self._wA, self._wg)
 
@@ -190,21 +176,7 @@ class FECatenary(ContactOutputs):
         return WC if wire == "contact" else WM
 
     def _field(self, x, off, stat, vec):
-        mesh, dof = self.system.mesh, self.system.dof
-        out = np.zeros(x.size)
-        e = np.clip(np.searchsorted(mesh.x, x, side="right") - 1, 0, mesh.n_nodes - 2)
-        l = mesh.x[e + 1] - mesh.x[e]
-        s = (x - mesh.x[e]) / l
-        N = [1 - 3 * s**2 + 2 * s**3, l * (s - 2 * s**2 + s**3), 3 * s**2 - 2 * s**3, l * (-s**2 + s**3)]
-        nodes = [e, e, e + 1, e + 1]
-        comp = [0, 1, 0, 1]
-        for Nm, nd, c in zip(N, nodes, comp):
-            if stat is not None:
-                out += Nm * stat[nd, c]
-            if vec is not None:
-                d = dof[nd, off + c]
-                out += np.where(d >= 0, Nm * vec[np.maximum(d, 0)], 0.0)
-        return out
+        return wire_field(self.system, x, off, stat, vec)
 
     # --- FMU state -------------------------------------------------------------------------------
     def get_state(self) -> dict:
@@ -223,12 +195,7 @@ class FECatenary(ContactOutputs):
     # --- statics -----------------------------------------------------------------------------------
     def _static_operators(self):
         if self._static is None:
-            sysm = self.system
-            lu = spla.splu(sysm.K.tocsc())
-            B = sysm.dropper_matrix().toarray()
-            Z = lu.solve(B).T.copy()  # (nd, n)
-            G = Z[:, sysm.drop_m] - Z[:, sysm.drop_c]
-            self._static = (lu, np.ascontiguousarray(Z), np.ascontiguousarray(0.5 * (G + G.T)))
+            self._static = static_operators(self.system)  # lazily: needed at the start only
         return self._static
 
     def start_in_static_equilibrium(self, forces) -> None:
@@ -247,33 +214,11 @@ class FECatenary(ContactOutputs):
 
     def point_load_vector(self, x, force) -> np.ndarray:
         """Free-dof load vector of upward point forces on the contact wire at positions x."""
-        f = np.zeros(self.system.n)
-        mesh, dof = self.system.mesh, self.system.dof
-        for xi, fi in zip(np.atleast_1d(x), np.atleast_1d(force)):
-            e = int(np.clip(np.searchsorted(mesh.x, xi, side="right") - 1, 0, mesh.n_nodes - 2))
-            l = mesh.x[e + 1] - mesh.x[e]
-            s = (xi - mesh.x[e]) / l
-            N = [1 - 3 * s**2 + 2 * s**3, l * (s - 2 * s**2 + s**3), 3 * s**2 - 2 * s**3, l * (-s**2 + s**3)]
-            for Nm, d in zip(N, (dof[e, WC], dof[e, TC], dof[e + 1, WC], dof[e + 1, TC])):
-                if d >= 0:
-                    f[d] += fi * Nm
-        return f
+        return point_load_vector(self.system, x, force)
 
     def static_response(self, x, force) -> StaticSolution:
         """Nonlinear static response (droppers slacken) to upward point forces on the contact wire."""
-        lu, Z, G = self._static_operators()
-        uL = lu.solve(self.point_load_vector(x, force))
-        sysm = self.system
-        nd = self._T0.size
-        seg = sysm.dropper_seg0.copy()
-        u = uL.copy()
-        full = np.full(nd, u.size, dtype=np.int64)
-        it = self._k.dropper_correction(u, sysm.drop_c, sysm.drop_m, *self._law, Z, np.zeros(nd, dtype=np.int64), full,
-                                        G, seg, 200, np.zeros(nd, dtype=np.int64), np.zeros((nd, nd)), np.zeros(nd))
-        if it > 200:
-            raise FECatenaryError("static dropper iterations did not converge")
-        e = sysm.dropper_e0 + u[sysm.drop_m] - u[sysm.drop_c]
-        return StaticSolution(u=u, slack=seg < 0, dropper_tension=sysm.dropper_law.force(e), segment=seg)
+        return static_response(self.system, self._static_operators(), x, force, FECatenaryError)
 
     def static_stiffness(self, x, force: float) -> np.ndarray:
         """Static stiffness (N/m) of the contact wire at each position x for an upward force there."""

@@ -1,5 +1,6 @@
-"""FE static design of a route (fmus/common/route.py): every tension section its own mesh, with
-the wires' bending stiffness, as assembly.design_statics does for a line.
+"""FE static design of a route (fmus/common/route.py) with the FE library (fmus/common/fe): every
+tension section its own mesh, with the wires' bending stiffness, as assembly.design_statics does
+for a line.
 
 Each section is meshed through its supports, droppers and stitch clamps (assembly.mesh_on). The
 contact wire (Hermite tensioned beam, its weight, the clamps' and the steady arms' weights) is held
@@ -19,7 +20,7 @@ damping on the free dofs: assembly.assemble_on, the same matrices as a line's), 
 section's dynamics; its `line` gives the wires, supports and damping, its mesh the geometry.
 `stiffness(route, x, force)` is the static stiffness of every section's contact wire along the
 route (the elasticity through the overlaps): the nonlinear static response with slackening
-droppers (the FE kernels' dropper_correction, as FECatenary.static_response) to an upward force.
+droppers (the FE kernels' dropper_correction on fmus.common.fe.static.static_operators) to an upward force.
 """
 
 from __future__ import annotations
@@ -28,13 +29,13 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 
 from ..common.line import GRAVITY
 from ..common.route import Route, RouteError, Section, design as string_design, load as load_route
 from ..common.fe.assembly import TC, WC, DropperLaw, Mesh, Statics, System, _prescribed_solve, assemble_on, mesh_on
-from ..common.fe.element import hermite, wire_matrices
+from ..common.fe.element import shape_at, wire_matrices
 from ..common.fe.parameters import FEParameters
+from ..common.fe.static import dropper_arrays, static_operators
 
 
 @dataclass(frozen=True)
@@ -171,11 +172,9 @@ def route_statics(route, params: FEParameters | None = None) -> list[SectionStat
 def _contact_dofs(sysm: System, x: float) -> tuple[np.ndarray, np.ndarray]:
     """Free dofs of the contact-wire element holding x and the Hermite weights of its deflection
     there (constrained dofs get weight 0)."""
-    xn, dof = sysm.mesh.x, sysm.dof
-    e = int(np.clip(np.searchsorted(xn, x, side="right") - 1, 0, xn.size - 2))
-    l = xn[e + 1] - xn[e]
+    dof = sysm.dof
+    e, N = shape_at(sysm.mesh.x, x)
     d = np.array([dof[e, WC], dof[e, TC], dof[e + 1, WC], dof[e + 1, TC]])
-    N = hermite((x - xn[e]) / l, l)
     return np.maximum(d, 0), np.where(d >= 0, N, 0.0)
 
 
@@ -185,15 +184,9 @@ def section_stiffness(sysm: System, x, force: float, max_it: int = 200) -> np.nd
     from ..common.fe.kernels_loader import kernels
 
     k = kernels()
-    lu = spla.splu(sysm.K.tocsc())
-    Z = np.ascontiguousarray(lu.solve(sysm.dropper_matrix().toarray()).T)
-    G = Z[:, sysm.drop_m] - Z[:, sysm.drop_c]
-    G = np.ascontiguousarray(0.5 * (G + G.T))
-    law = sysm.dropper_law
-    T0 = np.ascontiguousarray(sysm.statics.dropper_tension)
-    nd, n = T0.size, sysm.n
-    args = (T0, np.ascontiguousarray(sysm.dropper_e0), np.ascontiguousarray(sysm.dropper_k), law.eb, law.Fb, law.ks,
-            sysm.dropper_seg0)
+    lu, Z, G = static_operators(sysm)
+    args = dropper_arrays(sysm)
+    nd, n = sysm.drop_c.size, sysm.n
     xs = np.atleast_1d(np.asarray(x, dtype=float))
     out = np.empty(xs.size)
     for i, xi in enumerate(xs):
