@@ -1,5 +1,8 @@
-"""FE catenary, the math: one tensioned Euler-Bernoulli beam (Hermite elements of
-fmus/catenary_fe/assembly.py, Newmark kernel of kernels.py) against analytic results.
+"""FE catenary, the math: one tensioned Euler-Bernoulli beam (Hermite elements of the FE library,
+fmus/common/fe/element.py, Newmark kernel of its kernels.py) against analytic results.
+
+- the shape functions: nodal values, rigid lift and rotation interpolated exactly, and the
+  kernels' numba copy (shape, shape_dx) equal to element.hermite and its derivative;
 
 - static point load: the modal series of the pinned tensioned beam, and the string formula
   F a (L - a) / (T L) less the bending boundary-layer term F / (2 T lambda), lambda = sqrt(T / EJ);
@@ -46,6 +49,28 @@ def field(x, free, u, xs):
         e = min(int(xi // h), x.size - 2)
         out[i] = hermite((xi - x[e]) / h, h) @ full[2 * e:2 * e + 4]
     return out
+
+
+def test_hermite_shape_functions_and_the_kernels_copy_agree():
+    l = 0.37
+    N0, N1 = hermite(0.0, l), hermite(1.0, l)
+    assert np.array_equal(N0, [1.0, 0.0, 0.0, 0.0]) and np.array_equal(N1, [0.0, 0.0, 1.0, 0.0])
+    s = np.linspace(0.0, 1.0, 101)
+    N = hermite(s, l)
+    assert np.allclose(N[0] + N[2], 1.0, rtol=0, atol=1e-15)  # a rigid lift is interpolated exactly
+    assert np.allclose(N[1] + l * N[2] + N[3], l * s, rtol=0, atol=1e-15)  # so is a rigid rotation, w = x
+    k = kernels()
+    xn = np.array([0.0, 0.5, 0.5 + l])
+    out, dx = np.empty(4), np.empty(4)
+    h = 1e-6 * l  # central differences: truncation h^2 (12 / l^3) / 6 ~ 1e-11, round-off 1e-16 / h ~ 1e-9
+    for si in s[1:-1]:
+        x = 0.5 + si * l
+        k.shape(xn, 1, x, out)
+        # s**3 (pow, one rounding) against s * s * s (two): a few ulps of terms of order 1
+        assert np.allclose(out, hermite(si, l), rtol=0, atol=1e-14)
+        k.shape_dx(xn, 1, x, dx)
+        fd = (hermite((x + h - 0.5) / l, l) - hermite((x - h - 0.5) / l, l)) / (2 * h)
+        assert np.allclose(dx, fd, rtol=0, atol=1e-7)
 
 
 def series_static(xs, a, F, n_terms=200000):

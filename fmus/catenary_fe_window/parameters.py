@@ -70,7 +70,7 @@ class WindowParameters:
 
 
 WINDOW_ASSUMPTIONS = {
-    "window": "the FE discretisation of fmus/catenary_fe (same elements, droppers, clamps, arms, static design, "
+    "window": "the FE discretisation of the FE library fmus/common/fe (same elements, droppers, clamps, arms, static design, "
               "Newmark) on whole spans around the pantograph; the line repeats span by span, so the window's "
               "matrices are those of any interior stretch of the section and are factorised once",
     "shift": "when the leading contact point crosses a support, the state moves back by one span's nodes and the "
