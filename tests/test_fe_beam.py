@@ -16,9 +16,9 @@ import pytest
 import scipy.linalg as sla
 import scipy.sparse.linalg as spla
 
-from fmus.common.fe.assembly import make_integrator
 from fmus.common.fe.element import hermite, wire_matrices
 from fmus.common.fe.kernels_loader import kernels
+from fmus.common.fe.newmark import make_integrator
 
 T, RHO, EJ, L = 20000.0, 1.35, 195.0, 60.0  # EN 50318 contact wire over one 60 m span
 C = np.sqrt(T / RHO)

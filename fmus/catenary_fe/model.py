@@ -18,9 +18,10 @@ from __future__ import annotations
 import math
 import numpy as np
 
-from ..common.fe.assembly import TC, WC, WM, System, assemble, build_integrator
+from ..common.fe.assembly import TC, WC, WM, System, assemble
 from ..common.fe.contacts import ContactOutputs, checked_speed, read_forces
 from ..common.fe.kernels_loader import kernels
+from ..common.fe.newmark import build_integrator
 from ..common.fe.parameters import FEParameters, preset as fe_preset
 from ..common.fe.static import StaticSolution, dropper_arrays, point_load_vector, static_operators, static_response, wire_field
 from ..common.line import Line

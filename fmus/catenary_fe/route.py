@@ -2,7 +2,7 @@
 tension section its own mesh, with the wires' bending stiffness, as assembly.design_statics does
 for a line.
 
-Each section is meshed through its supports, droppers and stitch clamps (assembly.mesh_on). The
+Each section is meshed through its supports, droppers and stitch clamps (mesh.mesh_on). The
 contact wire (Hermite tensioned beam, its weight, the clamps' and the steady arms' weights) is held
 at the section's design height at every dropper and at its height offset at every support; the
 reactions are the dropper tensions and the steady-arm forces (at the section's ends the pinned
@@ -30,12 +30,14 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from ..common.line import GRAVITY
-from ..common.route import Route, RouteError, Section, design as string_design, load as load_route
-from ..common.fe.assembly import TC, WC, DropperLaw, Mesh, Statics, System, _prescribed_solve, assemble_on, mesh_on
+from ..common.fe.assembly import TC, WC, Statics, System, _prescribed_solve, assemble_on
+from ..common.fe.droppers import DropperLaw
 from ..common.fe.element import shape_at, wire_matrices
+from ..common.fe.mesh import Mesh, mesh_on
 from ..common.fe.parameters import FEParameters
 from ..common.fe.static import dropper_arrays, static_operators
+from ..common.line import GRAVITY
+from ..common.route import Route, RouteError, Section, design as string_design, load as load_route
 
 
 @dataclass(frozen=True)

@@ -26,8 +26,10 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from ..common.fe.assembly import (NDOF_NODE, TC, WC, WM, DropperLaw, Integrator, Mesh, Statics, _assemble_wires,
-                                  add_supports, build_mesh, design_statics, make_integrator)
+from ..common.fe.assembly import NDOF_NODE, TC, WC, WM, Statics, _assemble_wires, add_supports, design_statics
+from ..common.fe.droppers import DropperLaw
+from ..common.fe.mesh import Mesh, build_mesh
+from ..common.fe.newmark import Integrator, make_integrator
 from ..common.fe.parameters import FEParameters
 from ..common.line import Line
 from .parameters import WindowParameters

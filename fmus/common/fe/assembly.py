@@ -1,6 +1,7 @@
-"""Parameters to matrices for the FE catenaries (paper section 3.1): mesh, the wires of Hermite
-tensioned-beam elements (element.py), lumped clamp/arm/support elements, the dropper law, the
-static design and the banded effective matrix of the Newmark integrator.
+"""Parameters to matrices for the FE catenaries (paper section 3.1): the wires of Hermite
+tensioned-beam elements (element.py) on the mesh (mesh.py), lumped clamp/arm/support elements,
+the droppers (their law: droppers.py) and the static design; the Newmark integrator's banded
+effective matrix is newmark.py's.
 
 Degrees of freedom: one mesh of nodes shared by both wires (nodes at every support and dropper,
 equal elements in between no longer than `element_length`); node i carries, in this order,
@@ -22,99 +23,20 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg as sla
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from ..line import GRAVITY, Line, LineError
+from .droppers import DropperLaw
 from .element import wire_matrices
+from .mesh import Mesh, build_mesh
 from .parameters import FEParameters
 
 NDOF_NODE = 4
 WC, TC, WM, TM = 0, 1, 2, 3  # dof offsets inside a node: contact w, theta; messenger w, theta
-BANDWIDTH = 5
-
-
-# --- mesh ------------------------------------------------------------------------------------------
-
-@dataclass(frozen=True)
-class Mesh:
-    x: np.ndarray  # node positions (m)
-    support_nodes: np.ndarray  # node index of each support (n_spans + 1)
-    dropper_nodes: np.ndarray  # node index of each dropper, in line.dropper_x() order
-
-    @property
-    def n_nodes(self) -> int:
-        return self.x.size
-
-
-def build_mesh(line: Line, element_length: float) -> Mesh:
-    """Nodes at every support and dropper; each interval between them split into equal elements
-    no longer than element_length."""
-    return mesh_on(line.support_positions(), line.dropper_x(), element_length)
-
-
-def mesh_on(supports: np.ndarray, droppers: np.ndarray, element_length: float, extra=()) -> Mesh:
-    """The mesh of build_mesh through any supports and droppers (and `extra` nodes, e.g. clamps)."""
-    key = np.unique(np.concatenate([supports, droppers, np.asarray(extra, dtype=float)]))
-    pieces = [key[:1]]
-    for a, b in zip(key[:-1], key[1:]):
-        n = max(1, int(np.ceil((b - a) / element_length - 1e-9)))
-        pieces.append(a + (b - a) * np.arange(1, n + 1) / n)
-    x = np.concatenate(pieces)
-
-    def nodes_at(xs):
-        idx = np.searchsorted(x, xs - 1e-9)
-        assert np.allclose(x[idx], xs, atol=1e-9)
-        return idx
-
-    return Mesh(x=x, support_nodes=nodes_at(supports), dropper_nodes=nodes_at(droppers))
 
 
 # --- global matrices -------------------------------------------------------------------------------
-
-@dataclass(frozen=True)
-class DropperLaw:
-    """Piecewise-linear tension of each dropper against its elongation e from the unstretched length:
-    F_j = 0 for e <= 0 (slack), F_j = scale_j (Fb[s] + ks[s] (e - eb[s])) on segment s (eb[0] = 0,
-    Fb[0] = 0; the last segment extends beyond the table). Bilinear (no tabulated curve): one segment
-    of unit slope scaled by each dropper's stiffness line.dropper_k(); a tabulated curve is the same
-    for every dropper (scale 1)."""
-
-    eb: np.ndarray  # m, elongation at the start of each segment
-    Fb: np.ndarray  # N, force there (per unit scale)
-    ks: np.ndarray  # N/m, slope of each segment (per unit scale)
-    scale: np.ndarray  # (n_droppers,) factor of each dropper
-
-    @classmethod
-    def of(cls, line: Line, params: FEParameters) -> "DropperLaw":
-        nd = line.n_droppers * line.n_spans
-        if params.dropper_curve is None:
-            return cls(np.zeros(1), np.zeros(1), np.ones(1), np.tile(line.dropper_k(), line.n_spans))
-        pts = np.asarray(params.dropper_curve, dtype=float)
-        e, F = pts[:, 0], pts[:, 1]
-        return cls(e[:-1].copy(), F[:-1].copy(), np.diff(F) / np.diff(e), np.ones(nd))
-
-    def segment(self, e: np.ndarray) -> np.ndarray:
-        e = np.asarray(e, dtype=float)
-        return np.where(e <= 0, -1, np.searchsorted(self.eb, e, side="right") - 1)
-
-    def force(self, e: np.ndarray) -> np.ndarray:
-        s = self.segment(e)
-        k = np.maximum(s, 0)
-        return np.where(s < 0, 0.0, self.scale * (self.Fb[k] + self.ks[k] * (np.asarray(e, dtype=float) - self.eb[k])))
-
-    def elongation(self, T: np.ndarray) -> np.ndarray:
-        """Elongation carrying tension T > 0 of each dropper (the law is strictly increasing)."""
-        T = np.asarray(T, dtype=float) / self.scale
-        s = np.searchsorted(self.Fb, T, side="left") - 1  # segment with Fb[s] < T
-        s = np.clip(s, 0, self.ks.size - 1)
-        return self.eb[s] + (T - self.Fb[s]) / self.ks[s]
-
-    def tangent(self, seg: np.ndarray) -> np.ndarray:
-        """Tangent stiffness (N/m) of each dropper on its segment seg (>= 0)."""
-        return self.scale * self.ks[seg]
-
 
 @dataclass
 class System:
@@ -365,91 +287,3 @@ def _installed_statics(line: Line, mesh: Mesh, Kc, fc, Km, fm, uc, um, length, l
     reaction = K @ u - f - B @ tension
     return Statics(contact=u[:nc].reshape(nn, 2), messenger=u[nc:].reshape(nn, 2), dropper_tension=tension,
                    dropper_length=length, steady_arm_force=reaction[2 * sn], messenger_support_force=reaction[nc + 2 * sn])
-
-
-# --- banded forms ----------------------------------------------------------------------------------
-
-def to_lower_band(A: sp.spmatrix, u: int = BANDWIDTH) -> np.ndarray:
-    """Symmetric sparse matrix to LAPACK lower band storage ab[i, j] = A[j + i, j]."""
-    A = A.tocoo()
-    n = A.shape[0]
-    if A.nnz and np.max(np.abs(A.row - A.col)) > u:
-        raise ValueError(f"matrix bandwidth {np.max(np.abs(A.row - A.col))} exceeds {u}")
-    ab = np.zeros((u + 1, n))
-    low = A.row >= A.col
-    np.add.at(ab, (A.row[low] - A.col[low], A.col[low]), A.data[low])
-    return ab
-
-
-@dataclass
-class Integrator:
-    """Newmark constants and the factorised effective matrix K + a0 M + a1 C (constant part: droppers taut)."""
-
-    dt: float
-    beta: float
-    gamma: float
-    a: np.ndarray  # a0..a5 (Bathe's notation)
-    M_band: np.ndarray
-    KwB_band: np.ndarray  # beta_r * K_wires (stiffness-proportional damping), lower band
-    c_diag: np.ndarray  # discrete dampers (diagonal)
-    chol: np.ndarray  # lower banded Cholesky factor of the effective matrix
-    chol_R: np.ndarray  # (n, 6) row form of the factor scaled by its inverse diagonal (kernels.band5_solve)
-    chol_C: np.ndarray  # (n, 6) column form, same scaling
-    chol_invd: np.ndarray  # inverse diagonal of the factor
-    Z: np.ndarray  # (n_droppers, n): K_eff^-1 b_j, the response to a unit pair of dropper forces
-    z_lo: np.ndarray  # first dof where Z[j] is not negligible (below 1e-16 of its peak)
-    z_hi: np.ndarray  # one past the last
-    G: np.ndarray  # (n_droppers, n_droppers): B^T K_eff^-1 B
-
-
-def newmark_constants(dt: float, beta: float, gamma: float) -> np.ndarray:
-    return np.array([1.0 / (beta * dt * dt), gamma / (beta * dt), 1.0 / (beta * dt), 1.0 / (2.0 * beta) - 1.0,
-                     gamma / beta - 1.0, 0.5 * dt * (gamma / beta - 2.0)])
-
-
-def build_integrator(system: System, dt: float) -> Integrator:
-    p = system.params
-    c_disc = system.C - system.line.damping_alpha * system.M - system.line.damping_beta * system.K_wires
-    return make_integrator(system.M, system.K, system.K_wires, np.asarray(c_disc.diagonal()).copy(),
-                           system.line.damping_alpha, system.line.damping_beta, system.drop_c, system.drop_m,
-                           dt, p.newmark_beta, p.newmark_gamma)
-
-
-def influence_windows(Z: np.ndarray, rel: float = 1e-16) -> tuple[np.ndarray, np.ndarray]:
-    """Per row of Z, the dof range outside which |Z| < rel * max |Z| (round-off level)."""
-    nd = Z.shape[0]
-    lo, hi = np.zeros(nd, dtype=np.int64), np.zeros(nd, dtype=np.int64)
-    for j in range(nd):
-        big = np.flatnonzero(np.abs(Z[j]) >= rel * np.max(np.abs(Z[j])))
-        lo[j], hi[j] = big[0], big[-1] + 1
-    return lo, hi
-
-
-def make_integrator(M, K, K_wires, c_diag, alpha, beta_r, drop_c, drop_m, dt, beta, gamma) -> Integrator:
-    """Factorise K_eff = K + a0 M + a1 (alpha M + beta_r K_wires + diag(c_diag)) once and precompute the
-    dropper influence Z = K_eff^-1 B, G = B^T Z (any symmetric system of half-bandwidth <= 5)."""
-    from .kernels_loader import kernels
-
-    k = kernels()
-    a = newmark_constants(dt, beta, gamma)
-    C = alpha * M + beta_r * K_wires + sp.diags(c_diag)
-    K_eff = (K + a[0] * M + a[1] * C).tocsc()
-    chol = sla.cholesky_banded(to_lower_band(K_eff), lower=True)
-    n = K.shape[0]
-    nd = len(drop_c)
-    Z = np.zeros((nd, n))
-    for j in range(nd):
-        Z[j, drop_m[j]] = 1.0
-        Z[j, drop_c[j]] = -1.0
-        k.band_cho_solve(chol, Z[j])
-    z_lo, z_hi = influence_windows(Z)
-    G = Z[:, drop_m] - Z[:, drop_c] if nd else np.zeros((0, 0))
-    G = np.ascontiguousarray(0.5 * (G + G.T))
-    invd = 1.0 / chol[0]
-    R, Cc = np.zeros((n, BANDWIDTH + 1)), np.zeros((n, BANDWIDTH + 1))
-    for i in range(1, BANDWIDTH + 1):
-        R[i:, i] = chol[i, :n - i] * invd[i:]
-        Cc[:n - i, i] = chol[i, :n - i] * invd[:n - i]
-    return Integrator(dt=dt, beta=beta, gamma=gamma, a=a, M_band=to_lower_band(M), KwB_band=beta_r * to_lower_band(K_wires),
-                      c_diag=np.ascontiguousarray(c_diag, dtype=float), chol=chol, chol_R=R, chol_C=Cc,
-                      chol_invd=invd, Z=Z, z_lo=z_lo, z_hi=z_hi, G=G)
