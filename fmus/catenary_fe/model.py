@@ -1,8 +1,9 @@
 """The FE reference catenary as a plain Python object (paper section 3.1), usable without any FMU.
 
-`FECatenary` owns the assembled system (fmus/common/fe/assembly.py), the Newmark integrator with its factorised
-effective matrix and the dynamic state (displacements, velocities, accelerations from the static
-design configuration, the slack set of the droppers, the train position). Inputs: `speed` and the
+`FECatenary` owns the assembled system and the Newmark integrator with its factorised effective
+matrix (the FE library, fmus/common/fe: assembly.py, newmark.py) and the dynamic state
+(displacements, velocities, accelerations from the static design configuration, the slack set
+of the droppers, the train position). Inputs: `speed` and the
 contact forces at K contact points x_train + offset_k; outputs follow fmus/common/ports.py
 (contact[k].z is the static shape plus the dynamic displacement, relative to the nominal height;
 contact[k].vz is its rate of change under the moving point, dw/dt + V dz/dx, which is what the
@@ -16,6 +17,7 @@ The whole tension section is modelled (no shift forward): a contact point must s
 from __future__ import annotations
 
 import math
+
 import numpy as np
 
 from ..common.fe.assembly import TC, WC, WM, System, assemble

@@ -1,8 +1,9 @@
 """The FE moving-window catenary as a plain Python object, usable without any FMU.
 
-`FEWindowCatenary` is the FE library's model (fmus/common/fe: its elements, static design and Newmark
-kernel) on a window of N whole spans that moves with the train. The window's first span s0 is
-chosen so that the span holding the leading contact point has `spans_ahead` spans ahead of it:
+`FEWindowCatenary` is the full FE model's discretisation (the FE library fmus/common/fe: its
+elements, static design and Newmark kernel) on a window of N whole spans that moves with the
+train. The window's first span s0 is chosen so that the span holding the leading contact point
+has `spans_ahead` spans ahead of it:
 
     s0 = clamp(floor(x_lead / L) - spans_behind, 0, n_spans - N).
 
