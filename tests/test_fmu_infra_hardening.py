@@ -301,6 +301,46 @@ def test_fe_size_is_bounded_before_assembly(instance, param, value):
     assert f"{param} = " in errors and ("at most 200,000" in errors or "at most 1000" in errors)
 
 
+def test_fe_dof_count_of_an_absurd_element_length_reads_as_a_number():
+    from fmus.catenary_fe.parameters import FEParameterError, FEParameters, check_size
+    from fmus.common.line import preset
+
+    line = preset("c270")
+    # 4 dofs per node, line.length / h nodes: 4 x 1140 m / 1e-300 m = 4.56e+303
+    with pytest.raises(FEParameterError) as e:
+        check_size(line, FEParameters(element_length=1e-300))
+    assert "about 4.6e+303 dofs" in str(e.value) and len(str(e.value)) < 250, str(e.value)
+    with pytest.raises(FEParameterError, match=r"more than 1.8e\+308 dofs"):  # line.length / h overflows
+        check_size(line, FEParameters(element_length=1e-320))
+    with pytest.raises(FEParameterError, match=r"about 456,808 dofs"):  # below a billion: every digit
+        check_size(line, FEParameters(element_length=0.01))
+
+
+@pytest.mark.parametrize("params", [{"element_length": 1e-5}, {"element_length": 1e-300}, {"n_spans": 1000}])
+def test_fe_window_size_is_bounded_before_assembly(window_unzipped, params):
+    """The window solves the static design on the whole section's mesh: the full FE's dof limit holds."""
+    import time
+
+    inst = Instance(window_unzipped, "catenary_fe_window")
+    _LIVE.append(inst)
+    t = time.perf_counter()
+    assert inst.status(inst.init, **params) == 3
+    assert time.perf_counter() - t < 5.0  # said before allocating (1e-5 m ran 46 s to 1.9 GB before the bound)
+    errors = inst.errors()
+    name = next(iter(params))
+    assert f"{name} = " in errors and "at most 200,000" in errors and "dofs" in errors, errors
+    _LIVE.remove(inst)
+    inst.close()
+
+
+def test_fe_window_model_checks_the_size_before_meshing():
+    from fmus.catenary_fe.parameters import FEParameterError, FEParameters
+    from fmus.catenary_fe_window.model import FEWindowCatenary
+
+    with pytest.raises(FEParameterError, match="element_length = 1e-05 m .* about 456,000,804 dofs"):
+        FEWindowCatenary("c270", FEParameters(element_length=1e-5))
+
+
 # ---- what FMI engines read ------------------------------------------------------------------
 
 @pytest.mark.parametrize("name", NAMES)

@@ -8,6 +8,8 @@ pairs a line preset with FE settings and lists each modelling assumption with it
 
 from __future__ import annotations
 
+import math
+import sys
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -96,28 +98,51 @@ MAX_DOFS = 200_000
 MAX_MEMORY = 4.0e9  # bytes
 
 
-def size_estimate(line: Line, params: FEParameters) -> tuple[int, float]:
-    """(dofs, bytes) an FE model of `line` with `params` will need: 2 dofs per node of each of
-    the two wires, nodes every `element_length` plus one at every support and dropper (an upper
-    bound of the snapped mesh), and 3 x 8 bytes x droppers x dofs for the dropper operators."""
+def mesh_dofs(line: Line, element_length: float) -> float:
+    """Dofs of the FE mesh of `line` (an upper bound of the snapped mesh): 2 dofs per node of each of
+    the two wires, nodes every `element_length` plus one at every support and dropper. A float, so
+    that an absurd element length gives a large number (inf beyond the floats), never an overflow."""
     n_points = line.n_spans * (len(line.dropper_positions) + 1) + 1
-    dofs = 4 * (int(line.length / params.element_length) + n_points + 1)
+    per_length = line.length / element_length
+    return 4.0 * ((math.floor(per_length) if math.isfinite(per_length) else math.inf) + n_points + 1)
+
+
+def size_estimate(line: Line, params: FEParameters) -> tuple[float, float]:
+    """(dofs, bytes) an FE model of `line` with `params` will need: the mesh's dofs (mesh_dofs) and
+    3 x 8 bytes x droppers x dofs for the dropper operators."""
+    dofs = mesh_dofs(line, params.element_length)
     droppers = line.n_spans * len(line.dropper_positions)
     return dofs, 24.0 * droppers * dofs
+
+
+def about(n: float) -> str:
+    """An estimated count as an engineer reads it: about 18,240 up to a billion, about 1.1e+13 beyond."""
+    if not math.isfinite(n):
+        return f"more than {sys.float_info.max:.1e}"
+    return f"about {int(n):,}" if n < 1e9 else f"about {n:.2g}"
+
+
+def check_dofs(what: str, dofs: float) -> None:
+    """FEParameterError when `dofs` exceeds MAX_DOFS; `what` names the spans and element length."""
+    if dofs > MAX_DOFS:
+        raise FEParameterError(f"{what} make {about(dofs)} dofs; at most {MAX_DOFS:,} (about ten times the "
+                               f"default C270 mesh): use fewer spans or longer elements")
+
+
+def mesh_what(line: Line, element_length: float) -> str:
+    """The words naming a mesh in a size error: spans, span length and element length."""
+    return f"n_spans = {line.n_spans} spans of {line.span_length:g} m with element_length = {element_length:g} m"
 
 
 def check_size(line: Line, params: FEParameters) -> None:
     """FEParameterError naming n_spans and element_length when the model would exceed MAX_DOFS
     or MAX_MEMORY (see size_estimate)."""
     dofs, memory = size_estimate(line, params)
-    what = (f"n_spans = {line.n_spans} spans of {line.span_length:g} m with element_length = "
-            f"{params.element_length:g} m")
-    if dofs > MAX_DOFS:
-        raise FEParameterError(f"{what} make about {dofs:,} dofs; at most {MAX_DOFS:,} (about ten times the default "
-                               f"C270 mesh): use fewer spans or longer elements")
+    what = mesh_what(line, params.element_length)
+    check_dofs(what, dofs)
     if memory > MAX_MEMORY:
         raise FEParameterError(f"{what} need about {memory / 1e9:.1f} GB for the dropper operators "
-                               f"({line.n_spans * len(line.dropper_positions)} droppers x {dofs:,} dofs); at most "
+                               f"({line.n_spans * len(line.dropper_positions)} droppers x {about(dofs)} dofs); at most "
                                f"{MAX_MEMORY / 1e9:g} GB: use fewer spans")
 
 

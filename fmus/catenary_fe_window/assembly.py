@@ -30,7 +30,7 @@ from ..catenary_fe.assembly import (NDOF_NODE, TC, WC, WM, DropperLaw, Integrato
                                     add_supports, build_mesh, design_statics, make_integrator)
 from ..catenary_fe.parameters import FEParameters
 from ..common.line import Line
-from .parameters import WindowParameters
+from .parameters import WindowParameters, check_size
 
 
 class WindowAssemblyError(ValueError):
@@ -100,6 +100,7 @@ def assemble_window(line: Line, fe: FEParameters, window: WindowParameters) -> W
     if N > line.n_spans:
         raise WindowAssemblyError(f"window_spans = {N} exceeds the {line.n_spans} spans of line {line.name!r}'s tension "
                                   "section; use a smaller window or the full FE model (catenary_fe)")
+    check_size(line, fe, window)  # before anything is allocated
     full = build_mesh(line, fe.element_length)
     nps = np.diff(full.support_nodes)
     if np.any(nps != nps[0]):

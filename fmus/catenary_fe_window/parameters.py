@@ -12,7 +12,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from ..catenary_fe.parameters import FEParameters, preset as fe_preset
+from ..catenary_fe.parameters import (MAX_MEMORY, FEParameterError, FEParameters, check_dofs, about, mesh_dofs,
+                                      mesh_what, preset as fe_preset)
 from ..common.line import Line
 
 MIN_SPANS, MAX_SPANS = 3, 7
@@ -67,6 +68,24 @@ class WindowParameters:
         s = self.absorber_scale
         if not (isinstance(s, (int, float)) and math.isfinite(s) and s > 0):
             raise WindowParameterError(f"window parameter absorber_scale = {s!r} must be a finite positive number")
+
+
+def check_size(line: Line, fe: FEParameters, window: WindowParameters) -> None:
+    """FEParameterError, before anything is allocated, when the window model would exceed the full FE
+    model's limits (catenary_fe.parameters.MAX_DOFS, MAX_MEMORY): the window meshes the whole section
+    for its static design (sparse: the section's dofs are bounded), and its dense dropper operators
+    take 3 x 8 bytes x droppers x dofs of the window."""
+    check_dofs(mesh_what(line, fe.element_length) + " (the section the window's static design is solved on)",
+               mesh_dofs(line, fe.element_length))
+    n = min(window.window_spans, line.n_spans)
+    win = line.with_overrides(n_spans=n)
+    dofs, droppers = mesh_dofs(win, fe.element_length), n * len(line.dropper_positions)
+    memory = 24.0 * droppers * dofs
+    if memory > MAX_MEMORY:
+        raise FEParameterError(f"a window of window_spans = {n} spans of {line.span_length:g} m with element_length = "
+                               f"{fe.element_length:g} m needs about {memory / 1e9:.1f} GB for its dropper operators "
+                               f"({droppers} droppers x {about(dofs)} dofs); at most {MAX_MEMORY / 1e9:g} GB: use fewer "
+                               "window spans or longer elements")
 
 
 WINDOW_ASSUMPTIONS = {
