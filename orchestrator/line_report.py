@@ -118,12 +118,11 @@ def plot(line, r: dict, out: Path) -> list[Path]:
 
 
 def main(args) -> int:
-    from orchestrator.scenario import ScenarioError, check_out
+    from orchestrator.scenario import ScenarioError, check_out, check_speed
 
     try:
         line = load(args.line)
-        if not (np.isfinite(args.speed) and args.speed > 0):
-            raise LineError(f"--speed = {args.speed!r} km/h must be a positive number")
+        check_speed(args.speed, line, "--speed")  # the rule `run` applies to [run] speed_kmh
         if not (np.isfinite(args.force) and args.force > 0):
             raise LineError(f"--force = {args.force!r} N must be a positive number")
         if args.points < 2:

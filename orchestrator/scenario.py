@@ -488,18 +488,25 @@ def _check_fmu_files(s: Scenario, where: str) -> None:
                                 "modelDescription.xml")
 
 
+def check_speed(speed_kmh: float, line, key: str) -> None:
+    """ScenarioError unless `speed_kmh` is a positive number of km/h below the wave speed of the
+    contact wire of `line` (where the models lose meaning); `key` names the value in the message."""
+    if not (math.isfinite(speed_kmh) and speed_kmh > 0):
+        raise ScenarioError(f"{key} = {speed_kmh:g} must be a positive number of km/h")
+    c = line.wave_speed()
+    if speed_kmh / 3.6 >= c:
+        raise ScenarioError(f"{key} = {speed_kmh:g} is at or above the wave speed of the contact wire, sqrt(T/rho) = "
+                            f"{c * 3.6:.1f} km/h ({c:.1f} m/s) for line {line.name!r}; lower the speed or raise the "
+                            "contact wire tension")
+
+
 def _check_run(s: Scenario, line, where: str, notes: list[str]) -> None:
     """[run], [analysis] filter_order: speed (against the wave speed), step, length, coupling, start."""
     if not 1 <= s.filter_order <= MAX_FILTER_ORDER:
         raise ScenarioError(f"{where}: [analysis] filter_order = {s.filter_order!r} must be a whole number in "
                             f"1..{MAX_FILTER_ORDER} (the Butterworth order of the low-pass)")
-    if not (math.isfinite(s.speed_kmh) and s.speed_kmh > 0):
-        raise ScenarioError(f"{where}: [run] speed_kmh = {s.speed_kmh:g} must be a positive number of km/h")
+    check_speed(s.speed_kmh, line, f"{where}: [run] speed_kmh")
     c = line.wave_speed()
-    if s.speed >= c:
-        raise ScenarioError(f"{where}: [run] speed_kmh = {s.speed_kmh:g} is at or above the wave speed of the contact "
-                            f"wire, sqrt(T/rho) = {c * 3.6:.1f} km/h ({c:.1f} m/s) for line {line.name!r}; lower the "
-                            f"speed or raise the contact wire tension")
     if s.speed >= WAVE_SPEED_ADVISORY * c:
         notes.append(f"speed {s.speed_kmh:g} km/h is {100 * s.speed / c:.0f} % of the contact wire wave speed "
                      f"({c * 3.6:.0f} km/h); EN 50119 recommends at most {100 * WAVE_SPEED_ADVISORY:.0f} %")

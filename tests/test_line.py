@@ -187,3 +187,27 @@ def test_bad_line_file_gives_one_error_naming_file_key_value_and_rule(tmp_path, 
 def test_a_name_that_is_neither_preset_nor_file_lists_the_presets():
     with pytest.raises(LineError, match=r"line = 'c2700': neither a line preset \(c270, .*\) nor a line file"):
         load("c2700")
+
+
+@pytest.mark.parametrize("files", [
+    {"self.toml": 'base = "self.toml"\nname = "x"\n'},
+    {"a.toml": 'base = "b.toml"\n', "b.toml": '[line]\nbase = "a.toml"\ncontact_wire.tension = 20000.0\n'},
+    {"a.toml": 'base = "sub/b.toml"\n', "sub/b.toml": 'base = "../a.toml"\n'},
+], ids=["itself", "two files", "two folders"])
+def test_a_cycle_of_base_keys_is_one_error_naming_the_files(tmp_path, files):
+    for name, text in files.items():
+        (tmp_path / name).parent.mkdir(exist_ok=True)
+        (tmp_path / name).write_text(text)
+    first = next(iter(files))
+    with pytest.raises(LineError) as err:  # before: RecursionError
+        load(str(tmp_path / first))
+    msg = str(err.value)
+    loop = [str((tmp_path / n).resolve()) for n in files] + [str((tmp_path / first).resolve())]
+    assert "\n" not in msg and "cycle" in msg and " -> ".join(loop) in msg, msg
+
+
+def test_a_base_used_twice_without_a_cycle_is_no_cycle(tmp_path):
+    (tmp_path / "ok.toml").write_text('base = "c270"\nn_spans = 12\n')
+    (tmp_path / "a.toml").write_text('base = "ok.toml"\nname = "a"\n')
+    (tmp_path / "b.toml").write_text('base = "a.toml"\npresag = 0.01\n')
+    assert load(str(tmp_path / "b.toml")).n_spans == 12 and load(str(tmp_path / "a.toml")).n_spans == 12

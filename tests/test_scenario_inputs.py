@@ -146,3 +146,18 @@ def test_every_command_refuses_an_out_that_is_a_file_before_it_runs(capsys, tmp_
         f"error: --out = {str(blocker / 'sweep')!r}"), err
     assert err[-1].endswith(f"{str(blocker)!r} is a file, not a folder; the results go into a folder: give a folder path")
     assert "Traceback" not in "\n".join(err) and blocker.read_text() == ""
+
+
+@pytest.mark.parametrize("speed, rule", [("1e308", "at or above the wave speed of the contact wire"),
+                                         ("540.0", "at or above the wave speed of the contact wire"),
+                                         ("nan", "must be a positive number of km/h"),
+                                         ("-5.0", "must be a positive number of km/h")])
+def test_line_refuses_the_speed_run_refuses(capsys, tmp_path, speed, rule):
+    out = tmp_path / "line"
+    rc = cli.main(["line", "c270", "--speed", speed, "--no-plots", "--out", str(out)])
+    err = capsys.readouterr().err
+    assert rc == 2 and err.count("\n") == 1 and err.startswith(f"error: --speed = {float(speed):g} ") and rule in err, err
+    assert not (out / "line.json").exists()
+    rc, run_err = run(capsys, tmp_path, out=str(tmp_path / "run"), text=edit("speed_kmh = 300.0", f"speed_kmh = {speed}"))
+    # run refuses the same speed (a NaN already when the file is read: "must be a finite number")
+    assert rc == 2 and "[run] speed_kmh = " in run_err and (rule in run_err or "finite" in run_err), run_err

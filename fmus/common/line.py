@@ -561,14 +561,22 @@ def _check_types(table: dict, where: str) -> None:
                     raise LineError(f"{where}: [line.sources] {k} = {v!r} must be a string")
 
 
-def from_table(table: dict, source: str = "line", base_dir: str | Path | None = None) -> Line:
-    """A Line from its `[line]` table; `source` names the file in errors, `base_dir` resolves `base`."""
+class _BaseCycle(LineError):
+    """A chain of `base` keys that comes back to a file it started from (said once, unwrapped)."""
+
+
+def from_table(table: dict, source: str = "line", base_dir: str | Path | None = None, *,
+               chain: tuple[str, ...] = ()) -> Line:
+    """A Line from its `[line]` table; `source` names the file in errors, `base_dir` resolves `base`;
+    `chain` lists the line files whose `base` led here (a file met twice is a cycle)."""
     _check_types(table, source)
     table = dict(table)
     base_name = table.pop("base", None)
     if base_name is not None:
         try:
-            base = load(base_name, base_dir)
+            base = load(base_name, base_dir, chain=chain)
+        except _BaseCycle:
+            raise
         except LineError as e:
             raise LineError(f"{source}: [line] base = {base_name!r}: {e}") from None
         merged = base.to_table()
@@ -621,19 +629,21 @@ def _looks_like_toml(spec: str) -> bool:
     return "\n" in spec or "=" in spec or spec.lstrip().startswith("[")
 
 
-def load(spec, base_dir: str | Path | None = None) -> Line:
+def load(spec, base_dir: str | Path | None = None, *, chain: tuple[str, ...] = ()) -> Line:
     """A Line from a preset name, a path to a line file (relative to base_dir if given) or the
-    TOML text itself. The TOML holds a `[line]` table (or the table's keys at its top level)."""
+    TOML text itself. The TOML holds a `[line]` table (or the table's keys at its top level).
+    `chain`: the files whose `base` led here (from_table); meeting one of them again is refused."""
     if isinstance(spec, Line):
         return spec
     if not isinstance(spec, (str, Path)):
         raise LineError(f"line = {spec!r} must be a preset name ({', '.join(presets())}), a line file or its TOML text")
-    text, source, folder = None, None, None
+    text, source, folder, key = None, None, None, None  # key: what a base cycle is told by (None: TOML text)
     if isinstance(spec, str) and _looks_like_toml(spec):
         text, source = spec, "<line text>"
         folder = Path(base_dir) if base_dir is not None else None
     elif isinstance(spec, str) and spec in _PRESET_TEXT:
         text, source, folder = _PRESET_TEXT[spec], f"fmus/common/lines/{spec}.toml", LINES_DIR
+        key = source
     else:
         path = Path(spec)
         if not path.is_absolute() and base_dir is not None:
@@ -641,6 +651,13 @@ def load(spec, base_dir: str | Path | None = None) -> Line:
         if not path.is_file():
             raise LineError(f"line = {str(spec)!r}: neither a line preset ({', '.join(presets())}) nor a line file "
                             f"({path} is not a file)")
+        key = str(path.resolve())
+    if key in chain:
+        loop = [*chain[chain.index(key):], key]
+        raise _BaseCycle(f"the line files' base keys form a cycle: {' -> '.join(loop)} (each starts from the next): "
+                         "let one of them start from a preset or give its keys itself")
+    if key is not None:
+        chain = (*chain, key)
     if text is None:
         source, folder = str(path), path.parent
         try:
@@ -652,7 +669,7 @@ def load(spec, base_dir: str | Path | None = None) -> Line:
     except tomllib.TOMLDecodeError as e:
         raise LineError(f"{source}: not valid TOML: {e}") from None
     table = d["line"] if set(d) == {"line"} and isinstance(d["line"], dict) else d
-    return from_table(table, source, folder)
+    return from_table(table, source, folder, chain=chain)
 
 
 def preset(name: str) -> Line:
