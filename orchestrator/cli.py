@@ -7,10 +7,15 @@ stays fast and a plotting or FMU-building import never slows an unrelated comman
 
 from __future__ import annotations
 
-import argparse
-import importlib
-import os
-import sys
+from . import stop
+
+# first of all: a Ctrl-C from here on is held, not lost and never a traceback (orchestrator/stop.py)
+stop.install(hold=True)
+
+import argparse  # noqa: E402
+import importlib  # noqa: E402
+import os  # noqa: E402
+import sys  # noqa: E402
 
 # subcommand -> module whose main(args) runs it
 HANDLERS = {
@@ -124,7 +129,27 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
+# commands whose run holds a stop signal until its stepping loop, so that run.json says how it ended
+HOLD_SIGNALS = ("run",)
+
+
 def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    hold = bool(argv) and argv[0] in HOLD_SIGNALS
+    stop.install(hold=hold)
+    try:
+        if stop.pending() is not None and not hold:  # received while this module was imported
+            raise stop.Interrupted(stop.pending())
+        return _main(argv)
+    except KeyboardInterrupt as e:  # outside any stepping loop (e.g. while importing)
+        why = stop.NAMES.get(getattr(e, "signum", 2), "SIGINT (Ctrl-C)")
+        print(f"interrupted by {why} before any run began; nothing was written", file=sys.stderr)
+        return getattr(e, "exit_code", 130)
+    finally:
+        stop.uninstall()
+
+
+def _main(argv: list[str]) -> int:
     args = parser().parse_args(argv)
     name = HANDLERS[args.command]
     if args.command == "paper" and args.sweep:
@@ -132,9 +157,9 @@ def main(argv: list[str] | None = None) -> int:
     module = importlib.import_module(name)
     try:
         return int(module.main(args) or 0)
-    except KeyboardInterrupt:
-        print("interrupted", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as e:
+        print(f"interrupted by {e}" if str(e) else "interrupted", file=sys.stderr)
+        return getattr(e, "exit_code", 130)
     except Exception as e:  # the last net: one line, never a traceback (CATENARY_HIL_TRACEBACK=1 shows it)
         if os.environ.get("CATENARY_HIL_TRACEBACK"):
             raise

@@ -9,7 +9,9 @@
   record when the run ends, however it ends.
 - `DIR/run.json`: scenario, FMUs, columns with units, status (`running`, `completed`, `error`,
   `interrupted`), where the run stopped (step, time, position) and why, rows kept, wall time,
-  timings.
+  timings. Its final version can always be written: the space for it is held from the start (a
+  reserve file, freed for it when the disk is full), and when even that fails it is rewritten in
+  place, in the blocks it already has.
 
 A folder holds one run. `claim(DIR)` takes it for a run: a second run into a folder in use is
 refused (an exclusive `fcntl` lock on `DIR/.lock`, held until the run ends), and a folder holding
@@ -42,8 +44,12 @@ RECORD = "results.arrows"
 CSV = "results.csv"
 META = "run.json"
 LOCK = ".lock"
+# disk space held from the start of a run for its final run.json (freed when the run ends)
+RESERVE = ".run.json.reserve"
+RESERVE_BYTES = 64 * 1024  # plus twice the first run.json: the final one adds timings, reasons, warnings
 # what a run writes into its folder (removed by an overwrite)
-RESULT_FILES = (RECORD, CSV, META, "stats.json", "spectra.json", "force.png", "displacement.png", "spectra.png")
+RESULT_FILES = (RECORD, CSV, META, "stats.json", "spectra.json", "force.png", "displacement.png", "spectra.png",
+                RESERVE)
 
 
 class WriteError(RuntimeError):
@@ -147,8 +153,13 @@ class ResultsWriter:
             self._stream = pa.ipc.new_stream(self._file, self.schema)
             self._file.flush()
             self.write_meta()
-        except OSError as e:
-            raise WriteError(f"cannot write the results to {self.folder}: {e}") from None
+            self._hold_reserve()
+        except OSError as e:  # nothing is recorded yet: leave no run.json that says "running"
+            if getattr(self, "_file", None) is not None:
+                self._file.close()
+            for name in (RESERVE, META, META + ".tmp", RECORD):
+                (self.folder / name).unlink(missing_ok=True)
+            raise WriteError(f"cannot write the results to {self.folder}: {_oserror(e)}") from None
 
     def append(self, row) -> None:
         self._buf[:, self._n] = row
@@ -188,10 +199,63 @@ class ResultsWriter:
         self._stream.write_batch(pa.record_batch(list(cols), schema=self.schema))
 
     def write_meta(self) -> None:
+        """Write run.json: atomically (a reader never sees half a file); on a full disk again with
+        the reserve freed, and at last in place (OSError only when that fails too)."""
         self.meta["rows"] = self.rows
+        text = json.dumps(self.meta, indent=2, default=_jsonable).encode()
+        try:
+            return self._replace_meta(text)
+        except OSError as e:
+            err = e
+        if self._free_reserve():
+            try:
+                return self._replace_meta(text)
+            except OSError as e:
+                err = e
+        if not (self.folder / META).is_file():
+            raise err
+        try:
+            self._rewrite_meta(text)
+        except OSError:
+            raise err from None
+
+    def _replace_meta(self, text: bytes) -> None:
         tmp = self.folder / (META + ".tmp")
-        tmp.write_text(json.dumps(self.meta, indent=2, default=_jsonable))
-        os.replace(tmp, self.folder / META)  # atomic: a reader never sees half a file
+        try:
+            with open(tmp, "wb") as f:
+                f.write(text)
+            os.replace(tmp, self.folder / META)
+        except OSError:
+            tmp.unlink(missing_ok=True)
+            raise
+
+    def _rewrite_meta(self, text: bytes) -> None:
+        # the same file, the same blocks: no new space is needed unless the text outgrows them
+        with open(self.folder / META, "r+b") as f:
+            f.write(text)
+            f.truncate()
+            f.flush()
+            os.fsync(f.fileno())
+
+    def _hold_reserve(self) -> None:
+        size = RESERVE_BYTES + 2 * (self.folder / META).stat().st_size
+        with open(self.folder / RESERVE, "wb") as f:
+            try:
+                os.posix_fallocate(f.fileno(), 0, size)  # the blocks themselves, not a sparse promise
+            except (AttributeError, OSError) as e:
+                if isinstance(e, OSError) and e.errno not in (errno.EOPNOTSUPP, errno.EINVAL, errno.ENOSYS):
+                    raise
+                f.write(bytes(size))
+                f.flush()
+                os.fsync(f.fileno())
+
+    def _free_reserve(self) -> bool:
+        """Remove the reserve file; False when there was none."""
+        try:
+            (self.folder / RESERVE).unlink()
+            return True
+        except OSError:  # none (freed before), or the folder is gone
+            return False
 
     def finish(self, status: str, **info) -> None:
         """Write what is buffered, close the record, export the CSV and record how the run ended
@@ -206,7 +270,8 @@ class ResultsWriter:
             status = "error"
         self._close_stream()
         if self.failed:
-            info["reason"] = "; ".join(r for r in (info.get("reason"), self.failed) if r)
+            said = info.get("reason") or ""
+            info["reason"] = said if self.failed in said else "; ".join(r for r in (said, self.failed) if r)
             info["status_before_write_error"] = status
             status = "error"
         self.meta.update(status=status, finished=time.strftime("%Y-%m-%dT%H:%M:%S%z"), **info)
@@ -220,6 +285,7 @@ class ResultsWriter:
             raise WriteError(f"cannot write {self.folder / META} ({_oserror(e)}); {self.rows} rows are kept in "
                              f"{self.folder / RECORD}") from None
         finally:
+            self._free_reserve()
             self.claim.release()
 
     def _close_stream(self) -> None:
@@ -242,8 +308,12 @@ class ResultsWriter:
         return self
 
     def __exit__(self, kind, exc, tb) -> None:
-        if exc is not None and not self._finished:  # a bug in the loop: keep what is written, then raise
+        if isinstance(exc, KeyboardInterrupt) and not self._finished:  # a stop signal outside the loop
+            self.finish("interrupted", reason=f"interrupted by {exc or 'SIGINT (Ctrl-C)'} outside the stepping loop; "
+                                              f"{self.rows} rows kept")
+        elif exc is not None and not self._finished:  # a bug in the loop: keep what is written, then raise
             self.finish("error", reason=f"{kind.__name__}: {exc}")
+        self._free_reserve()
         self.claim.release()
 
 

@@ -1,9 +1,17 @@
-"""Stop requests for the stepping loop: SIGINT (Ctrl-C) and SIGTERM set a flag the loop checks
-between steps, so the run ends after a whole step with everything recorded so far kept.
+"""Stop requests: SIGINT (Ctrl-C) and SIGTERM, from the process start to the end of the run.
 
-Why a flag and not the KeyboardInterrupt Python raises: the pythonfmu FMUs run their Python code
-in this interpreter, and an exception raised while one of them runs would surface as an FMU
-error instead. Handlers are installed in the main thread only (elsewhere signals are left alone).
+The stepping loop checks a flag between steps (`StopRequest`), so a run ends after a whole step
+with everything recorded so far kept. Why a flag and not the KeyboardInterrupt Python raises: the
+pythonfmu FMUs run their Python code in this interpreter, and an exception raised while one of
+them runs would surface as an FMU error instead (or corrupt pythonfmu's instance).
+
+Before the loop (while the FMUs load, initialise and compile their kernels) the command line's
+process handler (`install`, the first thing `catenary-hil` does) holds the signal: it is
+remembered, never lost, and the loop of every later run stops before its first step, so run.json
+says the run was stopped before stepping. Outside an FMU call, and unless the command asked to
+hold signals until its loop (`install(hold=True)`, `catenary-hil run`), the handler raises
+`Interrupted` (a KeyboardInterrupt) as Python would; a second signal while one is held does too.
+Handlers are installed in the main thread only (elsewhere signals are left alone).
 """
 
 from __future__ import annotations
@@ -12,22 +20,95 @@ import signal
 
 NAMES = {signal.SIGINT: "SIGINT (Ctrl-C)", signal.SIGTERM: "SIGTERM"}
 
+# the process handler's state (install / uninstall): the first signal received, held for the loops
+_pending: int | None = None
+_hold = False
+_previous: dict = {}
+
+
+class Interrupted(KeyboardInterrupt):
+    """A stop signal raised outside the stepping loop; `signum` says which."""
+
+    def __init__(self, signum: int):
+        super().__init__(NAMES.get(signum, f"signal {signum}"))
+        self.signum = signum
+
+    @property
+    def exit_code(self) -> int:
+        return 128 + self.signum
+
+
+# modules whose frames on the stack mean that an FMU call is under way (fmpy calls the FMU;
+# pythonfmu and the slaves of fmus.common.fmi run inside it)
+_FMU_CALL_MODULES = ("fmpy", "pythonfmu", "fmus.common.fmi")
+
+
+def _in_fmu_call(frame) -> bool:
+    while frame is not None:
+        name = frame.f_globals.get("__name__", "")
+        if name.split(".")[0] in _FMU_CALL_MODULES or name in _FMU_CALL_MODULES:
+            return True
+        frame = frame.f_back
+    return False
+
+
+def _process_handler(signum, frame):
+    global _pending
+    first = _pending is None
+    if first:
+        _pending = signum
+    if _in_fmu_call(frame) or (_hold and first):
+        return  # held: the loop stops before its first step
+    raise Interrupted(signum)
+
+
+def install(hold: bool = False) -> None:
+    """Install the process handler of SIGINT and SIGTERM (main thread only). `hold`: keep even a
+    signal outside an FMU call for the run's loop (until a second one), so run.json says so. A
+    signal already held stays held."""
+    global _hold
+    _hold = hold
+    for sig in NAMES:
+        try:
+            _previous.setdefault(sig, signal.signal(sig, _process_handler))
+        except ValueError:  # not the main thread
+            pass
+
+
+def uninstall() -> None:
+    """Put back the handlers `install` replaced and forget a held signal."""
+    global _hold, _pending
+    for sig, old in _previous.items():
+        signal.signal(sig, old)
+    _previous.clear()
+    _hold, _pending = False, None
+
+
+def pending() -> int | None:
+    """The signal the process handler holds, or None."""
+    return _pending
+
 
 class StopRequest:
     def __init__(self, stop_at_step: int | None = None):
         self.signal: int | None = None
         self.stop_at_step = stop_at_step  # tests: stop as Ctrl-C would before this step
+        self.before_loop = False  # the signal came while the run started (held by the process handler)
         self._old: dict = {}
 
     def _handler(self, signum, frame):
         self.signal = signum
 
     def __enter__(self) -> "StopRequest":
+        global _hold
+        if self.signal is None and _pending is not None:
+            self.signal, self.before_loop = _pending, True  # received while the run started: stop before stepping
         for sig in NAMES:
             try:
                 self._old[sig] = signal.signal(sig, self._handler)
             except ValueError:  # not the main thread
                 pass
+        _hold = False  # after the loop a signal outside an FMU call interrupts at once
         return self
 
     def __exit__(self, *exc) -> None:
@@ -38,7 +119,7 @@ class StopRequest:
     def requested(self, step: int) -> str | None:
         """Why the loop must stop before `step`, or None."""
         if self.signal is not None:
-            return NAMES[self.signal]
+            return NAMES[self.signal] + (", received while the FMUs started," if self.before_loop else "")
         if self.stop_at_step is not None and step >= self.stop_at_step:
             return NAMES[signal.SIGINT]
         return None

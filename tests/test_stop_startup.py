@@ -1,0 +1,129 @@
+"""SIGINT at any moment of a run's start-up (imports, results folder claimed, FMUs loading and
+initialising their numba kernels, the first exchange) is never lost: the run stops before its first
+step, exit code 130, run.json says it was interrupted and when, stderr has no traceback. Sent from
+Python (`Popen.send_signal`: a background job of a non-interactive shell would ignore SIGINT)."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from fmus import build
+from orchestrator import results
+
+
+@pytest.fixture(scope="module")
+def scenario(tmp_path_factory):
+    d = tmp_path_factory.mktemp("stop")
+    fmus = build.ensure(["catenary_modal", "pantograph_lumped"], d / "fmus")
+    toml = d / "s.toml"
+    toml.write_text(f"""
+name = "stop"
+[catenary]
+model = "modal"
+line = "c270"
+preset = "3s-75-115"
+fmu = "{fmus['catenary_modal']}"
+[[pantograph]]
+preset = "3mass-hs"
+fmu = "{fmus['pantograph_lumped']}"
+[run]
+speed_kmh = 300.0
+x_start_m = 114.0
+x_end_m = 684.0
+""")  # 13,680 steps: a lost signal lets the run complete
+    return toml
+
+
+def _start(scenario, out):
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    return subprocess.Popen([sys.executable, "-m", "orchestrator.cli", "run", str(scenario), "--out", str(out),
+                             "--no-plots"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env, text=True)
+
+
+def _wait(pred, timeout=120.0):
+    deadline = time.time() + timeout
+    while not pred():
+        if time.time() > deadline:
+            raise TimeoutError("the start-up moment never came")
+        time.sleep(0.01)
+
+
+# moments of the start-up: a delay after the launch, or an event in the results folder plus a delay
+MOMENTS = {
+    "imports": lambda out: time.sleep(0.6),
+    "folder claimed": lambda out: _wait(lambda: (out / results.LOCK).exists()),
+    "FMUs loading": lambda out: (_wait(lambda: (out / results.LOCK).exists()), time.sleep(1.0)),
+    "FMUs initialising": lambda out: (_wait(lambda: (out / results.LOCK).exists()), time.sleep(3.0)),
+    "first exchange": lambda out: _wait(lambda: (out / results.META).exists()),
+}
+
+
+@pytest.mark.parametrize("moment", MOMENTS)
+def test_sigint_during_start_up_stops_the_run_before_it_steps(scenario, tmp_path, moment):
+    out = tmp_path / "out"
+    proc = _start(scenario, out)
+    try:
+        MOMENTS[moment](out)
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=180)
+    finally:
+        proc.kill()
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err and "KeyboardInterrupt" not in err, err
+    meta = results.read_meta(out)
+    assert meta["status"] == "interrupted" and "SIGINT (Ctrl-C)" in meta["reason"], meta  # never "running"
+    steps = meta["stopped_at"]["step"]
+    assert steps < 13680 and len(results.read(out)) == meta["rows"] == steps + 1
+    if steps == 0:  # received before stepping: the run says so, in run.json and in one line on stderr
+        assert "received while the FMUs started, before step 0" in meta["reason"]
+        assert sum("run interrupted: interrupted by SIGINT (Ctrl-C), received while the FMUs started" in line
+                   for line in err.splitlines()) == 1, err
+
+
+def test_the_process_handler_holds_a_signal_in_an_fmu_call_and_aborts_on_a_second_outside():
+    """The handler's rules, called as the interpreter would: held in an FMU call (an exception there
+    would corrupt a pythonfmu instance), held once outside one when the command holds signals for
+    its loop, raised at the second; a later loop stops before its first step."""
+    from orchestrator import stop
+
+    in_fmu = {"__name__": "fmpy.fmi2"}  # a frame of fmpy's FMU call wrappers
+    exec("import sys\ndef call(h, s): return h(s, sys._getframe())", in_fmu)
+    stop.install(hold=True)
+    try:
+        assert in_fmu["call"](stop._process_handler, signal.SIGINT) is None  # in an FMU call: held
+        assert in_fmu["call"](stop._process_handler, signal.SIGINT) is None  # still in one: held again
+        assert stop.pending() == signal.SIGINT
+        with pytest.raises(stop.Interrupted) as e:  # outside an FMU call, a signal already held: now
+            stop._process_handler(signal.SIGTERM, sys._getframe())
+        assert e.value.signum == signal.SIGTERM and e.value.exit_code == 128 + signal.SIGTERM
+        with stop.StopRequest() as req:
+            assert req.requested(0) == "SIGINT (Ctrl-C), received while the FMUs started,"
+            assert req.exit_code == 130
+    finally:
+        stop.uninstall()
+    assert stop.pending() is None and signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    stop.install(hold=False)
+    try:
+        with pytest.raises(stop.Interrupted):  # a command that holds nothing: the first signal interrupts
+            stop._process_handler(signal.SIGINT, sys._getframe())
+    finally:
+        stop.uninstall()
+
+
+def test_a_command_without_a_run_is_interrupted_at_once():
+    """`catenary-hil line`: nothing held, the signal ends it now in one line (exit 130)."""
+    proc = subprocess.Popen([sys.executable, "-m", "orchestrator.cli", "line", "c270", "--points", "2000", "--out",
+                             str(Path(os.environ.get("TMPDIR", "/tmp")) / f"cathil-line-{os.getpid()}"), "--no-plots"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(1.5)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130 and "Traceback" not in err and err.strip().startswith("interrupted"), err
