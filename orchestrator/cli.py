@@ -7,15 +7,19 @@ stays fast and a plotting or FMU-building import never slows an unrelated comman
 
 from __future__ import annotations
 
+import sys
+
 from . import stop
 
-# first of all: a Ctrl-C from here on is held, not lost and never a traceback (orchestrator/stop.py)
-stop.install(hold=True)
+# first of all, when this module is the program (the console script, python -m): a Ctrl-C from
+# here on is held, not lost and never a traceback (orchestrator/stop.py); a library import
+# (tests calling main) leaves the process's handlers alone until main
+if sys.argv and sys.argv[0].replace("\\", "/").rsplit("/", 1)[-1] in ("catenary-hil", "catenary-hil.exe", "cli.py"):
+    stop.install(hold=True)
 
 import argparse  # noqa: E402
 import importlib  # noqa: E402
 import os  # noqa: E402
-import sys  # noqa: E402
 
 # subcommand -> module whose main(args) runs it
 HANDLERS = {
