@@ -4,8 +4,9 @@
 FEWindowCatenary: `advance`, `outputs`, `unconverged_steps`, `params`, `system.dropper_law`) in
 `self.model`: it applies the importer's line and FE settings to a preset's, writes the outputs,
 takes a communication step, reports steps whose slack-dropper active set did not settle as
-warnings, loads the stepping kernels in initialisation and checks a restored model state's dropper
-segments and counters.
+warnings, loads the stepping kernels in initialisation and checks that a restored model state is
+one the model could have reached (dropper segments, counters, clock, travel, inputs, the nodal
+displacements, velocities and accelerations, the outputs).
 """
 
 from __future__ import annotations
@@ -13,8 +14,12 @@ from __future__ import annotations
 import copy
 from dataclasses import replace
 
+import numpy as np
+
+from ..common import fmu_state
 from ..common.line import Line, LineError
-from ..common.ports import LINE_OVERRIDES, MAX_CONTACTS, contact
+from ..common.ports import LINE_OVERRIDES, MAX_CONTACT_FORCE, MAX_CONTACTS, contact
+from .assembly import NDOF_NODE, TC, TM, WC, WM
 from .parameters import FEParameters
 
 
@@ -56,8 +61,10 @@ class FESlave:
         return [self.values[contact(k, "force")] for k in range(1, self.model.n_contacts + 1)]
 
     def warm_up(self) -> None:
-        """Load the stepping kernels now, not in the first doStep: a throwaway copy of the model takes one step."""
+        """Load the stepping kernels now, not in the first doStep: a throwaway copy of the model takes one step.
+        Also notes where the train starts, for the checks of a restored state."""
         m = self.model
+        self._x_start = float(m.x_train)
         keep = {id(k): k for k in (getattr(m, a) for a in self.KERNELS)}
         copy.deepcopy(m, keep).advance(m.params.step, self.values["speed"], self._forces())
 
@@ -73,11 +80,40 @@ class FESlave:
                              f"(t = {t + dt:.4f} s); the last iterate was used")
 
     def check_model_state(self, state) -> None:
+        """A state the FE model could have reached (fmu_state: the bounds and why)."""
+        m = self.model
         # the kernels index the dropper law by segment without bounds checks
-        n_seg = self.model.system.dropper_law.eb.size
+        n_seg = m.system.dropper_law.eb.size
         seg = state["seg"]
         if seg.size and (seg.min() < -1 or seg.max() >= n_seg):
             raise ValueError(f"the state's dropper segments span {int(seg.min())}..{int(seg.max())}; the dropper law "
                              f"has segments -1 (slack)..{n_seg - 1}")
         if state["unconverged_steps"] < 0:
             raise ValueError(f"the state's unconverged_steps = {state['unconverged_steps']} is negative")
+        r, h = self.restoring, m.params.step
+        steps = fmu_state.check_clock(state["time"], r.elapsed, h)
+        fmu_state.within("unconverged_steps", state["unconverged_steps"], 0, steps,
+                         f"at most one per internal step taken ({steps})")
+        fmu_state.check_travel(state["x_train"], self._x_start, state["time"])
+        fmu_state.check_catenary_inputs(state["speed"], state["forces"], m.line.wave_speed())
+        # per node (w_c, theta_c, w_m, theta_m): deflections, and slopes at most ten times the kink of a
+        # string of the lower tension under every contact force at once, F / (2 T) each
+        tension = min(m.line.contact_wire.tension, m.line.messenger.tension)
+        slope = fmu_state.STATE_MARGIN * MAX_CONTACTS * MAX_CONTACT_FORCE / (2.0 * tension)
+        # a slope rate: two nodal velocities at their bound across the shortest element
+        slope_rate = 2.0 * fmu_state.MAX_STATE_VELOCITY / float(np.diff(m.system.mesh.x).min())
+        rows = [("u", fmu_state.MAX_STATE_HEIGHT, slope, "deflection (m) / slope"),
+                ("v", fmu_state.MAX_STATE_VELOCITY, slope_rate, "velocity (m/s) / slope rate (1/s)"),
+                # Newmark's velocity update v+ = v + h (a + a+) / 2 keeps v within its bound only below 4 v / h
+                ("acc", 4.0 * fmu_state.MAX_STATE_VELOCITY / h, 4.0 * slope_rate / h, "acceleration / slope's")]
+        for name, w_max, t_max, what in rows:
+            a = state[name].reshape(-1, NDOF_NODE)
+            for col, bound in ((WC, w_max), (WM, w_max), (TC, t_max), (TM, t_max)):
+                fmu_state.within(f"{name} (every {NDOF_NODE}th from {col}: {what})", a[:, col], -bound, bound,
+                                 "beyond any state an FE catenary reaches under the ports' forces (fmu_state.STATE_MARGIN)")
+        values = r.values
+        fmu_state.check_catenary_ports(values, x_train=state["x_train"], offsets=m.offsets,
+                                       span=m.line.span_length, n_droppers=seg.size)
+        if values["n_slack"] != int(np.count_nonzero(seg < 0)):
+            raise ValueError(f"the state's output n_slack = {values['n_slack']} differs from its "
+                             f"{int(np.count_nonzero(seg < 0))} slack dropper segments")

@@ -81,7 +81,7 @@ class CatenaryFEWindow(FESlave, PortSlave):
                       f"configuration(s), step {m.params.step:g} s, contact points must stay below x = {m.x_max:g} m")
 
     def check_model_state(self, state) -> None:
-        super().check_model_state(state)  # dropper segments in the law, counters not negative
+        super().check_model_state(state)  # the FE's checks: segments, counters, clock, bounds, outputs
         m = self.model
         smax = m.system.max_start_span
         s0 = int(state["s0"])
@@ -96,3 +96,9 @@ class CatenaryFEWindow(FESlave, PortSlave):
         if np.any(xc < lo - 1e-9) or np.any(xc > hi + 1e-9):
             raise ValueError(f"the state's contact points at x = {', '.join(f'{x:.3f}' for x in xc)} m lie outside its "
                              f"window [{lo:g}, {hi:g}] m (first span s0 = {s0})")
+        # the window moves forward only, one span per shift, from the first span of the train's start
+        s_start = m._start_span(self._x_start + m._off_max)
+        if state["shifts"] != s0 - s_start:
+            raise ValueError(f"the state's shifts = {state['shifts']} with first span s0 = {s0}: a window that starts "
+                             f"at span {s_start} and shifts one span forward at a time has shifted {s0 - s_start} "
+                             f"times")

@@ -18,8 +18,10 @@ from __future__ import annotations
 
 import copy
 
+import numpy as np
 from pythonfmu import DefaultExperiment
 
+from ..common import fmu_state
 from ..common.fmi import PortSlave
 from ..common.line import LineError, preset as line_preset
 from ..common.ports import LINE_OVERRIDES, MAX_CONTACTS, MAX_POSITION, contact, static_force_ports
@@ -100,3 +102,28 @@ class CatenaryModal(PortSlave):
                              f"contact points inside the {length:g} m window")
         if (state["counters"] < 0).any():
             raise ValueError(f"the state's counters {state['counters'].tolist()} are negative")
+        r = self.restoring
+        fmu_state.check_clock(state["time"], r.elapsed, m.h)
+        x0 = m.params.x_start_resolved
+        fmu_state.check_travel(x_train, x0, state["time"])
+        fmu_state.check_catenary_inputs(state["speed"], state["forces"], m.wave_speed)
+        if np.any(state["forces"][m.n_contacts:] != 0):
+            raise ValueError(f"the state's forces {state['forces'].tolist()} N load contact points beyond n_contacts = "
+                             f"{m.n_contacts}")
+        # sine modes of unit amplitude: q_i is mode i's deflection at its antinode, v_i its velocity there
+        fmu_state.within("q", state["q"], -fmu_state.MAX_STATE_HEIGHT, fmu_state.MAX_STATE_HEIGHT,
+                         "a mode's deflection beyond any wire height a catenary reaches (fmu_state.MAX_STATE_HEIGHT)")
+        fmu_state.within("v", state["v"], -fmu_state.MAX_STATE_VELOCITY, fmu_state.MAX_STATE_VELOCITY,
+                         "a mode's velocity beyond any a catenary reaches (fmu_state.MAX_STATE_VELOCITY)")
+        n_droppers = m.data.pd_c.shape[0]
+        slack, shifts = (int(c) for c in state["counters"])
+        fmu_state.within("counters[0] (slack droppers)", slack, 0, n_droppers, f"the window holds {n_droppers} droppers")
+        # the window starts at the support its start position gives and moves forward a span per shift
+        w0 = m.initial_window(x0)
+        if abs(x_window - (w0 + shifts * span)) > 1e-9 * (abs(w0) + shifts * span + 1.0):
+            raise ValueError(f"the state's window at {x_window:g} m after counters[1] = {shifts} shifts: a window that "
+                             f"starts at {w0:g} m and moves {span:g} m per shift is at {w0 + shifts * span:g} m")
+        fmu_state.check_catenary_ports(r.values, x_train=x_train, offsets=m.offsets[:m.n_contacts], span=span,
+                                       n_droppers=n_droppers)
+        if r.values["n_slack"] != slack:
+            raise ValueError(f"the state's output n_slack = {r.values['n_slack']} differs from its counters[0] = {slack}")

@@ -34,8 +34,11 @@ Hooks a subclass implements
     the current model's (same names, dtypes, shapes; finite floats) and against the fixed
     parameters it was saved with.
 ``check_model_state(self, state) -> None``
-    Raise on values of a restored model state the model cannot run from (e.g. indices its
-    kernels use unchecked). Default: no further check.
+    Raise on values of a restored model state the model could not have reached (indices its
+    kernels use unchecked, positions, velocities, forces, counters beyond their physical bounds,
+    a clock that disagrees with the FMU's). ``self.restoring`` (fmu_state.Restoring) holds the
+    state's port values and its time since the start meanwhile. Default: no further check. The
+    base has already checked the state's times against the run's range (fmu_state.check_times).
 
 What the subclass uses
 ----------------------
@@ -198,6 +201,8 @@ class PortSlave(Fmi2Slave):
         self._error_reason = ""
         self._time: float | None = None
         self.start_time = 0.0
+        self.stop_time: float | None = None  # from fmi2SetupExperiment; a restored state's time stays before it
+        self.restoring: fmu_state.Restoring | None = None  # during a state's checks (check_model_state)
         self._step_port = "step" if "step" in self.ports and self.ports["step"].causality == "parameter" else None
         for p in ports:
             self._register(p)
@@ -321,6 +326,7 @@ class PortSlave(Fmi2Slave):
             if stop_time is not None and not (math.isfinite(stop_time) and stop_time >= t0):
                 raise FmuError(f"stopTime = {stop_time!r} s must be a finite time not before startTime = {t0!r} s")
             self.start_time = t0
+            self.stop_time = None if stop_time is None else float(stop_time)
 
     def enter_initialization_mode(self, *args):
         with self._guard("fmi2EnterInitializationMode"):
@@ -402,14 +408,20 @@ class PortSlave(Fmi2Slave):
                 raise FmuError(f"the state was saved with {p.name} = {values[p.name]!r}, this instance runs with "
                                f"{self.values[p.name]!r}: a state restores only into an instance of the same "
                                f"parameters")
+        if not math.isfinite(snap.start_time):
+            raise FmuError(f"the state's start time {snap.start_time!r} s is not a finite time")
         if snap.fsm in after_init:
             if snap.time is None or not math.isfinite(snap.time):
                 raise FmuError(f"the state's time {snap.time!r} s is not a finite time")
-            self._check_model(snap.model)
+        fmu_state.check_times(snap.time if snap.fsm in after_init else None, snap.start_time, self.stop_time)
+        if snap.fsm in after_init:
+            self.restoring = fmu_state.Restoring(values, snap.time - snap.start_time)
+            try:
+                self._check_model(snap.model)
+            finally:
+                self.restoring = None
             if snap.model is not None:
                 self.set_model_state(snap.model)
-        if not math.isfinite(snap.start_time):
-            raise FmuError(f"the state's start time {snap.start_time!r} s is not a finite time")
         self.values = values
         self._set_by_importer = {p.name for p, f in zip(self._by_vr, snap.set_flags) if f}
         self._time, self.start_time, self._fsm = snap.time, snap.start_time, snap.fsm

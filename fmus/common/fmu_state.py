@@ -18,6 +18,10 @@ executed (no pickle). Layout (little-endian throughout)::
 build, port table, or a malformed entry). A wrong checksum catches damaged bytes; a state crafted
 with a correct checksum still passes through the same parser and the caller's checks of every
 value against its port and of every array against the model's own (name, dtype, shape).
+
+A state that parses must also be one the model could have reached: `check_times` (the run's time
+range), and the bounds the models' state checks use (`within`, `check_clock`, `check_travel`,
+the catenary ports and inputs), each with the reason beside it.
 """
 
 from __future__ import annotations
@@ -28,6 +32,9 @@ import struct
 from dataclasses import dataclass
 
 import numpy as np
+
+from .ports import (MAX_CONTACT_FORCE, MAX_CONTACTS, MAX_SPEED, MAX_WIRE_HEIGHT, MAX_WIRE_VELOCITY,
+                    contact)
 
 MAGIC = b"CATHILST"
 VERSION = 1
@@ -238,3 +245,113 @@ def decode(data: bytes, ports, model_identifier: str, build: str) -> Snapshot:
     if r.pos != r.end:
         raise StateError(f"{r.end - r.pos} bytes left over after the last entry")
     return Snapshot(FSM_CODES[fsm_code], None if math.isnan(t) else t, t0, values, [bool(f) for f in flags], model)
+
+
+# ---- reachability: a restored state must be one the model could have reached -------------------
+
+# The longest simulated time a state may hold: at 1e6 s (11.6 days) a double still resolves 1e-10 s,
+# a ten-thousandth of the smallest internal step (ports.MIN_STEP); no run of these models lasts hours.
+MAX_TIME = 1.0e6  # s
+
+
+@dataclass(frozen=True)
+class Restoring:
+    """What a model's state check sees of the state being restored besides its model part: the port
+    values (already checked against their ports) and the time it holds since its start time (s)."""
+
+    values: dict
+    elapsed: float
+
+
+def check_times(time: float | None, start_time: float, stop_time: float | None) -> None:
+    """StateError unless the state's times lie in the run's range: |start time| <= MAX_TIME and, after
+    initialisation, start time <= time <= stop time (the instance's, when it has one), at most MAX_TIME
+    after the start."""
+    if not (math.isfinite(start_time) and abs(start_time) <= MAX_TIME):
+        raise StateError(f"the state's start time {start_time!r} s is outside -{MAX_TIME:g}..{MAX_TIME:g} s "
+                         f"(fmu_state.MAX_TIME: beyond it a double cannot resolve the smallest internal step)")
+    if time is None:
+        return
+    tol = 1e-9 * max(1.0, abs(start_time))  # the communication points' tolerance (fmi.PortSlave.do_step)
+    if not (math.isfinite(time) and start_time - tol <= time <= start_time + MAX_TIME):
+        raise StateError(f"the state's time {time!r} s is outside its run's range {start_time:g}..{start_time:g} + "
+                         f"{MAX_TIME:g} s (a run starts at its start time and goes forward)")
+    if stop_time is not None and time > stop_time + 1e-9 * max(1.0, abs(stop_time)):
+        raise StateError(f"the state's time {time!r} s is beyond this instance's stop time {stop_time!r} s")
+
+
+def within(name: str, value, lo: float, hi: float, why: str) -> None:
+    """StateError naming model state entry `name`, its worst value, the range and why, unless every
+    value of `value` (a scalar or an array) lies in lo..hi."""
+    a = np.asarray(value, dtype=float)
+    if a.size == 0:
+        return
+    bad = (a < lo) | (a > hi)
+    if bad.any():
+        worst = float(a.ravel()[np.flatnonzero(bad.ravel())[0]])
+        where = f"[{int(np.flatnonzero(bad.ravel())[0])}]" if a.ndim else ""
+        raise StateError(f"the state's {name}{where} = {worst!r} is outside {lo:g}..{hi:g}: {why}")
+
+
+def check_clock(model_time: float, elapsed: float, step: float) -> int:
+    """The internal steps a model's clock `model_time` has counted; StateError unless it agrees with
+    the FMU's time since the start within half a step (both count the same whole steps)."""
+    if not (abs(model_time - elapsed) <= 0.5 * step and model_time >= -0.5 * step):
+        raise StateError(f"the state's model time {model_time!r} s differs from its FMU time since the start "
+                         f"{elapsed!r} s by more than half a step ({step:g} s): the two clocks count the same steps")
+    return max(int(round(model_time / step)), 0)
+
+
+# A state the models reach under inputs within the port table's bounds stays inside ten times the
+# bounds of what an importer may feed them (wire heights 5 m, wire velocities 50 m/s): beyond them
+# every model here has left its linear range long before (a wire 5 m off its height has torn its
+# droppers), so a state outside is crafted, not reached.
+STATE_MARGIN = 10.0
+MAX_STATE_HEIGHT = STATE_MARGIN * MAX_WIRE_HEIGHT  # m, any displacement of a wire or a pantograph body
+MAX_STATE_VELOCITY = STATE_MARGIN * MAX_WIRE_VELOCITY  # m/s, any velocity of them
+
+
+def check_travel(x_train: float, x_start: float, model_elapsed: float) -> None:
+    """The train starts at x_start and moves forward at 0..MAX_SPEED (the speed port's range)."""
+    hi = x_start + MAX_SPEED * model_elapsed
+    tol = 1e-9 * max(1.0, abs(hi)) + 1e-9
+    if not x_start - tol <= x_train <= hi + tol:
+        raise StateError(f"the state's train position x_train = {x_train!r} m is outside {x_start:g}..{hi:g} m: "
+                         f"from x_start = {x_start:g} m the train moves forward only, at most {MAX_SPEED:g} m/s "
+                         f"for the state's {model_elapsed:g} s")
+
+
+def check_catenary_ports(values: dict, *, x_train: float, offsets, span: float, n_droppers: int) -> None:
+    """The catenary ports of a restored state (fmus/common/ports.py catenary_ports): outputs that the
+    model state gives (x_train, contact x), heights and velocities within their reachable bounds, the
+    nearest support within a span of contact point 1, n_slack within the droppers there are."""
+    def same(name, want):
+        got = values[name]
+        if abs(got - want) > 1e-9 * max(1.0, abs(want)):
+            raise StateError(f"the state's output {name} = {got!r} differs from {want!r}, what its model state "
+                             "gives (outputs are a function of the state)")
+
+    same("x_train", x_train)
+    for k, off in enumerate(offsets, 1):
+        same(contact(k, "x"), x_train + float(off))
+    for k in range(1, MAX_CONTACTS + 1):
+        within(f"output {contact(k, 'z')}", values[contact(k, "z")], -MAX_STATE_HEIGHT, MAX_STATE_HEIGHT,
+               "no wire height a catenary reaches (fmu_state.MAX_STATE_HEIGHT)")
+        # dz/dt plus speed times a slope of at most 1
+        vz = MAX_STATE_VELOCITY + MAX_SPEED
+        within(f"output {contact(k, 'vz')}", values[contact(k, "vz")], -vz, vz,
+               "dz/dt within MAX_STATE_VELOCITY plus the largest speed times a slope of 1")
+    within("output uplift_support", values["uplift_support"], -MAX_STATE_HEIGHT, MAX_STATE_HEIGHT,
+           "no wire height a catenary reaches (fmu_state.MAX_STATE_HEIGHT)")
+    x1 = x_train + float(offsets[0])
+    within("output x_support", values["x_support"], x1 - span, x1 + span,
+           "the support nearest to contact point 1 lies within a span of it")
+    within("output n_slack", values["n_slack"], 0, n_droppers, f"at most the {n_droppers} droppers there are")
+
+
+def check_catenary_inputs(speed: float, forces, wave_speed: float) -> None:
+    """The inputs a catenary's state holds: a speed in the port's range and below the contact wire's
+    wave speed (the models refuse it), forces within the port's range."""
+    within("speed", speed, 0.0, min(MAX_SPEED, wave_speed),
+           f"the speed port's range, below the contact wire's wave speed {wave_speed:.1f} m/s")
+    within("forces", forces, -MAX_CONTACT_FORCE, MAX_CONTACT_FORCE, "the contact force port's range")

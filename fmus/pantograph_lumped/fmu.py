@@ -21,10 +21,12 @@ from __future__ import annotations
 
 import copy
 
+import numpy as np
 from pythonfmu.default_experiment import DefaultExperiment
 
+from ..common import fmu_state
 from ..common.fmi import PortSlave
-from ..common.ports import MAX_STRIPS, Port, pantograph_ports, strip
+from ..common.ports import MAX_SPEED, MAX_STRIPS, MAX_WIRE_HEIGHT, Port, pantograph_ports, strip
 from .model import HardwarePantograph, LumpedPantograph, pantograph
 from .parameters import DEFAULT_PRESET, HardwareParameters, PantographParameterError, preset, three_mass_hs
 
@@ -141,6 +143,55 @@ class PantographLumped(PortSlave):
         self.log_info(f"pantograph_lumped: {m.time:.4g} s simulated; {lost}")
 
     def check_model_state(self, state) -> None:
+        """A state the pantograph could have reached (fmu_state: the bounds and why)."""
         contact = state["contact"]
         if ((contact != 0) & (contact != 1)).any() or (state["events"] < 0).any() or (state["t_off"] < 0).any():
             raise ValueError("the state's contact flags are not 0/1 or its loss counters are negative")
+        m, r = self.model, self.restoring
+        p = m.params
+        steps = fmu_state.check_clock(state["time"], r.elapsed, p.step)
+        fmu_state.within("events", state["events"], 0, steps, f"at most one loss of contact per internal step ({steps})")
+        fmu_state.within("t_off", state["t_off"], 0.0, state["time"] + 0.5 * p.step,
+                         "the time out of contact is at most the time run")
+        # the uplift is the one at the start speed, a speed in the port's range
+        f_lo, f_hi = sorted((p.uplift(0.0), p.uplift(MAX_SPEED)))
+        fmu_state.within("f_ref", state["f_ref"], f_lo, f_hi, f"the uplift at a speed of 0..{MAX_SPEED:g} m/s")
+        # at rest the head presses on wires within the z_wire port's range with at most that uplift
+        z0 = MAX_WIRE_HEIGHT + max(abs(f_lo), abs(f_hi)) / p.contact_stiffness
+        fmu_state.within("z_head0", state["z_head0"], -z0, z0, "the head at rest on a wire within the z_wire range")
+        positions = ("x",) if "x" in state else ("xf", "zs")
+        velocities = ("v",) if "v" in state else ("vf", "vs")
+        for name in positions:
+            fmu_state.within(name, state[name], -fmu_state.MAX_STATE_HEIGHT, fmu_state.MAX_STATE_HEIGHT,
+                             "a body's travel from its static position beyond any a pantograph reaches "
+                             "(fmu_state.MAX_STATE_HEIGHT)")
+        for name in velocities:
+            fmu_state.within(name, state[name], -fmu_state.MAX_STATE_VELOCITY, fmu_state.MAX_STATE_VELOCITY,
+                             "a body's velocity beyond any a pantograph reaches (fmu_state.MAX_STATE_VELOCITY)")
+        if "th" in state:  # the rolling strips: a rotation of a radian is far past the head's bump stops
+            fmu_state.within("th", state["th"], -1.0, 1.0, "a strip's roll beyond a radian")
+            half = 0.5 * p.hardware.strip_length
+            fmu_state.within("ths", state["ths"], -fmu_state.MAX_STATE_VELOCITY / half,
+                             fmu_state.MAX_STATE_VELOCITY / half, "a strip end's velocity beyond MAX_STATE_VELOCITY")
+            fmu_state.within("f_pn", state["f_pn"], f_lo - p.hardware.air_stiffness * fmu_state.MAX_STATE_HEIGHT,
+                             f_hi + p.hardware.air_stiffness * fmu_state.MAX_STATE_HEIGHT,
+                             "the regulated uplift plus the bellows' stiffness over a body's whole travel")
+        # penalty contact: k_contact times a penetration of at most the head's and the wire's whole range
+        f_max = p.contact_stiffness * (fmu_state.MAX_STATE_HEIGHT + z0 + MAX_WIRE_HEIGHT)
+        fmu_state.within("force", state["force"], 0.0, f_max, "k_contact times the largest penetration")
+        if np.any((contact == 0) & (state["force"] != 0)):
+            raise ValueError(f"the state's forces {state['force'].tolist()} N: a strip out of contact carries none")
+        # the outputs are those of the model state (_outputs)
+        v = r.values
+        for s in range(1, MAX_STRIPS + 1):
+            active = s <= m.ns
+            force = float(state["force"][s - 1]) if active else 0.0
+            touch = bool(contact[s - 1]) if active else False
+            if v[strip(s, "force")] != force or v[strip(s, "in_contact")] != touch:
+                raise ValueError(f"the state's outputs {strip(s, 'force')} = {v[strip(s, 'force')]!r}, "
+                                 f"{strip(s, 'in_contact')} = {v[strip(s, 'in_contact')]!r} differ from its model "
+                                 f"state's {force!r}, {touch!r}")
+            fmu_state.within(f"output {strip(s, 'z')}", v[strip(s, "z")], -(z0 + fmu_state.MAX_STATE_HEIGHT),
+                             z0 + fmu_state.MAX_STATE_HEIGHT, "the head at rest plus a body's whole travel")
+        fmu_state.within("output z_head", v["z_head"], -(z0 + fmu_state.MAX_STATE_HEIGHT),
+                         z0 + fmu_state.MAX_STATE_HEIGHT, "the head at rest plus a body's whole travel")
