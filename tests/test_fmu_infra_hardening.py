@@ -27,6 +27,7 @@ from fmus import build
 from fmus.catenary_modal.fmu import CatenaryModal
 from fmus.catenary_fe.fmu import CatenaryFE
 from fmus.catenary_fe_window.fmu import CatenaryFEWindow
+from fmus.pantograph_lumped.fmu import PantographLumped
 from fmus.common import fmu_state
 from fmus.common.fmi import REFUSED_STATE
 from fmus.common.fmu_build import GUARD_TARGET, INNER_LIB, elf_version_needs
@@ -184,6 +185,9 @@ def window_unzipped(tmp_path_factory):
     (lambda s: s.model.update(s0=3), "outside its window [171, 570] m"),  # the train is 2 spans in, s0 = 0
     (lambda s: s.model.update(shifts=-1), "shifts = -1"),
     (lambda s: s.model.update(unconverged_steps=-2), "unconverged_steps = -2"),
+    (lambda s: s.model.update(shifts=2**62), "has shifted 0 times"),
+    (lambda s: s.model["v"].__setitem__(0, 1e300), "v (every 4th from 0"),
+    (lambda s: s.model.update(time=-1e300), "model time -1e+300 s differs"),
 ])
 def test_fe_window_crafted_state_is_refused_and_the_instance_runs_on(window_unzipped, change, words):
     inst = Instance(window_unzipped, "catenary_fe_window")
@@ -198,6 +202,143 @@ def test_fe_window_crafted_state_is_refused_and_the_instance_runs_on(window_unzi
     assert len(run(inst, 2, out="contact[1].z")) == 2
     _LIVE.remove(inst)
     inst.close()
+
+
+# ---- restored states must be reachable: bounds, clocks, outputs ------------------------------
+
+def _port(ports, name):
+    return [p.name for p in ports].index(name)
+
+
+def _set_output(ports, name, value):
+    return lambda s: s.values.__setitem__(_port(ports, name), value)
+
+
+def _set_time(value):
+    return lambda s: setattr(s, "time", value)
+
+
+def _set_start(value):
+    return lambda s: setattr(s, "start_time", value)
+
+
+def _item(entry, index, value):
+    return lambda s: s.model[entry].__setitem__(index, value)
+
+
+PAN = PantographLumped.PORTS
+MODAL = CatenaryModal.PORTS
+FE = CatenaryFE.PORTS
+UNREACHABLE = {  # (model, change, words): each accepted before, though no run could reach it
+    "pantograph x = 1e300": ("pantograph_lumped", _item("x", 0, 1e300), "x[0] = 1e+300 is outside -50..50"),
+    "pantograph v": ("pantograph_lumped", _item("v", 1, -1e5), "v[1] = -100000.0 is outside -500..500"),
+    "pantograph output force": ("pantograph_lumped", _set_output(PAN, "strip[1].force", 1e300), "differ from its model"),
+    "pantograph output z_head": ("pantograph_lumped", _set_output(PAN, "z_head", 1e300), "output z_head = 1e+300"),
+    "pantograph events 2^62": ("pantograph_lumped", _item("events", 0, 2**62), "at most one loss of contact per"),
+    "pantograph t_off": ("pantograph_lumped", _item("t_off", 0, 1e9), "time out of contact is at most"),
+    "pantograph time +1e300": ("pantograph_lumped", _set_time(1e300), "outside its run's range"),
+    "pantograph time -1e300": ("pantograph_lumped", _set_time(-1e300), "outside its run's range"),
+    "pantograph start -1e300": ("pantograph_lumped", _set_start(-1e300), "start time -1e+300 s is outside"),
+    "pantograph model clock": ("pantograph_lumped", lambda s: s.model.update(time=s.model["time"] + 1.0),
+                               "differs from its FMU time"),
+    "pantograph force off contact": ("pantograph_lumped", lambda s: (s.model["contact"].__setitem__(0, 0),
+                                                 s.model["force"].__setitem__(0, 100.0)),
+                                     "out of contact carries none"),
+    "modal q = 1e300": ("catenary_modal", _item("q", 0, 1e300), "q[0] = 1e+300 is outside -50..50"),
+    "modal v": ("catenary_modal", _item("v", 3, 1e4), "v[3] = 10000.0 is outside -500..500"),
+    "modal output z": ("catenary_modal", _set_output(MODAL, "contact[1].z", 1e300), "output contact[1].z = 1e+300"),
+    "modal output x_train": ("catenary_modal", _set_output(MODAL, "x_train", 1e300), "differs from"),
+    "modal shifts 2^62": ("catenary_modal", _item("counters", 1, 2**62), "after counters[1] = 4611686018427387904"),
+    "modal slack 2^62": ("catenary_modal", _item("counters", 0, 2**62), "counters[0] (slack droppers)"),
+    "modal time": ("catenary_modal", _set_time(1e300), "outside its run's range"),
+    "modal travel": ("catenary_modal", lambda s: s.model["xs"].__setitem__(0, s.model["xs"][0] + 5.0),
+                     "moves forward only, at most 200 m/s"),
+    "modal speed": ("catenary_modal", lambda s: s.model.update(speed=1e300), "speed = 1e+300 is outside"),
+    "FE u = 1e300": ("catenary_fe", _item("u", 8, 1e300), "u (every 4th from 0"),
+    "FE unconverged 2^62": ("catenary_fe", lambda s: s.model.update(unconverged_steps=2**62), "at most one per internal"),
+    "FE output vz": ("catenary_fe", _set_output(FE, "contact[1].vz", -1e300), "output contact[1].vz = -1e+300"),
+    "FE forces": ("catenary_fe", _item("forces", 0, 1e300), "forces[0] = 1e+300"),
+}
+
+
+@pytest.mark.parametrize("case", UNREACHABLE)
+def test_an_unreachable_state_is_refused_naming_entry_value_and_rule(instance, case):
+    name, change, words = UNREACHABLE[case]
+    ports = {"pantograph_lumped": PAN, "catenary_modal": MODAL, "catenary_fe": FE}[name]
+    inst = instance(name, **({"n_spans": 6} if name == "catenary_fe" else {}))
+    if name == "pantograph_lumped":
+        inst.setv("strip[1].z_wire", 0.01)
+    run(inst, 4, out="x_train" if name != "pantograph_lumped" else "strip[1].force")
+    blob = inst.fmu.serializeFMUstate(inst.fmu.getFMUstate())
+    state = inst.fmu.deSerializeFMUstate(_recode(blob, ports, change))
+    assert inst.status(inst.fmu.setFMUstate, state) == 3
+    assert words in inst.errors(), inst.errors()
+    inst.fmu.freeFMUstate(state)
+    good = inst.fmu.deSerializeFMUstate(blob)  # the state as saved is one the run reached
+    inst.log.clear()
+    assert inst.status(inst.fmu.setFMUstate, good) == 0, inst.errors()
+    inst.fmu.freeFMUstate(good)
+
+
+def test_a_pantograph_state_reached_under_the_harshest_inputs_is_accepted(instance):
+    """The bounds are reachability bounds, not tight ones: a pantograph hit by wires jumping anywhere in
+    their ports' ranges (+-5 m, +-50 m/s) every step for 2 s, at the top speed, still restores."""
+    inst = instance("pantograph_lumped")
+    rng = np.random.default_rng(7)
+    inst.setv("speed", 200.0)
+    for _ in range(4000):
+        inst.setv("strip[1].z_wire", float(rng.uniform(-5, 5)))
+        inst.setv("strip[1].vz_wire", float(rng.uniform(-50, 50)))
+        inst.step(0.5e-3)
+    blob = inst.fmu.serializeFMUstate(inst.fmu.getFMUstate())
+    state = inst.fmu.deSerializeFMUstate(blob)
+    inst.log.clear()
+    assert inst.status(inst.fmu.setFMUstate, state) == 0, inst.errors()
+    snap = fmu_state.decode(blob, PAN, *fmu_state.identity(blob))
+    # how far inside its bounds the harshest run stays (the margin is ten times the ports' bounds)
+    assert np.abs(snap.model["x"]).max() < fmu_state.MAX_STATE_HEIGHT and np.abs(snap.model["v"]).max() < \
+        fmu_state.MAX_STATE_VELOCITY
+
+
+def test_a_step_that_leaves_the_models_range_fails_and_every_state_reached_restores(instance):
+    """The range a restored state is checked against is the one a step may not leave: four 5 kN contacts at one
+    point of a slack modal catenary (both tensions 3 kN) push its contact wire past 50 m within 0.6 s; that step
+    fails naming the value and the rule, and the last state before it restores into a fresh instance (and fails
+    the same step the same way)."""
+    params = {"contact_wire.tension": 3000.0, "messenger.tension": 3000.0, "n_contacts": 4, "speed": 0.0,
+              **{f"contact[{k}].force": 5000.0 for k in range(1, 5)}}
+    inst = instance("catenary_modal", **params)
+    last, code = None, 0
+    for _ in range(60):
+        last = inst.fmu.serializeFMUstate(inst.fmu.getFMUstate())  # the state before the step
+        code = inst.status(inst.step, 0.05)
+        if code:
+            break
+    assert code == 3 and last is not None, inst.errors()
+    assert "the step takes the model out of its range" in inst.errors() and "is outside -50..50" in inst.errors()
+    fresh = instance("catenary_modal", **params)
+    t = fmu_state.decode(last, MODAL, *fmu_state.identity(last)).time
+    fresh.log.clear()
+    state = fresh.fmu.deSerializeFMUstate(last)
+    assert fresh.status(fresh.fmu.setFMUstate, state) == 0, fresh.errors()
+    fresh.fmu.freeFMUstate(state)
+    fresh.t = t
+    assert fresh.status(fresh.step, 0.05) == 3  # and from it the same step fails the same way
+    assert "the step takes the model out of its range" in fresh.errors()
+
+
+def test_a_state_beyond_the_instances_stop_time_is_refused(instance):
+    inst = instance("pantograph_lumped", init=False)
+    inst.fmu.setupExperiment(startTime=0.0, stopTime=0.01)
+    inst.fmu.enterInitializationMode()
+    inst.fmu.exitInitializationMode()
+    run(inst, 4)
+    blob = inst.fmu.serializeFMUstate(inst.fmu.getFMUstate())
+    late = _recode(blob, PAN, lambda s: (setattr(s, "time", 0.5), s.model.update(time=0.5)))
+    state = inst.fmu.deSerializeFMUstate(late)
+    assert inst.status(inst.fmu.setFMUstate, state) == 3
+    assert "beyond this instance's stop time 0.01 s" in inst.errors()
+    inst.fmu.freeFMUstate(state)
 
 
 def test_bad_strings_and_junk_states_leave_the_process_sound(fmus):

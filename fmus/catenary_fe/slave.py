@@ -72,12 +72,46 @@ class FESlave:
         m = self.model
         m.advance(n_sub * m.params.step, self.values["speed"], self._forces())
         self._outputs()
+        self._check_range({"u": m.u, "v": m.v, "acc": m.acc, "x_train": m.x_train, "seg": m.seg}, self.values,
+                          f"at t = {t + dt:.4f} s {fmu_state.AFTER_STEP}")
         if m.unconverged_steps > self._unconverged_reported:
             # accepted (the last iterate is used) but worth knowing: reported again each time the count doubles
             self._unconverged_reported = max(2 * self._unconverged_reported, m.unconverged_steps)
             self.log_warning(f"{self.model_identifier}: the slack-dropper active set did not settle within "
                              f"{m.params.max_slack_iterations} iterations in {m.unconverged_steps} step(s) so far "
                              f"(t = {t + dt:.4f} s); the last iterate was used")
+
+    def _range_rows(self) -> list:
+        """(entry, bound of the deflections, of the slopes, what) of the FE model's range, once per model."""
+        m = self.model
+        if getattr(self, "_rows_of", None) is not m:
+            h = m.params.step
+            # slopes at most ten times the kink of a string of the lower tension under every contact
+            # force at once, F / (2 T) each
+            tension = min(m.line.contact_wire.tension, m.line.messenger.tension)
+            slope = fmu_state.STATE_MARGIN * MAX_CONTACTS * MAX_CONTACT_FORCE / (2.0 * tension)
+            # a slope rate: two nodal velocities at their bound across the shortest element
+            slope_rate = 2.0 * fmu_state.MAX_STATE_VELOCITY / float(np.diff(m.system.mesh.x).min())
+            self._rows = [("u", fmu_state.MAX_STATE_HEIGHT, slope, "deflection (m) / slope"),
+                          ("v", fmu_state.MAX_STATE_VELOCITY, slope_rate, "velocity (m/s) / slope rate (1/s)"),
+                          # Newmark's update v+ = v + h (a + a+) / 2 keeps v within its bound only below 4 v / h
+                          ("acc", 4.0 * fmu_state.MAX_STATE_VELOCITY / h, 4.0 * slope_rate / h,
+                           "acceleration (m/s2) / slope's (1/s2)")]
+            self._rows_of = m
+        return self._rows
+
+    def _check_range(self, state, values, prefix: str) -> None:
+        """The FE model's range (fmu_state.STATE_MARGIN), after a step and in a restored state: per node
+        (w_c, theta_c, w_m, theta_m) deflections and slopes, their rates and accelerations; the outputs."""
+        m = self.model
+        for name, w_max, t_max, what in self._range_rows():
+            a = state[name].reshape(-1, NDOF_NODE)
+            for col, bound in ((WC, w_max), (WM, w_max), (TC, t_max), (TM, t_max)):
+                if np.abs(a[:, col]).max() > bound:
+                    fmu_state.within(f"{name} (every {NDOF_NODE}th from {col}: {what})", a[:, col], -bound, bound,
+                                     "beyond the FE catenary's range under the ports' forces", prefix)
+        fmu_state.check_catenary_ports(values, x_train=state["x_train"], offsets=m.offsets, span=m.line.span_length,
+                                       n_droppers=state["seg"].size, prefix=prefix)
 
     def check_model_state(self, state) -> None:
         """A state the FE model could have reached (fmu_state: the bounds and why)."""
@@ -96,24 +130,8 @@ class FESlave:
                          f"at most one per internal step taken ({steps})")
         fmu_state.check_travel(state["x_train"], self._x_start, state["time"])
         fmu_state.check_catenary_inputs(state["speed"], state["forces"], m.line.wave_speed())
-        # per node (w_c, theta_c, w_m, theta_m): deflections, and slopes at most ten times the kink of a
-        # string of the lower tension under every contact force at once, F / (2 T) each
-        tension = min(m.line.contact_wire.tension, m.line.messenger.tension)
-        slope = fmu_state.STATE_MARGIN * MAX_CONTACTS * MAX_CONTACT_FORCE / (2.0 * tension)
-        # a slope rate: two nodal velocities at their bound across the shortest element
-        slope_rate = 2.0 * fmu_state.MAX_STATE_VELOCITY / float(np.diff(m.system.mesh.x).min())
-        rows = [("u", fmu_state.MAX_STATE_HEIGHT, slope, "deflection (m) / slope"),
-                ("v", fmu_state.MAX_STATE_VELOCITY, slope_rate, "velocity (m/s) / slope rate (1/s)"),
-                # Newmark's velocity update v+ = v + h (a + a+) / 2 keeps v within its bound only below 4 v / h
-                ("acc", 4.0 * fmu_state.MAX_STATE_VELOCITY / h, 4.0 * slope_rate / h, "acceleration / slope's")]
-        for name, w_max, t_max, what in rows:
-            a = state[name].reshape(-1, NDOF_NODE)
-            for col, bound in ((WC, w_max), (WM, w_max), (TC, t_max), (TM, t_max)):
-                fmu_state.within(f"{name} (every {NDOF_NODE}th from {col}: {what})", a[:, col], -bound, bound,
-                                 "beyond any state an FE catenary reaches under the ports' forces (fmu_state.STATE_MARGIN)")
         values = r.values
-        fmu_state.check_catenary_ports(values, x_train=state["x_train"], offsets=m.offsets,
-                                       span=m.line.span_length, n_droppers=seg.size)
+        self._check_range(state, values, "the state's ")
         if values["n_slack"] != int(np.count_nonzero(seg < 0)):
             raise ValueError(f"the state's output n_slack = {values['n_slack']} differs from its "
                              f"{int(np.count_nonzero(seg < 0))} slack dropper segments")

@@ -89,8 +89,25 @@ class CatenaryModal(PortSlave):
 
     def step(self, t: float, dt: float, n_sub: int) -> None:
         self._inputs()
-        self.model.advance_steps(n_sub)
+        m = self.model
+        m.advance_steps(n_sub)
         self._outputs()
+        v = self.values  # the model's range, as a restored state's: cheap first, the full check to say why
+        if (np.abs(m.q).max() > fmu_state.MAX_STATE_HEIGHT or np.abs(m.v).max() > fmu_state.MAX_STATE_VELOCITY
+                or any(abs(v[n]) > lim for n, lim in fmu_state.CATENARY_OUTPUT_LIMITS)):
+            self._check_range(m.q, m.v, v, m.x_train, f"at t = {t + dt:.4f} s {fmu_state.AFTER_STEP}")
+
+    def _check_range(self, q, v, values, x_train: float, prefix: str) -> None:
+        """The modal catenary's range (fmu_state.STATE_MARGIN), after a step and in a restored state."""
+        m = self.model
+        # sine modes of unit amplitude: q_i is mode i's deflection at its antinode, v_i its velocity there
+        fmu_state.within("q", q, -fmu_state.MAX_STATE_HEIGHT, fmu_state.MAX_STATE_HEIGHT,
+                         "a mode's deflection beyond any wire height a catenary reaches (fmu_state.MAX_STATE_HEIGHT)",
+                         prefix)
+        fmu_state.within("v", v, -fmu_state.MAX_STATE_VELOCITY, fmu_state.MAX_STATE_VELOCITY,
+                         "a mode's velocity beyond any a catenary reaches (fmu_state.MAX_STATE_VELOCITY)", prefix)
+        fmu_state.check_catenary_ports(values, x_train=x_train, offsets=m.offsets[:m.n_contacts], span=m.params.span,
+                                       n_droppers=m.data.pd_c.shape[0], prefix=prefix)
 
     def check_model_state(self, state) -> None:
         m = self.model
@@ -110,11 +127,7 @@ class CatenaryModal(PortSlave):
         if np.any(state["forces"][m.n_contacts:] != 0):
             raise ValueError(f"the state's forces {state['forces'].tolist()} N load contact points beyond n_contacts = "
                              f"{m.n_contacts}")
-        # sine modes of unit amplitude: q_i is mode i's deflection at its antinode, v_i its velocity there
-        fmu_state.within("q", state["q"], -fmu_state.MAX_STATE_HEIGHT, fmu_state.MAX_STATE_HEIGHT,
-                         "a mode's deflection beyond any wire height a catenary reaches (fmu_state.MAX_STATE_HEIGHT)")
-        fmu_state.within("v", state["v"], -fmu_state.MAX_STATE_VELOCITY, fmu_state.MAX_STATE_VELOCITY,
-                         "a mode's velocity beyond any a catenary reaches (fmu_state.MAX_STATE_VELOCITY)")
+        self._check_range(state["q"], state["v"], r.values, x_train, "the state's ")
         n_droppers = m.data.pd_c.shape[0]
         slack, shifts = (int(c) for c in state["counters"])
         fmu_state.within("counters[0] (slack droppers)", slack, 0, n_droppers, f"the window holds {n_droppers} droppers")
@@ -123,7 +136,5 @@ class CatenaryModal(PortSlave):
         if abs(x_window - (w0 + shifts * span)) > 1e-9 * (abs(w0) + shifts * span + 1.0):
             raise ValueError(f"the state's window at {x_window:g} m after counters[1] = {shifts} shifts: a window that "
                              f"starts at {w0:g} m and moves {span:g} m per shift is at {w0 + shifts * span:g} m")
-        fmu_state.check_catenary_ports(r.values, x_train=x_train, offsets=m.offsets[:m.n_contacts], span=span,
-                                       n_droppers=n_droppers)
         if r.values["n_slack"] != slack:
             raise ValueError(f"the state's output n_slack = {r.values['n_slack']} differs from its counters[0] = {slack}")

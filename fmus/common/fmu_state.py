@@ -280,9 +280,9 @@ def check_times(time: float | None, start_time: float, stop_time: float | None) 
         raise StateError(f"the state's time {time!r} s is beyond this instance's stop time {stop_time!r} s")
 
 
-def within(name: str, value, lo: float, hi: float, why: str) -> None:
+def within(name: str, value, lo: float, hi: float, why: str, prefix: str = "the state's ") -> None:
     """StateError naming model state entry `name`, its worst value, the range and why, unless every
-    value of `value` (a scalar or an array) lies in lo..hi."""
+    value of `value` (a scalar or an array) lies in lo..hi. `prefix` says whose value it is."""
     a = np.asarray(value, dtype=float)
     if a.size == 0:
         return
@@ -290,7 +290,7 @@ def within(name: str, value, lo: float, hi: float, why: str) -> None:
     if bad.any():
         worst = float(a.ravel()[np.flatnonzero(bad.ravel())[0]])
         where = f"[{int(np.flatnonzero(bad.ravel())[0])}]" if a.ndim else ""
-        raise StateError(f"the state's {name}{where} = {worst!r} is outside {lo:g}..{hi:g}: {why}")
+        raise StateError(f"{prefix}{name}{where} = {worst!r} is outside {lo:g}..{hi:g}: {why}")
 
 
 def check_clock(model_time: float, elapsed: float, step: float) -> int:
@@ -302,10 +302,13 @@ def check_clock(model_time: float, elapsed: float, step: float) -> int:
     return max(int(round(model_time / step)), 0)
 
 
-# A state the models reach under inputs within the port table's bounds stays inside ten times the
-# bounds of what an importer may feed them (wire heights 5 m, wire velocities 50 m/s): beyond them
-# every model here has left its linear range long before (a wire 5 m off its height has torn its
-# droppers), so a state outside is crafted, not reached.
+# The models' range: ten times the port table's bounds of what an importer may feed them (wire
+# heights 5 m, wire velocities 50 m/s). Beyond it every model here has left its linear range long
+# before (a wire 5 m off its height has torn its droppers), so a step that takes a model beyond it
+# fails (`AFTER_STEP`) and a restored state beyond it is refused: every state a model reaches
+# restores. Measured: a pantograph under wires jumping anywhere in +-5 m, +-50 m/s every step for
+# 10 s stays within 15 m and 150 m/s; four 5 kN contacts at one point of the modal catenary, in
+# phase at its resonance, pump it to about 50 m after 20 s (that run stops there).
 STATE_MARGIN = 10.0
 MAX_STATE_HEIGHT = STATE_MARGIN * MAX_WIRE_HEIGHT  # m, any displacement of a wire or a pantograph body
 MAX_STATE_VELOCITY = STATE_MARGIN * MAX_WIRE_VELOCITY  # m/s, any velocity of them
@@ -321,14 +324,22 @@ def check_travel(x_train: float, x_start: float, model_elapsed: float) -> None:
                          f"for the state's {model_elapsed:g} s")
 
 
-def check_catenary_ports(values: dict, *, x_train: float, offsets, span: float, n_droppers: int) -> None:
+AFTER_STEP = "the step takes the model out of its range (fmu_state.STATE_MARGIN): "
+# the catenary outputs check_catenary_ports bounds, with their limits (a step's quick check)
+CATENARY_OUTPUT_LIMITS = tuple([(contact(k, "z"), MAX_STATE_HEIGHT) for k in range(1, MAX_CONTACTS + 1)]
+                               + [(contact(k, "vz"), MAX_STATE_VELOCITY + MAX_SPEED) for k in range(1, MAX_CONTACTS + 1)]
+                               + [("uplift_support", MAX_STATE_HEIGHT)])
+
+
+def check_catenary_ports(values: dict, *, x_train: float, offsets, span: float, n_droppers: int,
+                         prefix: str = "the state's ") -> None:
     """The catenary ports of a restored state (fmus/common/ports.py catenary_ports): outputs that the
     model state gives (x_train, contact x), heights and velocities within their reachable bounds, the
     nearest support within a span of contact point 1, n_slack within the droppers there are."""
     def same(name, want):
         got = values[name]
         if abs(got - want) > 1e-9 * max(1.0, abs(want)):
-            raise StateError(f"the state's output {name} = {got!r} differs from {want!r}, what its model state "
+            raise StateError(f"{prefix}output {name} = {got!r} differs from {want!r}, what its model state "
                              "gives (outputs are a function of the state)")
 
     same("x_train", x_train)
@@ -336,17 +347,17 @@ def check_catenary_ports(values: dict, *, x_train: float, offsets, span: float, 
         same(contact(k, "x"), x_train + float(off))
     for k in range(1, MAX_CONTACTS + 1):
         within(f"output {contact(k, 'z')}", values[contact(k, "z")], -MAX_STATE_HEIGHT, MAX_STATE_HEIGHT,
-               "no wire height a catenary reaches (fmu_state.MAX_STATE_HEIGHT)")
+               "no wire height a catenary reaches (fmu_state.MAX_STATE_HEIGHT)", prefix)
         # dz/dt plus speed times a slope of at most 1
         vz = MAX_STATE_VELOCITY + MAX_SPEED
         within(f"output {contact(k, 'vz')}", values[contact(k, "vz")], -vz, vz,
-               "dz/dt within MAX_STATE_VELOCITY plus the largest speed times a slope of 1")
+               "dz/dt within MAX_STATE_VELOCITY plus the largest speed times a slope of 1", prefix)
     within("output uplift_support", values["uplift_support"], -MAX_STATE_HEIGHT, MAX_STATE_HEIGHT,
-           "no wire height a catenary reaches (fmu_state.MAX_STATE_HEIGHT)")
+           "no wire height a catenary reaches (fmu_state.MAX_STATE_HEIGHT)", prefix)
     x1 = x_train + float(offsets[0])
     within("output x_support", values["x_support"], x1 - span, x1 + span,
-           "the support nearest to contact point 1 lies within a span of it")
-    within("output n_slack", values["n_slack"], 0, n_droppers, f"at most the {n_droppers} droppers there are")
+           "the support nearest to contact point 1 lies within a span of it", prefix)
+    within("output n_slack", values["n_slack"], 0, n_droppers, f"at most the {n_droppers} droppers there are", prefix)
 
 
 def check_catenary_inputs(speed: float, forces, wave_speed: float) -> None:

@@ -135,12 +135,55 @@ class PantographLumped(PortSlave):
         else:
             self.model.advance(n_sub, z, vz, self.values["speed"])
         self._outputs()
+        m, v = self.model, self.values  # the model's range, as a restored state's: cheap first, then why
+        H = fmu_state.MAX_STATE_HEIGHT
+        if abs(v["z_head"]) > H or max(abs(b) for b in (m.v if hasattr(m, "v") else m.vf)) > fmu_state.MAX_STATE_VELOCITY \
+                or max(abs(b) for b in (m.x if hasattr(m, "x") else m.xf)) > H or float(m.force.max()) > \
+                m.params.contact_stiffness * H:
+            self._check_range(m.get_state(), v, f"at t = {t + dt:.4f} s {fmu_state.AFTER_STEP}")
 
     def finish(self) -> None:
         m = self.model
         lost = ", ".join(f"strip {s + 1}: {int(m.events[s])} loss(es), {m.t_off[s]:.4g} s out of contact"
                          for s in range(m.ns))
         self.log_info(f"pantograph_lumped: {m.time:.4g} s simulated; {lost}")
+
+    def _limits(self) -> tuple[float, float, float]:
+        """(uplift range low, high, head height at rest bound) of the preset in use."""
+        p = self.model.params
+        # the uplift is the one at the start speed, a speed in the port's range
+        f_lo, f_hi = sorted((p.uplift(0.0), p.uplift(MAX_SPEED)))
+        # at rest the head presses on wires within the z_wire port's range with at most that uplift
+        return f_lo, f_hi, MAX_WIRE_HEIGHT + max(abs(f_lo), abs(f_hi)) / p.contact_stiffness
+
+    def _check_range(self, state, values, prefix: str) -> None:
+        """The pantograph's range (fmu_state.STATE_MARGIN), after a step and in a restored state: the bodies'
+        travel and velocities, the strips' roll, the uplift, the contact forces, the heights it outputs."""
+        p = self.model.params
+        f_lo, f_hi, z0 = self._limits()
+        H, V = fmu_state.MAX_STATE_HEIGHT, fmu_state.MAX_STATE_VELOCITY
+        for name in ("x", "xf", "zs"):
+            if name in state:
+                fmu_state.within(name, state[name], -H, H, "a body's travel from its static position beyond any "
+                                 "a pantograph reaches (fmu_state.MAX_STATE_HEIGHT)", prefix)
+        for name in ("v", "vf", "vs"):
+            if name in state:
+                fmu_state.within(name, state[name], -V, V, "a body's velocity beyond any a pantograph reaches "
+                                 "(fmu_state.MAX_STATE_VELOCITY)", prefix)
+        if "th" in state:  # the rolling strips: a roll of a radian is far past the head's bump stops
+            fmu_state.within("th", state["th"], -1.0, 1.0, "a strip's roll beyond a radian", prefix)
+            half = 0.5 * p.hardware.strip_length
+            fmu_state.within("ths", state["ths"], -V / half, V / half, "a strip end's velocity beyond "
+                             "MAX_STATE_VELOCITY", prefix)
+            air = p.hardware.air_stiffness * H
+            fmu_state.within("f_pn", state["f_pn"], f_lo - air, f_hi + air,
+                             "the regulated uplift plus the bellows' stiffness over a body's whole travel", prefix)
+        # penalty contact: k_contact times a penetration of at most the head's and the wire's whole range
+        f_max = p.contact_stiffness * (H + z0 + MAX_WIRE_HEIGHT)
+        fmu_state.within("force", state["force"], 0.0, f_max, "k_contact times the largest penetration", prefix)
+        for name in [strip(s, "z") for s in range(1, MAX_STRIPS + 1)] + ["z_head"]:
+            fmu_state.within(f"output {name}", values[name], -(z0 + H), z0 + H,
+                             "the head at rest plus a body's whole travel", prefix)
 
     def check_model_state(self, state) -> None:
         """A state the pantograph could have reached (fmu_state: the bounds and why)."""
@@ -153,32 +196,10 @@ class PantographLumped(PortSlave):
         fmu_state.within("events", state["events"], 0, steps, f"at most one loss of contact per internal step ({steps})")
         fmu_state.within("t_off", state["t_off"], 0.0, state["time"] + 0.5 * p.step,
                          "the time out of contact is at most the time run")
-        # the uplift is the one at the start speed, a speed in the port's range
-        f_lo, f_hi = sorted((p.uplift(0.0), p.uplift(MAX_SPEED)))
+        f_lo, f_hi, z0 = self._limits()
         fmu_state.within("f_ref", state["f_ref"], f_lo, f_hi, f"the uplift at a speed of 0..{MAX_SPEED:g} m/s")
-        # at rest the head presses on wires within the z_wire port's range with at most that uplift
-        z0 = MAX_WIRE_HEIGHT + max(abs(f_lo), abs(f_hi)) / p.contact_stiffness
         fmu_state.within("z_head0", state["z_head0"], -z0, z0, "the head at rest on a wire within the z_wire range")
-        positions = ("x",) if "x" in state else ("xf", "zs")
-        velocities = ("v",) if "v" in state else ("vf", "vs")
-        for name in positions:
-            fmu_state.within(name, state[name], -fmu_state.MAX_STATE_HEIGHT, fmu_state.MAX_STATE_HEIGHT,
-                             "a body's travel from its static position beyond any a pantograph reaches "
-                             "(fmu_state.MAX_STATE_HEIGHT)")
-        for name in velocities:
-            fmu_state.within(name, state[name], -fmu_state.MAX_STATE_VELOCITY, fmu_state.MAX_STATE_VELOCITY,
-                             "a body's velocity beyond any a pantograph reaches (fmu_state.MAX_STATE_VELOCITY)")
-        if "th" in state:  # the rolling strips: a rotation of a radian is far past the head's bump stops
-            fmu_state.within("th", state["th"], -1.0, 1.0, "a strip's roll beyond a radian")
-            half = 0.5 * p.hardware.strip_length
-            fmu_state.within("ths", state["ths"], -fmu_state.MAX_STATE_VELOCITY / half,
-                             fmu_state.MAX_STATE_VELOCITY / half, "a strip end's velocity beyond MAX_STATE_VELOCITY")
-            fmu_state.within("f_pn", state["f_pn"], f_lo - p.hardware.air_stiffness * fmu_state.MAX_STATE_HEIGHT,
-                             f_hi + p.hardware.air_stiffness * fmu_state.MAX_STATE_HEIGHT,
-                             "the regulated uplift plus the bellows' stiffness over a body's whole travel")
-        # penalty contact: k_contact times a penetration of at most the head's and the wire's whole range
-        f_max = p.contact_stiffness * (fmu_state.MAX_STATE_HEIGHT + z0 + MAX_WIRE_HEIGHT)
-        fmu_state.within("force", state["force"], 0.0, f_max, "k_contact times the largest penetration")
+        self._check_range(state, r.values, "the state's ")
         if np.any((contact == 0) & (state["force"] != 0)):
             raise ValueError(f"the state's forces {state['force'].tolist()} N: a strip out of contact carries none")
         # the outputs are those of the model state (_outputs)
@@ -191,7 +212,4 @@ class PantographLumped(PortSlave):
                 raise ValueError(f"the state's outputs {strip(s, 'force')} = {v[strip(s, 'force')]!r}, "
                                  f"{strip(s, 'in_contact')} = {v[strip(s, 'in_contact')]!r} differ from its model "
                                  f"state's {force!r}, {touch!r}")
-            fmu_state.within(f"output {strip(s, 'z')}", v[strip(s, "z")], -(z0 + fmu_state.MAX_STATE_HEIGHT),
-                             z0 + fmu_state.MAX_STATE_HEIGHT, "the head at rest plus a body's whole travel")
-        fmu_state.within("output z_head", v["z_head"], -(z0 + fmu_state.MAX_STATE_HEIGHT),
-                         z0 + fmu_state.MAX_STATE_HEIGHT, "the head at rest plus a body's whole travel")
+
