@@ -92,20 +92,14 @@ class CatenaryModal(PortSlave):
         m = self.model
         m.advance_steps(n_sub)
         self._outputs()
-        v = self.values  # the model's range, as a restored state's: cheap first, the full check to say why
-        if (np.abs(m.q).max() > fmu_state.MAX_STATE_HEIGHT or np.abs(m.v).max() > fmu_state.MAX_STATE_VELOCITY
-                or any(abs(v[n]) > lim for n, lim in fmu_state.CATENARY_OUTPUT_LIMITS)):
+        v = self.values  # the outputs' range, as a restored state's (the model checks q and v): cheap first
+        if any(abs(v[n]) > lim for n, lim in fmu_state.CATENARY_OUTPUT_LIMITS):
             self._check_range(m.q, m.v, v, m.x_train, f"at t = {t + dt:.4f} s {fmu_state.AFTER_STEP}")
 
     def _check_range(self, q, v, values, x_train: float, prefix: str) -> None:
         """The modal catenary's range (fmu_state.STATE_MARGIN), after a step and in a restored state."""
         m = self.model
-        # sine modes of unit amplitude: q_i is mode i's deflection at its antinode, v_i its velocity there
-        fmu_state.within("q", q, -fmu_state.MAX_STATE_HEIGHT, fmu_state.MAX_STATE_HEIGHT,
-                         "a mode's deflection beyond any wire height a catenary reaches (fmu_state.MAX_STATE_HEIGHT)",
-                         prefix)
-        fmu_state.within("v", v, -fmu_state.MAX_STATE_VELOCITY, fmu_state.MAX_STATE_VELOCITY,
-                         "a mode's velocity beyond any a catenary reaches (fmu_state.MAX_STATE_VELOCITY)", prefix)
+        m.check_range(q, v, prefix)
         fmu_state.check_catenary_ports(values, x_train=x_train, offsets=m.offsets[:m.n_contacts], span=m.params.span,
                                        n_droppers=m.data.pd_c.shape[0], prefix=prefix)
 

@@ -24,6 +24,7 @@ import math
 
 import numpy as np
 
+from ..common import fmu_state
 from ..common.numba_cache import kernels_beside
 from ..common.ports import MAX_CONTACTS
 from ..common.timestep import step_count
@@ -34,6 +35,9 @@ from .parameters import ModalParameterError, ModalParameters
 def kernels():
     """The numba kernels (kernels.py), loaded once through the per-user cache (fmus/common/numba_cache.py)."""
     return kernels_beside(__file__)
+
+
+_RANGE_Q2, _RANGE_V2 = fmu_state.MAX_STATE_HEIGHT ** 2, fmu_state.MAX_STATE_VELOCITY ** 2
 
 
 class ModalInputError(ValueError):
@@ -202,10 +206,25 @@ class ModalCatenary:
         else:
             self._k.advance(*state, *self._matrices(), *buffers)
         self.time += n * self.h
-        if not (np.isfinite(self.q[0]) and np.isfinite(self.q).all()):
-            raise ModalInputError(f"the modal state is no longer finite at t = {self.time:g} s "
-                                  f"(inputs: speed {self.speed} m/s, forces {self.forces[:self.n_contacts].tolist()} N)")
+        # one pass each: sum q^2 <= H^2 holds every |q_i| <= H (and fails on a NaN); beyond it, the exact check
+        qq, vv = float(self.q @ self.q), float(self.v @ self.v)
+        if not (qq <= _RANGE_Q2 and vv <= _RANGE_V2):
+            if not (math.isfinite(qq) and math.isfinite(vv)):
+                raise ModalInputError(f"the modal state is no longer finite at t = {self.time:g} s (inputs: speed "
+                                      f"{self.speed} m/s, forces {self.forces[:self.n_contacts].tolist()} N)")
+            self.check_range(self.q, self.v, f"at t = {self.time:g} s {fmu_state.AFTER_STEP}")
         self._update_outputs()
+
+    @staticmethod
+    def check_range(q, v, prefix: str = "the state's ") -> None:
+        """The modal model's range (fmus/common/fmu_state.py STATE_MARGIN), after a step and in a
+        restored state: sine modes of unit amplitude, so q_i is mode i's deflection at its antinode and
+        v_i its velocity there."""
+        fmu_state.within("q", q, -fmu_state.MAX_STATE_HEIGHT, fmu_state.MAX_STATE_HEIGHT,
+                         "a mode's deflection beyond any wire height a catenary reaches (fmu_state.MAX_STATE_HEIGHT)",
+                         prefix)
+        fmu_state.within("v", v, -fmu_state.MAX_STATE_VELOCITY, fmu_state.MAX_STATE_VELOCITY,
+                         "a mode's velocity beyond any a catenary reaches (fmu_state.MAX_STATE_VELOCITY)", prefix)
 
     def _matrices(self) -> tuple:
         """The step data in the order the stepping kernels take them (kernels.advance)."""
