@@ -38,15 +38,19 @@ class Interrupted(KeyboardInterrupt):
         return 128 + self.signum
 
 
-# modules whose frames on the stack mean that an FMU call is under way (fmpy calls the FMU;
-# pythonfmu and the slaves of fmus.common.fmi run inside it)
-_FMU_CALL_MODULES = ("fmpy", "pythonfmu", "fmus.common.fmi")
+# frames on the stack that mean an FMU call is under way: fmpy's funnel of every FMI call, and the
+# code a pythonfmu FMU runs (its package cathil_<model>_<hash> of fmus/common/fmu_build.py, the
+# slave base class when a slave runs in-process, pythonfmu's own base class)
+_FMU_CALL_FRAMES = {("fmpy.fmi1", "_call")}
+_FMU_CODE_MODULES = ("fmus.common.fmi", "pythonfmu.fmi2slave")
+_FMU_PACKAGE_PREFIX = "cathil_"
 
 
 def _in_fmu_call(frame) -> bool:
     while frame is not None:
         name = frame.f_globals.get("__name__", "")
-        if name.split(".")[0] in _FMU_CALL_MODULES or name in _FMU_CALL_MODULES:
+        if (name in _FMU_CODE_MODULES or name.startswith(_FMU_PACKAGE_PREFIX)
+                or (name, frame.f_code.co_name) in _FMU_CALL_FRAMES):
             return True
         frame = frame.f_back
     return False

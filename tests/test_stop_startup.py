@@ -5,6 +5,7 @@ Python (`Popen.send_signal`: a background job of a non-interactive shell would i
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -94,8 +95,9 @@ def test_the_process_handler_holds_a_signal_in_an_fmu_call_and_aborts_on_a_secon
     its loop, raised at the second; a later loop stops before its first step."""
     from orchestrator import stop
 
-    in_fmu = {"__name__": "fmpy.fmi2"}  # a frame of fmpy's FMU call wrappers
-    exec("import sys\ndef call(h, s): return h(s, sys._getframe())", in_fmu)
+    in_fmu = {"__name__": "fmpy.fmi1"}  # a frame of fmpy's funnel of every FMI call
+    exec("import sys\ndef _call(h, s): return h(s, sys._getframe())", in_fmu)
+    in_fmu["call"] = in_fmu["_call"]
     stop.install(hold=True)
     try:
         assert in_fmu["call"](stop._process_handler, signal.SIGINT) is None  # in an FMU call: held
@@ -127,3 +129,39 @@ def test_a_command_without_a_run_is_interrupted_at_once():
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130 and "Traceback" not in err and err.strip().startswith("interrupted"), err
+
+
+def test_a_signal_inside_an_fmu_call_is_held_wherever_it_lands(tmp_path):
+    """A timer interrupts a pythonfmu FMU's steps every 0.2 ms (4000 steps): wherever it lands in the FMU's own
+    code (its slave or its model, called from C through fmpy), the process handler's rule says "in an FMU call",
+    so it would only be held there (an exception there would corrupt pythonfmu's instance); it also lands
+    between the calls, where the rule lets it interrupt."""
+    fmu = build.ensure(["pantograph_lumped"], tmp_path / "fmus")["pantograph_lumped"]
+    script = f"""
+import json, signal, sys
+sys.path.insert(0, {str(Path(__file__).parent)!r})
+from fmpy import extract
+from fmu_instance import Instance
+from orchestrator import stop
+inst = Instance(extract({str(fmu)!r}))
+inst.init()
+seen = {{"fmu code, held": 0, "fmu code, not held": 0, "elsewhere, held": 0, "elsewhere, not held": 0}}
+def on_alarm(signum, frame):
+    held = stop._in_fmu_call(frame)
+    f, in_fmu = frame, False
+    while f is not None:  # the FMU's own code, its package cathil_<model>_<hash> (fmus/common/fmu_build.py)
+        in_fmu = in_fmu or f.f_globals.get("__name__", "").startswith("cathil_")
+        f = f.f_back
+    seen[("fmu code" if in_fmu else "elsewhere") + (", held" if held else ", not held")] += 1
+signal.signal(signal.SIGALRM, on_alarm)
+signal.setitimer(signal.ITIMER_REAL, 0.0002, 0.0002)
+for _ in range(4000):
+    inst.step(0.5e-3)
+signal.setitimer(signal.ITIMER_REAL, 0, 0)
+print(json.dumps([seen, inst.errors()]))
+"""
+    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    seen, errors = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert errors == "" and seen["fmu code, not held"] == 0, seen
+    assert seen["fmu code, held"] > 0 and seen["elsewhere, not held"] > 0, seen  # both kinds of moment were hit
