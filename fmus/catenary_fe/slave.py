@@ -72,8 +72,14 @@ class FESlave:
         m = self.model
         m.advance(n_sub * m.params.step, self.values["speed"], self._forces())
         self._outputs()
-        self._check_range({"u": m.u, "v": m.v, "acc": m.acc, "x_train": m.x_train, "seg": m.seg}, self.values,
-                          f"at t = {t + dt:.4f} s {fmu_state.AFTER_STEP}")
+        # the model's range, as a restored state's: one dot product per array first (sum a^2 <= b^2 holds
+        # every |a_i| <= b for the smaller of its two bounds), the exact check only beyond
+        v = self.values
+        fast = [min(w, t) ** 2 for _, w, t, _ in self._range_rows()]
+        if not (m.u @ m.u <= fast[0] and m.v @ m.v <= fast[1] and m.acc @ m.acc <= fast[2]) \
+                or any(abs(v[n]) > lim for n, lim in fmu_state.CATENARY_OUTPUT_LIMITS):
+            self._check_range({"u": m.u, "v": m.v, "acc": m.acc, "x_train": m.x_train, "seg": m.seg}, v,
+                              f"at t = {t + dt:.4f} s {fmu_state.AFTER_STEP}")
         if m.unconverged_steps > self._unconverged_reported:
             # accepted (the last iterate is used) but worth knowing: reported again each time the count doubles
             self._unconverged_reported = max(2 * self._unconverged_reported, m.unconverged_steps)
@@ -106,8 +112,9 @@ class FESlave:
         m = self.model
         for name, w_max, t_max, what in self._range_rows():
             a = state[name].reshape(-1, NDOF_NODE)
+            peak = np.abs(a).max(axis=0)  # per dof kind, one pass
             for col, bound in ((WC, w_max), (WM, w_max), (TC, t_max), (TM, t_max)):
-                if np.abs(a[:, col]).max() > bound:
+                if peak[col] > bound:
                     fmu_state.within(f"{name} (every {NDOF_NODE}th from {col}: {what})", a[:, col], -bound, bound,
                                      "beyond the FE catenary's range under the ports' forces", prefix)
         fmu_state.check_catenary_ports(values, x_train=state["x_train"], offsets=m.offsets, span=m.line.span_length,
