@@ -280,10 +280,12 @@ def test_an_unreachable_state_is_refused_naming_entry_value_and_rule(instance, c
     inst.fmu.freeFMUstate(good)
 
 
-def test_a_pantograph_state_reached_under_the_harshest_inputs_is_accepted(instance):
-    """The bounds are reachability bounds, not tight ones: a pantograph hit by wires jumping anywhere in
-    their ports' ranges (+-5 m, +-50 m/s) every step for 2 s, at the top speed, still restores."""
-    inst = instance("pantograph_lumped")
+@pytest.mark.parametrize("preset", ["3mass-hs", "3mass-hw"])
+def test_a_pantograph_state_reached_under_the_harshest_inputs_is_accepted(instance, preset):
+    """The range is one the harshest port-legal run stays inside: a pantograph (lumped, or hardware-like with
+    rolling strips) hit by wires jumping anywhere in their ports' ranges (+-5 m, +-50 m/s) every step for 2 s,
+    at the top speed, steps on and its state restores."""
+    inst = instance("pantograph_lumped", preset=preset)
     rng = np.random.default_rng(7)
     inst.setv("speed", 200.0)
     for _ in range(4000):
@@ -295,8 +297,8 @@ def test_a_pantograph_state_reached_under_the_harshest_inputs_is_accepted(instan
     inst.log.clear()
     assert inst.status(inst.fmu.setFMUstate, state) == 0, inst.errors()
     snap = fmu_state.decode(blob, PAN, *fmu_state.identity(blob))
-    # how far inside its bounds the harshest run stays (the margin is ten times the ports' bounds)
-    assert np.abs(snap.model["x"]).max() < fmu_state.MAX_STATE_HEIGHT and np.abs(snap.model["v"]).max() < \
+    x, v = ("x", "v") if "x" in snap.model else ("xf", "vf")
+    assert np.abs(snap.model[x]).max() < fmu_state.MAX_STATE_HEIGHT and np.abs(snap.model[v]).max() < \
         fmu_state.MAX_STATE_VELOCITY
 
 

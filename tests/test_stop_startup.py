@@ -98,6 +98,7 @@ def test_the_process_handler_holds_a_signal_in_an_fmu_call_and_aborts_on_a_secon
     in_fmu = {"__name__": "fmpy.fmi1"}  # a frame of fmpy's funnel of every FMI call
     exec("import sys\ndef _call(h, s): return h(s, sys._getframe())", in_fmu)
     in_fmu["call"] = in_fmu["_call"]
+    before = signal.getsignal(signal.SIGINT)
     stop.install(hold=True)
     try:
         assert in_fmu["call"](stop._process_handler, signal.SIGINT) is None  # in an FMU call: held
@@ -111,7 +112,7 @@ def test_the_process_handler_holds_a_signal_in_an_fmu_call_and_aborts_on_a_secon
             assert req.exit_code == 130
     finally:
         stop.uninstall()
-    assert stop.pending() is None and signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    assert stop.pending() is None and signal.getsignal(signal.SIGINT) is before  # put back
     stop.install(hold=False)
     try:
         with pytest.raises(stop.Interrupted):  # a command that holds nothing: the first signal interrupts

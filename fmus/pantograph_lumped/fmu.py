@@ -103,7 +103,17 @@ class PantographLumped(PortSlave):
     def setup(self) -> None:
         p = self.parameters()
         z, _ = self._wire(p.n_strips)
-        self.model = pantograph(p, z, self.values["speed"])
+        self.model = m = pantograph(p, z, self.values["speed"])
+        # the model's arrays (updated in place by its kernels) with the largest magnitude _check_range allows
+        f_lo, f_hi, z0 = self._limits()
+        H, V = fmu_state.MAX_STATE_HEIGHT, fmu_state.MAX_STATE_VELOCITY
+        bounds = {"x": H, "xf": H, "zs": H, "v": V, "vf": V, "vs": V, "th": 1.0,
+                  "force": p.contact_stiffness * (H + z0 + MAX_WIRE_HEIGHT)}
+        if p.hardware is not None:
+            bounds["ths"] = V / (0.5 * p.hardware.strip_length)
+            bounds["f_pn"] = max(abs(f_lo), abs(f_hi)) + p.hardware.air_stiffness * H
+        self._fast_range = [(getattr(m, n), b) for n, b in bounds.items() if hasattr(m, n)]
+        self._z_bound = z0 + H
         self._outputs()
         copy.deepcopy(self.model).advance(1, z, [0.0] * len(z), self.values["speed"])  # loads the kernels
         self.log_info(f"pantograph_lumped: preset {p.name}, {p.n_bodies} bodies, {p.n_strips} strip(s), uplift "
@@ -136,10 +146,7 @@ class PantographLumped(PortSlave):
             self.model.advance(n_sub, z, vz, self.values["speed"])
         self._outputs()
         m, v = self.model, self.values  # the model's range, as a restored state's: cheap first, then why
-        H = fmu_state.MAX_STATE_HEIGHT
-        if abs(v["z_head"]) > H or max(abs(b) for b in (m.v if hasattr(m, "v") else m.vf)) > fmu_state.MAX_STATE_VELOCITY \
-                or max(abs(b) for b in (m.x if hasattr(m, "x") else m.xf)) > H or float(m.force.max()) > \
-                m.params.contact_stiffness * H:
+        if any(np.abs(a).max() > bound for a, bound in self._fast_range) or abs(v["z_head"]) > self._z_bound:
             self._check_range(m.get_state(), v, f"at t = {t + dt:.4f} s {fmu_state.AFTER_STEP}")
 
     def finish(self) -> None:
@@ -181,9 +188,12 @@ class PantographLumped(PortSlave):
         # penalty contact: k_contact times a penetration of at most the head's and the wire's whole range
         f_max = p.contact_stiffness * (H + z0 + MAX_WIRE_HEIGHT)
         fmu_state.within("force", state["force"], 0.0, f_max, "k_contact times the largest penetration", prefix)
-        for name in [strip(s, "z") for s in range(1, MAX_STRIPS + 1)] + ["z_head"]:
-            fmu_state.within(f"output {name}", values[name], -(z0 + H), z0 + H,
-                             "the head at rest plus a body's whole travel", prefix)
+        fmu_state.within("output z_head", values["z_head"], -(z0 + H), z0 + H,
+                         "the head at rest plus a body's whole travel", prefix)
+        for name in [strip(s, "z") for s in range(1, MAX_STRIPS + 1)]:  # a rolling strip adds its roll times y_wire
+            fmu_state.within(f"output {name}", values[name], -(z0 + H + MAX_LATERAL), z0 + H + MAX_LATERAL,
+                             "the head at rest plus a body's whole travel and a radian's roll at the widest y_wire",
+                             prefix)
 
     def check_model_state(self, state) -> None:
         """A state the pantograph could have reached (fmu_state: the bounds and why)."""
