@@ -112,8 +112,7 @@ class PantographLumped(PortSlave):
         if p.hardware is not None:
             bounds["ths"] = V / (0.5 * p.hardware.strip_length)
             bounds["f_pn"] = max(abs(f_lo), abs(f_hi)) + p.hardware.air_stiffness * H
-        self._fast_range = [(getattr(m, n), b) for n, b in bounds.items() if hasattr(m, n)]
-        self._z_bound = z0 + H
+        self._fast_range = [(getattr(m, n), b * b) for n, b in bounds.items() if hasattr(m, n)]
         self._outputs()
         copy.deepcopy(self.model).advance(1, z, [0.0] * len(z), self.values["speed"])  # loads the kernels
         self.log_info(f"pantograph_lumped: preset {p.name}, {p.n_bodies} bodies, {p.n_strips} strip(s), uplift "
@@ -146,8 +145,10 @@ class PantographLumped(PortSlave):
             self.model.advance(n_sub, z, vz, self.values["speed"])
         self._outputs()
         m, v = self.model, self.values  # the model's range, as a restored state's: cheap first, then why
-        if any(np.abs(a).max() > bound for a, bound in self._fast_range) or abs(v["z_head"]) > self._z_bound:
-            self._check_range(m.get_state(), v, f"at t = {t + dt:.4f} s {fmu_state.AFTER_STEP}")
+        for a, bound2 in self._fast_range:  # sum a^2 <= b^2 holds every |a_i| <= b (a NaN fails it too)
+            if not a @ a <= bound2:
+                self._check_range(m.get_state(), v, f"at t = {t + dt:.4f} s {fmu_state.AFTER_STEP}")
+                break
 
     def finish(self) -> None:
         m = self.model
