@@ -7,10 +7,19 @@ stays fast and a plotting or FMU-building import never slows an unrelated comman
 
 from __future__ import annotations
 
-import argparse
-import importlib
-import os
 import sys
+
+from . import stop
+
+# first of all, when this module is the program (the console script, python -m): a Ctrl-C from
+# here on is held, not lost and never a traceback (orchestrator/stop.py); a library import
+# (tests calling main) leaves the process's handlers alone until main
+if sys.argv and sys.argv[0].replace("\\", "/").rsplit("/", 1)[-1] in ("catenary-hil", "catenary-hil.exe", "cli.py"):
+    stop.install(hold=True)
+
+import argparse  # noqa: E402
+import importlib  # noqa: E402
+import os  # noqa: E402
 
 # subcommand -> module whose main(args) runs it
 HANDLERS = {
@@ -132,7 +141,27 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
+# commands whose run holds a stop signal until its stepping loop, so that run.json says how it ended
+HOLD_SIGNALS = ("run",)
+
+
 def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    hold = bool(argv) and argv[0] in HOLD_SIGNALS
+    stop.install(hold=hold)
+    try:
+        if stop.pending() is not None and not hold:  # received while this module was imported
+            raise stop.Interrupted(stop.pending())
+        return _main(argv)
+    except KeyboardInterrupt as e:  # outside any stepping loop (e.g. while importing)
+        why = stop.NAMES.get(getattr(e, "signum", 2), "SIGINT (Ctrl-C)")
+        print(f"interrupted by {why} before any run began; nothing was written", file=sys.stderr)
+        return getattr(e, "exit_code", 130)
+    finally:
+        stop.uninstall()
+
+
+def _main(argv: list[str]) -> int:
     args = parser().parse_args(argv)
     name = HANDLERS[args.command]
     if args.command == "paper" and args.sweep:
@@ -140,9 +169,9 @@ def main(argv: list[str] | None = None) -> int:
     module = importlib.import_module(name)
     try:
         return int(module.main(args) or 0)
-    except KeyboardInterrupt:
-        print("interrupted", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as e:
+        print(f"interrupted by {e}" if str(e) else "interrupted", file=sys.stderr)
+        return getattr(e, "exit_code", 130)
     except Exception as e:  # the last net: one line, never a traceback (CATENARY_HIL_TRACEBACK=1 shows it)
         if os.environ.get("CATENARY_HIL_TRACEBACK"):
             raise

@@ -32,7 +32,7 @@ from ..common.fe.mesh import Mesh, build_mesh
 from ..common.fe.newmark import Integrator, make_integrator
 from ..common.fe.parameters import FEParameters
 from ..common.line import Line
-from .parameters import WindowParameters
+from .parameters import WindowParameters, check_size
 
 
 class WindowAssemblyError(ValueError):
@@ -102,6 +102,7 @@ def assemble_window(line: Line, fe: FEParameters, window: WindowParameters) -> W
     if N > line.n_spans:
         raise WindowAssemblyError(f"window_spans = {N} exceeds the {line.n_spans} spans of line {line.name!r}'s tension "
                                   "section; use a smaller window or the full FE model (catenary_fe)")
+    check_size(line, fe, window)  # before anything is allocated
     full = build_mesh(line, fe.element_length)
     nps = np.diff(full.support_nodes)
     if np.any(nps != nps[0]):

@@ -18,8 +18,10 @@ from __future__ import annotations
 
 import copy
 
+import numpy as np
 from pythonfmu import DefaultExperiment
 
+from ..common import fmu_state
 from ..common.fmi import PortSlave
 from ..common.line import LineError, preset as line_preset
 from ..common.ports import LINE_OVERRIDES, MAX_CONTACTS, MAX_POSITION, contact, static_force_ports
@@ -87,8 +89,19 @@ class CatenaryModal(PortSlave):
 
     def step(self, t: float, dt: float, n_sub: int) -> None:
         self._inputs()
-        self.model.advance_steps(n_sub)
+        m = self.model
+        m.advance_steps(n_sub)
         self._outputs()
+        v = self.values  # the outputs' range, as a restored state's (the model checks q and v): cheap first
+        if any(abs(v[n]) > lim for n, lim in fmu_state.CATENARY_OUTPUT_LIMITS):
+            self._check_range(m.q, m.v, v, m.x_train, f"at t = {t + dt:.4f} s {fmu_state.AFTER_STEP}")
+
+    def _check_range(self, q, v, values, x_train: float, prefix: str) -> None:
+        """The modal catenary's range (fmu_state.STATE_MARGIN), after a step and in a restored state."""
+        m = self.model
+        m.check_range(q, v, prefix)
+        fmu_state.check_catenary_ports(values, x_train=x_train, offsets=m.offsets[:m.n_contacts], span=m.params.span,
+                                       n_droppers=m.data.pd_c.shape[0], prefix=prefix)
 
     def check_model_state(self, state) -> None:
         m = self.model
@@ -100,3 +113,22 @@ class CatenaryModal(PortSlave):
                              f"contact points inside the {length:g} m window")
         if (state["counters"] < 0).any():
             raise ValueError(f"the state's counters {state['counters'].tolist()} are negative")
+        r = self.restoring
+        fmu_state.check_clock(state["time"], r.elapsed, m.h)
+        x0 = m.params.x_start_resolved
+        fmu_state.check_travel(x_train, x0, state["time"])
+        fmu_state.check_catenary_inputs(state["speed"], state["forces"], m.wave_speed)
+        if np.any(state["forces"][m.n_contacts:] != 0):
+            raise ValueError(f"the state's forces {state['forces'].tolist()} N load contact points beyond n_contacts = "
+                             f"{m.n_contacts}")
+        self._check_range(state["q"], state["v"], r.values, x_train, "the state's ")
+        n_droppers = m.data.pd_c.shape[0]
+        slack, shifts = (int(c) for c in state["counters"])
+        fmu_state.within("counters[0] (slack droppers)", slack, 0, n_droppers, f"the window holds {n_droppers} droppers")
+        # the window starts at the support its start position gives and moves forward a span per shift
+        w0 = m.initial_window(x0)
+        if abs(x_window - (w0 + shifts * span)) > 1e-9 * (abs(w0) + shifts * span + 1.0):
+            raise ValueError(f"the state's window at {x_window:g} m after counters[1] = {shifts} shifts: a window that "
+                             f"starts at {w0:g} m and moves {span:g} m per shift is at {w0 + shifts * span:g} m")
+        if r.values["n_slack"] != slack:
+            raise ValueError(f"the state's output n_slack = {r.values['n_slack']} differs from its counters[0] = {slack}")

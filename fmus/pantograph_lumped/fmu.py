@@ -21,10 +21,12 @@ from __future__ import annotations
 
 import copy
 
+import numpy as np
 from pythonfmu.default_experiment import DefaultExperiment
 
+from ..common import fmu_state
 from ..common.fmi import PortSlave
-from ..common.ports import MAX_STRIPS, Port, pantograph_ports, strip
+from ..common.ports import MAX_SPEED, MAX_STRIPS, MAX_WIRE_HEIGHT, Port, pantograph_ports, strip
 from .model import HardwarePantograph, LumpedPantograph, pantograph
 from .parameters import DEFAULT_PRESET, HardwareParameters, PantographParameterError, preset, three_mass_hs
 
@@ -101,7 +103,16 @@ class PantographLumped(PortSlave):
     def setup(self) -> None:
         p = self.parameters()
         z, _ = self._wire(p.n_strips)
-        self.model = pantograph(p, z, self.values["speed"])
+        self.model = m = pantograph(p, z, self.values["speed"])
+        # the model's arrays (updated in place by its kernels) with the largest magnitude _check_range allows
+        f_lo, f_hi, z0 = self._limits()
+        H, V = fmu_state.MAX_STATE_HEIGHT, fmu_state.MAX_STATE_VELOCITY
+        bounds = {"x": H, "xf": H, "zs": H, "v": V, "vf": V, "vs": V, "th": 1.0,
+                  "force": p.contact_stiffness * (H + z0 + MAX_WIRE_HEIGHT)}
+        if p.hardware is not None:
+            bounds["ths"] = V / (0.5 * p.hardware.strip_length)
+            bounds["f_pn"] = max(abs(f_lo), abs(f_hi)) + p.hardware.air_stiffness * H
+        self._fast_range = [(getattr(m, n), b * b) for n, b in bounds.items() if hasattr(m, n)]
         self._outputs()
         copy.deepcopy(self.model).advance(1, z, [0.0] * len(z), self.values["speed"])  # loads the kernels
         self.log_info(f"pantograph_lumped: preset {p.name}, {p.n_bodies} bodies, {p.n_strips} strip(s), uplift "
@@ -133,6 +144,11 @@ class PantographLumped(PortSlave):
         else:
             self.model.advance(n_sub, z, vz, self.values["speed"])
         self._outputs()
+        m, v = self.model, self.values  # the model's range, as a restored state's: cheap first, then why
+        for a, bound2 in self._fast_range:  # sum a^2 <= b^2 holds every |a_i| <= b (a NaN fails it too)
+            if not a @ a <= bound2:
+                self._check_range(m.get_state(), v, f"at t = {t + dt:.4f} s {fmu_state.AFTER_STEP}")
+                break
 
     def finish(self) -> None:
         m = self.model
@@ -140,7 +156,71 @@ class PantographLumped(PortSlave):
                          for s in range(m.ns))
         self.log_info(f"pantograph_lumped: {m.time:.4g} s simulated; {lost}")
 
+    def _limits(self) -> tuple[float, float, float]:
+        """(uplift range low, high, head height at rest bound) of the preset in use."""
+        p = self.model.params
+        # the uplift is the one at the start speed, a speed in the port's range
+        f_lo, f_hi = sorted((p.uplift(0.0), p.uplift(MAX_SPEED)))
+        # at rest the head presses on wires within the z_wire port's range with at most that uplift
+        return f_lo, f_hi, MAX_WIRE_HEIGHT + max(abs(f_lo), abs(f_hi)) / p.contact_stiffness
+
+    def _check_range(self, state, values, prefix: str) -> None:
+        """The pantograph's range (fmu_state.STATE_MARGIN), after a step and in a restored state: the bodies'
+        travel and velocities, the strips' roll, the uplift, the contact forces, the heights it outputs."""
+        p = self.model.params
+        f_lo, f_hi, z0 = self._limits()
+        H, V = fmu_state.MAX_STATE_HEIGHT, fmu_state.MAX_STATE_VELOCITY
+        for name in ("x", "xf", "zs"):
+            if name in state:
+                fmu_state.within(name, state[name], -H, H, "a body's travel from its static position beyond any "
+                                 "a pantograph reaches (fmu_state.MAX_STATE_HEIGHT)", prefix)
+        for name in ("v", "vf", "vs"):
+            if name in state:
+                fmu_state.within(name, state[name], -V, V, "a body's velocity beyond any a pantograph reaches "
+                                 "(fmu_state.MAX_STATE_VELOCITY)", prefix)
+        if "th" in state:  # the rolling strips: a roll of a radian is far past the head's bump stops
+            fmu_state.within("th", state["th"], -1.0, 1.0, "a strip's roll beyond a radian", prefix)
+            half = 0.5 * p.hardware.strip_length
+            fmu_state.within("ths", state["ths"], -V / half, V / half, "a strip end's velocity beyond "
+                             "MAX_STATE_VELOCITY", prefix)
+            air = p.hardware.air_stiffness * H
+            fmu_state.within("f_pn", state["f_pn"], f_lo - air, f_hi + air,
+                             "the regulated uplift plus the bellows' stiffness over a body's whole travel", prefix)
+        # penalty contact: k_contact times a penetration of at most the head's and the wire's whole range
+        f_max = p.contact_stiffness * (H + z0 + MAX_WIRE_HEIGHT)
+        fmu_state.within("force", state["force"], 0.0, f_max, "k_contact times the largest penetration", prefix)
+        fmu_state.within("output z_head", values["z_head"], -(z0 + H), z0 + H,
+                         "the head at rest plus a body's whole travel", prefix)
+        for name in [strip(s, "z") for s in range(1, MAX_STRIPS + 1)]:  # a rolling strip adds its roll times y_wire
+            fmu_state.within(f"output {name}", values[name], -(z0 + H + MAX_LATERAL), z0 + H + MAX_LATERAL,
+                             "the head at rest plus a body's whole travel and a radian's roll at the widest y_wire",
+                             prefix)
+
     def check_model_state(self, state) -> None:
+        """A state the pantograph could have reached (fmu_state: the bounds and why)."""
         contact = state["contact"]
         if ((contact != 0) & (contact != 1)).any() or (state["events"] < 0).any() or (state["t_off"] < 0).any():
             raise ValueError("the state's contact flags are not 0/1 or its loss counters are negative")
+        m, r = self.model, self.restoring
+        p = m.params
+        steps = fmu_state.check_clock(state["time"], r.elapsed, p.step)
+        fmu_state.within("events", state["events"], 0, steps, f"at most one loss of contact per internal step ({steps})")
+        fmu_state.within("t_off", state["t_off"], 0.0, state["time"] + 0.5 * p.step,
+                         "the time out of contact is at most the time run")
+        f_lo, f_hi, z0 = self._limits()
+        fmu_state.within("f_ref", state["f_ref"], f_lo, f_hi, f"the uplift at a speed of 0..{MAX_SPEED:g} m/s")
+        fmu_state.within("z_head0", state["z_head0"], -z0, z0, "the head at rest on a wire within the z_wire range")
+        self._check_range(state, r.values, "the state's ")
+        if np.any((contact == 0) & (state["force"] != 0)):
+            raise ValueError(f"the state's forces {state['force'].tolist()} N: a strip out of contact carries none")
+        # the outputs are those of the model state (_outputs)
+        v = r.values
+        for s in range(1, MAX_STRIPS + 1):
+            active = s <= m.ns
+            force = float(state["force"][s - 1]) if active else 0.0
+            touch = bool(contact[s - 1]) if active else False
+            if v[strip(s, "force")] != force or v[strip(s, "in_contact")] != touch:
+                raise ValueError(f"the state's outputs {strip(s, 'force')} = {v[strip(s, 'force')]!r}, "
+                                 f"{strip(s, 'in_contact')} = {v[strip(s, 'in_contact')]!r} differ from its model "
+                                 f"state's {force!r}, {touch!r}")
+
