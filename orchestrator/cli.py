@@ -57,6 +57,8 @@ def parser() -> argparse.ArgumentParser:
     r.add_argument("--realtime", action="store_true", help="pace the loop to wall-clock time (soft real time)")
     r.add_argument("--no-plots", action="store_true", help="do not draw the plots")
     r.add_argument("--overwrite", action="store_true", help="replace the results of an earlier run in the folder")
+    r.add_argument("--spread", type=int, default=None, metavar="N",
+                   help="repeat the run N times perturbed at round-off level and give every statistic its spread")
 
     sub.add_parser("scenarios", help="list the shipped scenarios")
 
@@ -95,6 +97,8 @@ def parser() -> argparse.ArgumentParser:
     pa = sub.add_parser("paper", help="reproduce the reference paper's numerical experiments (section 4)")
     pa.add_argument("--out", default="out/paper")
     pa.add_argument("--sweep", action="store_true", help="convergence study of the modal basis against FE")
+    pa.add_argument("--spread", type=int, default=None, metavar="N",
+                    help="run each coupled configuration N times perturbed at round-off level: Table 3 with spreads")
     pa.add_argument("--jobs", type=int, default=None, help="parallel runs (default: the cores there are)")
     pa.add_argument("--scheduler", default=None, metavar="ADDRESS",
                     help="run the jobs on the Dask cluster of this scheduler (e.g. tcp://127.0.0.1:8786)")

@@ -177,13 +177,14 @@ SIGNALS = ("x_m", "z_m", "force_N")  # read back from the run folder, not carrie
 
 
 def run_job(study: Study, label: str, model: str, preset: str | None, fmus: dict, folder: str,
-            parameters: dict | None = None, loop: str = "fast") -> dict:
+            parameters: dict | None = None, loop: str = "fast", perturb: int = 0) -> dict:
     """One coupled run into `folder`, by the fast study loop (or `loop` = "master", which also
     times each FMU's doStep); returns its statistics and timings (the signals stay in the folder:
-    `collect_run`). Raises RuntimeError when the run did not complete."""
-    from .run import run_scenario
+    `collect_run`). `perturb` = k > 0: repeat k of the run perturbed at round-off level
+    (orchestrator.run.perturbed). Raises RuntimeError when the run did not complete."""
+    from .run import perturbed, run_scenario
 
-    sc = scenario(study, label, model, preset, parameters)
+    sc = perturbed(scenario(study, label, model, preset, parameters), perturb)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # e.g. the FE FMU does not declare `preset`: expected, said in run.json
         run_scenario(sc, folder, plots=False, progress=False, overwrite=True, loop=loop,
@@ -238,20 +239,24 @@ def collect_run(study: Study, label: str, out: str | Path) -> dict:
             "per_step_us": timing.get("per_step_us", float("nan"))}
 
 
+SPREAD_MARK = "~"  # job label of repeat k of a configuration: f"{label}~{k}"
+
+
 def run_jobs(study: Study, configs: list[tuple[str, str, str | None, dict | None]], fmus: dict,
-             root: Path) -> list:
+             root: Path, spread: int = 1) -> list:
     """Coupled-run jobs (label, model, preset, parameters) in content-addressed folders under root:
-    the digest covers the study, the configuration and the FMU files' bytes."""
+    the digest covers the study, the configuration and the FMU files' bytes. spread > 1: also
+    repeats 1 .. spread - 1 of each, perturbed at round-off level (labels `<label>~<k>`)."""
     from . import executor
 
     fmus = {k: str(Path(v).resolve()) for k, v in fmus.items()}  # workers may start elsewhere
     key = {"fmus": {k: executor.file_digest(v) for k, v in sorted(fmus.items())}}
     jobs = []
-    for label, model, preset, parameters in configs:
+    for (label, model, preset, parameters), k in ((c, k) for c in configs for k in range(max(spread, 1))):
         kwargs = {"study": study, "label": label, "model": model, "preset": preset, "fmus": fmus,
-                  "parameters": parameters}
-        job = executor.make_job(run_job, kwargs, label, root, key=key, recover=recover_run,
-                                prefix=f"{label}-", unkeyed=("fmus",))
+                  "parameters": parameters, **({"perturb": k} if k else {})}
+        job = executor.make_job(run_job, kwargs, f"{label}{SPREAD_MARK}{k}" if k else label, root, key=key,
+                                recover=recover_run, prefix=f"{label}-", unkeyed=("fmus",))
         job.folder.mkdir(parents=True, exist_ok=True)
         (job.folder / STUDY_FILE).write_text(json.dumps(asdict(study), default=_json))
         jobs.append(job)
@@ -260,17 +265,29 @@ def run_jobs(study: Study, configs: list[tuple[str, str, str | None, dict | None
 
 # --- analysis ----------------------------------------------------------------------------------
 
-def table3(runs: dict[str, dict]) -> list[dict]:
-    """Rows of Table 3: per configuration our banded r.m.s. and % to FE, the paper's beside them."""
+def table3(runs: dict[str, dict], spread: dict[str, list[dict]] | None = None) -> list[dict]:
+    """Rows of Table 3: per configuration our banded r.m.s. and % to FE, the paper's beside them.
+    With `spread` ({label: [statistics of each perturbed repeat]}): each value's spread too, as
+    `<key>_min`, `<key>_max` over the nominal run and its repeats (the % of repeat k against FE's
+    repeat k, or FE's nominal run when FE has fewer repeats)."""
     ref = runs[REFERENCE]["stats"]
+    spread = spread or {}
     rows = []
     for label, r in runs.items():
         row = {"config": label}
+        reps = [r["stats"], *spread.get(label, [])]
+        ref_reps = [ref, *spread.get(REFERENCE, [])]
         for key, _ in BANDS:
             ours = float(r["stats"][key])
             row[key] = ours
+            if len(reps) > 1:
+                row[key + "_min"], row[key + "_max"] = min(x[key] for x in reps), max(x[key] for x in reps)
             if label != REFERENCE:
                 row[pct_key(key)] = 100.0 * (ours - ref[key]) / ref[key]
+                if len(reps) > 1:
+                    pcts = [100.0 * (x[key] - ref_reps[min(i, len(ref_reps) - 1)][key]) / ref_reps[
+                        min(i, len(ref_reps) - 1)][key] for i, x in enumerate(reps)]
+                    row[pct_key(key) + "_min"], row[pct_key(key) + "_max"] = min(pcts), max(pcts)
             paper = PAPER_TABLE3.get(label, {})
             row["paper_" + key] = paper.get(key)
             if label != REFERENCE:
@@ -279,7 +296,7 @@ def table3(runs: dict[str, dict]) -> list[dict]:
     return rows
 
 
-def table3_markdown(rows: list[dict], study: Study) -> str:
+def table3_markdown(rows: list[dict], study: Study, spreads: dict | None = None) -> str:
     def f(v, fmt):
         return "—" if v is None else format(v, fmt)
 
@@ -295,13 +312,21 @@ def table3_markdown(rows: list[dict], study: Study) -> str:
              f"band-pass filtered force fluctuation (orchestrator.stats). Paper: Facchinetti et al. 2013, Table 3.",
              "",
              "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    def spread(r, k, fmt):
+        return "" if k + "_min" not in r else f" ({format(r[k + '_min'], fmt)} .. {format(r[k + '_max'], fmt)})"
+
     for r in rows:
         cells = [r["config"]]
         for key, _ in BANDS:
             pk = pct_key(key)
-            cells += [f(r[key], ".2f"), f(r.get("paper_" + key), ".2f"), f(r.get(pk), "+.2f"),
+            cells += [f(r[key], ".2f") + spread(r, key, ".2f"), f(r.get("paper_" + key), ".2f"),
+                      f(r.get(pk), "+.2f") + (spread(r, pk, "+.2f") if pk in r else ""),
                       f(r.get("paper_" + pk), "+.2f")]
         lines.append("| " + " | ".join(cells) + " |")
+    n = max((len(v) for v in (spreads or {}).values()), default=0)
+    if n:
+        lines += ["", f"In brackets: the range over the nominal run and {n} repeat(s) perturbed at round-off level "
+                      f"(orchestrator.run.perturbed); digits inside the range carry no information."]
     return "\n".join(lines) + "\n"
 
 
@@ -328,10 +353,12 @@ def build_fmus(models, out: Path | None = None) -> dict[str, str]:
 
 def run_study(study: Study, out: str | Path, jobs: int | None = None, progress: bool = True,
               stiffness: bool = True, coupled: bool = True, backend: str = "local",
-              scheduler: str | None = None) -> dict:
+              scheduler: str | None = None, spread: int = 1) -> dict:
     """Run the study's jobs into `out` (orchestrator.executor: `jobs` workers, local processes or
     Dask); return {'stiffness': {label: {force: result}}, 'runs': {label: result}, 'errors': [...]}.
-    Jobs completed in `out` before (same study, same FMUs) are read back, not run again."""
+    Jobs completed in `out` before (same study, same FMUs) are read back, not run again.
+    spread > 1: each coupled run also repeated spread - 1 times perturbed at round-off level; their
+    statistics in res['spread'] = {label: [stats of repeat 1, ...]}."""
     from . import executor
 
     out = Path(out)
@@ -342,7 +369,7 @@ def run_study(study: Study, out: str | Path, jobs: int | None = None, progress: 
         # the FE run is the longest: submit it first so it never waits for a free worker at the end
         configs = [(label, *COUPLED_CONFIGS[label], None)
                    for label in sorted(study.coupled_configs, key=lambda c: COUPLED_CONFIGS[c][0] != "fe")]
-        pending += run_jobs(study, configs, fmus, out / "runs")
+        pending += run_jobs(study, configs, fmus, out / "runs", spread)
     if stiffness:
         for label in study.stiffness_configs:
             model, preset = STIFFNESS_CONFIGS[label]
@@ -352,18 +379,23 @@ def run_study(study: Study, out: str | Path, jobs: int | None = None, progress: 
                                               prefix=f"{label}-{F:g}N-"))
     outcomes = executor.execute(pending, backend=backend, workers=jobs, scheduler=scheduler, progress=progress,
                                 desc="paper")
-    res = {"stiffness": {}, "runs": {}, "errors": []}
+    res = {"stiffness": {}, "runs": {}, "errors": [], "spread": {}}
+    repeats = {}
     for o in outcomes:
         if not o.ok:
             res["errors"].append({"label": o.job.label, "status": o.status, "reason": o.reason})
         elif o.value["kind"] == "stiffness":
             res["stiffness"].setdefault(o.value["label"], {})[o.value["force_N"]] = o.value
+        elif SPREAD_MARK in o.job.label:
+            label, k = o.job.label.split(SPREAD_MARK)
+            repeats.setdefault(label, {})[int(k)] = o.value["stats"]
         else:
             r = collect_run(study, o.value["label"], o.job.folder)
             r["folder"] = str(o.job.folder)
             res["runs"][r["label"]] = r
     # keep the paper's order
     res["runs"] = {c: res["runs"][c] for c in study.coupled_configs if c in res["runs"]}
+    res["spread"] = {c: [v[k] for k in sorted(v)] for c, v in repeats.items()}
     return res
 
 
@@ -384,8 +416,8 @@ def write_outputs(study: Study, res: dict, out: Path) -> list[Path]:
     summary = {"study": asdict(study), "geometry": study.geometry(), "errors": res["errors"],
                "stiffness": res["stiffness"]}
     if REFERENCE in res["runs"]:
-        rows = table3(res["runs"])
-        (out / "table3.md").write_text(table3_markdown(rows, study))
+        rows = table3(res["runs"], res.get("spread"))
+        (out / "table3.md").write_text(table3_markdown(rows, study, res.get("spread")))
         (out / "table3.json").write_text(json.dumps({"study": asdict(study), "geometry": study.geometry(),
                                                      "rows": rows, "filter": stats_mod.FILTER_DESCRIPTION},
                                                     indent=2, default=_json))
@@ -419,7 +451,11 @@ def main(args) -> int:
     t0 = time.perf_counter()
     print(f"paper study: {len(study.stiffness_configs) * len(study.forces_N)} static profiles, "
           f"{len(study.coupled_configs)} coupled runs on {jobs or default_jobs()} worker(s) -> {out}/", file=sys.stderr)
-    res = run_study(study, out, jobs, scheduler=getattr(args, "scheduler", None))
+    spread = getattr(args, "spread", None) or 1
+    if spread < 1:
+        print(f"catenary-hil paper: --spread = {spread}: the number of runs must be at least 1", file=sys.stderr)
+        return 2
+    res = run_study(study, out, jobs, scheduler=getattr(args, "scheduler", None), spread=spread)
     files = write_outputs(study, res, out)
     if REFERENCE in res["runs"]:
         print((out / "table3.md").read_text())

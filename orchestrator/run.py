@@ -7,6 +7,7 @@ call (the studies with `loop="fast"`, orchestrator.fastloop).
 
 from __future__ import annotations
 
+import copy
 import json
 import os
 import sys
@@ -61,11 +62,30 @@ class Outcome:
 
 
 LOOPS = ("master", "fast")
+SPREAD_DIR = "spread"  # under a run's folder: the perturbed repeats of `run --spread N`
+PERTURBATION = ("repeat k moves the start position x_start_m up by k ulps of max(|x_start_m|, 1 m), "
+                "the speed down by k ulps and the contact wire tension down by k ulps")
+
+
+def perturbed(scenario: Scenario, k: int) -> Scenario:
+    """Repeat k of a spread run: the scenario with its initial state (the start position) and two
+    parameters (the speed, and the contact wire tension, which moves the static design the way a
+    different BLAS does) changed in their last bits; k = 0 is the scenario itself."""
+    import numpy as np
+    if k == 0:
+        return scenario
+    s = copy.deepcopy(scenario)
+    s.x_start_m = float(scenario.x_start_m + k * np.spacing(max(abs(scenario.x_start_m), 1.0)))
+    s.speed_kmh = float(scenario.speed_kmh - k * np.spacing(scenario.speed_kmh))
+    tension = float(scenario.line_obj().contact_wire.tension)
+    s.catenary_parameters = {**scenario.catenary_parameters,
+                             "contact_wire.tension": float(tension - k * np.spacing(tension))}
+    return s
 
 
 def run_scenario(scenario: Scenario, out: str | Path, realtime: bool = False, plots: bool | None = None,
                  progress: bool | None = None, fmus: dict[str, Path] | None = None, overwrite: bool = False,
-                 loop: str = "master", **master_kw) -> Outcome:
+                 loop: str = "master", spread: int = 1, **master_kw) -> Outcome:
     """Check, build, run, analyse and plot one scenario into folder `out`.
 
     `loop`: "master" (orchestrator.master: every port recorded, real time, progress) or "fast"
@@ -77,7 +97,11 @@ def run_scenario(scenario: Scenario, out: str | Path, realtime: bool = False, pl
     is in use or holds an earlier run (unless overwrite); a run that stops later (FMU error, NaN,
     a signal, a full disk) returns with report.status telling so and its partial results kept
     (statistics are computed when the analysis section holds enough samples). Statistics and
-    plots read only the columns they need from the record."""
+    plots read only the columns they need from the record.
+
+    `spread` > 1: the completed run is repeated spread - 1 times perturbed at round-off level
+    (`perturbed`, into out/spread/<k>/, statistics only) and stats.json carries, under "spread",
+    each statistic's min, max, std and half range over the spread runs (stats.spread)."""
     if loop not in LOOPS:
         raise ValueError(f"loop = {loop!r}: one of {', '.join(LOOPS)}")
     out = Path(out)
@@ -105,11 +129,37 @@ def run_scenario(scenario: Scenario, out: str | Path, realtime: bool = False, pl
         if report.ok:
             raise
         warnings.warn(f"no statistics for the stopped run: {e}", RuntimeWarning, stacklevel=2)
+    if spread > 1 and st is not None and report.ok:
+        st["spread"] = _spread(scenario, out, spread, fmus, loop, st, progress, master_kw)
+        (out / "stats.json").write_text(json.dumps(st, indent=2))
     files = []
     if (scenario.plots if plots is None else plots) and report.steps > 1:
         from . import plots as plots_mod  # matplotlib only when plotting
         files = plots_mod.plot_run(out)
     return Outcome(report, st, out, files)
+
+
+def _spread(scenario: Scenario, out: Path, n: int, fmus: dict, loop: str, nominal: dict, progress,
+            master_kw: dict) -> dict:
+    """The statistics' spread over the nominal run and n - 1 perturbed repeats of it."""
+    runs = [nominal]
+    ks = range(1, n)
+    if progress is not False and sys.stderr.isatty():
+        from tqdm import tqdm
+        ks = tqdm(ks, desc=f"spread of {scenario.name}", unit="run", file=sys.stderr)
+    for k in ks:
+        folder = out / SPREAD_DIR / str(k)
+        sc = perturbed(scenario, k)
+        if build_options(sc, sc.catenary_fmu_name) and not sc.catenary_fmu:  # a native build bakes the line in
+            fmus = {**fmus, **ensure_fmus(sc)}
+        rep = _run(sc, fmus, folder, loop, False, False, True, dict(master_kw))
+        if not rep.ok:
+            raise master.MasterError(f"spread repeat {k} of {scenario.name} {rep.status}: {rep.reason}")
+        order = getattr(scenario, "filter_order", None) or stats.FILTER_ORDER
+        st = stats.of_folder(folder, order=order)[0]
+        (folder / "stats.json").write_text(json.dumps({**st, "status": rep.status}, indent=2))
+        runs.append(st)
+    return {**stats.spread(runs), "perturbation": PERTURBATION, "folders": f"{SPREAD_DIR}/1 .. {SPREAD_DIR}/{n - 1}"}
 
 
 def _run(scenario: Scenario, fmus: dict, out: Path, loop: str, realtime: bool, progress, overwrite: bool,
@@ -126,11 +176,22 @@ def _run(scenario: Scenario, fmus: dict, out: Path, loop: str, realtime: bool, p
     return master.run(scenario, fmus, out=out, realtime=realtime, progress=progress, overwrite=overwrite, **master_kw)
 
 
+def default_folder(own: Scenario, sc: Scenario) -> str:
+    """The results folder name of scenario `sc` run from `own` (the scenario as its file gives it):
+    its name, and the catenary model's word when the command line chose another one, so that an
+    FE window run of en50318-300 never lands in the folder of its FE run."""
+    return sc.name if sc.catenary_model == own.catenary_model else f"{sc.name}-{sc.catenary_model}"
+
+
 def main(args) -> int:
     try:
-        sc = load(args.scenario).with_changes(catenary=args.catenary, speed_kmh=args.speed, coupling=args.coupling)
+        own = load(args.scenario)
+        sc = own.with_changes(catenary=args.catenary, speed_kmh=args.speed, coupling=args.coupling)
         notes = check(sc)
-        out = check_out(Path(args.out) if args.out else Path("out") / sc.name)
+        out = check_out(Path(args.out) if args.out else Path("out") / default_folder(own, sc))
+        spread = getattr(args, "spread", None) or 1
+        if spread < 1:
+            raise ScenarioError(f"--spread = {spread}: the number of runs must be at least 1")
     except ScenarioError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
@@ -145,7 +206,7 @@ def main(args) -> int:
             warnings.simplefilter("always")
             warnings.showwarning = _show
             res = run_scenario(sc, out, realtime=args.realtime, plots=False if args.no_plots else None,
-                               overwrite=getattr(args, "overwrite", False))
+                               overwrite=getattr(args, "overwrite", False), spread=spread)
     except (ScenarioError, master.MasterError, results.WriteError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

@@ -184,19 +184,67 @@ def uplift_max_mm(uplift_support: np.ndarray, mask: np.ndarray | None = None) ->
     return 1000.0 * float(np.max(u))
 
 
+# --- the spread of a statistic over runs perturbed at round-off level ---------------------------
+
+UPLIFT_KEY = "uplift_at_support_max_mm"
+
+
+def spread(runs: list[dict]) -> dict:
+    """The spread of every statistic over the stats.json dicts of runs that differ only at round-off
+    level (`catenary-hil run --spread N`): {pantograph: {key: {min, max, std, half_range}}, and
+    uplift_at_support_max_mm: {...}, 'runs': N}. half_range = (max - min) / 2: the digits of the
+    statistic below it carry no information."""
+    if not runs:
+        raise StatsError("the spread needs at least one run")
+
+    def of(values) -> dict:
+        v = np.asarray(values, dtype=float)
+        return {"min": float(v.min()), "max": float(v.max()), "std": float(v.std(ddof=1)) if v.size > 1 else 0.0,
+                "half_range": float(0.5 * (v.max() - v.min()))}
+
+    panto = [k for k in runs[0] if isinstance(runs[0][k], dict) and "mean_N" in runs[0][k]]
+    out = {p: {k: of([r[p][k] for r in runs]) for k in STAT_KEYS} for p in panto}
+    if all(UPLIFT_KEY in r for r in runs):
+        out[UPLIFT_KEY] = of([r[UPLIFT_KEY] for r in runs])
+    out["runs"] = len(runs)
+    return out
+
+
+def with_spread(value: float, half_range: float | None, width: int = 14) -> str:
+    """`value` to two decimals, and `+- half_range` (two significant digits) when there is a spread."""
+    if half_range is None:
+        return f"{value:>{width}.2f}"
+    return f"{value:>{width}.2f} +- {half_range:<8.2g}"
+
+
+LABELS = {"mean_N": "mean (N)", "std_N": "std dev (N)", "stat_max_N": "stat. max m+3s (N)",
+          "stat_min_N": "stat. min m-3s (N)", "max_N": "actual max (N)", "min_N": "actual min (N)",
+          "loss_of_contact_pct": "loss of contact (%)", "rms_0_2_N": "r.m.s. 0-2 Hz (N)",
+          "rms_7_18_N": "r.m.s. 7-18 Hz (N)", "rms_0_20_N": "r.m.s. 0-20 Hz (N)"}
+
+
 def format_table(stats: dict) -> str:
-    """The statistics of stats.json as a text table: one column per pantograph."""
+    """The statistics of stats.json as a text table: one column per pantograph; with a `spread`
+    entry (run --spread N) each value followed by +- half the range over the perturbed runs."""
     panto = [k for k in stats if isinstance(stats[k], dict) and "mean_N" in stats[k]]
-    labels = {"mean_N": "mean (N)", "std_N": "std dev (N)", "stat_max_N": "stat. max m+3s (N)",
-              "stat_min_N": "stat. min m-3s (N)", "max_N": "actual max (N)", "min_N": "actual min (N)",
-              "loss_of_contact_pct": "loss of contact (%)", "rms_0_2_N": "r.m.s. 0-2 Hz (N)",
-              "rms_7_18_N": "r.m.s. 7-18 Hz (N)", "rms_0_20_N": "r.m.s. 0-20 Hz (N)"}
+    sp = stats.get("spread")
+
+    def half(p, key):
+        entry = (sp or {}).get(p, {}).get(key) if p else (sp or {}).get(UPLIFT_KEY)
+        return None if entry is None else entry["half_range"]
+
     w = len("max uplift at support (mm)") + 2
-    lines = ["".join([f"{'':<{w}}"] + [f"{p:>14}" for p in panto])]
-    for key, label in labels.items():
-        lines.append("".join([f"{label:<{w}}"] + [f"{stats[p][key]:>14.2f}" for p in panto]))
-    if "uplift_at_support_max_mm" in stats:
-        lines.append(f"{'max uplift at support (mm)':<{w}}{stats['uplift_at_support_max_mm']:>14.2f}")
+    cw = 26 if sp else 14
+    lines = ["".join([f"{'':<{w}}"] + [f"{p:>14}" + " " * (cw - 14) for p in panto])]
+    for key, label in LABELS.items():
+        lines.append("".join([f"{label:<{w}}"] + [with_spread(stats[p][key], half(p, key)).ljust(cw)
+                                                  for p in panto]).rstrip())
+    if UPLIFT_KEY in stats:
+        lines.append(f"{'max uplift at support (mm)':<{w}}{with_spread(stats[UPLIFT_KEY], half(None, None))}"
+                     .rstrip())
+    if sp:
+        lines.append(f"+-: half the range over {sp['runs']} runs perturbed at round-off level "
+                     f"({sp.get('perturbation', 'the initial state and a parameter in its last bits')})")
     if "analysis" in stats:
         a = stats["analysis"]
         lines.append(f"analysis section {a['x_from_m']:.1f} - {a['x_to_m']:.1f} m of pantograph 1, "

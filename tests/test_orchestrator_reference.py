@@ -1,44 +1,75 @@
-"""Against the reference: the default run (bit for bit) and a short FE run (to reference_runs.TOLERANT,
-see there why), recorded by tests/fixtures/record_reference.py into tests/fixtures/reference_runs.json.
-The code's structure may change; the numbers it produces may not, unless the physics changes on
-purpose and the reference is recorded again in a commit that says so."""
+"""Against the reference: the default run and a short FE run, recorded by
+tests/fixtures/record_reference.py into tests/fixtures/reference_runs.json.
 
-import hashlib
+The record and the statistics must equal the reference within the spread measured when it was
+recorded (reference_runs: the largest deviation of a run perturbed at round-off level), because
+that is how far last-bit differences between machines and compiles carry through the run. A rerun
+in one process is bit for bit: nothing in a run may depend on what ran before it. The code's
+structure may change; the numbers it produces may not, unless the physics changes on purpose and
+the reference is recorded again in a commit that says so."""
+
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from orchestrator import results
 from orchestrator.run import run_scenario
-import numpy as np
 
-from reference_runs import TOLERANT, column_sha256, scenarios
+from reference_runs import column_sha256, rows, scenarios, stat_items
 
 REFERENCE = json.loads((Path(__file__).parent / "fixtures" / "reference_runs.json").read_text())
 
 
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    """{name: (folder, record)} of each reference scenario, run once."""
+    out = {}
+    for name in sorted(REFERENCE):
+        d = tmp_path_factory.mktemp(name)
+        res = run_scenario(scenarios()[name], d, plots=False, progress=False)
+        assert res.report.ok, res.report.reason
+        out[name] = (d, results.read(d))
+    return out
+
+
 @pytest.mark.parametrize("name", sorted(REFERENCE))
-def test_run_reproduces_the_reference(tmp_path, name):
+def test_run_reproduces_the_reference(runs, name):
     ref = REFERENCE[name]
-    res = run_scenario(scenarios()[name], tmp_path, plots=False, progress=False)
-    assert res.report.ok, res.report.reason
-    meta = results.read_meta(tmp_path)
+    folder, data = runs[name]
+    meta = results.read_meta(folder)
     assert [c["name"] for c in meta["columns"]] == ref["columns"]
     assert [c["unit"] for c in meta["columns"]] == ref["units"]
-    assert meta["rows"] == ref["rows"]
-    # the record at full precision, column by column
-    data = results.read(tmp_path)
-    assert len(data) == ref["rows"]
-    if name in TOLERANT:
-        for c in ref["columns"]:
-            want = np.array(ref["values"][c])
-            np.testing.assert_allclose(data[c], want, rtol=TOLERANT[name], atol=TOLERANT[name] * np.abs(want).max(),
-                                       err_msg=c)
-        return
-    assert {c: column_sha256(data[c]) for c in ref["columns"]} == ref["column_sha256"]
-    # the CSV export is the CSV the master wrote before
-    assert hashlib.sha256((tmp_path / "results.csv").read_bytes()).hexdigest() == ref["csv_sha256"]
-    # statistics now come from the full-precision record: those of the reference's full-precision
-    # rows (the CSV's 10 digits moved a sample across the analysis section's edge)
-    assert json.loads((tmp_path / "stats.json").read_text()) == {**ref["stats_full_precision"], "status": "completed"}
+    assert meta["rows"] == ref["rows"] == len(data)
+    keep = rows(ref["rows"])
+    for c in ref["columns"]:
+        tol = ref["tolerance"]["columns"][c]
+        dev = np.max(np.abs(np.asarray(data[c], float)[keep] - np.array(ref["values"][c])))
+        assert dev <= tol, f"{c}: {dev:.3g} off the reference, its round-off spread is {tol:.3g}"
+    st = stat_items(json.loads((folder / "stats.json").read_text()))
+    assert set(st) == set(ref["stats"])
+    for k, want in ref["stats"].items():
+        assert abs(st[k] - want) <= ref["tolerance"]["stats"][k], (k, st[k], want, ref["tolerance"]["stats"][k])
+
+
+def test_the_spread_behind_the_tolerances_is_round_off():
+    """The tolerances are a few hundred ulps of the force, not a tolerance that hides a change of the
+    model: the perturbed repeats stay within 1e-9 N of contact force and 1e-12 m of height (an FE
+    or modal change of the physics moves them by millinewtons and micrometres)."""
+    for name, ref in REFERENCE.items():
+        tol = ref["tolerance"]["columns"]
+        assert ref["spread_repeats"] >= 4
+        assert 0 < tol["catenary.contact[1].force"] < 1e-9, (name, tol["catenary.contact[1].force"])
+        assert 0 < tol["catenary.contact[1].z"] < 1e-12, (name, tol["catenary.contact[1].z"])
+        assert tol["time"] == 0.0
+
+
+def test_a_rerun_in_one_process_is_bit_for_bit(runs, tmp_path):
+    folder, data = runs["default"]
+    res = run_scenario(scenarios()["default"], tmp_path, plots=False, progress=False)
+    assert res.report.ok, res.report.reason
+    again = results.read(tmp_path)
+    assert {c: column_sha256(again[c]) for c in REFERENCE["default"]["columns"]} == \
+        {c: column_sha256(data[c]) for c in REFERENCE["default"]["columns"]}
+    assert (tmp_path / "stats.json").read_text() == (folder / "stats.json").read_text()
