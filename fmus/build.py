@@ -22,6 +22,10 @@ options changed: the SHA-256 of its sources (fmus/common plus its folder) and op
 next to it as `<name>.fmu.sha256`. A lock file per FMU file serialises concurrent builds of it
 (two test processes, a master and a user). `build_all(out, only)` builds unconditionally. An FMU
 whose folder does not exist yet is reported (`MissingFmu`), never a crash.
+
+A native FMU is built for the host platform (HOST_PLATFORM) unless its options name others
+(`platforms`, `catenary-hil build --platforms all`): the cross-compiles for win64 and darwin64
+take most of a full build and are needed only to ship the FMU to another machine.
 """
 
 from __future__ import annotations
@@ -29,6 +33,7 @@ from __future__ import annotations
 import hashlib
 import importlib
 import json
+import platform
 import sys
 from contextlib import contextmanager
 from dataclasses import dataclass, field
@@ -44,6 +49,9 @@ except ImportError:  # not POSIX: builds are not serialised between processes
 FMUS_DIR = Path(__file__).resolve().parent
 DEFAULT_OUT = "build/fmus"
 STAMP_VERSION = "1"  # bump when the build procedure changes what an FMU contains
+# the FMI 2.0 platform folders a native FMU can carry binaries for
+ALL_PLATFORMS = ("darwin64", "linux64", "win64")
+HOST_PLATFORM = {"Linux": "linux64", "Windows": "win64", "Darwin": "darwin64"}.get(platform.system(), "linux64")
 
 
 class MissingFmu(BuildError):
@@ -113,7 +121,7 @@ class NativeFmu:
 
     def build(self, name: str, out: Path, options: dict) -> Path:
         builder = importlib.import_module(self.module)
-        extra = {"platforms": tuple(options["platforms"])} if options.get("platforms") else {}
+        extra = {"platforms": tuple(options.get("platforms") or (HOST_PLATFORM,))}
         if options.get("embedded"):
             extra["embedded"] = True
         if options.get("fmi_version", 2) != 2:
@@ -154,16 +162,21 @@ def available() -> list[str]:
 def options(preset: str | None = None, overrides: dict | None = None, platforms=None, embedded: bool = False,
             fmi_version: int = 2) -> dict:
     """The build options in their one spelling: only what differs from the default (no preset, no
-    overrides, every platform, step data in resources/, FMI 2.0), overrides sorted by name."""
+    overrides, the host platform only, step data in resources/, FMI 2.0), overrides sorted by name."""
     if fmi_version not in (2, 3):
         raise BuildError(f"fmi_version = {fmi_version!r}: the native FMUs are built for FMI 2 or 3")
+    unknown = sorted(set(platforms or ()) - set(ALL_PLATFORMS))
+    if unknown:
+        raise BuildError(f"platforms {unknown}: the native FMUs are built for {', '.join(ALL_PLATFORMS)}")
+    if platforms and sorted(set(platforms)) == [HOST_PLATFORM]:
+        platforms = None  # the default
     out = {}
     if preset is not None:
         out["preset"] = str(preset)
     if overrides:
         out["overrides"] = {k: overrides[k] for k in sorted(overrides)}
     if platforms:
-        out["platforms"] = sorted(platforms)
+        out["platforms"] = sorted(set(platforms))
     if embedded:
         out["embedded"] = True
     if fmi_version != 2:
@@ -238,12 +251,21 @@ def build_one(name: str, out=DEFAULT_OUT, *, force: bool = True, preset: str | N
 
 
 def build_all(out=DEFAULT_OUT, only=None, *, preset=None, overrides=None, embedded=False, fmi_version=2,
-              report=print) -> dict[str, Path]:
+              platforms=None, report=print, progress: bool = False) -> dict[str, Path]:
     """Build `only` (default: every registered FMU whose sources exist); {name: path} of those built.
-    Missing sources are reported (and raise MissingFmu only when asked for by name)."""
+    Missing sources are reported (and raise MissingFmu only when asked for by name). platforms: of
+    the native FMUs (default the host's). progress: a progress bar over the FMUs (tqdm, on stderr)."""
     names = list(only) if only else list(REGISTRY)
     built, failed = {}, []
+    bar = None
+    if progress:
+        from tqdm import tqdm
+        bar = names = tqdm(names, desc="build", unit="FMU", file=sys.stderr)
+        if report is print:  # a line per FMU above the bar, not through it
+            report = bar.write
     for n in names:
+        if bar is not None:
+            bar.set_postfix_str(n)
         entry = _entry(n)
         why = entry.missing()
         if why:
@@ -253,8 +275,10 @@ def build_all(out=DEFAULT_OUT, only=None, *, preset=None, overrides=None, embedd
             continue
         native = isinstance(entry, NativeFmu) and (n == "catenary_modal_native" or bool(only))
         try:
-            built[n] = build_one(n, out, preset=preset if native else None, overrides=overrides if native else None,
-                                 embedded=embedded and native, fmi_version=fmi_version if native else 2)
+            built[n] = ensure([n], out, options(preset if native else None, overrides if native else None,
+                                                platforms if isinstance(entry, NativeFmu) else None,
+                                                embedded=embedded and native,
+                                                fmi_version=fmi_version if native else 2), force=True)[n]
             report(f"built {built[n]}")
         except BuildError as e:
             failed.append(f"{n}: {e}")
@@ -292,11 +316,15 @@ def main(args) -> int:
         only = getattr(args, "only", None) or None
         embedded = bool(getattr(args, "embedded", False))
         fmi_version = 3 if getattr(args, "fmi3", False) else 2
+        platforms = getattr(args, "platforms", None) or None
+        if platforms and "all" in platforms:
+            platforms = list(ALL_PLATFORMS)
         if (preset or overrides or embedded or fmi_version != 2) and only and not any(
                 isinstance(_entry(n), NativeFmu) for n in only):
             print("note: --preset/--set/--embedded/--fmi3 apply to the native FMUs only", file=sys.stderr)
         build_all(getattr(args, "out", DEFAULT_OUT), only, preset=preset, overrides=overrides, embedded=embedded,
-                  fmi_version=fmi_version)
+                  fmi_version=fmi_version, **({"platforms": platforms} if platforms else {}),
+                  **({"progress": True} if sys.stderr.isatty() else {}))
     except BuildError as e:
         print(f"catenary-hil build: {e}", file=sys.stderr)
         return 1

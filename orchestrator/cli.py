@@ -45,6 +45,9 @@ def parser() -> argparse.ArgumentParser:
                    help="native FMU for embedded targets: step data compiled into the C sources, no file reading")
     b.add_argument("--fmi3", action="store_true",
                    help="native FMU for FMI 3.0 co-simulation (<name>_fmi3.fmu; FMI 2.0 is the default)")
+    b.add_argument("--platforms", nargs="+", default=None, choices=["all", "linux64", "win64", "darwin64"],
+                   help="platforms of the native FMUs' binaries (default: this machine's; 'all' cross-compiles "
+                        "with zig for linux64, win64 and darwin64, into a build variant of its own)")
     b.add_argument("--line", default=None, metavar="FILE|PRESET",
                    help="line baked into the native FMU: a preset name or a line file (its values become constants)")
 
@@ -75,6 +78,8 @@ def parser() -> argparse.ArgumentParser:
     v.add_argument("--catenary", choices=["fe", "fe-window", "fe-window-native", "modal", "native"], default="fe")
     v.add_argument("--out", default="out/validate-en50318")
     v.add_argument("--scheduler", default=None, metavar="ADDRESS", help="run the two speeds on this Dask cluster")
+    v.add_argument("--spread", type=int, default=None, metavar="N",
+                   help="run each speed N times perturbed at round-off level and give each value its spread")
 
     e = sub.add_parser("export-ssp", help="write a scenario's coupled system as an SSP file")
     e.add_argument("scenario", help="scenario TOML file or shipped scenario name")

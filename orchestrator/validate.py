@@ -31,24 +31,38 @@ RANGES = [
 SPEEDS = (250, 300)
 
 
-def rows_for(speed: int, st: dict) -> list[dict]:
-    """Compare one run's statistics (stats.json) with the ranges at its speed."""
+def _value(st: dict, key: str) -> float:
+    return float(st[key] if key in st else st["pantograph1"][key])
+
+
+def rows_for(speed: int, st: dict, repeats: list[dict] = ()) -> list[dict]:
+    """Compare one run's statistics (stats.json) with the ranges at its speed. With `repeats` (the
+    statistics of the run perturbed at round-off level, orchestrator.run.perturbed) each row also
+    carries the spread {min, max, half_range} over the run and its repeats, and `ok_within_spread`:
+    whether the whole spread lies inside the range (a verdict that holds whatever the last bits)."""
     rows = []
     for key, label, unit, ranges in RANGES:
         lo, hi = ranges[speed]
-        value = st[key] if key in st else st["pantograph1"][key]
-        rows.append({"quantity": label, "key": key, "unit": unit, "speed": speed, "low": lo, "high": hi,
-                     "value": float(value), "ok": bool(lo <= value <= hi)})
+        value = _value(st, key)
+        row = {"quantity": label, "key": key, "unit": unit, "speed": speed, "low": lo, "high": hi,
+               "value": value, "ok": bool(lo <= value <= hi)}
+        if repeats:
+            vals = [value] + [_value(r, key) for r in repeats]
+            row["spread"] = {"min": min(vals), "max": max(vals), "half_range": 0.5 * (max(vals) - min(vals)),
+                             "runs": len(vals)}
+            row["ok_within_spread"] = bool(lo <= min(vals) and max(vals) <= hi)
+        rows.append(row)
     return rows
 
 
-def speed_job(catenary: str, speed: int, folder: str) -> dict:
-    """One speed (a job of orchestrator.executor, in a process of its own): its stats.json."""
+def speed_job(catenary: str, speed: int, folder: str, perturb: int = 0) -> dict:
+    """One speed (a job of orchestrator.executor, in a process of its own): its stats.json;
+    perturb = k > 0: repeat k perturbed at round-off level (orchestrator.run.perturbed)."""
     import warnings
 
-    from .run import run_scenario
+    from .run import perturbed, run_scenario
     from .scenario import load
-    sc = load(f"en50318-{speed}").with_changes(catenary=catenary)
+    sc = perturbed(load(f"en50318-{speed}").with_changes(catenary=catenary), perturb)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # dropped parameters are recorded in run.json
         res = run_scenario(sc, Path(folder), progress=False, overwrite=True, loop="fast")
@@ -58,9 +72,11 @@ def speed_job(catenary: str, speed: int, folder: str) -> dict:
 
 
 def run_en50318(catenary: str = "fe", out: str | Path = Path("out/validate-en50318"), jobs: int = 2,
-                scheduler: str | None = None) -> dict:
+                scheduler: str | None = None, spread: int = 1, progress: bool = False) -> dict:
     """Run EN 50318 at both speeds with the given catenary ('fe', 'fe-window', 'modal' or 'native'), `jobs` at a
-    time (orchestrator.executor; on the Dask cluster at `scheduler` when given).
+    time (orchestrator.executor; on the Dask cluster at `scheduler` when given). spread > 1: each
+    speed also repeated spread - 1 times perturbed at round-off level (into out/spread/<speed>kmh-<k>/),
+    and each row carries its spread. progress: a progress bar over the runs.
 
     Returns {'catenary', 'rows': [{quantity, key, unit, speed, low, high, value, ok}], 'passed',
     'stats': {speed: stats.json}, 'files'}; writes validation.json / validation.md into out.
@@ -74,14 +90,20 @@ def run_en50318(catenary: str = "fe", out: str | Path = Path("out/validate-en503
     # build once here, not in two processes at the same time
     ensure_fmus(load("en50318-250").with_changes(catenary=catenary))
     folders = {v: out / f"{v}kmh" for v in SPEEDS}
+    spread = max(int(spread), 1)
     pending = [executor.Job(speed_job, {"catenary": catenary, "speed": v, "folder": str(folders[v])}, f"{v} km/h")
-            for v in SPEEDS]
-    outcomes = executor.execute(pending, workers=min(jobs, len(SPEEDS)), scheduler=scheduler, progress=False)
+               for v in SPEEDS]
+    pending += [executor.Job(speed_job, {"catenary": catenary, "speed": v, "perturb": k,
+                                         "folder": str(out / "spread" / f"{v}kmh-{k}")}, f"{v} km/h, repeat {k}")
+                for v in SPEEDS for k in range(1, spread)]
+    outcomes = executor.execute(pending, workers=min(jobs, len(pending)), scheduler=scheduler, progress=progress,
+                                desc="EN 50318")
     failed = [o for o in outcomes if not o.ok]
     if failed:
         raise RuntimeError("; ".join(f"{o.job.label}: {o.reason}" for o in failed))
     all_stats = {v: o.value for v, o in zip(SPEEDS, outcomes)}
-    rows = [r for v in SPEEDS for r in rows_for(v, all_stats[v])]
+    repeats = {v: [o.value for o in outcomes[len(SPEEDS):] if o.job.kwargs["speed"] == v] for v in SPEEDS}
+    rows = [r for v in SPEEDS for r in rows_for(v, all_stats[v], repeats[v])]
     result = {"reference": "EN 50318:2002 (ranges as reported by independent codes)", "catenary": catenary,
               "rows": rows, "passed": all(r["ok"] for r in rows), "stats": {str(v): all_stats[v] for v in SPEEDS},
               "runs": {str(v): str(folders[v]) for v in SPEEDS}}
@@ -91,12 +113,27 @@ def run_en50318(catenary: str = "fe", out: str | Path = Path("out/validate-en503
     return result
 
 
+def _spread_text(r: dict) -> str:
+    return f" +- {r['spread']['half_range']:.2g}" if "spread" in r else ""
+
+
+def _verdict(r: dict) -> str:
+    if not r["ok"]:
+        return "FAIL"
+    return "pass" if r.get("ok_within_spread", True) else "pass (not over the whole spread)"
+
+
 def table(result: dict) -> str:
+    spread = any("spread" in r for r in result["rows"])
     lines = [f"EN 50318 validation, {result['catenary']} catenary (contact force low-pass 20 Hz, central spans)",
-             f"{'quantity':<36}{'km/h':>6}{'range':>16}{'computed':>11}  verdict"]
+             f"{'quantity':<36}{'km/h':>6}{'range':>16}{'computed':>11}{'  spread' if spread else ''}  verdict"]
     for r in result["rows"]:
         rng = f"{r['low']:g} - {r['high']:g} {r['unit']}" if r["low"] != r["high"] else f"{r['low']:g} {r['unit']}"
-        lines.append(f"{r['quantity']:<36}{r['speed']:>6}{rng:>16}{r['value']:>11.2f}  {'pass' if r['ok'] else 'FAIL'}")
+        sp = f"{_spread_text(r):<10}" if spread else ""
+        lines.append(f"{r['quantity']:<36}{r['speed']:>6}{rng:>16}{r['value']:>11.2f}{sp}  {_verdict(r)}")
+    if spread:
+        n = max(r["spread"]["runs"] for r in result["rows"] if "spread" in r)
+        lines.append(f"+-: half the range over {n} runs perturbed at round-off level (orchestrator.run.perturbed)")
     lines.append("all rows within range" if result["passed"] else
                  f"{sum(not r['ok'] for r in result['rows'])} row(s) outside range")
     return "\n".join(lines)
@@ -108,8 +145,9 @@ def markdown(result: dict) -> str:
              "| quantity | speed (km/h) | accepted range | computed | verdict |", "|---|---|---|---|---|"]
     for r in result["rows"]:
         rng = f"{r['low']:g} - {r['high']:g} {r['unit']}" if r["low"] != r["high"] else f"{r['low']:g} {r['unit']}"
-        lines.append(f"| {r['quantity']} | {r['speed']} | {rng} | {r['value']:.2f} {r['unit']} | "
-                     f"{'pass' if r['ok'] else '**FAIL**'} |")
+        verdict = _verdict(r)
+        lines.append(f"| {r['quantity']} | {r['speed']} | {rng} | {r['value']:.2f}{_spread_text(r)} {r['unit']} | "
+                     f"{verdict if r['ok'] else '**FAIL**'} |")
     lines += ["", f"Result: {'all rows within range' if result['passed'] else 'outside range in at least one row'}.", ""]
     for v, folder in result["runs"].items():
         name = Path(folder).name
@@ -125,7 +163,11 @@ def main(args) -> int:
         return 2
     from .scenario import ScenarioError, check_out
     try:
-        result = run_en50318(args.catenary, check_out(args.out), scheduler=getattr(args, "scheduler", None))
+        spread = getattr(args, "spread", None) or 1
+        if spread < 1:
+            raise ScenarioError(f"--spread = {spread}: the number of runs must be at least 1")
+        result = run_en50318(args.catenary, check_out(args.out), scheduler=getattr(args, "scheduler", None),
+                             spread=spread, progress=True)
     except (RuntimeError, ScenarioError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 1

@@ -76,16 +76,19 @@ class Instance:
 
 
 def fmu_fixtures(name: str):
-    """Module-scoped pytest fixtures for one registered FMU: `fmu` (built into a temporary folder)
-    and `unzipped` (its extracted folder). In a test module: `fmu, unzipped = fmu_fixtures("catenary_fe")`."""
+    """Module-scoped pytest fixtures for one registered FMU: `fmu` (built, or found built, in the
+    one FMU folder the runs use too, orchestrator.run.fmu_dir: the content-addressed build cache of
+    fmus.build makes every module and every session after the first reuse it) and `unzipped` (its
+    extracted folder). In a test module: `fmu, unzipped = fmu_fixtures("catenary_fe")`."""
     import pytest
     from fmpy import extract
 
     from fmus.build import ensure
+    from orchestrator.run import fmu_dir
 
     @pytest.fixture(scope="module")
-    def fmu(tmp_path_factory):
-        return ensure([name], tmp_path_factory.mktemp("fmus"))[name]
+    def fmu():
+        return ensure([name], fmu_dir())[name]
 
     @pytest.fixture(scope="module")
     def unzipped(fmu, tmp_path_factory):

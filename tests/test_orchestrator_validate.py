@@ -48,3 +48,16 @@ def test_table_and_markdown_show_value_beside_range_and_verdict():
     md = validate.markdown(result)
     assert "| standard deviation | 250 | 26 - 31 N | 25.00 N | **FAIL** |" in md
     assert "![contact force](250kmh/force.png)" in md
+
+
+def test_a_row_carries_its_spread_and_says_when_the_spread_crosses_a_bound():
+    # 250 km/h std range 26 - 31 N: a run at 30.99 whose repeats reach 31.02 passes, not over its spread
+    rows = {r["key"]: r for r in validate.rows_for(250, _stats(std_N=30.99), [_stats(std_N=31.02), _stats(std_N=30.97)])}
+    std = rows["std_N"]
+    assert std["ok"] and not std["ok_within_spread"]
+    assert std["spread"]["min"] == 30.97 and std["spread"]["max"] == 31.02 and std["spread"]["runs"] == 3
+    assert std["spread"]["half_range"] == pytest.approx(0.025)
+    assert rows["mean_N"]["ok_within_spread"] and rows["mean_N"]["spread"]["half_range"] == 0.0
+    result = {"reference": "EN 50318", "catenary": "fe", "rows": list(rows.values()), "passed": True, "runs": {}}
+    text = validate.table(result)
+    assert "30.99 +- 0.025" in text and "pass (not over the whole spread)" in text and "over 3 runs" in text
