@@ -21,9 +21,36 @@ def _fs(data):
     return 1.0 / float(np.median(np.diff(data[schema.TIME])))
 
 
+SUPPORT = "catenary.x_support"  # the catenary's output: position of the support nearest the contact
+
+
 def _read(folder: Path):
     meta = results.read_meta(folder)
-    return results.read(folder, schema.columns_for_statistics(meta)), meta
+    names = schema.columns_for_statistics(meta)
+    if SUPPORT in {c["name"] for c in meta.get("columns", [])}:
+        names = [*names, SUPPORT]
+    return results.read(folder, names), meta
+
+
+def _supports(ax, data, x_range) -> None:
+    """Dotted vertical lines at the supports the run passed (the catenary's x_support output)."""
+    if SUPPORT not in (data.dtype.names or ()):
+        return
+    xs = np.unique(np.asarray(data[SUPPORT], dtype=float))
+    xs = xs[(xs >= x_range[0]) & (xs <= x_range[1])]
+    for i, x in enumerate(xs):
+        ax.axvline(x, color="0.35", lw=0.6, ls=":", zorder=1, label="support" if i == 0 else None)
+
+
+def _mean_and_3_sigma(ax, sig, fs: float, meta) -> None:
+    """The analysis section's mean and statistical max/min (mean +- 3 sigma) of the 20 Hz force."""
+    if sig.mask.sum() < 2:
+        return
+    st = stats.force_stats(sig.force, fs, sig.mask)
+    a, b = schema.section(meta)
+    ax.hlines(st.mean_N, a, b, color="C3", lw=1.2, label=f"mean {st.mean_N:.1f} N")
+    ax.hlines([st.stat_max_N, st.stat_min_N], a, b, color="C3", lw=1.0, ls="--",
+              label=f"mean +- 3 sigma ({st.stat_min_N:.1f}, {st.stat_max_N:.1f} N)")
 
 
 def _shade(ax, meta):
@@ -47,8 +74,10 @@ def plot_run(folder: str | Path, data: np.ndarray | None = None, meta: dict | No
         ax.plot(sig.x, sig.force, lw=0.4, color="0.6", label="raw")
         ax.plot(sig.x, stats.lowpass(sig.force, _fs(data)), lw=1.0, color="C0",
                 label=f"low-pass {stats.LOWPASS_HZ:g} Hz")
+        _supports(ax, data, (float(np.min(sig.x)), float(np.max(sig.x))))
+        _mean_and_3_sigma(ax, sig, _fs(data), meta)
         ax.set_ylabel(f"contact force, pantograph {p} (N)")
-        ax.legend(loc="upper right", fontsize=8)
+        ax.legend(loc="upper right", fontsize=7, ncol=3)
         ax.grid(alpha=0.3)
     axes[-1, 0].set_xlabel("position of the contact point along the line (m)")
     fig.suptitle(f"{name}: contact force")
@@ -60,10 +89,11 @@ def plot_run(folder: str | Path, data: np.ndarray | None = None, meta: dict | No
         sig = schema.pantograph_signals(data, meta, p)
         _shade(ax, meta)
         ax.plot(sig.x, 1000 * sig.z, lw=0.8)
-        ax.set_ylabel(f"contact point height z, pantograph {p} (mm)")
+        _supports(ax, data, (float(np.min(sig.x)), float(np.max(sig.x))))
+        ax.set_ylabel(f"wire height at contact point {p} (mm)")
         ax.grid(alpha=0.3)
     axes[-1, 0].set_xlabel("position of the contact point along the line (m)")
-    fig.suptitle(f"{name}: contact point displacement (from nominal height, upward)")
+    fig.suptitle(f"{name}: contact wire height at the contact point (from its nominal height, upward)")
     fig.tight_layout()
     files.append(_save(fig, folder / "displacement.png"))
 
@@ -79,13 +109,15 @@ def _spectra_plot(runs: dict, path: Path, title: str) -> Path:
             lab = label if len(sp) == 1 else f"{label} {p}"
             a1.step(s["f_Hz"], 1000 * s["z_m"], where="mid", label=lab)
             a2.step(s["f_Hz"], s["force_N"], where="mid", label=lab)
-    for ax, yl in ((a1, "contact point displacement r.m.s. (mm)"), (a2, "contact force r.m.s. (N)")):
+    for ax, yl in ((a1, "contact wire height at the contact point, r.m.s. (mm)"),
+                   (a2, "contact force r.m.s. (N)")):
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.set_xlabel("1/3-octave band centre frequency (Hz)")
         ax.set_ylabel(yl)
         ax.grid(alpha=0.3, which="both")
-        ax.legend(fontsize=8)
+        if len(ax.get_lines()) > 1:  # one line needs no legend: the title names the run
+            ax.legend(fontsize=8)
     fig.suptitle(title)
     fig.tight_layout()
     return _save(fig, path)

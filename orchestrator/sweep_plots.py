@@ -22,6 +22,60 @@ import numpy as np  # noqa: E402
 
 MAX_LINES = 8
 NON_STATS = {"run", "sample", "status", "reason", "wall_s", "resumed", "folder"}
+# a study key or statistic (its last dotted part) in words; the unit from the name's suffix
+WORDS = {"speed_kmh": "train speed", "x_start_m": "start position", "x_end_m": "end position",
+         "step_s": "communication step", "mean_N": "mean contact force", "std_N": "standard deviation of the force",
+         "stat_max_N": "statistical max (mean + 3 sigma)", "stat_min_N": "statistical min (mean - 3 sigma)",
+         "max_N": "actual max of the force", "min_N": "actual min of the force",
+         "loss_of_contact_pct": "loss of contact", "rms_0_2_N": "force r.m.s. 0-2 Hz",
+         "rms_7_18_N": "force r.m.s. 7-18 Hz", "rms_0_20_N": "force r.m.s. 0-20 Hz",
+         "uplift_at_support_max_mm": "max uplift at a support", "dropper_height_error_std": "dropper length error std",
+         "dropper_height_error_seed": "dropper length error seed", "tension": "tension", "preset": "preset"}
+UNITS = (("_kmh", "km/h"), ("_pct", "%"), ("_mm", "mm"), ("_N", "N"), ("_m", "m"), ("_s", "s"))
+
+
+def words(name: str) -> str:
+    """'pantograph1.std_N' -> 'standard deviation of the force, pantograph 1 (N)'; 'run.speed_kmh' ->
+    'train speed (km/h)'; an unknown name as it is, with its unit where its suffix gives one."""
+    parts = name.split(".")
+    last = parts[-1]
+    unit = next((u for suffix, u in UNITS if last.endswith(suffix)), None)
+    if last == "dropper_height_error_std":
+        unit = "m"
+    elif last == "tension":
+        unit = "N"
+    text = WORDS.get(last, last.replace("_", " "))
+    where = [m.group(1) + " " + m.group(2) for m in (re.fullmatch(r"(pantograph)(\d+)", q) for q in parts[:-1]) if m]
+    wire = [q.replace("_", " ") for q in parts[:-1] if q in ("contact_wire", "messenger")]
+    text = " ".join([*wire, text]) + (f", {where[0]}" if where else "")
+    return f"{text} ({unit})" if unit else text
+
+
+def _limits(ax, study, table, stat) -> None:
+    """The acceptance criteria of a speed sweep (orchestrator.envelope) over the speeds of the panel."""
+    acceptance = getattr(study, "acceptance", None)
+    if acceptance is None:
+        return
+    from .envelope import SPEED, criteria, fm_limit
+    c = criteria(acceptance)
+    p = f"pantograph{c['pantograph']}."
+    v = np.array(sorted({float(r[SPEED]) for r in table}))
+    style = {"color": "C3", "lw": 1.2, "ls": "--"}
+    if stat == p + "mean_N":
+        ax.plot(v, [fm_limit(c, x) for x in v], label="limit: Fm <= a v^2 + b", **style)
+    elif stat == p + "std_N":
+        fm = [np.nanmean([r[p + "mean_N"] for r in table if float(r[SPEED]) == x and r.get(p + "mean_N") is not None])
+              for x in v]
+        ax.plot(v, c["sigma_ratio"] * np.asarray(fm, float), label=f"limit: {c['sigma_ratio']:g} Fm", **style)
+    elif stat == p + "stat_min_N":
+        ax.axhline(0.0, label="limit: > 0 N", **style)
+    elif stat == p + "loss_of_contact_pct":
+        ax.axhline(c["loss_limit_pct"], label=f"limit: {c['loss_limit_pct']:g} %", **style)
+    elif stat == "uplift_at_support_max_mm" and c.get("uplift_limit_mm") is not None:
+        ax.axhline(c["uplift_limit_mm"], label=f"limit: {c['uplift_limit_mm']:g} mm", **style)
+    else:
+        return
+    ax.legend(fontsize=6)
 
 
 def statistics(study, table: list[dict]) -> list[str]:
@@ -94,11 +148,13 @@ def plot_all(study, table: list[dict], folder: Path) -> list[Path]:
                 _panel_grid(ax, study, table, key, stat)
             else:
                 _panel_random(ax, table, key, stat)
-            ax.set_xlabel(key, fontsize=8)
-            ax.set_ylabel(stat, fontsize=8)
+            if key == "run.speed_kmh":
+                _limits(ax, study, table, stat)
+            ax.set_xlabel(words(key), fontsize=8)
+            ax.set_ylabel(words(stat), fontsize=8)
             ax.grid(alpha=0.3)
         band = " (bands: min-max and mean +- 1 sigma of the samples)" if study.samples > 1 else ""
-        fig.suptitle(f"{study.name}: {stat}{band}", fontsize=10)
+        fig.suptitle(f"{study.name}: {words(stat)}{band}", fontsize=10)
         fig.tight_layout()
         path = folder / (re.sub(r"[^A-Za-z0-9_.-]+", "_", stat) + ".png")
         fig.savefig(path, dpi=110)
