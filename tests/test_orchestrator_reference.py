@@ -73,3 +73,34 @@ def test_a_rerun_in_one_process_is_bit_for_bit(runs, tmp_path):
     assert {c: column_sha256(again[c]) for c in REFERENCE["default"]["columns"]} == \
         {c: column_sha256(data[c]) for c in REFERENCE["default"]["columns"]}
     assert (tmp_path / "stats.json").read_text() == (folder / "stats.json").read_text()
+
+
+def test_spread_repeats_differ_in_their_last_bits_and_give_each_statistic_its_range(tmp_path):
+    """`run --spread 3`: two repeats perturbed by 1 and 2 ulps (start position, speed, contact wire
+    tension); every statistic of stats.json gets min <= nominal <= max and half its range, and on a
+    run in contact all along that range is round-off (below 1e-9 N) but not zero: the
+    perturbation reaches the dynamics."""
+    import numpy as np
+
+    from orchestrator import stats
+    from orchestrator.run import SPREAD_DIR, perturbed
+
+    sc = scenarios()["default"]
+    sc.x_end_m, sc.analysis_from_m, sc.analysis_to_m = sc.x_start_m + 30.0, sc.x_start_m + 10.0, sc.x_start_m + 30.0
+    tension = sc.line_obj().contact_wire.tension
+    p2 = perturbed(sc, 2)
+    assert p2.x_start_m == sc.x_start_m + 2 * np.spacing(sc.x_start_m)
+    assert p2.speed_kmh == sc.speed_kmh - 2 * np.spacing(sc.speed_kmh)
+    assert p2.catenary_parameters["contact_wire.tension"] == tension - 2 * np.spacing(tension)
+    assert perturbed(sc, 0) is sc
+    res = run_scenario(sc, tmp_path, plots=False, progress=False, spread=3)
+    assert res.report.ok, res.report.reason
+    sp = res.stats["spread"]
+    assert sp["runs"] == 3 and all((tmp_path / SPREAD_DIR / str(k) / "stats.json").is_file() for k in (1, 2))
+    for key in stats.STAT_KEYS:
+        e, nominal = sp["pantograph1"][key], res.stats["pantograph1"][key]
+        assert e["min"] <= nominal <= e["max"] and e["half_range"] == 0.5 * (e["max"] - e["min"]), key
+    assert res.stats["pantograph1"]["loss_of_contact_pct"] == 0.0
+    assert 0.0 < sp["pantograph1"]["std_N"]["half_range"] < 1e-9
+    assert json.loads((tmp_path / "stats.json").read_text())["spread"] == sp
+    assert "+- " in stats.format_table(res.stats) and "over 3 runs perturbed" in stats.format_table(res.stats)

@@ -10,6 +10,9 @@ fmpy; 12 analysis spans after 2 lead-in spans), without 5s-50-135, which the pap
 Figure 4. A 4-span section was tried and is too short: 0-2 Hz holds barely three span periods and
 TUM and TMS then differ by 20 % there, against 2 % over 12 spans.
 
+A claim that holds only within the round-off spread of the runs (the order of the two 5-span
+configurations in 7-18 Hz) is checked as such: the spread measured by perturbed repeats.
+
 Where our result differs from the paper's, the check stays as the paper states it and is marked
 `xfail(strict=True, raises=AssertionError)` with the difference and its reason: it is reported,
 not hidden; the mark fails the suite the day the finding starts to hold, and a run that fails
@@ -142,11 +145,42 @@ DYNAMIC = ("FEM", "3s-75-115", "3s-50-135", "5s-75-115-TUM", "5s-75-115-TMS")
 
 
 @pytest.fixture(scope="module")
-def table(tmp_path_factory):
+def runs_folder(tmp_path_factory):
+    return tmp_path_factory.mktemp("paper-runs")
+
+
+@pytest.fixture(scope="module")
+def table(runs_folder):
     study = paper.Study(coupled_configs=DYNAMIC)
-    res = paper.run_study(study, tmp_path_factory.mktemp("paper-runs"), jobs=None, progress=False, stiffness=False)
+    res = paper.run_study(study, runs_folder, jobs=None, progress=False, stiffness=False)
     _no_failed_jobs(res)
     return {r["config"]: r for r in paper.table3(res["runs"])}, res["runs"]
+
+
+FIVE_SPAN = ("5s-75-115-TUM", "5s-75-115-TMS")
+REPEATS = 2  # perturbed repeats of each 5-span run (orchestrator.run.perturbed)
+
+
+@pytest.fixture(scope="module")
+def five_span_spread(table, runs_folder):
+    """{label: [7-18 Hz r.m.s. of the nominal run and of each repeat perturbed at round-off level]}
+    of the two 5-span configurations (the nominal runs are the table's, read back)."""
+    from orchestrator import executor
+
+    _, runs = table
+    study = paper.Study(coupled_configs=DYNAMIC)
+    fmus = paper.build_fmus({"modal"})
+    configs = [(c, *paper.COUPLED_CONFIGS[c], None) for c in FIVE_SPAN]
+    jobs = [j for j in paper.run_jobs(study, configs, fmus, runs_folder / "runs", spread=REPEATS + 1)
+            if paper.SPREAD_MARK in j.label]
+    outcomes = executor.execute(jobs, progress=False)
+    failed = [f"{o.job.label}: {o.reason}" for o in outcomes if not o.ok]
+    if failed:
+        raise RuntimeError(f"5-span repeats failed: {failed}")
+    out = {c: [runs[c]["stats"]["rms_7_18_N"]] for c in FIVE_SPAN}
+    for o in outcomes:
+        out[o.job.label.split(paper.SPREAD_MARK)[0]].append(o.value["stats"]["rms_7_18_N"])
+    return out
 
 
 def test_fe_reference_is_a_current_collection_run(table):
@@ -191,12 +225,28 @@ def test_3s_75_115_best_in_dropper_passing_band(table):
 
 
 def test_ranking_in_dropper_passing_band_as_in_paper(table):
-    """The paper's ranking by |% to FE| in 7-18 Hz (Table 3): 3s-75-115, 5s-TMS, 5s-TUM, 3s-50-135.
-    (Ours: +15, +70, +70, +84 %: TMS and TUM are within half a point of each other, so their order is
-    the part of this that a small change of the model can turn.)"""
+    """The paper's ranking by |% to FE| in 7-18 Hz (Table 3): 3s-75-115, then the two 5-span
+    configurations, then 3s-50-135. The paper puts 5s-TMS before 5s-TUM; in ours that order holds
+    only within the round-off spread of the runs (next test), so it is not asserted here."""
     rows, _ = table
     errs = {c: abs(rows[c]["pct_7_18"]) for c in DYNAMIC[1:]}
-    assert sorted(errs, key=errs.get) == ["3s-75-115", "5s-75-115-TMS", "5s-75-115-TUM", "3s-50-135"], errs
+    ranked = sorted(errs, key=errs.get)
+    assert ranked[0] == "3s-75-115" and ranked[-1] == "3s-50-135" and set(ranked[1:3]) == set(FIVE_SPAN), errs
+
+
+def test_five_span_order_in_dropper_passing_band_is_within_the_round_off_spread(five_span_spread):
+    """The 5-span runs lose contact now and then, which amplifies round-off: the same run perturbed
+    in its last bits (start position, speed, wire tension) moves their 7-18 Hz r.m.s. by tenths of a
+    newton, and another CPU or compile does the same. The gap between 5s-TUM and 5s-TMS is smaller
+    than that spread (the sum of their ranges over the nominal run and its repeats), so which of
+    the two is closer to FE, the paper's TMS before TUM, is a claim that holds only within the
+    spread. The day the gap exceeds the spread the order is resolved, and this test says so."""
+    tum, tms = (np.asarray(five_span_spread[c]) for c in FIVE_SPAN)
+    spread = np.ptp(tum) + np.ptp(tms)
+    gap = abs(tum[0] - tms[0])
+    assert np.ptp(tum) > 1e-6 and np.ptp(tms) > 1e-6, (tum, tms)  # round-off is amplified, not damped
+    assert gap < spread, (f"5s-TUM {tum} and 5s-TMS {tms} N: gap {gap:.3f} N now exceeds their round-off "
+                          f"spread {spread:.3f} N; the order is resolved")
 
 
 def test_shift_position_of_5s_75_115_has_limited_influence(table):
