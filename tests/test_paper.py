@@ -211,8 +211,7 @@ ZERO_TWO_XFAIL = {
 def test_span_passing_band_within_a_few_percent_of_fe(table, label, request):
     """'Considering the frequencies affected by span-passing excitation (0-2 Hz), all four
     configurations of the real-time model are in excellent agreement with the FE model': within 5 %.
-    The 5-span runs lose contact now and then and their 0-2 Hz value spreads over several percent
-    with round-off (5s-TUM: +0.5 to +6.2 % over six runs): for them the claim is that the range over
+    The 5-span windows amplify round-off and their 0-2 Hz value spreads over several percent (5s-TUM: +0.5 to +6.2 % over six runs): for them the claim is that the range over
     the nominal run and its perturbed repeats reaches within 5 %."""
     rows, runs = table
     if label not in FIVE_SPAN:
@@ -243,9 +242,9 @@ def test_ranking_in_dropper_passing_band_as_in_paper(table):
 
 
 def test_five_span_order_in_dropper_passing_band_is_within_the_round_off_spread(five_span_spread):
-    """The 5-span runs lose contact now and then, which amplifies round-off: the same run perturbed
-    in its last bits (start position, speed, wire tension) moves their 7-18 Hz r.m.s. by tenths of a
-    newton, and another CPU or compile does the same. The gap between 5s-TUM and 5s-TMS is smaller
+    """The 5-span windows amplify round-off: the same run perturbed in its last bits (start
+    position, speed, wire tension) moves their 7-18 Hz r.m.s. by tenths of a newton (measured: 34.54
+    - 35.37 N for 5s-TUM over six runs), and another CPU or compile does the same. The gap between 5s-TUM and 5s-TMS is smaller
     than that spread (the sum of their ranges over the nominal run and its repeats), so which of
     the two is closer to FE, the paper's TMS before TUM, is a claim that holds only within the
     spread. The day the gap exceeds the spread the order is resolved, and this test says so."""
