@@ -51,6 +51,33 @@ def words(name: str) -> str:
     return f"{text} ({unit})" if unit else text
 
 
+TRANSIENT_SPANS = 2.0  # a start from rest disturbs an analysis section that starts closer than this
+
+
+def in_start_transient(row: dict) -> bool:
+    """Whether the run of a sweep row started from rest less than TRANSIENT_SPANS spans before its
+    analysis section (read from the run's run.json), so that the start transient reaches it."""
+    import json
+    try:
+        sc = json.loads((Path(row["folder"]) / "run.json").read_text())["scenario"]
+        line = sc["catenary"]["line"]
+        from fmus.common.line import load
+        span = float(load(line).span_length) if isinstance(line, str) else float(line["span_length"])
+        x0, a = float(sc["run"]["x_start_m"]), float(sc["analysis"]["x_from_m"])
+    except (OSError, KeyError, TypeError, ValueError, ImportError):
+        return False
+    return sc["run"].get("start", "rest") == "rest" and a - x0 < TRANSIENT_SPANS * span
+
+
+def _transient_failures(ax, table, stat, failed) -> None:
+    """Ring and name the runs that fail a limit with their analysis section in the start transient."""
+    from .envelope import SPEED
+    hits = [r for r in table if r.get(stat) is not None and failed(r) and in_start_transient(r)]
+    if hits:
+        ax.plot([float(r[SPEED]) for r in hits], [r[stat] for r in hits], "o", mfc="none", mec="C1", ms=10,
+                label="fails: analysis section in the start transient")
+
+
 def _limits(ax, study, table, stat) -> None:
     """The acceptance criteria of a speed sweep (orchestrator.envelope) over the speeds of the panel."""
     acceptance = getattr(study, "acceptance", None)
@@ -63,18 +90,24 @@ def _limits(ax, study, table, stat) -> None:
     style = {"color": "C3", "lw": 1.2, "ls": "--"}
     if stat == p + "mean_N":
         ax.plot(v, [fm_limit(c, x) for x in v], label="limit: Fm <= a v^2 + b", **style)
+        failed = lambda r: r[stat] > fm_limit(c, float(r[SPEED]))  # noqa: E731
     elif stat == p + "std_N":
         fm = [np.nanmean([r[p + "mean_N"] for r in table if float(r[SPEED]) == x and r.get(p + "mean_N") is not None])
               for x in v]
         ax.plot(v, c["sigma_ratio"] * np.asarray(fm, float), label=f"limit: {c['sigma_ratio']:g} Fm", **style)
+        failed = lambda r: r.get(p + "mean_N") is not None and r[stat] > c["sigma_ratio"] * r[p + "mean_N"]  # noqa: E731
     elif stat == p + "stat_min_N":
         ax.axhline(0.0, label="limit: > 0 N", **style)
+        failed = lambda r: r[stat] <= 0.0  # noqa: E731
     elif stat == p + "loss_of_contact_pct":
         ax.axhline(c["loss_limit_pct"], label=f"limit: {c['loss_limit_pct']:g} %", **style)
+        failed = lambda r: r[stat] > c["loss_limit_pct"]  # noqa: E731
     elif stat == "uplift_at_support_max_mm" and c.get("uplift_limit_mm") is not None:
         ax.axhline(c["uplift_limit_mm"], label=f"limit: {c['uplift_limit_mm']:g} mm", **style)
+        failed = lambda r: r[stat] > c["uplift_limit_mm"]  # noqa: E731
     else:
         return
+    _transient_failures(ax, table, stat, failed)
     ax.legend(fontsize=6)
 
 
