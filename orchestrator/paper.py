@@ -451,7 +451,7 @@ def main(args) -> int:
     t0 = time.perf_counter()
     print(f"paper study: {len(study.stiffness_configs) * len(study.forces_N)} static profiles, "
           f"{len(study.coupled_configs)} coupled runs on {jobs or default_jobs()} worker(s) -> {out}/", file=sys.stderr)
-    spread = getattr(args, "spread", None) or 1
+    spread = 1 if getattr(args, "spread", None) is None else args.spread
     if spread < 1:
         print(f"catenary-hil paper: --spread = {spread}: the number of runs must be at least 1", file=sys.stderr)
         return 2

@@ -189,7 +189,7 @@ def main(args) -> int:
         sc = own.with_changes(catenary=args.catenary, speed_kmh=args.speed, coupling=args.coupling)
         notes = check(sc)
         out = check_out(Path(args.out) if args.out else Path("out") / default_folder(own, sc))
-        spread = getattr(args, "spread", None) or 1
+        spread = 1 if getattr(args, "spread", None) is None else args.spread
         if spread < 1:
             raise ScenarioError(f"--spread = {spread}: the number of runs must be at least 1")
     except ScenarioError as e:

@@ -163,7 +163,7 @@ def main(args) -> int:
         return 2
     from .scenario import ScenarioError, check_out
     try:
-        spread = getattr(args, "spread", None) or 1
+        spread = 1 if getattr(args, "spread", None) is None else args.spread
         if spread < 1:
             raise ScenarioError(f"--spread = {spread}: the number of runs must be at least 1")
         result = run_en50318(args.catenary, check_out(args.out), scheduler=getattr(args, "scheduler", None),
