@@ -77,7 +77,7 @@ def plot_run(folder: str | Path, data: np.ndarray | None = None, meta: dict | No
         _supports(ax, data, (float(np.min(sig.x)), float(np.max(sig.x))))
         _mean_and_3_sigma(ax, sig, _fs(data), meta)
         ax.set_ylabel(f"contact force, pantograph {p} (N)")
-        ax.legend(loc="upper right", fontsize=7, ncol=3)
+        ax.legend(loc="lower right", bbox_to_anchor=(1.0, 1.0), fontsize=7, ncol=6, frameon=False)  # above the data
         ax.grid(alpha=0.3)
     axes[-1, 0].set_xlabel("position of the contact point along the line (m)")
     fig.suptitle(f"{name}: contact force")
@@ -90,7 +90,7 @@ def plot_run(folder: str | Path, data: np.ndarray | None = None, meta: dict | No
         _shade(ax, meta)
         ax.plot(sig.x, 1000 * sig.z, lw=0.8)
         _supports(ax, data, (float(np.min(sig.x)), float(np.max(sig.x))))
-        ax.set_ylabel(f"wire height at contact point {p} (mm)")
+        ax.set_ylabel(f"wire height at pantograph {p} (mm)")
         ax.grid(alpha=0.3)
     axes[-1, 0].set_xlabel("position of the contact point along the line (m)")
     fig.suptitle(f"{name}: contact wire height at the contact point (from its nominal height, upward)")
