@@ -79,6 +79,7 @@ def parser() -> argparse.ArgumentParser:
     e.add_argument("scenario", help="scenario TOML file or shipped scenario name")
     e.add_argument("--catenary", choices=["modal", "fe", "fe-window", "fe-window-native", "native"], default=None)
     e.add_argument("--out", default=None, help="SSP file (default out/<scenario>.ssp)")
+    e.add_argument("--native", action="store_true", help="Python-free FMUs only: the native catenary and pantographs")
 
     c = sub.add_parser("compare", help="comparison plots of several result folders")
     c.add_argument("folders", nargs="+")

@@ -12,6 +12,12 @@ scenario's value already (its line, its preset) is left out. The default experim
 communication step goes in an OSP annotation (libcosim's fixed-step algorithm) and is also written
 in the system's description.
 
+With `native`, every FMU of the SSP is Python-free (`native_scenario`): the scenario's catenary model
+is replaced by its native build (modal -> native, fe-window -> fe-window-native) and each pantograph
+by `pantograph_lumped_native` built for its preset and parameters (fmus.build, constants of that
+build), so an engine that never loads libpython (the standalone `ecos` binary) runs it; the master's
+run of that same scenario is its reference.
+
 Every component's parameter set has the same name, PARAMETER_SET. SSP 1.0 applies every
 ParameterBinding of a component; engines differ in what they do with the set's name, and one name
 for all makes them agree: libcosim applies each component's first set by default and also groups
@@ -22,6 +28,7 @@ component Ecos would parameterise one component and leave the others at their FM
 
 from __future__ import annotations
 
+import copy
 import sys
 import zipfile
 from pathlib import Path
@@ -33,13 +40,68 @@ from fmus.common import ports
 from . import schema
 from .coupling import plan_for
 from .master import settable_parameters
-from .scenario import Scenario, ScenarioError, check, load
+from .scenario import CATENARY_FMUS, Scenario, ScenarioError, check, load
 
 SSD = "http://ssp-standard.org/SSP1/SystemStructureDescription"
 SSC = "http://ssp-standard.org/SSP1/SystemStructureCommon"
 SSV = "http://ssp-standard.org/SSP1/SystemStructureParameterValues"
 OSP = "https://opensimulationplatform.com/SSP/1.0"
+NATIVE_PANTOGRAPH = "pantograph_lumped_native"  # the pantograph FMU of a --native export (fmus.build)
 PARAMETER_SET = "scenario"  # the one name of every component's parameter set (see the module docstring)
+
+
+def native_catenaries() -> dict[str, str]:
+    """Catenary model word -> the word of its native build (a native word maps to itself), from the
+    scenario's FMU table and the build registry: a model `w` has one when `<FMU of w>_native` is a
+    native FMU of fmus.build.REGISTRY."""
+    from fmus.build import REGISTRY, NativeFmu
+    by_fmu = {fmu: word for word, fmu in CATENARY_FMUS.items()}
+    out = {}
+    for word, fmu in CATENARY_FMUS.items():
+        native = fmu if isinstance(REGISTRY.get(fmu), NativeFmu) else f"{fmu}_native"
+        if isinstance(REGISTRY.get(native), NativeFmu) and native in by_fmu:
+            out[word] = by_fmu[native]
+    return out
+
+
+def _python_fmu(path: Path) -> bool:
+    return (read_model_description(str(path)).generationTool or "").lower().startswith("pythonfmu")
+
+
+def native_scenario(sc: Scenario, out: Path | None = None) -> Scenario:
+    """A copy of the scenario on Python-free FMUs only: its catenary model's native build and, per
+    pantograph, the native pantograph built (or reused) for its preset and parameters. A given FMU
+    (`fmu = PATH`) stays as it is unless pythonfmu made it. ScenarioError (one line) for a catenary
+    model without a native build or a given pythonfmu FMU."""
+    from fmus import build
+    from fmus.pantograph_lumped.parameters import DEFAULT_PRESET
+    from .run import fmu_dir
+    words = native_catenaries()
+    if sc.catenary_fmu:
+        if _python_fmu(Path(sc.catenary_fmu)):
+            raise ScenarioError(f"catenary.fmu = {sc.catenary_fmu!r}: a pythonfmu FMU, and --native exports "
+                                f"Python-free FMUs only; drop catenary.fmu to use a native catenary model")
+        s = copy.deepcopy(sc)
+    elif sc.catenary_model not in words:
+        raise ScenarioError(f"catenary.model = {sc.catenary_model!r}: no native build, and --native exports "
+                            f"Python-free FMUs only; models with one: {', '.join(sorted(words))}")
+    else:
+        s = sc.with_changes(catenary=words[sc.catenary_model])
+    for p, pan in enumerate(s.pantographs, 1):
+        if pan.fmu:
+            if _python_fmu(Path(pan.fmu)):
+                raise ScenarioError(f"pantograph {p}: fmu = {pan.fmu!r}: a pythonfmu FMU, and --native exports "
+                                    f"Python-free FMUs only")
+            continue
+        # the default preset without parameters is the default build (`catenary-hil build` makes it too)
+        options = ({} if pan.preset == DEFAULT_PRESET and not pan.parameters else
+                   {"preset": pan.preset, "overrides": dict(pan.parameters)})
+        try:
+            pan.fmu = str(build.ensure([NATIVE_PANTOGRAPH], Path(out or fmu_dir()), options)[NATIVE_PANTOGRAPH])
+        except (build.BuildError, OSError) as e:
+            raise ScenarioError(f"pantograph {p} (preset {pan.preset!r}, parameters {pan.parameters}): "
+                                f"cannot build {NATIVE_PANTOGRAPH}: {e}") from None
+    return s
 
 
 def _components(sc: Scenario, fmus: dict[str, Path]) -> list[dict]:
@@ -152,11 +214,13 @@ def export(sc: Scenario, fmus: dict[str, Path], path: str | Path, initial_inputs
 
 
 def main(args) -> int:
-    """`catenary-hil export-ssp SCENARIO [--catenary] [--out FILE]`."""
+    """`catenary-hil export-ssp SCENARIO [--catenary] [--native] [--out FILE]`."""
     from .run import ensure_fmus
     try:
         sc = load(args.scenario).with_changes(catenary=args.catenary)
         check(sc)
+        if getattr(args, "native", False):
+            sc = native_scenario(sc)
     except ScenarioError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
