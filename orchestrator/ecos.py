@@ -7,12 +7,21 @@ recorded. The child initialises the simulation with the SSP's parameter set (orc
 names every component's set the same, so that one name applies them all), steps it at the
 communication step and reads the requested variables (`instance::variable`) after every step, or,
 with `signals` empty, steps without reading (for timing).
+
+`simulate()` runs the standalone `ecos` command-line binary that the ecospy wheel ships instead: a
+process without Python, which loads the FMUs itself (an SSP of Python-free FMUs only: `export-ssp
+--native`). Its CSV prints every real with 6 decimals (std::to_string); `probe()` adds connections
+that scale chosen outputs by 2**20 (exact in binary) into unused inputs, whose CSV columns then hold
+those outputs to about 5e-13 of their unit.
 """
 
 from __future__ import annotations
 
+import csv
 import json
 import os
+import re
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -43,6 +52,82 @@ def environment() -> dict:
     lib = str(tbb_library_dir())
     env["LD_LIBRARY_PATH"] = lib + (os.pathsep + env["LD_LIBRARY_PATH"] if env.get("LD_LIBRARY_PATH") else "")
     return env
+
+
+PROBE_SCALE = 2.0**20  # the probes' factor: a power of two, so scaling and unscaling are exact
+
+
+def standalone_binary(folder: Path) -> Path:
+    """An executable copy, in `folder`, of the `ecos` binary of the ecospy wheel (the wheel does not
+    keep its executable bit). Found without importing ecospy, whose import needs oneTBB loaded."""
+    from importlib.util import find_spec
+    spec = find_spec("ecospy")
+    if spec is None or not spec.submodule_search_locations:
+        raise EcosError("the standalone Ecos binary comes with ecospy: pip install ecospy")
+    src = Path(next(iter(spec.submodule_search_locations))) / "binaries" / "ecos"
+    if not src.is_file():
+        raise EcosError(f"the ecospy package holds no binaries/ecos ({src})")
+    exe = Path(folder) / "ecos"
+    shutil.copyfile(src, exe)
+    exe.chmod(0o755)
+    return exe
+
+
+def simulate(exe: Path, ssp_path: Path, step_s: float, n_steps: int, parameter_set: str | None,
+             cwd: Path) -> tuple[dict[str, np.ndarray], list[str]]:
+    """`ecos simulate` of the SSP for n_steps of step_s, single-threaded, in folder `cwd`; returns the CSV's real columns
+    ({"instance::variable": values after initialisation and after every step}) and the paths of
+    every shared object the process loaded (the dynamic loader's own list, LD_DEBUG=files)."""
+    ssp_path = Path(ssp_path).resolve()
+    # it steps while time + step <= stop time, its time a running sum: half a step of margin
+    stop_s = (int(n_steps) + 0.5) * float(step_s)
+    cmd = [str(exe), "simulate", "--path", str(ssp_path), "--stepSize", repr(float(step_s)),
+           "--stopTime", repr(stop_s), "--noParallel", "--logLevel", "warn"]
+    if parameter_set:
+        cmd += ["--parameterSet", parameter_set]
+    r = subprocess.run(cmd, cwd=cwd, env=dict(environment(), LD_DEBUG="files"), capture_output=True, text=True)
+    table = Path(cwd) / f"{ssp_path.stem}.csv"
+    if r.returncode != 0 or not table.is_file():
+        tail = "\n".join(ln for ln in r.stderr.splitlines() if "file=" not in ln)[-2000:]
+        raise EcosError(f"ecos simulate {ssp_path} failed (exit {r.returncode}): {tail} {r.stdout[-1000:]}")
+    loaded = sorted(set(re.findall(r"file=(\S+?);?\s", r.stderr)))
+    return read_csv(table), loaded
+
+
+def read_csv(path: Path) -> dict[str, np.ndarray]:
+    """The real columns of an Ecos CSV, by `instance::variable` (and `time`)."""
+    with open(path, newline="") as f:
+        rows = list(csv.reader(f, skipinitialspace=True))
+    head, body = rows[0], rows[1:]
+    out = {"time": np.array([float(r[1]) for r in body])}
+    for i, h in enumerate(head):
+        if h.endswith("[REAL]"):
+            out[h[:-len("[REAL]")]] = np.array([float(r[i]) for r in body])
+    return out
+
+
+def probe(ssp_path: Path, out: Path, probes: list[tuple[str, str, str, str]]) -> Path:
+    """A copy of an SSP from orchestrator.ssp with, per (element, output, element, unused input), a
+    connection that carries the output times PROBE_SCALE into that input."""
+    import zipfile
+    with zipfile.ZipFile(ssp_path) as z:
+        files = {n: z.read(n) for n in z.namelist()}
+    ssd = files["SystemStructure.ssd"].decode()
+    for a, ac, b, bc in probes:
+        head = re.search(rf'<ssd:Component name="{re.escape(b)}"[^>]*>\s*<ssd:Connectors>', ssd)
+        if head is None:
+            raise EcosError(f"probe: no component {b!r} in {ssp_path}")
+        ssd = (ssd[:head.end()] + f'\n          <ssd:Connector name="{bc}" kind="input"><ssc:Real/></ssd:Connector>'
+               + ssd[head.end():])
+        ssd = ssd.replace("    </ssd:Connections>",
+                          f'      <ssd:Connection startElement="{a}" startConnector="{ac}" endElement="{b}" '
+                          f'endConnector="{bc}"><ssc:LinearTransformation factor="{PROBE_SCALE!r}" offset="0.0"/>'
+                          "</ssd:Connection>\n    </ssd:Connections>")
+    files["SystemStructure.ssd"] = ssd.encode()
+    with zipfile.ZipFile(out, "w", zipfile.ZIP_DEFLATED) as z:
+        for n, data in files.items():
+            z.writestr(n, data)
+    return Path(out)
 
 
 def run(ssp_path: Path, step_s: float, n_steps: int, signals: list[str], parameter_set: str | None) -> dict:

@@ -1,0 +1,81 @@
+"""A co-simulation engine without Python runs our coupled system: the standalone `ecos` binary (from the
+ecospy wheel) simulates the SSP of `export-ssp --native` (the native catenary and the native
+pantograph) and its contact force is our master's Jacobi run of the same scenario.
+
+Ecos steps every FMU from the outputs of the previous communication point (Jacobi), as our master's
+Jacobi coupling does, on the same FMUs with the same parameters: the same numbers. Its CSV prints
+6 decimals, so the force is read through a probe connection that carries it times 2**20 (exact in
+binary) into the catenary's unused contact[2].force input: its column resolves 5e-7 / 2**20 ~ 5e-13 N,
+well below the 1e-9 N asked of the agreement. That the probe changes nothing is checked too.
+"""
+
+import numpy as np
+import pytest
+
+from orchestrator import ecos, master, results, scenario, ssp
+from orchestrator.run import ensure_fmus
+
+FORCE = ("pantograph1", "strip[1].force")
+PROBE = ("catenary", "contact[2].force")  # unused: the default scenario has one contact point
+
+
+def _scenario() -> scenario.Scenario:
+    sc = scenario.load("default").with_changes(coupling="jacobi")
+    sc.x_end_m = sc.x_start_m + 0.4 * sc.speed  # 0.4 s: 800 steps
+    sc.analysis_from_m, sc.analysis_to_m = sc.x_start_m, sc.x_end_m
+    return ssp.native_scenario(sc)
+
+
+@pytest.fixture(scope="module")
+def system(tmp_path_factory):
+    try:
+        exe = ecos.standalone_binary(tmp_path_factory.mktemp("bin"))
+        ecos.tbb_library_dir()
+    except ecos.EcosError as e:
+        pytest.skip(str(e))
+    d = tmp_path_factory.mktemp("ecos")
+    sc = _scenario()
+    fmus = ensure_fmus(sc)
+    path = ssp.export(sc, fmus, d / "system.ssp")
+    rep = master.run(sc, fmus, out=d / "master", progress=False)
+    assert rep.ok, rep.reason
+    return {"sc": sc, "exe": exe, "ssp": path, "dir": d,
+            "F": results.read(d / "master")["pantograph1.strip[1].force"]}
+
+
+def _simulate(system, path):
+    sc = system["sc"]
+    return ecos.simulate(system["exe"], path, sc.step_s, sc.n_steps, ssp.PARAMETER_SET, system["dir"])
+
+
+def test_the_native_ssp_holds_python_free_fmus_only(system):
+    import zipfile
+    with zipfile.ZipFile(system["ssp"]) as z:
+        fmus = sorted(n for n in z.namelist() if n.endswith(".fmu"))
+    assert fmus == ["resources/catenary_modal_native.fmu", "resources/pantograph_lumped_native.fmu"]
+
+
+def test_standalone_ecos_runs_it_without_python_and_matches_our_jacobi_run(system):
+    sc = system["sc"]
+    plain, loaded = _simulate(system, system["ssp"])
+    probed, loaded_probed = _simulate(system, ecos.probe(system["ssp"], system["dir"] / "probed.ssp",
+                                                         [(*FORCE, *PROBE)]))
+    # no Python in the process: the loader's own list of what it mapped, FMUs included
+    for libs in (loaded, loaded_probed):
+        assert not [lib for lib in libs if "libpython" in lib], libs
+        assert any(lib.endswith("/catenary_modal_native.so") for lib in libs), libs
+        assert any(lib.endswith("/pantograph_lumped_native.so") for lib in libs), libs
+    n = sc.n_steps + 1  # after initialisation, then after every step
+    assert len(plain["time"]) == n
+    np.testing.assert_allclose(plain["time"], np.arange(n) * sc.step_s, rtol=0, atol=1e-12)
+    # the probe is a measuring device only: every real the plain run wrote is unchanged
+    for name, values in plain.items():
+        if name != "::".join(PROBE):
+            assert np.array_equal(values, probed[name]), name
+    F_ecos = probed["::".join(PROBE)] / ecos.PROBE_SCALE
+    F_ours = system["F"]
+    assert len(F_ours) == n
+    assert np.max(np.abs(F_ecos - F_ours)) < 1e-9
+    # and the 6-decimal column agrees to its rounding
+    assert np.max(np.abs(plain["::".join(FORCE)] - F_ours)) <= 5e-7 + 1e-9
+    assert np.ptp(F_ours) > 10.0  # a live pantograph: the force moves by tens of newtons
