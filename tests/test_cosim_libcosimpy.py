@@ -74,3 +74,37 @@ def test_libcosim_runs_the_exported_system_like_our_master(tmp_path, catenary):
     assert scheme > 0
     assert rms(F_cosim - F_gs) <= 1.05 * scheme + 1e-9
     assert rms(F_cosim - F_gs) < 0.05 * np.mean(F_gs)
+
+
+def test_libcosim_runs_the_native_ssp_with_our_jacobi_numbers(tmp_path):
+    """The SSP of Python-free FMUs only (`export-ssp --native`): libcosim's run is our Jacobi run of
+    the same scenario, step for step, to 1e-9 N (the same scheme on the same FMUs: round-off)."""
+    sc = scenario.load("default").with_changes(coupling="jacobi")
+    sc.x_end_m = sc.x_start_m + 0.4 * sc.speed  # 0.4 s: 800 steps
+    sc.analysis_from_m, sc.analysis_to_m = sc.x_start_m, sc.x_end_m
+    sc = ssp.native_scenario(sc)
+    assert sc.catenary_fmu_name == "catenary_modal_native"
+    assert Path(sc.pantographs[0].fmu).name == ssp.NATIVE_PANTOGRAPH + ".fmu"
+    fmus = ensure_fmus(sc)
+    path = ssp.export(sc, fmus, tmp_path / "native.ssp")
+    F_cosim, z_cosim = _libcosim(path, sc)
+    rep = master.run(sc, fmus, out=tmp_path / "ours", progress=False)
+    assert rep.ok, rep.reason
+    d = results.read(tmp_path / "ours")
+    F_ours, z_ours = d["pantograph1.strip[1].force"][1:], d["catenary.contact[1].z"][1:]
+    assert np.max(np.abs(F_cosim - F_ours)) < 1e-9
+    assert np.max(np.abs(z_cosim - z_ours)) < 1e-12  # metres: heights of centimetres, round-off 1e-17 m
+    assert np.ptp(F_ours) > 10.0  # a live pantograph
+
+
+def test_export_ssp_native_refuses_a_catenary_without_a_native_build(tmp_path, capsys):
+    """--native with the FE catenary: one error line naming the model and the models that have one."""
+    import argparse
+    args = argparse.Namespace(scenario="default", catenary="fe", native=True, out=str(tmp_path / "x.ssp"))
+    assert ssp.main(args) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error: catenary.model = 'fe'"), err
+    for word in ssp.native_catenaries():
+        assert word in err[0]
+    assert set(ssp.native_catenaries().values()) == {"native", "fe-window-native"}
+    assert not (tmp_path / "x.ssp").exists()
