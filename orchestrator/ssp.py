@@ -115,6 +115,21 @@ def _components(sc: Scenario, fmus: dict[str, Path]) -> list[dict]:
     return comps
 
 
+def resource_names(comps: list[dict]) -> dict[Path, str]:
+    """The file name under resources/ of every distinct FMU: its own name, numbered when two builds
+    of one FMU (two pantograph presets) share it."""
+    names: dict[Path, str] = {}
+    for c in comps:
+        f = c["fmu"]
+        if f not in names:
+            name, i = f.name, 1
+            while name in names.values():
+                i += 1
+                name = f"{f.stem}_{i}{f.suffix}"
+            names[f] = name
+    return names
+
+
 def connections(sc: Scenario) -> list[tuple[str, str, str, str]]:
     """(start element, start connector, end element, end connector) of the coupling: the master's links."""
     return [(ln.source, ln.output, ln.target, ln.input) for ln in plan_for(sc.contacts(), sc.speed).links]
@@ -149,6 +164,7 @@ def system_structure(sc: Scenario, fmus: dict[str, Path], initial: dict | None =
                 comp = next(c for c in comps if c["name"] == b)
                 comp["params"][bc] = initial[f"{a}.{ac}"]
     left_out = []
+    resources = resource_names(comps)
     lines = ['<?xml version="1.0" encoding="UTF-8"?>',
              f'<ssd:SystemStructureDescription xmlns:ssd="{SSD}" xmlns:ssc="{SSC}" xmlns:ssv="{SSV}" '
              f'xmlns:osp="{OSP}" version="1.0" name={quoteattr(sc.name)} generationTool="catenary-hil">',
@@ -160,7 +176,7 @@ def system_structure(sc: Scenario, fmus: dict[str, Path], initial: dict | None =
         vars_ = {v.name: v for v in md.modelVariables}
         used = {conn[1] for conn in conns if conn[0] == c["name"]} | {conn[3] for conn in conns if conn[2] == c["name"]}
         lines.append(f'      <ssd:Component name="{c["name"]}" type="application/x-fmu-sharedlibrary" '
-                     f'source="resources/{c["fmu"].name}">')
+                     f'source="resources/{resources[c["fmu"]]}">')
         lines.append("        <ssd:Connectors>")
         for v in md.modelVariables:
             if v.name in used:
@@ -208,8 +224,8 @@ def export(sc: Scenario, fmus: dict[str, Path], path: str | Path, initial_inputs
     path.parent.mkdir(parents=True, exist_ok=True)
     with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as z:
         z.writestr("SystemStructure.ssd", text)
-        for f in {c["fmu"] for c in comps}:
-            z.write(f, f"resources/{f.name}")
+        for f, name in resource_names(comps).items():
+            z.write(f, f"resources/{name}")
     return path
 
 
