@@ -79,3 +79,48 @@ def test_standalone_ecos_runs_it_without_python_and_matches_our_jacobi_run(syste
     # and the 6-decimal column agrees to its rounding
     assert np.max(np.abs(plain["::".join(FORCE)] - F_ours)) <= 5e-7 + 1e-9
     assert np.ptp(F_ours) > 10.0  # a live pantograph: the force moves by tens of newtons
+
+
+TWO_PRESETS = """
+name = "two-presets"
+description = "two native pantographs of two presets 10 m apart, starting mid-span"
+[catenary]
+model = "modal"
+[[pantograph]]
+preset = "3mass-hs"
+position_m = 0.0
+[[pantograph]]
+preset = "en50318"
+position_m = -10.0
+[run]
+speed_kmh = 300.0
+x_start_m = 144.0
+x_end_m = 164.0
+coupling = "jacobi"
+[analysis]
+x_from_m = 144.0
+x_to_m = 154.0
+"""
+
+
+@pytest.mark.xfail(strict=True, reason="the native C core computes its outputs at the end of initialisation, "
+                   "not when they are read in initialization mode (fmu_core.c core_get_real): Ecos and libcosim "
+                   "then initialise each pantograph from the catenary's start values (0 m), and a start off a "
+                   "support presses the pantograph into the wire by the wire's initial height")
+def test_standalone_ecos_two_pantographs_of_two_presets_starting_mid_span(system, tmp_path):
+    toml = tmp_path / "two.toml"
+    toml.write_text(TWO_PRESETS)
+    sc = ssp.native_scenario(scenario.load(str(toml)))
+    assert len({p.fmu for p in sc.pantographs}) == 2  # one build per preset
+    fmus = ensure_fmus(sc)
+    path = ssp.export(sc, fmus, tmp_path / "two.ssp")
+    rep = master.run(sc, fmus, out=tmp_path / "master", progress=False)
+    assert rep.ok, rep.reason
+    ours = results.read(tmp_path / "master")
+    # the probes go into the catenary's contacts 3 and 4: the scenario uses 1 and 2
+    probes = [(f"pantograph{p}", "strip[1].force", "catenary", f"contact[{p + 2}].force") for p in (1, 2)]
+    got, _ = ecos.simulate(system["exe"], ecos.probe(path, tmp_path / "probed.ssp", probes), sc.step_s, sc.n_steps,
+                           ssp.PARAMETER_SET, tmp_path)
+    for p in (1, 2):
+        F_ecos = got[f"catenary::contact[{p + 2}].force"] / ecos.PROBE_SCALE
+        assert np.max(np.abs(F_ecos - ours[f"pantograph{p}.strip[1].force"])) < 1e-9, p
