@@ -97,7 +97,7 @@ def native_scenario(sc: Scenario, out: Path | None = None) -> Scenario:
         options = ({} if pan.preset == DEFAULT_PRESET and not pan.parameters else
                    {"preset": pan.preset, "overrides": dict(pan.parameters)})
         try:
-            pan.fmu = str(build.ensure([NATIVE_PANTOGRAPH], Path(out or fmu_dir()), options)[NATIVE_PANTOGRAPH])
+            pan.fmu = str(build.ensure([NATIVE_PANTOGRAPH], Path(out or fmu_dir()), options)[NATIVE_PANTOGRAPH].resolve())
         except (build.BuildError, OSError) as e:
             raise ScenarioError(f"pantograph {p} (preset {pan.preset!r}, parameters {pan.parameters}): "
                                 f"cannot build {NATIVE_PANTOGRAPH}: {e}") from None
