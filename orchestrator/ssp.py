@@ -12,7 +12,7 @@ scenario's value already (its line, its preset) is left out. The default experim
 communication step goes in an OSP annotation (libcosim's fixed-step algorithm) and is also written
 in the system's description.
 
-With `native`, every FMU of the SSP is Python-free (`native_scenario`): the scenario's catenary model
+With `--native`, every FMU of the SSP is Python-free (`native_scenario`): the scenario's catenary model
 is replaced by its native build (modal -> native, fe-window -> fe-window-native) and each pantograph
 by `pantograph_lumped_native` built for its preset and parameters (fmus.build, constants of that
 build), so an engine that never loads libpython (the standalone `ecos` binary) runs it; the master's
