@@ -20,9 +20,10 @@ Presets are the shipped line files fmus/common/lines/<name>.toml:
 - `en50318`: the reference catenary of EN 50318:2002 as independent codes report it (the
   standard's text was not at hand; its `[line.sources]` say which values are reported and which
   are assumed).
-- `line-25kv-63m` and `line-15kv-65m-presag`: two further simple catenaries of realistic
-  dimensions (not a particular installation) for checking the models on other tensions, spans,
-  presag and dropper layouts; their sources say what each value is.
+- `highspeed-27kn-65m` and `conventional-12kn-50m-presag`: two further simple catenaries of
+  typical dimensions (no particular installation) for checking the models on other tensions,
+  spans, presag and dropper layouts (droppers by their axial stiffness; per-dropper stiffness and
+  clamp masses); their sources say what each value is.
 
 Static loads (`static_loads`): the contact wire is held at its design profile (presag parabola
 at the droppers, nominal height at the supports) by the droppers and the steady arms; with the
