@@ -19,8 +19,16 @@
  *     (or pythonfmu's own fmi2FreeInstance) would use freed memory. Every later call returns
  *     fmi2Error, and fmi2FreeInstance frees only this layer's part;
  *   - releases pythonfmu's interpreter state before pythonfmu's own unload hook would write into
- *     freed memory at process exit (release_at_exit below).
- * Call-order checks live in fmi.py, so they hold with or without this layer.
+ *     freed memory at process exit (release_at_exit below);
+ *   - in fmi2Instantiate, refuses a GUID other than this build's and a resource location that is
+ *     not a file URI of a folder holding this FMU's resources (pythonfmu crashes on one);
+ *   - in a host without Python (no Python C API in the process), loads the libpython this FMU
+ *     was built with (RTLD_GLOBAL, before pythonfmu's library, which expects the host to provide
+ *     it) and points the interpreter at the build's Python (home and site-packages), unless the
+ *     environment names its own (PYTHONHOME, CATENARY_HIL_LIBPYTHON).
+ * The build facts (GUID, slave module, libpython, Python home and paths) come from guard_config.h,
+ * written by fmus/common/fmu_build.py. Call-order checks live in fmi.py, so they hold with or
+ * without this layer.
  */
 #define _GNU_SOURCE
 #include <dlfcn.h>
@@ -28,8 +36,10 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/stat.h>
 
 #include "fmi2Functions.h"
+#include "guard_config.h"
 
 #define INNER_LIB "pythonfmu-export.so"
 
@@ -115,12 +125,67 @@ extern void __cxa_finalize(void *dso);
 static char exit_hook_owner;
 __attribute__((destructor)) static void on_unload(void) { __cxa_finalize(&exit_hook_owner); }
 
+/* The Python C API in the process: already there (a Python host, or one linked with libpython),
+ * else the build's libpython loaded with RTLD_GLOBAL, so pythonfmu's library (which leaves the
+ * Python symbols to its host) finds it. In the second case the interpreter pythonfmu starts is
+ * pointed at the build's Python: PYTHONHOME (when unset) and its site-packages added to
+ * PYTHONPATH, read by Py_Initialize. 1, or 0 and a message saying what to install. */
+static void *libpython;
+static int load_python(void) {
+    const char *want = getenv("CATENARY_HIL_LIBPYTHON");
+    const char *tried[3];
+    int n = 0, i;
+    int (*is_initialized)(void);
+    if (dlsym(RTLD_DEFAULT, "Py_IsInitialized") || libpython) return 1;
+    if (want && *want) tried[n++] = want;
+    else {
+        tried[n++] = GUARD_LIBPYTHON;
+        tried[n++] = GUARD_LIBPYTHON_SONAME;
+    }
+    for (i = 0; i < n && !libpython; i++) libpython = dlopen(tried[i], RTLD_NOW | RTLD_GLOBAL);
+    if (!libpython) {
+        snprintf(load_error, sizeof load_error,
+                 "fmi2_guard: this FMU runs its model in Python %s and the host has no Python in it; cannot load "
+                 "%s (%s). Install Python %s with its shared library (%s; on Debian or Ubuntu the package "
+                 "libpython%s) and the packages the FMU imports (numpy, scipy, numba), or set CATENARY_HIL_LIBPYTHON "
+                 "to the libpython%s shared library, or use the FMU from a Python %s process",
+                 GUARD_PYTHON_VERSION, tried[0], dlerror(), GUARD_PYTHON_VERSION, GUARD_LIBPYTHON_SONAME,
+                 GUARD_PYTHON_VERSION, GUARD_PYTHON_VERSION, GUARD_PYTHON_VERSION);
+        return 0;
+    }
+    *(void **)(&is_initialized) = dlsym(libpython, "Py_IsInitialized");
+    if (!is_initialized) {
+        snprintf(load_error, sizeof load_error, "fmi2_guard: %s is not a Python shared library (no Py_IsInitialized)",
+                 tried[i - 1]);
+        dlclose(libpython);
+        libpython = NULL;
+        return 0;
+    }
+    if (!is_initialized() && !(want && *want)) {
+        const char *old = getenv("PYTHONPATH");
+        if (!getenv("PYTHONHOME")) setenv("PYTHONHOME", GUARD_PYTHONHOME, 1);
+        if (old && *old) {
+            size_t len = strlen(old) + sizeof(GUARD_PYTHONPATH) + 2;
+            char *both = (char *)malloc(len);
+            if (both) {
+                snprintf(both, len, "%s:%s", old, GUARD_PYTHONPATH);
+                setenv("PYTHONPATH", both, 1);
+                free(both);
+            }
+        } else {
+            setenv("PYTHONPATH", GUARD_PYTHONPATH, 1);
+        }
+    }
+    return 1;
+}
+
 static int load_inner(void) {
     Dl_info info;
     char path[4096];
     const char *slash;
     size_t dir;
     if (R.handle) return 1;
+    if (!load_python()) return 0;
     if (!dladdr((void *)&load_inner, &info) || !info.dli_fname) {
         snprintf(load_error, sizeof load_error, "fmi2_guard: cannot locate its own library");
         return 0;
@@ -226,6 +291,81 @@ static void guard_logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Stat
     g->outer.logger(g->outer.componentEnvironment, name, status == fmi2Fatal ? fmi2Error : status, category, "%s", buf);
 }
 
+/* file URI (file:///a/b, file:/a/b, file://localhost/a/b, %XX escapes) to a path: 1, or 0 */
+static int hexval(char ch) {
+    if (ch >= '0' && ch <= '9') return ch - '0';
+    if (ch >= 'a' && ch <= 'f') return ch - 'a' + 10;
+    if (ch >= 'A' && ch <= 'F') return ch - 'A' + 10;
+    return -1;
+}
+
+static int uri_to_path(const char *uri, char *out, size_t outlen) {
+    const char *p = uri;
+    size_t n = 0;
+    if (strncmp(p, "file://", 7) == 0) {
+        p += 7;
+        if (strncmp(p, "localhost/", 10) == 0) p += 9;
+        if (*p != '/') return 0; /* another host's file */
+    } else if (strncmp(p, "file:", 5) == 0) {
+        p += 5;
+        if (*p != '/') return 0;
+    } else {
+        return 0;
+    }
+    while (*p) {
+        char ch = *p;
+        if (ch == '%') {
+            if (hexval(p[1]) < 0 || hexval(p[2]) < 0) return 0;
+            ch = (char)(hexval(p[1]) * 16 + hexval(p[2]));
+            if (!ch) return 0;
+            p += 3;
+        } else {
+            p++;
+        }
+        if (n + 1 >= outlen) return 0;
+        out[n++] = ch;
+    }
+    while (n > 1 && out[n - 1] == '/') n--;
+    out[n] = '\0';
+    return 1;
+}
+
+/* Is `resources` a file URI of a folder that holds this FMU's resources (its slavemodule.txt names
+ * this build's slave module, whose script is beside it)? 1, or 0 and the reason in why. */
+static int resources_ok(const char *resources, char *why, size_t whylen) {
+    char dir[4096], path[4200], text[256];
+    struct stat st;
+    FILE *f;
+    size_t n;
+    if (!uri_to_path(resources, dir, sizeof dir)) {
+        snprintf(why, whylen, "fmuResourceLocation \"%.300s\" is not a file URI of a local folder (file:///...)",
+                 resources);
+        return 0;
+    }
+    if (stat(dir, &st) != 0 || !S_ISDIR(st.st_mode)) {
+        snprintf(why, whylen, "fmuResourceLocation \"%.300s\": %.300s is not an existing folder", resources, dir);
+        return 0;
+    }
+    snprintf(path, sizeof path, "%s/slavemodule.txt", dir);
+    f = fopen(path, "rb");
+    n = f ? fread(text, 1, sizeof text - 1, f) : 0;
+    if (f) fclose(f);
+    text[n] = '\0';
+    while (n > 0 && (text[n - 1] == '\n' || text[n - 1] == '\r' || text[n - 1] == ' ')) text[--n] = '\0';
+    if (strcmp(text, GUARD_SLAVE_MODULE) != 0) {
+        snprintf(why, whylen, "fmuResourceLocation \"%.300s\" does not hold this FMU's resources (%s names %s%.100s%s, "
+                 "this FMU's slave module is %s)", resources, path, f ? "\"" : "", f ? text : "nothing: no such file",
+                 f ? "\"" : "", GUARD_SLAVE_MODULE);
+        return 0;
+    }
+    snprintf(path, sizeof path, "%s/%s.py", dir, GUARD_SLAVE_MODULE);
+    if (stat(path, &st) != 0 || !S_ISREG(st.st_mode)) {
+        snprintf(why, whylen, "fmuResourceLocation \"%.300s\" lacks this FMU's slave script %s", resources, path);
+        return 0;
+    }
+    return 1;
+}
+
 FMI2_Export const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
 FMI2_Export const char *fmi2GetVersion(void) { return fmi2Version; }
 
@@ -233,11 +373,39 @@ FMI2_Export fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuT
                                           fmi2String resources, const fmi2CallbackFunctions *functions,
                                           fmi2Boolean visible, fmi2Boolean loggingOn) {
     Guard *g;
+    char why[1024];
     if (!instanceName || !resources || !guid) {  /* pythonfmu builds C++ strings from them */
         if (functions && functions->logger)
             functions->logger(functions->componentEnvironment, instanceName ? instanceName : "", fmi2Error,
                               "logStatusError", "fmi2Instantiate failed: %s is NULL",
                               !instanceName ? "instanceName" : !resources ? "fmuResourceLocation" : "fmuGUID");
+        return NULL;
+    }
+    if (fmuType != fmi2CoSimulation) {
+        if (functions && functions->logger)
+            functions->logger(functions->componentEnvironment, instanceName, fmi2Error, "logStatusError",
+                              "fmi2Instantiate failed: fmuType %d; this FMU is for co-simulation only (fmi2CoSimulation)",
+                              (int)fmuType);
+        return NULL;
+    }
+    if (!functions || !functions->logger || !functions->allocateMemory || !functions->freeMemory) {
+        if (functions && functions->logger)
+            functions->logger(functions->componentEnvironment, instanceName, fmi2Error, "logStatusError",
+                              "fmi2Instantiate failed: the callback functions must include logger, allocateMemory and "
+                              "freeMemory");
+        return NULL;
+    }
+    if (strcmp(guid, GUARD_GUID) != 0) {
+        if (functions && functions->logger)
+            functions->logger(functions->componentEnvironment, instanceName, fmi2Error, "logStatusError",
+                              "fmi2Instantiate failed: fmuGUID %.200s is not this FMU's %s (the modelDescription.xml "
+                              "and the binary come from different builds)", guid, GUARD_GUID);
+        return NULL;
+    }
+    if (!resources_ok(resources, why, sizeof why)) {
+        if (functions && functions->logger)
+            functions->logger(functions->componentEnvironment, instanceName, fmi2Error, "logStatusError",
+                              "fmi2Instantiate failed: %s", why);
         return NULL;
     }
     if (!load_inner()) {
