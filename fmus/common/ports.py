@@ -52,6 +52,16 @@ MAX_WIRE_VELOCITY = 50.0  # m/s
 # internal steps per communication step (50 s of simulation at 0.5 ms).
 MIN_STEP = 1.0e-6  # s
 MAX_SUBSTEPS = 100_000
+# What a state a model could have reached holds (a restored FMU state is refused beyond it): a run
+# starts within MAX_START_TIME of 0 and lasts at most MAX_RUN_TIME (a HIL campaign runs for hours);
+# an output stays within OUTPUT_BOUNDS, by the field of its name (contact[k].z -> "z"): the train
+# within two MAX_POSITION of the origin (a start within MAX_POSITION, then a line of at most that
+# length), wire heights and velocities within the ranges of the pantograph inputs they feed.
+MAX_START_TIME = 1.0e9  # s
+MAX_RUN_TIME = 1.0e6  # s, 11.6 days
+OUTPUT_BOUNDS = {"x_train": 2 * MAX_POSITION, "x": 2 * MAX_POSITION + MAX_OFFSET,
+                 "x_support": 2 * MAX_POSITION + MAX_OFFSET, "z": MAX_WIRE_HEIGHT, "vz": MAX_WIRE_VELOCITY,
+                 "uplift_support": MAX_WIRE_HEIGHT}
 
 
 @dataclass(frozen=True)

@@ -37,7 +37,8 @@ from xml.sax.saxutils import escape
 import numpy as np
 
 from ..fmu_build import BuildError
-from ..ports import Port, fmi_initial, fmi_variability
+from .. import ports as _ports
+from ..ports import OUTPUT_BOUNDS, Port, fmi_initial, fmi_variability
 from . import stepdata
 
 HERE = Path(__file__).resolve().parent
@@ -113,6 +114,18 @@ def c_field(name: str) -> tuple[str, int | None]:
     return ident, index
 
 
+# the constants of fmus/common/ports.py that config.h carries as CFG_<NAME> (the models' state checks use them)
+PORT_CONSTANTS = ("MAX_SUBSTEPS", "MIN_STEP", "MAX_SPEED", "MAX_CONTACT_FORCE", "MAX_POSITION", "MAX_OFFSET",
+                  "MAX_WIRE_HEIGHT", "MAX_WIRE_VELOCITY", "MAX_START_TIME", "MAX_RUN_TIME")
+
+
+def output_bound(port: Port) -> float | None:
+    """|value| a reachable state holds for output `port` (ports.OUTPUT_BOUNDS by the field of its
+    name), or None."""
+    name = port.name.split(".")[-1] if "]." in port.name else port.name
+    return OUTPUT_BOUNDS.get(name) if port.type == "Real" else None
+
+
 _STRUCTS = {"Real": ("CfgReal", "double", "FMU_REAL"), "Integer": ("CfgInteger", "int32_t", "FMU_INTEGER"),
             "Boolean": ("CfgBoolean", "int32_t", "FMU_BOOLEAN"), "String": (None, None, "FMU_STRING")}
 _CAUSALITY = {"input": "FMU_INPUT", "output": "FMU_OUTPUT", "parameter": "FMU_PARAMETER"}
@@ -124,7 +137,7 @@ def config_h(model: NativeModel, embedded: bool) -> str:
     for p in model.ports:
         struct, _, ftype = _STRUCTS[p.type]
         if p.name in model.constants:
-            rows.append(f'    {{"{p.name}", {ftype}, FMU_CONSTANT, 0}},')
+            rows.append(f'    {{"{p.name}", {ftype}, FMU_CONSTANT, 0, 0.0}},')
             continue
         if struct is None:
             raise NativeBuildError(f"port {p.name!r}: a String port must be a constant of the build")
@@ -134,7 +147,8 @@ def config_h(model: NativeModel, embedded: bool) -> str:
             raise NativeBuildError(f"port {p.name!r}: C field {ident} is both a scalar and an array")
         seen[ident] = max(seen.get(ident) or 0, index + 1) if index is not None else None
         offset = f"offsetof({struct}, {ident})" + (f" + {index} * sizeof({_STRUCTS[p.type][1]})" if index else "")
-        rows.append(f'    {{"{p.name}", {ftype}, {_CAUSALITY[p.causality]}, {offset}}},')
+        reach = output_bound(p) if p.causality == "output" else None
+        rows.append(f'    {{"{p.name}", {ftype}, {_CAUSALITY[p.causality]}, {offset}, {reach or 0.0!r}}},')
     step_field, _ = c_field(model.step_var)
     if step_field not in fields["Real"]:
         raise NativeBuildError(f"step_var {model.step_var!r} is not a Real parameter of the model")
@@ -147,6 +161,8 @@ def config_h(model: NativeModel, embedded: bool) -> str:
            f"#define CFG_EMBEDDED {int(embedded)}",
            f'#define CFG_REBUILD_HINT "{model.rebuild_hint}"',
            f"#define CFG_STEP {step_field}",
+           "/* the bounds of fmus/common/ports.py (CFG_MAX_SUBSTEPS: internal steps one doStep may ask for) */",
+           *[f"#define CFG_{name} {getattr(_ports, name)!r}" for name in PORT_CONSTANTS],
            f"#define CFG_N_VARS {len(model.ports)}", ""]
     for typ in ("Real", "Integer", "Boolean"):
         struct, ctype, _ = _STRUCTS[typ]
@@ -177,6 +193,33 @@ def _number(port: Port, value) -> float:
     return 0.0
 
 
+def bounds(port: Port, limit: tuple | None) -> tuple[float, float, str]:
+    """(min, max, rule) a native FMU enforces on `port`: the port table's min/max
+    (fmus/common/ports.py, the range of every build of the port), narrowed by the model's own
+    `limit` (min, max, rule) where that is tighter; the rule names whichever bound applies."""
+    lo = -UNBOUNDED if port.min is None else float(port.min)
+    hi = UNBOUNDED if port.max is None else float(port.max)
+    if limit is None:
+        return lo, hi, port.description if (port.min is not None or port.max is not None) else ""
+    a, b, rule = float(limit[0]), float(limit[1]), limit[2]
+    if a >= lo and b <= hi:
+        return a, b, rule
+    if a <= lo and b >= hi:
+        return lo, hi, port.description
+    if max(a, lo) > min(b, hi):
+        raise NativeBuildError(f"{port.name}: the model's range [{a}, {b}] and the port table's "
+                               f"[{port.min}, {port.max}] do not overlap")
+    return max(a, lo), min(b, hi), f"{rule}; and the port's range: {port.description}"
+
+
+def _range_attrs(model: NativeModel, port: Port) -> str:
+    """ min="..." max="..." of a non-constant Real port: the range the FMU enforces (bounds())."""
+    if port.type != "Real" or port.name in model.constants or port.causality == "output":
+        return ""
+    lo, hi, _ = bounds(port, model.limits.get(port.name))
+    return (f' min="{lo!r}"' if lo > -UNBOUNDED else "") + (f' max="{hi!r}"' if hi < UNBOUNDED else "")
+
+
 def layer_arrays(model: NativeModel) -> dict:
     """The generic layer's step data: start values, ranges, rules and String constants."""
     names = {p.name for p in model.ports}
@@ -200,7 +243,7 @@ def layer_arrays(model: NativeModel) -> dict:
             start.append(_number(p, value))
         else:
             start.append(_number(p, model.starts[p.name]))
-        a, b, rule = model.limits.get(p.name, (-UNBOUNDED, UNBOUNDED, ""))
+        a, b, rule = bounds(p, model.limits.get(p.name))
         if not a <= start[-1] <= b and p.name not in model.constants:
             raise NativeBuildError(f"{p.name} = {start[-1]!r}: the start value is outside its range [{a}, {b}] ({rule})")
         lo.append(float(a))
@@ -302,6 +345,7 @@ def model_description(model: NativeModel, guid: str, source_files: list[str]) ->
             if initial == "calculated":
                 initial_unknowns.append(vr + 1)
         unit = f' unit="{escape(port.unit)}"' if port.type == "Real" and port.unit else ""
+        unit += _range_attrs(model, port)
         start_attr = f' start="{_fmt(port, start)}"' if start is not None else ""
         lines += [f'    <ScalarVariable name="{escape(port.name, q)}" valueReference="{vr}" {attrs} '
                   f'description="{escape(desc, q)}">',
@@ -346,6 +390,7 @@ def model_description_3(model: NativeModel, token: str) -> str:
                 initial_unknowns.append(vr)
         tag = _TYPES_3[port.type]
         unit = f' unit="{escape(port.unit)}"' if port.type == "Real" and port.unit else ""
+        unit += _range_attrs(model, port)
         head = f'    <{tag} name="{escape(port.name, q)}" valueReference="{vr}" {attrs}{unit}'
         desc_attr = f' description="{escape(desc, q)}"'
         if start is None:

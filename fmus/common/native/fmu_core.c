@@ -11,7 +11,7 @@
 #define NAMELEN 256
 #define STATE_MAGIC "CHFMUST"
 #define STATE_VERSION 2u
-#define MAX_SUBSTEPS 1e9 /* internal steps one doStep may ask for */
+#define MAX_SUBSTEPS ((double)CFG_MAX_SUBSTEPS) /* internal steps one doStep may ask for (config.h) */
 
 static const char *const STATE_NAMES[] = {"instantiated", "initialization mode", "step mode", "terminated", "error"};
 
@@ -588,8 +588,13 @@ static int state_check(Instance *c, const char *fn, const StateHead *h, size_t s
         REFUSE("%s: the FMU state's checksum does not match its contents (the data were changed or damaged)", fn);
     if (h->inst_state > S_TERMINATED)
         REFUSE("%s: the FMU state holds instance state %u, not one a state can be saved in", fn, (unsigned)h->inst_state);
-    if (!isfinite(h->time) || !isfinite(h->start_time))
-        REFUSE("%s: the FMU state's time %g s or start time %g s is not finite", fn, h->time, h->start_time);
+    if (!(fabs(h->time) <= CFG_MAX_START_TIME + CFG_MAX_RUN_TIME) || !(fabs(h->start_time) <= CFG_MAX_START_TIME))
+        REFUSE("%s: the FMU state's time %g s or start time %g s is beyond any run (a start within %g s of 0, a run of "
+               "at most %g s)", fn, h->time, h->start_time, CFG_MAX_START_TIME, CFG_MAX_RUN_TIME);
+    /* before the end of initialisation the time is not yet the run's */
+    if (h->inst_state >= S_STEP && !(h->time >= h->start_time && h->time - h->start_time <= CFG_MAX_RUN_TIME))
+        REFUSE("%s: the FMU state's time %.16g s is not within a run from its start time %.16g s (at most %g s)", fn,
+               h->time, h->start_time, CFG_MAX_RUN_TIME);
     memcpy(&v, &h->v, sizeof(v));
     for (i = 0; i < CFG_N_VARS; i++) {
         const FmuVar *var = &CFG_VARS[i];
@@ -598,6 +603,9 @@ static int state_check(Instance *c, const char *fn, const StateHead *h, size_t s
         if (var->type == FMU_REAL) {
             x = *real_at(&v, i);
             if (!isfinite(x)) REFUSE("%s: the FMU state's %s = %g is not finite", fn, var->name, x);
+            if (var->reach > 0.0 && !(fabs(x) <= var->reach))
+                REFUSE("%s: the FMU state's output %s = %.10g is beyond what a run reaches (|%s| <= %g, "
+                       "fmus/common/ports.py OUTPUT_BOUNDS)", fn, var->name, x, var->name, var->reach);
         } else {
             x = (double)*int_at(&v, i);
             if (var->type == FMU_BOOLEAN && x != 0.0 && x != 1.0)

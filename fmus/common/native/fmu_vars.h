@@ -16,6 +16,7 @@ typedef struct {
     FmuType type;
     FmuCausality causality;
     size_t offset; /* byte offset of its field in CfgReal / CfgInteger / CfgBoolean (not for constants) */
+    double reach;  /* an output: |value| a reachable state holds (ports.OUTPUT_BOUNDS), 0 if unbounded */
 } FmuVar;
 
 #endif

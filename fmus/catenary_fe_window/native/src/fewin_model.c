@@ -360,9 +360,46 @@ int CFG_PREFIX(model_state_check)(const void *model, const FmuValues *v, const d
                  (long long)d->max_start_span);
         return -1;
     }
-    if (!whole(in[1], 0.0, 1e15) || !whole(in[2], 0.0, 1e15)) {
-        snprintf(err, errlen, "the FMU state's shift count %g or unconverged-step count %g is not a whole number >= 0",
-                 in[1], in[2]);
+    /* a run starts at time 0 and lasts at most CFG_MAX_RUN_TIME; the window shifts forward one span at
+     * a time from a first span >= 0; a step converges or not once */
+    if (!(in[3] >= 0.0 && in[3] <= CFG_MAX_RUN_TIME)) {
+        snprintf(err, errlen, "the FMU state's model time %g s is not in [0, %g] s", in[3], CFG_MAX_RUN_TIME);
+        return -1;
+    }
+    if (!whole(in[1], 0.0, s0) || !whole(in[2], 0.0, floor(in[3] / d->step + 0.5) + 1.0)) {
+        snprintf(err, errlen, "the FMU state's shift count %g or unconverged-step count %g is not a whole number "
+                 "within a run (shifts 0..%g from first span %g; unconverged steps 0..%.0f in %g s)",
+                 in[1], in[2], s0, s0, floor(in[3] / d->step + 0.5) + 1.0, in[3]);
+        return -1;
+    }
+    for (k = 0; k < FEWIN_MAX_CONTACTS; k++)
+        if (!(fabs(in[7 + FEWIN_MAX_CONTACTS + k]) <= CFG_MAX_CONTACT_FORCE)) {
+            snprintf(err, errlen, "the FMU state's contact[%d] force %g N is beyond the input's range |force| <= %g N",
+                     (int)k + 1, in[7 + FEWIN_MAX_CONTACTS + k], CFG_MAX_CONTACT_FORCE);
+            return -1;
+        }
+    {
+        /* deflections and slopes within |z| <= CFG_MAX_WIRE_HEIGHT (a slope of 5 is 79 degrees, beyond any
+         * wire); rates within CFG_MAX_WIRE_VELOCITY, a slope's rate within twice that over the shortest
+         * element; an acceleration changes a rate by at most twice its bound in one internal step */
+        const char *what[3] = {"displacement u", "velocity v", "acceleration acc"}, *sym[3] = {"u", "v", "acc"};
+        double h_min = d->span, bound[3];
+        size_t i;
+        for (i = 1; i < (size_t)d->nn; i++)
+            if (d->xn[i] - d->xn[i - 1] > 0.0 && d->xn[i] - d->xn[i - 1] < h_min) h_min = d->xn[i] - d->xn[i - 1];
+        bound[0] = CFG_MAX_WIRE_HEIGHT;
+        bound[1] = CFG_MAX_WIRE_VELOCITY * (2.0 / h_min > 1.0 ? 2.0 / h_min : 1.0);
+        bound[2] = 2.0 * bound[1] / d->step;
+        for (i = 0; i < 3 * n; i++)
+            if (!(fabs(in[HEAD + i]) <= bound[i / n])) {
+                snprintf(err, errlen, "the FMU state's %s[%d] = %g is beyond what the wire reaches (|%s| <= %g)",
+                         what[i / n], (int)(i % n), in[HEAD + i], sym[i / n], bound[i / n]);
+                return -1;
+            }
+    }
+    if (v->i.n_slack < 0 || v->i.n_slack > d->nd) {
+        snprintf(err, errlen, "the FMU state's n_slack = %d is not a count of this window's %lld droppers",
+                 (int)v->i.n_slack, (long long)d->nd);
         return -1;
     }
     if (in[6] != (double)v->i.n_contacts || in[4] != v->r.x_train) {

@@ -198,9 +198,36 @@ int CFG_PREFIX(model_state_check)(const void *model, const FmuValues *v, const d
     int k;
     memcpy(&x_window, in, sizeof(double));
     memcpy(&n_shifts, in + 1, sizeof(double));
-    if (!(n_shifts >= 0.0) || n_shifts != floor(n_shifts)) {
-        snprintf(err, errlen, "the FMU state's shift count %g is not a whole number >= 0", n_shifts);
+    const double reach = 2.0 * CFG_MAX_POSITION + CFG_MAX_OFFSET; /* ports.OUTPUT_BOUNDS of a line position */
+    const int n = m->d.n;
+    int i;
+    /* the window shifts one span at a time, forward, along at most `reach` of line */
+    if (!(n_shifts >= 0.0) || n_shifts != floor(n_shifts) || n_shifts > reach / m->d.span + 1.0) {
+        snprintf(err, errlen, "the FMU state's shift count %g is not a whole number in 0..%.0f (spans of %g m along "
+                 "%g m of line)", n_shifts, floor(reach / m->d.span + 1.0), m->d.span, reach);
         return -1;
+    }
+    if (!(fabs(x_window) <= reach + m->d.window_length)) {
+        snprintf(err, errlen, "the FMU state's window rear end x_window = %g m is beyond any line (|x| <= %g m)",
+                 x_window, reach + m->d.window_length);
+        return -1;
+    }
+    if (v->i.n_slack < 0 || v->i.n_slack > m->d.nd) {
+        snprintf(err, errlen, "the FMU state's n_slack = %d is not a count of this window's %d droppers",
+                 (int)v->i.n_slack, m->d.nd);
+        return -1;
+    }
+    /* unit sine shapes: a modal coordinate is (2 / LT) int w sin, at most twice the largest |w| of
+     * the wire, and the wire stays within the pantograph's input ranges (|z| <= CFG_MAX_WIRE_HEIGHT,
+     * |dz/dt| <= CFG_MAX_WIRE_VELOCITY) */
+    for (i = 0; i < 2 * n; i++) {
+        const double bound = i < n ? 2.0 * CFG_MAX_WIRE_HEIGHT : 2.0 * CFG_MAX_WIRE_VELOCITY, x = in[2 + i];
+        if (!(fabs(x) <= bound)) {
+            snprintf(err, errlen, "the FMU state's modal %s %s[%d] = %g %s is beyond what a wire within |z| <= %g m "
+                     "and |dz/dt| <= %g m/s reaches (|%s| <= %g)", i < n ? "displacement" : "velocity", i < n ? "q" : "v",
+                     i % n, x, i < n ? "m" : "m/s", CFG_MAX_WIRE_HEIGHT, CFG_MAX_WIRE_VELOCITY, i < n ? "q" : "v", bound);
+            return -1;
+        }
     }
     for (k = 0; k < v->i.n_contacts; k++) {
         const double s = (v->r.x_train + v->r.contact_offset[k]) - x_window;
