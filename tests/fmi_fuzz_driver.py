@@ -1,13 +1,21 @@
-"""One random FMI 2.0 call sequence on one FMU, run in its own process by tests/test_fmi_fuzz.py.
+"""Random FMI call sequences on one FMU, run in a child process by tests/test_fmi_fuzz.py and
+benchmarks/fuzz_nightly.py.
 
     python tests/fmi_fuzz_driver.py <unzipped FMU folder> <seed> <calls> [--no-junk-states]
+                                    [--fmi3] [--instantiate] [--count K]
 
 Calls come from a seeded generator: the co-simulation API in any order (wrong order included),
 value references valid, of the wrong type or out of range, Real values NaN/inf/huge/negative,
 strings that are not UTF-8 or empty or long, doStep at NaN or wrong times with zero, negative,
 non-multiple and huge steps, FMU states got, set, serialised, deserialised from flipped,
-truncated or random bytes, freed (never twice: FMI leaves a double free undefined). Prints one
-JSON line: the number of calls, a histogram of the statuses, the log lines that report a dead
+truncated or random bytes, freed (never twice: FMI leaves a double free undefined).
+--fmi3: the same over the FMI 3.0 API of an FMI 3.0 build (raw ctypes calls, no fmpy wrapper).
+--instantiate: instantiate's own arguments instead (instance name, fmuType, GUID or
+instantiation token, resource location or path, NULL or partial callbacks, visible and logging
+flags), then a short well-formed run on any instance that came back.
+--count K: K sequences (seeds seed..seed+K-1), each on a fresh instance, in this process.
+Prints one JSON line per sequence (flushed, so the last line names the sequence a crash ended):
+the seed, the number of calls, a histogram of the statuses, the log lines that report a dead
 instance (pythonfmu failed internally) and the calls made.
 """
 
@@ -194,6 +202,323 @@ def fmi2FMUstate():
     return ctypes.c_void_p()
 
 
+# --- FMI 3.0 ------------------------------------------------------------------------------
+
+_LOG3 = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_int, ctypes.c_char_p, ctypes.c_char_p)
+
+
+class Fmi3:
+    """The FMI 3.0 functions of an unzipped FMU's linux binary, called raw (status as returned)."""
+
+    SIGS = {
+        "fmi3InstantiateCoSimulation": (ctypes.c_void_p, [ctypes.c_char_p, ctypes.c_char_p, ctypes.c_char_p, ctypes.c_bool,
+                                                          ctypes.c_bool, ctypes.c_bool, ctypes.c_bool, ctypes.c_void_p,
+                                                          ctypes.c_size_t, ctypes.c_void_p, ctypes.c_void_p,
+                                                          ctypes.c_void_p]),
+        "fmi3FreeInstance": (None, [ctypes.c_void_p]),
+        "fmi3EnterInitializationMode": (ctypes.c_int, [ctypes.c_void_p, ctypes.c_bool, ctypes.c_double, ctypes.c_double,
+                                                       ctypes.c_bool, ctypes.c_double]),
+        "fmi3ExitInitializationMode": (ctypes.c_int, [ctypes.c_void_p]),
+        "fmi3EnterStepMode": (ctypes.c_int, [ctypes.c_void_p]),
+        "fmi3EnterEventMode": (ctypes.c_int, [ctypes.c_void_p]),
+        "fmi3EnterConfigurationMode": (ctypes.c_int, [ctypes.c_void_p]),
+        "fmi3Terminate": (ctypes.c_int, [ctypes.c_void_p]),
+        "fmi3Reset": (ctypes.c_int, [ctypes.c_void_p]),
+        "fmi3DoStep": (ctypes.c_int, [ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_bool, ctypes.c_void_p,
+                                      ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p]),
+        "fmi3SetDebugLogging": (ctypes.c_int, [ctypes.c_void_p, ctypes.c_bool, ctypes.c_size_t, ctypes.c_void_p]),
+        "fmi3GetFMUState": (ctypes.c_int, [ctypes.c_void_p, ctypes.c_void_p]),
+        "fmi3SetFMUState": (ctypes.c_int, [ctypes.c_void_p, ctypes.c_void_p]),
+        "fmi3FreeFMUState": (ctypes.c_int, [ctypes.c_void_p, ctypes.c_void_p]),
+        "fmi3SerializedFMUStateSize": (ctypes.c_int, [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p]),
+        "fmi3SerializeFMUState": (ctypes.c_int, [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_size_t]),
+        "fmi3DeserializeFMUState": (ctypes.c_int, [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_size_t, ctypes.c_void_p]),
+    }
+    for _t in ("Float64", "Int32", "Boolean", "String", "Float32", "UInt64", "Binary"):
+        SIGS[f"fmi3Get{_t}"] = (ctypes.c_int, [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_size_t, ctypes.c_void_p,
+                                               ctypes.c_size_t])
+        SIGS[f"fmi3Set{_t}"] = (ctypes.c_int, [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_size_t, ctypes.c_void_p,
+                                               ctypes.c_size_t])
+    SIGS["fmi3GetBinary"] = (ctypes.c_int, [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_size_t, ctypes.c_void_p,
+                                            ctypes.c_void_p, ctypes.c_size_t])
+    SIGS["fmi3SetBinary"] = SIGS["fmi3GetBinary"]
+
+    def __init__(self, folder: str, md):
+        import pathlib
+
+        lib = pathlib.Path(folder, "binaries", "x86_64-linux", md.coSimulation.modelIdentifier + ".so")
+        self.dll = ctypes.CDLL(str(lib))
+        for name, (res, args) in self.SIGS.items():
+            fn = getattr(self.dll, name, None)
+            if fn is not None:
+                fn.restype, fn.argtypes = res, args
+                setattr(self, name[4:], fn)
+
+
+_TYPES3 = {"Float64": ctypes.c_double, "Int32": ctypes.c_int32, "Boolean": ctypes.c_bool, "String": ctypes.c_char_p,
+           "Float32": ctypes.c_float, "UInt64": ctypes.c_uint64}
+
+
+def main3(folder: str, seed: int, n_calls: int, junk_states: bool) -> dict:
+    """One random FMI 3.0 call sequence on a fresh instance of an FMI 3.0 build."""
+    import pathlib
+
+    rng = random.Random(seed)
+    md = read_model_description(folder)
+    f = Fmi3(folder, md)
+    by_type: dict[str, list[int]] = {}
+    for v in md.modelVariables:
+        by_type.setdefault(v.type, []).append(v.valueReference)
+    n_vars = len(md.modelVariables)
+    log: list[tuple[int, str]] = []
+    logger = _LOG3(lambda env, status, cat, msg: log.append((status, (msg or b"").decode(errors="replace"))))
+    inst = f.InstantiateCoSimulation(b"fuzz3", md.instantiationToken.encode(),
+                                     str(pathlib.Path(folder, "resources")).encode() + b"/", False,
+                                     rng.random() < 0.5, False, False, None, 0, None, ctypes.cast(logger, ctypes.c_void_p),
+                                     None)
+    statuses: dict[str, int] = {}
+    calls: list[str] = []
+    states: list = []
+    blobs: list[bytes] = []
+    if not inst:
+        return {"calls": 0, "statuses": {}, "dead": [], "sequence": [], "problem": f"instantiate failed: {log}"}
+    t = 0.0
+
+    def call(name, *args):
+        calls.append(name)
+        st = getattr(f, name)(inst, *args)
+        statuses[str(st)] = statuses.get(str(st), 0) + 1
+        if st not in (0, 1, 2, 3):
+            raise SystemExit(f"{name} returned status {st}")
+        return st
+
+    def vrs(kind):
+        out = []
+        for _ in range(rng.choice([0, 1, 1, 2, 3])):
+            r = rng.random()
+            if r < 0.75 and by_type.get(kind):
+                out.append(rng.choice(by_type[kind]))
+            elif r < 0.9:
+                out.append(rng.randrange(n_vars + 1))
+            else:
+                out.append(rng.choice([n_vars + 7, 2**31, 2**32 - 1]))
+        return out
+
+    if rng.random() < 0.6:
+        call("EnterInitializationMode", False, 0.0, 0.0, False, 0.0)
+        call("ExitInitializationMode")
+    for _ in range(n_calls):
+        op = rng.choices(["set", "get", "step", "life", "state"], weights=[30, 15, 30, 12, 13])[0]
+        if op in ("set", "get"):
+            kind = rng.choice(["Float64", "Float64", "Int32", "Boolean", "String", "Float32", "UInt64"])
+            refs = vrs({"Float64": "Float64", "Int32": "Int32"}.get(kind, kind))
+            n = len(refs)
+            vr = (ctypes.c_uint32 * max(n, 1))(*refs)
+            ctype = _TYPES3[kind]
+            n_values = n if rng.random() < 0.9 else rng.choice([0, n + 1, max(n - 1, 0)])
+            if op == "set":
+                if kind in ("Float64", "Float32"):
+                    vals = [rng.choice(REALS) if rng.random() < 0.6 else rng.uniform(-2, 2) * 10 ** rng.randint(-4, 4)
+                            for _ in range(max(n_values, n, 1))]
+                elif kind == "String":
+                    vals = [rng.choice(STRINGS + [None]) for _ in range(max(n_values, n, 1))]
+                elif kind == "Boolean":
+                    vals = [rng.random() < 0.5 for _ in range(max(n_values, n, 1))]
+                else:
+                    vals = [rng.choice(INTS) % (2**64 if kind == "UInt64" else 2**63) for _ in range(max(n_values, n, 1))]
+                buf = (ctype * len(vals))(*vals)
+                call(f"Set{kind}", vr, n, buf, n_values)
+            else:
+                buf = (ctype * max(n_values, n, 1))()
+                call(f"Get{kind}", vr, n, buf, n_values)
+        elif op == "step":
+            h = rng.choice(STEPS)
+            at = t if rng.random() < 0.8 else rng.choice([t + 1.0, math.nan, -math.inf, 0.0, t - 0.5e-3])
+            flags = [ctypes.c_bool() for _ in range(3)]
+            last = ctypes.c_double()
+            ptrs = [ctypes.byref(x) if rng.random() < 0.95 else None for x in flags + [last]]
+            if call("DoStep", at, h, True, *ptrs) <= 1:
+                t = at + h
+        elif op == "life":
+            what = rng.choice(["enter", "exit", "exit", "terminate", "reset", "debug", "stepmode", "event", "config"])
+            if what == "enter":
+                t0 = rng.choice([0.0, 0.0, 1.5, math.nan, math.inf, -1.0])
+                if call("EnterInitializationMode", rng.random() < 0.5, 1e-6, t0, rng.random() < 0.5,
+                        rng.choice([10.0, math.nan, -5.0])) <= 1:
+                    t = t0
+            elif what == "exit":
+                call("ExitInitializationMode")
+            elif what == "terminate":
+                call("Terminate")
+            elif what == "reset":
+                if call("Reset") <= 1:
+                    t = 0.0
+            elif what == "debug":
+                cats = (ctypes.c_char_p * 2)(b"logAll", rng.choice([b"logStatusError", b"nonsense", None]))
+                call("SetDebugLogging", rng.random() < 0.5, rng.randrange(3), ctypes.cast(cats, ctypes.c_void_p)
+                     if rng.random() < 0.9 else None)
+            elif what == "stepmode":
+                call("EnterStepMode")
+            elif what == "event":
+                call("EnterEventMode")
+            else:
+                call("EnterConfigurationMode")
+        else:
+            what = rng.choice(["get", "set", "free", "serialize", "deserialize"])
+            if what == "get":
+                st = ctypes.c_void_p()
+                if call("GetFMUState", ctypes.byref(st)) <= 1 and st.value:
+                    states.append(st)
+            elif what == "set" and states:
+                call("SetFMUState", rng.choice(states))
+            elif what == "free" and states:
+                st = states.pop(rng.randrange(len(states)))
+                call("FreeFMUState", ctypes.byref(st))
+            elif what == "serialize" and states:
+                st = rng.choice(states)
+                size = ctypes.c_size_t()
+                if call("SerializedFMUStateSize", st, ctypes.byref(size)) <= 1:
+                    n = size.value if rng.random() < 0.9 else max(size.value - rng.randrange(1, 9), 0)
+                    buf = (ctypes.c_char * max(n, 1))()
+                    if call("SerializeFMUState", st, buf, n) <= 1:
+                        blobs.append(bytes(buf)[:n])
+            else:
+                blob = rng.choice(blobs) if blobs else None
+                if blob is None or (junk_states and rng.random() < 0.6):
+                    b = bytearray(blob or rng.randbytes(rng.randrange(0, 600)))
+                    for _ in range(rng.choice([0, 1, 3])):
+                        if b:
+                            b[rng.randrange(len(b))] ^= 1 << rng.randrange(8)
+                    if b and rng.random() < 0.3:
+                        b = b[:rng.randrange(len(b))]
+                    data = bytes(b)
+                else:
+                    data = blob
+                st = ctypes.c_void_p()
+                buf = (ctypes.c_char * max(len(data), 1)).from_buffer_copy(data or b"\0")
+                if call("DeserializeFMUState", buf, len(data), ctypes.byref(st)) <= 1 and st.value:
+                    states.append(st)
+                    if rng.random() < 0.7:
+                        call("SetFMUState", st)
+    for st in states:
+        call("FreeFMUState", ctypes.byref(st))
+    f.FreeInstance(inst)
+    return {"calls": len(calls), "statuses": statuses, "dead": [], "sequence": calls}
+
+
+# --- instantiate's own arguments -------------------------------------------------------------
+
+def instantiate_args(folder: str, seed: int, fmi3: bool) -> dict:
+    """fmi2Instantiate / fmi3InstantiateCoSimulation with random arguments; a short run on any
+    instance that comes back. The FMU's own arguments come often enough to instantiate."""
+    import pathlib
+
+    rng = random.Random(seed)
+    md = read_model_description(folder)
+    own_res = pathlib.Path(folder, "resources")
+    token = (md.instantiationToken if fmi3 else md.guid) or ""
+    names = [b"fuzz", b"fuzz", b"", None, b"x" * 5000, b"\xff\xfe", b"%s%n"]
+    tokens = [token.encode()] * 4 + [b"", None, b"{00000000-0000-0000-0000-000000000000}", token.encode()[:-1],
+                                     token.encode() + b" "]
+    if fmi3:
+        locations = [str(own_res).encode(), (str(own_res) + "/").encode()] * 2 + [
+            b"/tmp", b"", None, b"not-a-path", str(own_res / "missing").encode(), own_res.as_uri().encode(),
+            str(own_res.parent).encode()]
+    else:
+        locations = [own_res.as_uri().encode()] * 4 + [
+            b"file:///tmp", b"", None, b"not-a-uri", (own_res.as_uri() + "/missing").encode(),
+            (own_res.as_uri() + "/").encode(), b"file://otherhost/x", str(own_res).encode(), b"file:%zz",
+            own_res.parent.as_uri().encode(), b"http://example.invalid/r"]
+    # the FMU's own arguments with none, one or a few of them replaced
+    args = {"name": names[0], "token": tokens[0], "location": locations[0], "visible": rng.choice([0, 1]),
+            "logging": rng.choice([0, 1])}
+    pools = {"name": names, "token": tokens, "location": locations}
+    for key in rng.sample(sorted(pools), rng.choice([0, 1, 1, 2, 3])):
+        args[key] = rng.choice(pools[key])
+    corrupt = rng.random() < 0.5  # callbacks, fmuType, logger: replaced in half the cases
+    log: list[tuple[int, str]] = []
+    calls: list[str] = ["instantiate"]
+    statuses: dict[str, int] = {}
+    if fmi3:
+        f = Fmi3(folder, md)
+        logger = _LOG3(lambda env, status, cat, msg: log.append((status, (msg or b"").decode(errors="replace"))))
+        args["logger"] = rng.choice(["yes", "yes", "yes", "null"]) if corrupt else "yes"
+        args["event_mode"] = corrupt and rng.random() < 0.4
+        inst = f.InstantiateCoSimulation(args["name"], args["token"], args["location"], bool(args["visible"]),
+                                         bool(args["logging"]), args["event_mode"], rng.random() < 0.2, None, 0, None,
+                                         ctypes.cast(logger, ctypes.c_void_p) if args["logger"] == "yes" else None,
+                                         None)
+        if inst:
+            for name, a in (("EnterInitializationMode", (False, 0.0, 0.0, False, 0.0)),
+                            ("ExitInitializationMode", ()), ("DoStep", (0.0, 0.5e-3, True, None, None, None, None)),
+                            ("Terminate", ())):
+                calls.append(name)
+                st = getattr(f, name)(inst, *a)
+                statuses[str(st)] = statuses.get(str(st), 0) + 1
+            f.FreeInstance(inst)
+    else:
+        fmu = FMU2Slave(guid=md.guid, unzipDirectory=folder, modelIdentifier=md.coSimulation.modelIdentifier,
+                        instanceName="fuzz")
+        cb = fmi2CallbackFunctions()
+        cb.logger = fmi2CallbackLoggerTYPE(lambda env, i, status, cat, msg: log.append((status, msg.decode(errors="replace"))))
+        libc = ctypes.CDLL(None)
+        libc.calloc.restype = ctypes.c_void_p
+        libc.free.argtypes = [ctypes.c_void_p]
+        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(lambda n, size: libc.calloc(n, size))
+        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(lambda p: libc.free(p))
+        addLoggerProxy(ctypes.byref(cb))
+        args["callbacks"] = rng.choice(["full", "full", "null", "no logger", "no allocate", "no free"]) if corrupt else "full"
+        partial = fmi2CallbackFunctions()
+        for field in ("logger", "allocateMemory", "freeMemory"):
+            if not (args["callbacks"] == "no logger" and field == "logger" or
+                    args["callbacks"] == "no allocate" and field == "allocateMemory" or
+                    args["callbacks"] == "no free" and field == "freeMemory"):
+                setattr(partial, field, getattr(cb, field))
+        args["type"] = rng.choice([1, 1, 0, 7]) if corrupt else 1
+        fn = fmu.dll.fmi2Instantiate
+        fn.restype = ctypes.c_void_p
+        fn.argtypes = [ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p, ctypes.c_char_p, ctypes.c_void_p, ctypes.c_int,
+                       ctypes.c_int]
+        inst = fn(args["name"], args["type"], args["token"], args["location"],
+                  None if args["callbacks"] == "null" else ctypes.cast(ctypes.pointer(partial), ctypes.c_void_p),
+                  args["visible"], args["logging"])
+        if inst:
+            raw = {n: getattr(fmu.dll, n) for n in ("fmi2SetupExperiment", "fmi2EnterInitializationMode",
+                                                     "fmi2ExitInitializationMode", "fmi2DoStep", "fmi2Terminate",
+                                                     "fmi2FreeInstance")}
+            for fn_ in raw.values():
+                fn_.restype = ctypes.c_int
+            raw["fmi2FreeInstance"].restype = None
+            for name, a in (("fmi2SetupExperiment", (0, ctypes.c_double(0.0), ctypes.c_double(0.0), 0, ctypes.c_double(0.0))),
+                            ("fmi2EnterInitializationMode", ()), ("fmi2ExitInitializationMode", ()),
+                            ("fmi2DoStep", (ctypes.c_double(0.0), ctypes.c_double(0.5e-3), 1)), ("fmi2Terminate", ())):
+                calls.append(name)
+                st = raw[name](ctypes.c_void_p(inst), *a)
+                statuses[str(st)] = statuses.get(str(st), 0) + 1
+            raw["fmi2FreeInstance"](ctypes.c_void_p(inst))
+    shown = {k: (v.decode(errors="replace")[:60] if isinstance(v, bytes) else v) for k, v in args.items()}
+    out = {"calls": len(calls), "statuses": statuses, "dead": [m for s, m in log if "unusable" in m],
+           "sequence": calls, "instantiated": bool(inst), "args": shown}
+    own = (args["name"] not in (None, b"") and args["token"] == token.encode() and args["location"] in locations[:2]
+           and args.get("callbacks", "full") == "full" and args.get("type", 1) == 1 and args.get("logger") != "null"
+           and not args.get("event_mode"))
+    if own and not inst:
+        out["problem"] = f"the FMU's own arguments did not instantiate: {log[-3:]}"
+    if not own and inst and args["token"] != token.encode():
+        out["problem"] = f"a wrong GUID / instantiation token {shown['token']!r} was accepted"
+    return out
+
+
 if __name__ == "__main__":
-    out = main(sys.argv[1], int(sys.argv[2]), int(sys.argv[3]), "--no-junk-states" not in sys.argv)
-    print(json.dumps(out))
+    folder, first, n_calls = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
+    junk = "--no-junk-states" not in sys.argv
+    count = int(sys.argv[sys.argv.index("--count") + 1]) if "--count" in sys.argv else 1
+    for seed in range(first, first + count):
+        if "--instantiate" in sys.argv:
+            out = instantiate_args(folder, seed, "--fmi3" in sys.argv)
+        elif "--fmi3" in sys.argv:
+            out = main3(folder, seed, n_calls, junk)
+        else:
+            out = main(folder, seed, n_calls, junk)
+        out["seed"] = seed
+        print(json.dumps(out), flush=True)
