@@ -63,7 +63,7 @@ def run_batch(folder: str, first: int, count: int, calls: int, flags: list[str])
         if seed < end:  # the process ended early: a crash or a hang in sequence `seed`
             kind = "hang" if code is None else "crash"
             results.append({"seed": seed, "kind": kind, "problem": f"{kind} (exit {code}) in sequence {seed}",
-                            "stderr": err[-1500:], "command": " ".join(cmd[:4] + [str(seed), str(calls), *flags])})
+                            "stderr": err[-1500:], "command": " ".join([*map(str, cmd[:3]), str(seed), str(calls), *flags])})
             seed += 1
     return results
 

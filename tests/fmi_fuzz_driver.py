@@ -475,6 +475,8 @@ def instantiate_args(folder: str, seed: int, fmi3: bool) -> dict:
                     args["callbacks"] == "no free" and field == "freeMemory"):
                 setattr(partial, field, getattr(cb, field))
         args["type"] = rng.choice([1, 1, 0, 7]) if corrupt else 1
+        print(json.dumps({k: (v.decode(errors="replace")[:60] if isinstance(v, bytes) else v) for k, v in args.items()}),
+              file=sys.stderr, flush=True)  # before the call: a crash leaves them in stderr
         fn = fmu.dll.fmi2Instantiate
         fn.restype = ctypes.c_void_p
         fn.argtypes = [ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p, ctypes.c_char_p, ctypes.c_void_p, ctypes.c_int,

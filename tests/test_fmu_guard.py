@@ -72,12 +72,13 @@ CHILD = textwrap.dedent(r'''
         "model exchange": (0, md.guid, own, cb),
         "no allocateMemory": (1, md.guid, own, no_alloc),
         "no callbacks": (1, md.guid, own, None),
+        "name not UTF-8": (1, md.guid, own, cb, b"\xff\xfe"),
         "own again": (1, md.guid, own, cb),
     }
     out = {}
-    for name, (kind, guid, loc, callbacks) in cases.items():
+    for name, (kind, guid, loc, callbacks, *inst_name) in cases.items():
         del log[:]
-        c = fn(b"guard", kind, guid.encode(), loc.encode(), callbacks and ctypes.byref(callbacks), 0, 0)
+        c = fn(inst_name[0] if inst_name else b"guard", kind, guid.encode(), loc.encode(), callbacks and ctypes.byref(callbacks), 0, 0)
         out[name] = {"instance": bool(c), "log": list(log)}
         if c:
             free(c)
@@ -102,7 +103,8 @@ def test_instantiate_refuses_a_foreign_resource_location_and_a_wrong_guid(unzipp
     words = {"/tmp": "fmuResourceLocation", "empty": "fmuResourceLocation", "not a URI": "fmuResourceLocation",
              "missing folder": "not an existing folder", "sub-folder": "does not hold this FMU's resources",
              "http": "not a file URI", "bad escape": "not a file URI", "wrong GUID": "fmuGUID",
-             "model exchange": "co-simulation only", "no allocateMemory": "allocateMemory"}
+             "model exchange": "co-simulation only", "no allocateMemory": "allocateMemory",
+             "name not UTF-8": "instanceName is not UTF-8"}
     assert not out["no callbacks"]["instance"]
     for case, word in words.items():
         assert not out[case]["instance"], f"{name}: {case} was accepted"

@@ -20,8 +20,9 @@
  *     fmi2Error, and fmi2FreeInstance frees only this layer's part;
  *   - releases pythonfmu's interpreter state before pythonfmu's own unload hook would write into
  *     freed memory at process exit (release_at_exit below);
- *   - in fmi2Instantiate, refuses a GUID other than this build's and a resource location that is
- *     not a file URI of a folder holding this FMU's resources (pythonfmu crashes on one);
+ *   - in fmi2Instantiate, refuses a GUID other than this build's, a resource location that is not
+ *     a file URI of a folder holding this FMU's resources, and an instance name or location that
+ *     is not UTF-8 (pythonfmu crashes on each), model exchange and missing callbacks;
  *   - in a host without Python (no Python C API in the process), loads the libpython this FMU
  *     was built with (RTLD_GLOBAL, before pythonfmu's library, which expects the host to provide
  *     it) and points the interpreter at the build's Python (home and site-packages), unless the
@@ -379,6 +380,14 @@ FMI2_Export fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuT
             functions->logger(functions->componentEnvironment, instanceName ? instanceName : "", fmi2Error,
                               "logStatusError", "fmi2Instantiate failed: %s is NULL",
                               !instanceName ? "instanceName" : !resources ? "fmuResourceLocation" : "fmuGUID");
+        return NULL;
+    }
+    /* pythonfmu makes Python strings of them: text that is not UTF-8 would crash it */
+    if (utf8_error((const unsigned char *)instanceName) >= 0 || utf8_error((const unsigned char *)resources) >= 0) {
+        if (functions && functions->logger)
+            functions->logger(functions->componentEnvironment, "(not UTF-8)", fmi2Error, "logStatusError",
+                              "fmi2Instantiate failed: %s is not UTF-8 text",
+                              utf8_error((const unsigned char *)instanceName) >= 0 ? "instanceName" : "fmuResourceLocation");
         return NULL;
     }
     if (fmuType != fmi2CoSimulation) {
