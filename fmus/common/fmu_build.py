@@ -12,8 +12,10 @@
    the caller, e.g. a master that then loads the FMU) with ``fmus``/``orchestrator`` imports
    blocked, so an absolute import that would break outside the repo fails at build time;
 4. puts the guard layer (fmi2_guard.c) in front of pythonfmu's linux64 binary, so a failed
-   Python call reaches the importer as fmi2Error, errors are logged even with logging off, and
-   pythonfmu's exit-time use of freed memory cannot abort the importer
+   Python call reaches the importer as fmi2Error, errors are logged even with logging off,
+   pythonfmu's exit-time use of freed memory cannot abort the importer, instantiate's arguments
+   are checked (this build's GUID, its resources), and a host without Python gets the build's
+   libpython (guard_config.h: the GUID, the slave module and `python_facts()`)
    (compiler: $CATENARY_HIL_CC, else the ziglang package targeting glibc 2.17, else gcc/cc/clang;
    with none, a warning and the bare pythonfmu binary); the model's README.md goes in
    ``documentation/``;
