@@ -501,7 +501,13 @@ def instantiate_args(folder: str, seed: int, fmi3: bool) -> dict:
     shown = {k: (v.decode(errors="replace")[:60] if isinstance(v, bytes) else v) for k, v in args.items()}
     out = {"calls": len(calls), "statuses": statuses, "dead": [m for s, m in log if "unusable" in m],
            "sequence": calls, "instantiated": bool(inst), "args": shown}
-    own = (args["name"] not in (None, b"") and args["token"] == token.encode() and args["location"] in locations[:2]
+    def text(b):  # a non-empty UTF-8 name (the guard refuses others: pythonfmu makes a Python str of it)
+        try:
+            return bool(b) and bool(b.decode())
+        except UnicodeDecodeError:
+            return False
+
+    own = (text(args["name"]) and args["token"] == token.encode() and args["location"] in locations[:2]
            and args.get("callbacks", "full") == "full" and args.get("type", 1) == 1 and args.get("logger") != "null"
            and not args.get("event_mode"))
     if own and not inst:
