@@ -132,12 +132,35 @@ __attribute__((destructor)) static void on_unload(void) { __cxa_finalize(&exit_h
  * pointed at the build's Python: PYTHONHOME (when unset) and its site-packages added to
  * PYTHONPATH, read by Py_Initialize. 1, or 0 and a message saying what to install. */
 static void *libpython;
+
+/* PYTHONHOME (unless set) and PYTHONPATH (appended to) of the build's Python, for Py_Initialize */
+static void point_at_build_python(void) {
+    const char *old = getenv("PYTHONPATH");
+    if (!getenv("PYTHONHOME")) setenv("PYTHONHOME", GUARD_PYTHONHOME, 1);
+    if (old && *old) {
+        size_t len = strlen(old) + sizeof(GUARD_PYTHONPATH) + 2;
+        char *both = (char *)malloc(len);
+        if (both) {
+            snprintf(both, len, "%s:%s", old, GUARD_PYTHONPATH);
+            setenv("PYTHONPATH", both, 1);
+            free(both);
+        }
+    } else {
+        setenv("PYTHONPATH", GUARD_PYTHONPATH, 1);
+    }
+}
+
 static int load_python(void) {
     const char *want = getenv("CATENARY_HIL_LIBPYTHON");
     const char *tried[3];
     int n = 0, i;
     int (*is_initialized)(void);
-    if (dlsym(RTLD_DEFAULT, "Py_IsInitialized") || libpython) return 1;
+    if (libpython) return 1;
+    *(void **)(&is_initialized) = dlsym(RTLD_DEFAULT, "Py_IsInitialized");
+    if (is_initialized) { /* the host has Python: use it, pointed at the build's if not started yet */
+        if (!is_initialized()) point_at_build_python();
+        return 1;
+    }
     if (want && *want) tried[n++] = want;
     else {
         tried[n++] = GUARD_LIBPYTHON;
@@ -162,21 +185,7 @@ static int load_python(void) {
         libpython = NULL;
         return 0;
     }
-    if (!is_initialized() && !(want && *want)) {
-        const char *old = getenv("PYTHONPATH");
-        if (!getenv("PYTHONHOME")) setenv("PYTHONHOME", GUARD_PYTHONHOME, 1);
-        if (old && *old) {
-            size_t len = strlen(old) + sizeof(GUARD_PYTHONPATH) + 2;
-            char *both = (char *)malloc(len);
-            if (both) {
-                snprintf(both, len, "%s:%s", old, GUARD_PYTHONPATH);
-                setenv("PYTHONPATH", both, 1);
-                free(both);
-            }
-        } else {
-            setenv("PYTHONPATH", GUARD_PYTHONPATH, 1);
-        }
-    }
+    if (!is_initialized() && !(want && *want)) point_at_build_python();
     return 1;
 }
 
