@@ -20,16 +20,17 @@ Series (each varies one thing):
 - "limit": 5 spans, Nc = Nm growing to the largest model stable at a 0.5 ms step (the
   semi-implicit step's bound, about Nc + Nm = 2600 here) and one beyond it; the shift step's
   O(N^2) projection leaves the 0.5 ms budget well before (sweep.md);
-- "absorbing": three of the above with the modal model's absorbing window ends
-  (shift_scheme 'absorbing', in the pythonfmu and the native build);
+- "absorbing": 3, 4 and 5 spans at growing bases with the modal model's absorbing window ends
+  (shift_scheme 'absorbing', in the pythonfmu and the native build), where rt-best is sought;
 - "window": the FE moving-window catenary (fmus/catenary_fe_window: the FE reference's own
   discretisation on a window of whole spans) for a few (window spans, spans ahead, element length),
   its errors (and that of the force's standard deviation) and its native C build's doStep.
 
-`rt-best` is the smallest configuration (Nc + Nm) whose largest band error is within one percentage
-point of the best among those that are stable at 0.5 ms and whose kernel and FMU steps fit the
-0.5 ms budget here, the shift step included (its projection costs O(N^2)), in the numba kernel, the
-pythonfmu FMU and, where timed, the native C FMU (among the modal configurations). Output: DIR/sweep/sweep.json,
+`rt-best` is chosen among the modal configurations that are stable at 0.5 ms and whose kernel and
+FMU steps fit the 0.5 ms budget here, the shift step included (its projection costs O(N^2)), in the
+numba kernel, the pythonfmu FMU and, where timed, the native C FMU: the smallest (Nc + Nm) whose
+error to the FE is within the 2 % goal in every band; if none reaches it, the one with the smallest
+largest band error (`goal_met` false, and the markdown says so). Output: DIR/sweep/sweep.json,
 sweep.md, sweep.png.
 """
 
@@ -49,7 +50,7 @@ BUDGET_US = 500.0  # the paper's 0.5 ms real-time step (2 kHz HIL rig)
 NATIVE_SERIES = ("spans", "limit", "absorbing", "window")  # native build timed for these (a C build each, about 5 s)
 NATIVE_FMUS = {"modal": "catenary_modal_native", "fe-window": "catenary_fe_window_native"}  # by catenary model
 MODAL_PRESET = "3s-75-115"  # the modal configurations' base preset (C270)
-RT_BEST_TOLERANCE_PCT = 1.0  # rt-best: the smallest model whose worst band is within this of the best's
+GOAL_PCT = 2.0  # rt-best: the largest error to the FE (%) in any band (0-2, 7-18, 0-20 Hz)
 
 
 @dataclass(frozen=True)
@@ -105,8 +106,9 @@ def default_configs(span: float = 57.0, reduced: bool = False) -> list[Config]:
     cfgs += [Config("limit", 5, int(round(10 * span / lam)), int(round(10 * span / lam))) for lam in lams]
     cfgs.append(Config("limit", 5, 1520, 1520))  # beyond the bound: reported as refused
     # the modal model's absorbing window ends (fmus/catenary_modal/README.md, "Shift schemes")
-    cfgs += [Config("absorbing", ns, nc, nm, scheme="absorbing") for ns, nc, nm in ((3, 115, 75), (3, 342, 228),
-                                                                                    (5, 570, 380))]
+    absorbing = ((3, 115, 75), (3, 342, 228), (5, 570, 380)) if reduced else (
+        (3, 115, 75), (3, 342, 228), (3, 456, 304), (4, 304, 203), (4, 456, 304), (5, 380, 253), (5, 570, 380))
+    cfgs += [Config("absorbing", ns, nc, nm, scheme="absorbing") for ns, nc, nm in absorbing]
     # the FE moving window (benchmarks/bench_fe_window.py --sweep recommends 7 spans, 3 ahead, 0.25 m)
     cfgs += [Config("window", ns, 0, 0, model="fe-window", ahead=na, element=h)
              for ns, na, h in ((5, 2, 0.25), (7, 3, 0.25), (7, 3, 0.5))]
@@ -296,9 +298,11 @@ def run_sweep(out: Path, jobs: int | None = None, configs: list[Config] | None =
                     r.get("native_shift_us") or 0.0) <= BUDGET_US]
     best = None
     if fits:
-        # the smallest model within one percentage point of the best: coordinates beyond it buy nothing
-        top = min(r["max_abs_pct"] for r in fits)
-        best = min((r for r in fits if r["max_abs_pct"] <= top + RT_BEST_TOLERANCE_PCT), key=lambda r: r["n_modes"])
+        within = [r for r in fits if r["max_abs_pct"] <= GOAL_PCT]
+        if within:  # the goal met: coordinates beyond the smallest such model buy nothing the rig needs
+            best = dict(min(within, key=lambda r: r["n_modes"]), goal_met=True)
+        else:
+            best = dict(min(fits, key=lambda r: r["max_abs_pct"]), goal_met=False)
     return {"study": asdict(study), "reference": {k: ref[k] for k in keep if k in ref}, "rows": rows,
             "series": {s: [r["label"] for r in rows if r["series"] == s] for s in dict.fromkeys(c.series for c in configs)},
             "configs": [asdict(c) | {"label": c.label} for c in configs], "rt_best": best, "budget_us": BUDGET_US}
@@ -342,7 +346,10 @@ def markdown(res: dict) -> str:
         lines.append(f"rt-best: {b['label']} (n_spans {b['n_spans']}, Nc {b['nc']}, Nm {b['nm']}, shift {b['shift']}, "
                      f"shift_scheme {b['scheme']}): "
                      f"{b['pct_0_2']:+.2f} % (0-2 Hz), {b['pct_7_18']:+.2f} % (7-18 Hz), {b['pct_0_20']:+.2f} % (0-20 Hz), "
-                     f"kernel {b['kernel_us']:.1f} us per step")
+                     f"kernel {b['kernel_us']:.1f} us per step; "
+                     + (f"the smallest within the {GOAL_PCT:g} % goal in every band" if b.get("goal_met", True) else
+                        f"no configuration within the budget reaches the {GOAL_PCT:g} % goal in every band: the one "
+                        f"with the smallest largest band error ({b['max_abs_pct']:.2f} %)"))
     else:
         lines.append("rt-best: no modal configuration completed within the budget")
     return "\n".join(lines) + "\n"
@@ -382,7 +389,7 @@ def plot(res: dict, path: Path) -> Path:
         elif s == "absorbing":
             groups = {None: cfgs}
             xkey = lambda c: c["nc"] + c["nm"]  # noqa: E731
-            xlabel = "Nc + Nm (3s-75-115, 3s-228-342, 5s-380-570), absorbing ends"
+            xlabel = "Nc + Nm (3-5 spans), absorbing ends"
         else:
             groups = {None: cfgs}
             key = "nc" if s == "Nc" else "nm"
