@@ -24,10 +24,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.linalg as sla
 import scipy.sparse as sp
+import scipy.sparse.linalg as spla
 
-from ..catenary_fe.assembly import (NDOF_NODE, TC, WC, WM, DropperLaw, Integrator, Mesh, Statics, _assemble_wires,
-                                    add_supports, build_mesh, design_statics, make_integrator)
+from ..catenary_fe.assembly import (BANDWIDTH, NDOF_NODE, TC, WC, WM, DropperLaw, Integrator, Mesh, Statics,
+                                    _assemble_wires, add_supports, build_mesh, design_statics, make_integrator,
+                                    to_lower_band)
 from ..catenary_fe.parameters import FEParameters
 from ..common.line import Line
 from .parameters import WindowParameters
@@ -46,6 +49,72 @@ class EndConfig:
     integ: Integrator
     dw: np.ndarray  # (n_nodes,) dof of w_c per window node, -1 where pinned
     dt: np.ndarray  # (n_nodes,) dof of theta_c per window node
+    twisted: "TwistedFactor"  # the same K_eff factorised from both ends (the C step's solve)
+
+
+@dataclass
+class TwistedFactor:
+    """K_eff = [A_TT 0 A_TI; 0 A_BB A_BI; A_IT A_IB A_II] with a separator I of BANDWIDTH dofs at m: the
+    top block factorised from the first dof down (l D l^T), the bottom block from the last dof up, so
+    that a solve runs two independent elimination chains of n/2 rows and meets in a 5 x 5 system
+    (Schur complement S of I). Row j of `L`: 1/D_j, then l(j, j -+ i) for i = 1..5 (top: j - i,
+    bottom: j + i; rows of I zero). `iface`: P_T, P_B (the top's and bottom's elimination seen by I, on
+    the 5 dofs next to I), Q_T, Q_B (I's solution seen by them) and S^-1, each 5 x 5."""
+
+    m: int
+    L: np.ndarray  # (n, 6)
+    iface: np.ndarray  # (5, 5, 5): P_T, P_B, Q_T, Q_B, S^-1
+
+
+def _ldl_rows(A: sp.spmatrix) -> tuple[np.ndarray, np.ndarray]:
+    """(l (k, 6) with l[j, i] = l(j, j - i), 1/D (k)) of the banded l D l^T factor of the SPD matrix A."""
+    chol = sla.cholesky_banded(to_lower_band(A), lower=True)
+    k = A.shape[0]
+    l = np.zeros((k, BANDWIDTH + 1))
+    for i in range(1, BANDWIDTH + 1):
+        l[i:, i] = chol[i, :k - i] / chol[0, :k - i]
+    return l, 1.0 / chol[0] ** 2
+
+
+def _unit_lower(l: np.ndarray, rows: slice) -> np.ndarray:
+    """The dense unit lower triangle of the l D l^T factor on consecutive rows (as stored by _ldl_rows)."""
+    r = np.arange(l.shape[0])[rows]
+    out = np.eye(r.size)
+    for a in range(r.size):
+        for b in range(a):
+            out[a, b] = l[r[a], a - b] if a - b <= BANDWIDTH else 0.0
+    return out
+
+
+def twisted_factor(K_eff: sp.spmatrix) -> TwistedFactor:
+    """Factorise K_eff from both ends towards a separator in its middle (TwistedFactor)."""
+    w = BANDWIDTH
+    A = sp.csr_matrix(K_eff)
+    n = A.shape[0]
+    if n < 4 * w:
+        raise WindowAssemblyError(f"{n} dofs: the twisted factor needs at least {4 * w}")
+    m = (n - w) // 2
+    top, sep, bot = np.arange(m), np.arange(m, m + w), np.arange(n - 1, m + w - 1, -1)  # bottom reversed
+    lt, idt = _ldl_rows(A[top][:, top])
+    lb, idb = _ldl_rows(A[bot][:, bot])
+    L = np.zeros((n, w + 1))
+    L[:m, 0], L[:m, 1:] = idt, lt[:, 1:]
+    L[bot, 0], L[bot, 1:] = idb, lb[:, 1:]
+    # the 5 dofs of each block next to the separator, in each block's own elimination order
+    near_t, near_b = top[-w:], bot[-w:]
+    lt5, lb5 = _unit_lower(lt, slice(m - w, m)), _unit_lower(lb, slice(bot.size - w, bot.size))
+    P_T = A[sep][:, near_t].toarray() @ np.linalg.inv(lt5).T @ np.diag(idt[-w:])
+    P_B = A[sep][:, near_b].toarray() @ np.linalg.inv(lb5).T @ np.diag(idb[-w:])
+    Q_T = np.linalg.inv(lt5) @ A[near_t][:, sep].toarray()
+    Q_B = np.linalg.inv(lb5) @ A[near_b][:, sep].toarray()
+    A_TT, A_BB = sp.csc_matrix(A[top][:, top]), sp.csc_matrix(A[bot][:, bot])
+    S = A[sep][:, sep].toarray()
+    for blk, Ab in ((top, A_TT), (bot, A_BB)):
+        C = A[blk][:, sep].toarray()
+        S -= C.T @ spla.splu(Ab).solve(C)
+    # the C step reads the bottom's 5 dofs next to I in natural order (m + 5 .. m + 9): near_b reversed
+    iface = np.stack([P_T, P_B[:, ::-1], Q_T, Q_B[::-1, :], np.linalg.inv(0.5 * (S + S.T))])
+    return TwistedFactor(m=m, L=np.ascontiguousarray(L), iface=np.ascontiguousarray(iface))
 
 
 @dataclass
@@ -180,6 +249,8 @@ def end_config(sysw: WindowSystem, left_pinned: bool, right_pinned: bool) -> End
         c_diag[pinned] = 0.0
     integ = make_integrator(M, K, Kw, c_diag, line.damping_alpha, line.damping_beta, sysw.drop_c, sysw.drop_m,
                             fe.step, fe.newmark_beta, fe.newmark_gamma)
+    a = integ.a  # K_eff as make_integrator forms it
+    K_eff = K + a[0] * M + a[1] * (line.damping_alpha * M + line.damping_beta * Kw + sp.diags(c_diag))
     nodes = np.arange(mesh.n_nodes)
     dw = NDOF_NODE * nodes + WC
     if left_pinned:
@@ -188,4 +259,4 @@ def end_config(sysw: WindowSystem, left_pinned: bool, right_pinned: bool) -> End
         dw[ends[1]] = -1
     return EndConfig(left_pinned=left_pinned, right_pinned=right_pinned, integ=integ,
                      dw=np.ascontiguousarray(dw, dtype=np.int64),
-                     dt=np.ascontiguousarray(NDOF_NODE * nodes + TC, dtype=np.int64))
+                     dt=np.ascontiguousarray(NDOF_NODE * nodes + TC, dtype=np.int64), twisted=twisted_factor(K_eff))

@@ -3,11 +3,11 @@ co-simulation FMU (C99, libc and libm only) on the generic native layer (fmus/co
 
 The Python assembly (`fmus/catenary_fe_window/assembly.py`) stays the only code that turns
 parameters into matrices: `model()` assembles the window for a line preset and overrides and
-writes, as step data, the banded mass and wire-stiffness matrices, the pre-scaled banded Cholesky
-factor and the dropper influence (Z, G) of every end configuration the window reaches, the dropper
+writes, as step data, the banded mass and wire-stiffness matrices, the factor of K_eff from both ends
+(assembly.TwistedFactor) and the dropper influence (Z, G) of every end configuration the window reaches, the dropper
 law, and the whole section's static design (profile, dropper tensions, elongations, law
 segments). The C model (`src/fewin_model.c` over the step core `src/fewin.c`, a port of the numba
-kernels) only steps: banded products and triangular solves, the slack-dropper active set, the
+kernels) only steps: banded products and the two-chain triangular solves, the slack-dropper active set, the
 shift as a copy.
 
 Parameters fixed by the build: the line and its overrides, n_spans, window_spans, spans_ahead,
@@ -147,9 +147,10 @@ def step_data(line, fe, window) -> tuple[dict, dict]:
         c, ig = 2 * int(left) + int(right), cfg.integ
         has[c] = 1
         a = np.asarray(ig.a, dtype=float)
+        out[f"c{c}:tw_m"] = i64(cfg.twisted.m)
         for name, arr, t in (("M_band", ig.M_band, float), ("KwB_band", ig.KwB_band, float),
-                             ("c_diag", ig.c_diag, float), ("chol_R", ig.chol_R, float), ("chol_C", ig.chol_C, float),
-                             ("chol_invd", ig.chol_invd, float), ("Z", ig.Z, float), ("G", ig.G, float),
+                             ("c_diag", ig.c_diag, float), ("tw_L", cfg.twisted.L, float),
+                             ("tw_iface", cfg.twisted.iface.ravel(), float), ("Z", ig.Z, float), ("G", ig.G, float),
                              ("z_lo", ig.z_lo, i64), ("z_hi", ig.z_hi, i64), ("dw", cfg.dw, i64),
                              ("dt", cfg.dt, i64)):
             out[f"c{c}:{name}"] = f64(arr, dtype=t)

@@ -1,48 +1,102 @@
-/* The FE moving-window catenary stepped in C; see fewin.h. Operation order follows the numba
- * kernels so the two agree to round-off (numba's fastmath may reassociate its sums). */
+/* The FE moving-window catenary stepped in C; see fewin.h (where its operation order differs from
+ * the numba kernels', so the two agree to round-off). */
 #include "fewin.h"
 
 #include <math.h>
 
 #define TINY 1e-100 /* below this a state value is flushed to zero (subnormal guard) */
 
+/* y = c q + M p + K q, M and K symmetric in lower band storage (row i: entry (j + i, j) at j): each row
+ * summed in one pass over its 11 entries (the interior rows vectorise). */
 static void newmark_rhs(const double *M, const double *K, const double *c, const double *p, const double *q, double *y,
                         int64_t n) {
-    for (int64_t j = 0; j < n; j++) y[j] = c[j] * q[j] + M[j] * p[j] + K[j] * q[j];
-    for (int64_t i = 1; i <= FEWIN_BW; i++) {
-        const double *m_ = M + i * n, *k_ = K + i * n;
-        for (int64_t j = 0; j < n - i; j++) y[j + i] += m_[j] * p[j] + k_[j] * q[j];
-        for (int64_t j = 0; j < n - i; j++) y[j] += m_[j] * p[j + i] + k_[j] * q[j + i];
+    const int64_t w = FEWIN_BW;
+    const double *m1 = M + n, *m2 = M + 2 * n, *m3 = M + 3 * n, *m4 = M + 4 * n, *m5 = M + 5 * n;
+    const double *k1 = K + n, *k2 = K + 2 * n, *k3 = K + 3 * n, *k4 = K + 4 * n, *k5 = K + 5 * n;
+    int64_t j;
+    for (j = 0; j < n; j++) {
+        double s;
+        if (j == w) j = n - w; /* the interior rows below */
+        s = c[j] * q[j] + M[j] * p[j] + K[j] * q[j];
+        for (int64_t i = 1; i <= w; i++) {
+            if (j - i >= 0) s += M[i * n + j - i] * p[j - i] + K[i * n + j - i] * q[j - i];
+            if (j + i < n) s += M[i * n + j] * p[j + i] + K[i * n + j] * q[j + i];
+        }
+        y[j] = s;
+    }
+    for (j = w; j < n - w; j++) {
+        double s = c[j] * q[j] + M[j] * p[j] + K[j] * q[j];
+        s += m1[j - 1] * p[j - 1] + k1[j - 1] * q[j - 1] + m1[j] * p[j + 1] + k1[j] * q[j + 1];
+        s += m2[j - 2] * p[j - 2] + k2[j - 2] * q[j - 2] + m2[j] * p[j + 2] + k2[j] * q[j + 2];
+        s += m3[j - 3] * p[j - 3] + k3[j - 3] * q[j - 3] + m3[j] * p[j + 3] + k3[j] * q[j + 3];
+        s += m4[j - 4] * p[j - 4] + k4[j - 4] * q[j - 4] + m4[j] * p[j + 4] + k4[j] * q[j + 4];
+        s += m5[j - 5] * p[j - 5] + k5[j - 5] * q[j - 5] + m5[j] * p[j + 5] + k5[j] * q[j + 5];
+        y[j] = s;
     }
 }
 
-static void band5_solve(const double *R, const double *C, const double *invd, double *b, int64_t n) {
+/* b = K_eff^-1 b with the twisted factor (fewin.h): rows 0..m-1 eliminated downwards and rows n-1..m+5
+ * upwards in the same loop (two independent chains), the separator m..m+4 solved, then both
+ * back-substitutions outwards in one loop. L row j: 1/D_j, l(j, j -+ 1..5); the separator's rows are 0. */
+static void twisted_solve(const double *L, const double *iface, int64_t m, double *b, int64_t n) {
     const int w = FEWIN_BW + 1;
-    for (int64_t j = 0; j < 5; j++) {
-        double s = invd[j] * b[j];
-        for (int64_t i = 1; i <= j; i++) s -= R[j * w + i] * b[j - i];
-        b[j] = s;
+    const int64_t nb = n - m - FEWIN_BW; /* rows of the bottom chain: nb == m or m + 1 */
+    double t1 = 0, t2 = 0, t3 = 0, t4 = 0, t5 = 0, u1 = 0, u2 = 0, u3 = 0, u4 = 0, u5 = 0;
+    int64_t k;
+    for (k = 0; k < nb; k++) {
+        const int64_t i = n - 1 - k;
+        const double *r = L + i * w;
+        double s = b[i] - r[5] * u5 - r[4] * u4 - r[3] * u3 - r[2] * u2;
+        s = s - r[1] * u1;
+        b[i] = s;
+        u5 = u4; u4 = u3; u3 = u2; u2 = u1; u1 = s;
+        if (k < m) {
+            const double *l = L + k * w;
+            double st = b[k] - l[5] * t5 - l[4] * t4 - l[3] * t3 - l[2] * t2;
+            st = st - l[1] * t1;
+            b[k] = st;
+            t5 = t4; t4 = t3; t3 = t2; t2 = t1; t1 = st;
+        }
     }
-    double b1 = b[4], b2 = b[3], b3 = b[2], b4 = b[1], b5 = b[0];
-    for (int64_t j = 5; j < n; j++) {
-        const double *r = R + j * w;
-        double s = invd[j] * b[j] - r[5] * b5 - r[4] * b4 - r[3] * b3 - r[2] * b2;
-        s = s - r[1] * b1;
-        b[j] = s;
-        b5 = b4; b4 = b3; b3 = b2; b2 = b1; b1 = s;
+    {
+        const double *PT = iface, *PB = iface + 25, *QT = iface + 50, *QB = iface + 75, *Si = iface + 100;
+        double r[FEWIN_BW], x[FEWIN_BW];
+        int a, c;
+        for (a = 0; a < FEWIN_BW; a++) {
+            double s = b[m + a];
+            for (c = 0; c < FEWIN_BW; c++) s -= PT[a * 5 + c] * b[m - 5 + c] + PB[a * 5 + c] * b[m + 5 + c];
+            r[a] = s;
+        }
+        for (a = 0; a < FEWIN_BW; a++) {
+            double s = 0.0;
+            for (c = 0; c < FEWIN_BW; c++) s += Si[a * 5 + c] * r[c];
+            x[a] = s;
+        }
+        for (a = 0; a < FEWIN_BW; a++) {
+            b[m + a] = x[a];
+            for (c = 0; c < FEWIN_BW; c++) {
+                b[m - 5 + a] -= QT[a * 5 + c] * x[c];
+                b[m + 5 + a] -= QB[a * 5 + c] * x[c];
+            }
+        }
     }
-    for (int64_t j = n - 1; j > n - 6; j--) {
-        double s = invd[j] * b[j];
-        for (int64_t i = 1; i < n - j; i++) s -= C[j * w + i] * b[j + i];
-        b[j] = s;
-    }
-    b1 = b[n - 5]; b2 = b[n - 4]; b3 = b[n - 3]; b4 = b[n - 2]; b5 = b[n - 1];
-    for (int64_t j = n - 6; j >= 0; j--) {
-        const double *c = C + j * w;
-        double s = invd[j] * b[j] - c[5] * b5 - c[4] * b4 - c[3] * b3 - c[2] * b2;
-        s = s - c[1] * b1;
-        b[j] = s;
-        b5 = b4; b4 = b3; b3 = b2; b2 = b1; b1 = s;
+    t1 = b[m]; t2 = b[m + 1]; t3 = b[m + 2]; t4 = b[m + 3]; t5 = b[m + 4];
+    u1 = b[m + 4]; u2 = b[m + 3]; u3 = b[m + 2]; u4 = b[m + 1]; u5 = b[m];
+    for (k = 0; k < nb; k++) {
+        const int64_t i = m + FEWIN_BW + k;
+        double s = L[i * w] * b[i] - L[(i - 5) * w + 5] * u5 - L[(i - 4) * w + 4] * u4 - L[(i - 3) * w + 3] * u3 -
+                   L[(i - 2) * w + 2] * u2;
+        s = s - L[(i - 1) * w + 1] * u1;
+        b[i] = s;
+        u5 = u4; u4 = u3; u3 = u2; u2 = u1; u1 = s;
+        if (k < m) {
+            const int64_t j = m - 1 - k;
+            double st = L[j * w] * b[j] - L[(j + 5) * w + 5] * t5 - L[(j + 4) * w + 4] * t4 -
+                        L[(j + 3) * w + 3] * t3 - L[(j + 2) * w + 2] * t2;
+            st = st - L[(j + 1) * w + 1] * t1;
+            b[j] = st;
+            t5 = t4; t4 = t3; t3 = t2; t2 = t1; t1 = st;
+        }
     }
 }
 
@@ -184,7 +238,7 @@ static int64_t kernel(Fewin *m, int64_t n_steps, double dx_step) {
                     if (idx[j] >= 0) rhs[idx[j]] += m->forces[k] * N[j];
             }
         }
-        band5_solve(d->chol_R[c], d->chol_C[c], d->chol_invd[c], rhs, n);
+        twisted_solve(d->tw_L[c], d->tw_iface[c], d->tw_m[c], rhs, n);
         if (dropper_correction(m, rhs) > d->max_it) bad++;
         for (int64_t i = 0; i < n; i++) {
             double a_new = a0 * (rhs[i] - u[i]) - a2 * v[i] - a3 * acc[i];

@@ -2,7 +2,10 @@
  *
  * A port of the numba step (fmus/catenary_fe/kernels.py: advance, dropper_correction,
  * contact_outputs) and of the window's placement and shift (fmus/catenary_fe_window/model.py,
- * kernels.py) in the same operation order. Every array is owned by the caller: the step data
+ * kernels.py). Two parts differ in their operation order, so the two agree to round-off: the
+ * right-hand side sums each row in one pass, and the solve runs the factor of both ends at once
+ * (two independent elimination chains meeting in a 5-dof separator, assembly.TwistedFactor), half
+ * the latency of one chain through all n rows. Every array is owned by the caller: the step data
  * (matrices, factor, dropper influence, static design) come from the Python assembly
  * (fmus/catenary_fe_window/assembly.py), the state and work arrays are allocated once by the
  * caller, so fewin_advance never allocates. External names are fewin_*. */
@@ -31,7 +34,9 @@ typedef struct {
     const int64_t *seg0_full;
     /* end configurations, index 2 * left_pinned + right_pinned (NULL where none) */
     const double *M_band[4], *KwB_band[4], *c_diag[4]; /* (6, n), (6, n), (n) */
-    const double *chol_R[4], *chol_C[4], *chol_invd[4]; /* (n, 6), (n, 6), (n) */
+    /* K_eff factorised from both ends to a 5-dof separator at tw_m (assembly.TwistedFactor) */
+    const double *tw_L[4], *tw_iface[4]; /* (n, 6): 1/D, l; (5, 5, 5): P_T, P_B, Q_T, Q_B, S^-1 */
+    int64_t tw_m[4];
     const double *Z[4], *G[4];                          /* (nd, n), (nd, nd) */
     const int64_t *z_lo[4], *z_hi[4], *dw[4], *dt[4];
     int64_t pinned_ends; /* 1: window ends pinned everywhere (window_ends = "pinned") */

@@ -5,6 +5,7 @@
 #include "fewin.h"
 #include "fmu_model.h"
 
+#include <float.h>
 #include <math.h>
 #include <stdio.h>
 #include <string.h>
@@ -76,9 +77,9 @@ static int bind_config(FewinData *d, const StepData *sd, int c, char *err, size_
     if (!(d->M_band[c] = sd_array(sd, NAME("M_band"), 'f', 2, FEWIN_BW + 1, n, err, errlen)) ||
         !(d->KwB_band[c] = sd_array(sd, NAME("KwB_band"), 'f', 2, FEWIN_BW + 1, n, err, errlen)) ||
         !(d->c_diag[c] = sd_array(sd, NAME("c_diag"), 'f', 1, n, 0, err, errlen)) ||
-        !(d->chol_R[c] = sd_array(sd, NAME("chol_R"), 'f', 2, n, FEWIN_BW + 1, err, errlen)) ||
-        !(d->chol_C[c] = sd_array(sd, NAME("chol_C"), 'f', 2, n, FEWIN_BW + 1, err, errlen)) ||
-        !(d->chol_invd[c] = sd_array(sd, NAME("chol_invd"), 'f', 1, n, 0, err, errlen)) ||
+        !(d->tw_L[c] = sd_array(sd, NAME("tw_L"), 'f', 2, n, FEWIN_BW + 1, err, errlen)) ||
+        !(d->tw_iface[c] = sd_array(sd, NAME("tw_iface"), 'f', 1, 5 * FEWIN_BW * FEWIN_BW, 0, err, errlen)) ||
+        sd_int(sd, NAME("tw_m"), FEWIN_BW, 5000000, &d->tw_m[c], err, errlen) ||
         !(d->Z[c] = sd_array(sd, NAME("Z"), 'f', 2, nd, n, err, errlen)) ||
         !(d->G[c] = sd_array(sd, NAME("G"), 'f', 2, nd, nd, err, errlen)) ||
         !(d->z_lo[c] = sd_array(sd, NAME("z_lo"), 'i', 1, nd, 0, err, errlen)) ||
@@ -87,6 +88,11 @@ static int bind_config(FewinData *d, const StepData *sd, int c, char *err, size_
         !(d->dt[c] = sd_array(sd, NAME("dt"), 'i', 1, nn, 0, err, errlen)))
         return -1;
 #undef NAME
+    if (n - d->tw_m[c] - FEWIN_BW != d->tw_m[c] && n - d->tw_m[c] - FEWIN_BW != d->tw_m[c] + 1) {
+        snprintf(err, errlen, "step data %stw_m = %lld does not split %lld dofs into two halves around a %d-dof "
+                 "separator", CONFIG_TAGS[c], (long long)d->tw_m[c], (long long)n, FEWIN_BW);
+        return -1;
+    }
     {
         int64_t j;
         for (j = 0; j < nd; j++)
@@ -287,8 +293,11 @@ int CFG_PREFIX(model_advance)(void *model, FmuValues *v, long n_sub) {
         if (!isfinite(v->r.contact_force[k])) return ERR_FORCE + (int)k;
     if (w->x_train + w->off_max + (double)n_sub * (speed * d->step) > d->x_max + 1e-9) return ERR_END;
     fewin_advance(w, (int64_t)n_sub, speed, v->r.contact_force);
-    for (k = 0; k < d->n; k++)
-        if (!isfinite(w->u[k])) return ERR_NOT_FINITE;
+    {
+        int bad = 0; /* no early exit: the loop vectorises */
+        for (k = 0; k < d->n; k++) bad |= !(fabs(w->u[k]) <= DBL_MAX);
+        if (bad) return ERR_NOT_FINITE;
+    }
     outputs(m, v);
     return 0;
 }
