@@ -50,6 +50,42 @@ class EndConfig:
     dw: np.ndarray  # (n_nodes,) dof of w_c per window node, -1 where pinned
     dt: np.ndarray  # (n_nodes,) dof of theta_c per window node
     twisted: "TwistedFactor"  # the same K_eff factorised from both ends (the C step's solve)
+    blocks: "SpanBlocks"  # M, beta K_wires and c span by span, each distinct span once (the C step's product)
+
+
+@dataclass
+class SpanBlocks:
+    """The banded M_band, KwB_band and c_diag of an integrator cut into the window's spans (P = 4 x nodes
+    per span dofs each, then the last node's 4), every span whose three parts equal an earlier span's bit
+    for bit stored once: the line repeats span by span, so a window's interior spans share one block and
+    the product M p + K q streams a few blocks instead of all of it. Column j of span s is column
+    span_of[s] * P + j % P of M, K, c; the last node's columns follow the distinct spans."""
+
+    P: int
+    span_of: np.ndarray  # (window spans,) distinct block of each span
+    M: np.ndarray  # (6, nu * P + 4)
+    K: np.ndarray  # (6, nu * P + 4)
+    c: np.ndarray  # (nu * P + 4,)
+
+
+def span_blocks(M_band: np.ndarray, KwB_band: np.ndarray, c_diag: np.ndarray, P: int) -> SpanBlocks:
+    n = c_diag.size
+    N = n // P
+    keep, span_of = [], np.zeros(N, dtype=np.int64)
+    for s in range(N):
+        cols = slice(s * P, (s + 1) * P)
+        for u, t in enumerate(keep):
+            other = slice(t * P, (t + 1) * P)
+            if (np.array_equal(M_band[:, cols], M_band[:, other]) and np.array_equal(KwB_band[:, cols], KwB_band[:, other])
+                    and np.array_equal(c_diag[cols], c_diag[other])):
+                span_of[s] = u
+                break
+        else:
+            span_of[s] = len(keep)
+            keep.append(s)
+    cols = np.concatenate([np.arange(t * P, (t + 1) * P) for t in keep] + [np.arange(N * P, n)])
+    return SpanBlocks(P=P, span_of=span_of, M=np.ascontiguousarray(M_band[:, cols]),
+                      K=np.ascontiguousarray(KwB_band[:, cols]), c=np.ascontiguousarray(c_diag[cols]))
 
 
 @dataclass
@@ -259,4 +295,5 @@ def end_config(sysw: WindowSystem, left_pinned: bool, right_pinned: bool) -> End
         dw[ends[1]] = -1
     return EndConfig(left_pinned=left_pinned, right_pinned=right_pinned, integ=integ,
                      dw=np.ascontiguousarray(dw, dtype=np.int64),
-                     dt=np.ascontiguousarray(NDOF_NODE * nodes + TC, dtype=np.int64), twisted=twisted_factor(K_eff))
+                     dt=np.ascontiguousarray(NDOF_NODE * nodes + TC, dtype=np.int64), twisted=twisted_factor(K_eff),
+                     blocks=span_blocks(integ.M_band, integ.KwB_band, integ.c_diag, NDOF_NODE * sysw.nodes_per_span))

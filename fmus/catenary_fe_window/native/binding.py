@@ -36,8 +36,8 @@ class FewinData(ctypes.Structure):
                [("a", F * 6)] + \
                [(name, P) for name in ("xn", "drop_c", "drop_m", "kj", "eb", "Fb", "ks", "zs_w_full", "zs_t_full",
                                        "T0_full", "e0_full", "seg0_full")] + \
-               [(name, P * 4) for name in ("M_band", "KwB_band", "c_diag", "tw_L", "tw_iface")] + \
-               [("tw_m", I64 * 4)] + \
+               [(name, P * 4) for name in ("rb_M", "rb_K", "rb_c", "rb_span")] + [("rb_n", I64 * 4)] + \
+               [(name, P * 4) for name in ("tw_L", "tw_iface")] + [("tw_m", I64 * 4)] + \
                [(name, P * 4) for name in ("Z", "G", "z_lo", "z_hi", "dw", "dt")] + \
                [("pinned_ends", I64)]
 
@@ -112,9 +112,10 @@ class NativeWindow:
         for (left, right), cfg in sysw.configs.items():
             c, ig = 2 * int(left) + int(right), cfg.integ
             d.a[:] = list(ig.a)
-            d.tw_m[c] = cfg.twisted.m
-            for name, a, t in (("M_band", ig.M_band, np.float64), ("KwB_band", ig.KwB_band, np.float64),
-                               ("c_diag", ig.c_diag, np.float64), ("tw_L", cfg.twisted.L, np.float64),
+            d.tw_m[c], d.rb_n[c] = cfg.twisted.m, cfg.blocks.c.size
+            rb = cfg.blocks
+            for name, a, t in (("rb_M", rb.M, np.float64), ("rb_K", rb.K, np.float64), ("rb_c", rb.c, np.float64),
+                               ("rb_span", rb.span_of, np.int64), ("tw_L", cfg.twisted.L, np.float64),
                                ("tw_iface", cfg.twisted.iface, np.float64), ("Z", ig.Z, np.float64), ("G", ig.G, np.float64), ("z_lo", ig.z_lo, np.int64),
                                ("z_hi", ig.z_hi, np.int64), ("dw", cfg.dw, np.int64), ("dt", cfg.dt, np.int64)):
                 getattr(d, name)[c] = ptr(a, t)

@@ -3,7 +3,8 @@ co-simulation FMU (C99, libc and libm only) on the generic native layer (fmus/co
 
 The Python assembly (`fmus/catenary_fe_window/assembly.py`) stays the only code that turns
 parameters into matrices: `model()` assembles the window for a line preset and overrides and
-writes, as step data, the banded mass and wire-stiffness matrices, the factor of K_eff from both ends
+writes, as step data, the banded mass and wire-stiffness matrices (each distinct span once,
+assembly.SpanBlocks), the factor of K_eff from both ends
 (assembly.TwistedFactor) and the dropper influence (Z, G) of every end configuration the window reaches, the dropper
 law, and the whole section's static design (profile, dropper tensions, elongations, law
 segments). The C model (`src/fewin_model.c` over the step core `src/fewin.c`, a port of the numba
@@ -148,8 +149,10 @@ def step_data(line, fe, window) -> tuple[dict, dict]:
         has[c] = 1
         a = np.asarray(ig.a, dtype=float)
         out[f"c{c}:tw_m"] = i64(cfg.twisted.m)
-        for name, arr, t in (("M_band", ig.M_band, float), ("KwB_band", ig.KwB_band, float),
-                             ("c_diag", ig.c_diag, float), ("tw_L", cfg.twisted.L, float),
+        out[f"c{c}:rb_n"] = i64(cfg.blocks.c.size)
+        rb = cfg.blocks
+        for name, arr, t in (("rb_M", rb.M, float), ("rb_K", rb.K, float), ("rb_c", rb.c, float),
+                             ("rb_span", rb.span_of, i64), ("tw_L", cfg.twisted.L, float),
                              ("tw_iface", cfg.twisted.iface.ravel(), float), ("Z", ig.Z, float), ("G", ig.G, float),
                              ("z_lo", ig.z_lo, i64), ("z_hi", ig.z_hi, i64), ("dw", cfg.dw, i64),
                              ("dt", cfg.dt, i64)):

@@ -6,39 +6,82 @@
 
 #define TINY 1e-100 /* below this a state value is flushed to zero (subnormal guard) */
 
-/* y = c q + M p + K q, M and K symmetric in lower band storage (row i: entry (j + i, j) at j): each row
- * summed in one pass over its 11 entries (the interior rows vectorise). */
-static void newmark_rhs(const double *M, const double *K, const double *c, const double *p, const double *q, double *y,
-                        int64_t n) {
-    const int64_t w = FEWIN_BW;
-    const double *m1 = M + n, *m2 = M + 2 * n, *m3 = M + 3 * n, *m4 = M + 4 * n, *m5 = M + 5 * n;
-    const double *k1 = K + n, *k2 = K + 2 * n, *k3 = K + 3 * n, *k4 = K + 4 * n, *k5 = K + 5 * n;
-    int64_t j;
-    for (j = 0; j < n; j++) {
-        double s;
-        if (j == w) j = n - w; /* the interior rows below */
-        s = c[j] * q[j] + M[j] * p[j] + K[j] * q[j];
-        for (int64_t i = 1; i <= w; i++) {
-            if (j - i >= 0) s += M[i * n + j - i] * p[j - i] + K[i * n + j - i] * q[j - i];
-            if (j + i < n) s += M[i * n + j] * p[j + i] + K[i * n + j] * q[j + i];
+/* On x86 with GCC or Clang the step is compiled twice, for the baseline ISA and for AVX2, and the one
+ * the CPU runs is chosen at the first step (cpuid). The loops vectorise across rows, each row's sum in
+ * its own lane in source order and no FMA (-ffp-contract=off), so both give the same bits. */
+#if (defined(__GNUC__) || defined(__clang__)) && defined(__x86_64__)
+#include <cpuid.h>
+#define FEWIN_DISPATCH 1
+#define STEP_INLINE __attribute__((always_inline)) inline
+static int avx2_usable(void) {
+    unsigned a, b, c, d, lo, hi;
+    if (!__get_cpuid(1, &a, &b, &c, &d) || !(c & bit_OSXSAVE) || !(c & bit_AVX)) return 0;
+    __asm__("xgetbv" : "=a"(lo), "=d"(hi) : "c"(0)); /* the OS saves the ymm registers */
+    if ((lo & 6u) != 6u || __get_cpuid_max(0, 0) < 7) return 0;
+    __cpuid_count(7, 0, a, b, c, d);
+    (void)hi;
+    return (b & bit_AVX2) != 0;
+}
+#else
+#define STEP_INLINE inline
+#endif
+
+/* Column of dof j in the span blocks of configuration c (fewin.h). */
+static int64_t rb_col(const FewinData *d, int c, int64_t j) {
+    const int64_t P = 4 * d->nps, N = d->n / P;
+    if (j < N * P) return d->rb_span[c][j / P] * P + j % P;
+    return d->rb_n[c] - (d->n - j);
+}
+
+/* y = c q + M p + K q, M and K symmetric in lower band storage (row i: entry (j + i, j) at column j),
+ * each row summed in one pass over its 11 entries; the rows of a span away from its ends read one
+ * block of the span blocks and vectorise, the few others look their columns up. */
+static STEP_INLINE void newmark_rhs(const FewinData *d, int c, const double *p, const double *q, double *y) {
+    const int64_t w = FEWIN_BW, n = d->n, P = 4 * d->nps, N = n / P, nc = d->rb_n[c];
+    const double *M = d->rb_M[c], *K = d->rb_K[c], *cd = d->rb_c[c];
+    int64_t s, j;
+    for (s = 0; s <= N; s++) {
+        const int64_t j0 = s * P, j1 = s < N ? j0 + P : n;
+        const int64_t f0 = j0 + w, f1 = s < N && j1 <= n - w ? j1 : j1 - w; /* the fast rows */
+        for (j = j0; j < j1; j++) {
+            double t;
+            int64_t o;
+            if (j == f0 && f0 < f1) j = f1; /* the fast rows below */
+            if (j >= j1) break;
+            o = rb_col(d, c, j);
+            t = cd[o] * q[j] + M[o] * p[j] + K[o] * q[j];
+            for (int64_t i = 1; i <= w; i++) {
+                if (j - i >= 0) {
+                    const int64_t b = rb_col(d, c, j - i);
+                    t += M[i * nc + b] * p[j - i] + K[i * nc + b] * q[j - i];
+                }
+                if (j + i < n) t += M[i * nc + o] * p[j + i] + K[i * nc + o] * q[j + i];
+            }
+            y[j] = t;
         }
-        y[j] = s;
-    }
-    for (j = w; j < n - w; j++) {
-        double s = c[j] * q[j] + M[j] * p[j] + K[j] * q[j];
-        s += m1[j - 1] * p[j - 1] + k1[j - 1] * q[j - 1] + m1[j] * p[j + 1] + k1[j] * q[j + 1];
-        s += m2[j - 2] * p[j - 2] + k2[j - 2] * q[j - 2] + m2[j] * p[j + 2] + k2[j] * q[j + 2];
-        s += m3[j - 3] * p[j - 3] + k3[j - 3] * q[j - 3] + m3[j] * p[j + 3] + k3[j] * q[j + 3];
-        s += m4[j - 4] * p[j - 4] + k4[j - 4] * q[j - 4] + m4[j] * p[j + 4] + k4[j] * q[j + 4];
-        s += m5[j - 5] * p[j - 5] + k5[j - 5] * q[j - 5] + m5[j] * p[j + 5] + k5[j] * q[j + 5];
-        y[j] = s;
+        if (s < N && f0 < f1) {
+            const int64_t base = d->rb_span[c][s] * P - j0; /* column j of this span is base + j */
+            const double *m0 = M + base, *m1 = M + nc + base, *m2 = M + 2 * nc + base, *m3 = M + 3 * nc + base,
+                         *m4 = M + 4 * nc + base, *m5 = M + 5 * nc + base;
+            const double *k0 = K + base, *k1 = K + nc + base, *k2 = K + 2 * nc + base, *k3 = K + 3 * nc + base,
+                         *k4 = K + 4 * nc + base, *k5 = K + 5 * nc + base, *c0 = cd + base;
+            for (j = f0; j < f1; j++) {
+                double t = c0[j] * q[j] + m0[j] * p[j] + k0[j] * q[j];
+                t += m1[j - 1] * p[j - 1] + k1[j - 1] * q[j - 1] + m1[j] * p[j + 1] + k1[j] * q[j + 1];
+                t += m2[j - 2] * p[j - 2] + k2[j - 2] * q[j - 2] + m2[j] * p[j + 2] + k2[j] * q[j + 2];
+                t += m3[j - 3] * p[j - 3] + k3[j - 3] * q[j - 3] + m3[j] * p[j + 3] + k3[j] * q[j + 3];
+                t += m4[j - 4] * p[j - 4] + k4[j - 4] * q[j - 4] + m4[j] * p[j + 4] + k4[j] * q[j + 4];
+                t += m5[j - 5] * p[j - 5] + k5[j - 5] * q[j - 5] + m5[j] * p[j + 5] + k5[j] * q[j + 5];
+                y[j] = t;
+            }
+        }
     }
 }
 
 /* b = K_eff^-1 b with the twisted factor (fewin.h): rows 0..m-1 eliminated downwards and rows n-1..m+5
  * upwards in the same loop (two independent chains), the separator m..m+4 solved, then both
  * back-substitutions outwards in one loop. L row j: 1/D_j, l(j, j -+ 1..5); the separator's rows are 0. */
-static void twisted_solve(const double *L, const double *iface, int64_t m, double *b, int64_t n) {
+static STEP_INLINE void twisted_solve(const double *L, const double *iface, int64_t m, double *b, int64_t n) {
     const int w = FEWIN_BW + 1;
     const int64_t nb = n - m - FEWIN_BW; /* rows of the bottom chain: nb == m or m + 1 */
     double t1 = 0, t2 = 0, t3 = 0, t4 = 0, t5 = 0, u1 = 0, u2 = 0, u3 = 0, u4 = 0, u5 = 0;
@@ -212,7 +255,7 @@ static int64_t dropper_correction(Fewin *m, double *uL) {
     return it_used;
 }
 
-static int64_t kernel(Fewin *m, int64_t n_steps, double dx_step) {
+static STEP_INLINE int64_t kernel_body(Fewin *m, int64_t n_steps, double dx_step) {
     const FewinData *d = &m->d;
     const int c = (int)m->cfg;
     const int64_t n = d->n, nk = m->n_contacts;
@@ -227,7 +270,7 @@ static int64_t kernel(Fewin *m, int64_t n_steps, double dx_step) {
             q[i] = a1 * u[i] + a4 * v[i] + a5 * acc[i];
             p[i] = a0 * u[i] + a2 * v[i] + a3 * acc[i] + alpha * q[i];
         }
-        newmark_rhs(d->M_band[c], d->KwB_band[c], d->c_diag[c], p, q, rhs, n);
+        newmark_rhs(d, c, p, q, rhs);
         for (int64_t k = 0; k < nk; k++) {
             m->xc[k] += dx_step;
             if (m->forces[k] != 0.0) {
@@ -254,6 +297,22 @@ static int64_t kernel(Fewin *m, int64_t n_steps, double dx_step) {
     }
     return bad;
 }
+
+static int64_t kernel_baseline(Fewin *m, int64_t n_steps, double dx_step) { return kernel_body(m, n_steps, dx_step); }
+
+#ifdef FEWIN_DISPATCH
+__attribute__((target("avx2"))) static int64_t kernel_avx2(Fewin *m, int64_t n_steps, double dx_step) {
+    return kernel_body(m, n_steps, dx_step);
+}
+
+static int64_t kernel(Fewin *m, int64_t n_steps, double dx_step) {
+    static int avx2 = -1; /* set once; every thread finds the same value */
+    if (avx2 < 0) avx2 = avx2_usable();
+    return avx2 ? kernel_avx2(m, n_steps, dx_step) : kernel_baseline(m, n_steps, dx_step);
+}
+#else
+static int64_t kernel(Fewin *m, int64_t n_steps, double dx_step) { return kernel_baseline(m, n_steps, dx_step); }
+#endif
 
 void fewin_place(Fewin *m, int64_t s0) {
     const FewinData *d = &m->d;

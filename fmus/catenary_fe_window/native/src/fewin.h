@@ -33,7 +33,11 @@ typedef struct {
     const double *T0_full, *e0_full;         /* (section droppers) */
     const int64_t *seg0_full;
     /* end configurations, index 2 * left_pinned + right_pinned (NULL where none) */
-    const double *M_band[4], *KwB_band[4], *c_diag[4]; /* (6, n), (6, n), (n) */
+    /* banded M, beta K_wires (lower band storage) and c_diag, each distinct span once (assembly.SpanBlocks):
+     * column j < n - 4 is rb_span[j / (4 nps)] * 4 nps + j % (4 nps), the last node's after the spans */
+    const double *rb_M[4], *rb_K[4], *rb_c[4]; /* (6, rb_n), (6, rb_n), (rb_n) */
+    const int64_t *rb_span[4];                   /* (n / (4 nps)) */
+    int64_t rb_n[4];
     /* K_eff factorised from both ends to a 5-dof separator at tw_m (assembly.TwistedFactor) */
     const double *tw_L[4], *tw_iface[4]; /* (n, 6): 1/D, l; (5, 5, 5): P_T, P_B, Q_T, Q_B, S^-1 */
     int64_t tw_m[4];

@@ -74,9 +74,12 @@ static int bind_config(FewinData *d, const StepData *sd, int c, char *err, size_
     char name[SD_NAME_BYTES];
     const int64_t n = d->n, nd = d->nd, nn = d->nn;
 #define NAME(s) (snprintf(name, sizeof(name), "%s%s", CONFIG_TAGS[c], s), name)
-    if (!(d->M_band[c] = sd_array(sd, NAME("M_band"), 'f', 2, FEWIN_BW + 1, n, err, errlen)) ||
-        !(d->KwB_band[c] = sd_array(sd, NAME("KwB_band"), 'f', 2, FEWIN_BW + 1, n, err, errlen)) ||
-        !(d->c_diag[c] = sd_array(sd, NAME("c_diag"), 'f', 1, n, 0, err, errlen)) ||
+    const int64_t P = 4 * d->nps, nspan = n / P;
+    if (sd_int(sd, NAME("rb_n"), 1, 10000000, &d->rb_n[c], err, errlen)) return -1;
+    if (!(d->rb_M[c] = sd_array(sd, NAME("rb_M"), 'f', 2, FEWIN_BW + 1, d->rb_n[c], err, errlen)) ||
+        !(d->rb_K[c] = sd_array(sd, NAME("rb_K"), 'f', 2, FEWIN_BW + 1, d->rb_n[c], err, errlen)) ||
+        !(d->rb_c[c] = sd_array(sd, NAME("rb_c"), 'f', 1, d->rb_n[c], 0, err, errlen)) ||
+        !(d->rb_span[c] = sd_array(sd, NAME("rb_span"), 'i', 1, nspan, 0, err, errlen)) ||
         !(d->tw_L[c] = sd_array(sd, NAME("tw_L"), 'f', 2, n, FEWIN_BW + 1, err, errlen)) ||
         !(d->tw_iface[c] = sd_array(sd, NAME("tw_iface"), 'f', 1, 5 * FEWIN_BW * FEWIN_BW, 0, err, errlen)) ||
         sd_int(sd, NAME("tw_m"), FEWIN_BW, 5000000, &d->tw_m[c], err, errlen) ||
@@ -95,6 +98,18 @@ static int bind_config(FewinData *d, const StepData *sd, int c, char *err, size_
     }
     {
         int64_t j;
+        const int64_t tail = n - nspan * P, blocks = (d->rb_n[c] - tail) / P;
+        if (d->rb_n[c] < tail + P || (d->rb_n[c] - tail) % P != 0) {
+            snprintf(err, errlen, "step data %srb_n = %lld is not whole spans of %lld dofs and the last node's %lld",
+                     CONFIG_TAGS[c], (long long)d->rb_n[c], (long long)P, (long long)tail);
+            return -1;
+        }
+        for (j = 0; j < nspan; j++)
+            if (d->rb_span[c][j] < 0 || d->rb_span[c][j] >= blocks) {
+                snprintf(err, errlen, "step data %srb_span[%lld] = %lld outside 0..%lld", CONFIG_TAGS[c], (long long)j,
+                         (long long)d->rb_span[c][j], (long long)(blocks - 1));
+                return -1;
+            }
         for (j = 0; j < nd; j++)
             if (d->z_lo[c][j] < 0 || d->z_hi[c][j] > n || d->z_lo[c][j] > d->z_hi[c][j]) {
                 snprintf(err, errlen, "step data %sz_lo/z_hi of dropper %lld outside 0..%lld", CONFIG_TAGS[c],
