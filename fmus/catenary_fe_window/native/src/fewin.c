@@ -81,25 +81,56 @@ static STEP_INLINE void newmark_rhs(const FewinData *d, int c, const double *p, 
 /* b = K_eff^-1 b with the twisted factor (fewin.h): rows 0..m-1 eliminated downwards and rows n-1..m+5
  * upwards in the same loop (two independent chains), the separator m..m+4 solved, then both
  * back-substitutions outwards in one loop. L row j: 1/D_j, l(j, j -+ 1..5); the separator's rows are 0. */
+/* One row of an elimination chain: x5 (the oldest of the last five values) becomes the row's value
+ * d * b - l5 x5 - l4 x4 - l3 x3 - l2 x2 - l1 x1 (x1 the newest; the separate last product keeps the
+ * chain one multiply and one subtraction long). The unrolled loops rotate the names, not the values. */
+#define CHAIN(d, bj, l5, l4, l3, l2, l1, x5, x4, x3, x2, x1)                                                           \
+    do {                                                                                                               \
+        x5 = (d) * (bj) - (l5) * x5 - (l4) * x4 - (l3) * x3 - (l2) * x2;                                               \
+        x5 = x5 - (l1) * x1;                                                                                           \
+    } while (0)
+/* forward rows: top row k reads its own row of L, bottom row i = n - 1 - k its own */
+#define FWD(k, T5, T4, T3, T2, T1, U5, U4, U3, U2, U1)                                                                 \
+    do {                                                                                                               \
+        const double *l_ = L + (k) * w, *r_ = L + (n - 1 - (k)) * w;                                                   \
+        CHAIN(1.0, b[k], l_[5], l_[4], l_[3], l_[2], l_[1], T5, T4, T3, T2, T1);                                       \
+        CHAIN(1.0, b[n - 1 - (k)], r_[5], r_[4], r_[3], r_[2], r_[1], U5, U4, U3, U2, U1);                             \
+        b[k] = T5;                                                                                                     \
+        b[n - 1 - (k)] = U5;                                                                                           \
+    } while (0)
+/* backward rows: top row j = m - 1 - k and bottom row i = m + 5 + k read the columns of L below/above */
+#define BWD(k, T5, T4, T3, T2, T1, U5, U4, U3, U2, U1)                                                                 \
+    do {                                                                                                               \
+        const int64_t j_ = m - 1 - (k), i_ = m + FEWIN_BW + (k);                                                       \
+        CHAIN(L[j_ * w], b[j_], L[(j_ + 5) * w + 5], L[(j_ + 4) * w + 4], L[(j_ + 3) * w + 3], L[(j_ + 2) * w + 2],    \
+              L[(j_ + 1) * w + 1], T5, T4, T3, T2, T1);                                                                \
+        CHAIN(L[i_ * w], b[i_], L[(i_ - 5) * w + 5], L[(i_ - 4) * w + 4], L[(i_ - 3) * w + 3], L[(i_ - 2) * w + 2],    \
+              L[(i_ - 1) * w + 1], U5, U4, U3, U2, U1);                                                                \
+        b[j_] = T5;                                                                                                    \
+        b[i_] = U5;                                                                                                    \
+    } while (0)
+
 static STEP_INLINE void twisted_solve(const double *L, const double *iface, int64_t m, double *b, int64_t n) {
     const int w = FEWIN_BW + 1;
     const int64_t nb = n - m - FEWIN_BW; /* rows of the bottom chain: nb == m or m + 1 */
-    double t1 = 0, t2 = 0, t3 = 0, t4 = 0, t5 = 0, u1 = 0, u2 = 0, u3 = 0, u4 = 0, u5 = 0;
+    double t1 = 0, t2 = 0, t3 = 0, t4 = 0, t5 = 0, u1 = 0, u2 = 0, u3 = 0, u4 = 0, u5 = 0, tmp;
     int64_t k;
-    for (k = 0; k < nb; k++) {
-        const int64_t i = n - 1 - k;
-        const double *r = L + i * w;
-        double s = b[i] - r[5] * u5 - r[4] * u4 - r[3] * u3 - r[2] * u2;
-        s = s - r[1] * u1;
-        b[i] = s;
-        u5 = u4; u4 = u3; u3 = u2; u2 = u1; u1 = s;
-        if (k < m) {
-            const double *l = L + k * w;
-            double st = b[k] - l[5] * t5 - l[4] * t4 - l[3] * t3 - l[2] * t2;
-            st = st - l[1] * t1;
-            b[k] = st;
-            t5 = t4; t4 = t3; t3 = t2; t2 = t1; t1 = st;
-        }
+    for (k = 0; k + 5 <= m; k += 5) {
+        FWD(k, t5, t4, t3, t2, t1, u5, u4, u3, u2, u1);
+        FWD(k + 1, t4, t3, t2, t1, t5, u4, u3, u2, u1, u5);
+        FWD(k + 2, t3, t2, t1, t5, t4, u3, u2, u1, u5, u4);
+        FWD(k + 3, t2, t1, t5, t4, t3, u2, u1, u5, u4, u3);
+        FWD(k + 4, t1, t5, t4, t3, t2, u1, u5, u4, u3, u2);
+    }
+    for (; k < m; k++) {
+        FWD(k, t5, t4, t3, t2, t1, u5, u4, u3, u2, u1);
+        tmp = t5; t5 = t4; t4 = t3; t3 = t2; t2 = t1; t1 = tmp;
+        tmp = u5; u5 = u4; u4 = u3; u3 = u2; u2 = u1; u1 = tmp;
+    }
+    if (nb > m) { /* the bottom's row next to the separator */
+        const double *r = L + (m + FEWIN_BW) * w;
+        CHAIN(1.0, b[m + FEWIN_BW], r[5], r[4], r[3], r[2], r[1], u5, u4, u3, u2, u1);
+        b[m + FEWIN_BW] = u5;
     }
     {
         const double *PT = iface, *PB = iface + 25, *QT = iface + 50, *QB = iface + 75, *Si = iface + 100;
@@ -125,23 +156,29 @@ static STEP_INLINE void twisted_solve(const double *L, const double *iface, int6
     }
     t1 = b[m]; t2 = b[m + 1]; t3 = b[m + 2]; t4 = b[m + 3]; t5 = b[m + 4];
     u1 = b[m + 4]; u2 = b[m + 3]; u3 = b[m + 2]; u4 = b[m + 1]; u5 = b[m];
-    for (k = 0; k < nb; k++) {
-        const int64_t i = m + FEWIN_BW + k;
-        double s = L[i * w] * b[i] - L[(i - 5) * w + 5] * u5 - L[(i - 4) * w + 4] * u4 - L[(i - 3) * w + 3] * u3 -
-                   L[(i - 2) * w + 2] * u2;
-        s = s - L[(i - 1) * w + 1] * u1;
-        b[i] = s;
-        u5 = u4; u4 = u3; u3 = u2; u2 = u1; u1 = s;
-        if (k < m) {
-            const int64_t j = m - 1 - k;
-            double st = L[j * w] * b[j] - L[(j + 5) * w + 5] * t5 - L[(j + 4) * w + 4] * t4 -
-                        L[(j + 3) * w + 3] * t3 - L[(j + 2) * w + 2] * t2;
-            st = st - L[(j + 1) * w + 1] * t1;
-            b[j] = st;
-            t5 = t4; t4 = t3; t3 = t2; t2 = t1; t1 = st;
-        }
+    for (k = 0; k + 5 <= m; k += 5) {
+        BWD(k, t5, t4, t3, t2, t1, u5, u4, u3, u2, u1);
+        BWD(k + 1, t4, t3, t2, t1, t5, u4, u3, u2, u1, u5);
+        BWD(k + 2, t3, t2, t1, t5, t4, u3, u2, u1, u5, u4);
+        BWD(k + 3, t2, t1, t5, t4, t3, u2, u1, u5, u4, u3);
+        BWD(k + 4, t1, t5, t4, t3, t2, u1, u5, u4, u3, u2);
+    }
+    for (; k < m; k++) {
+        BWD(k, t5, t4, t3, t2, t1, u5, u4, u3, u2, u1);
+        tmp = t5; t5 = t4; t4 = t3; t3 = t2; t2 = t1; t1 = tmp;
+        tmp = u5; u5 = u4; u4 = u3; u3 = u2; u2 = u1; u1 = tmp;
+    }
+    if (nb > m) { /* the bottom's last row */
+        const int64_t i = n - 1;
+        CHAIN(L[i * w], b[i], L[(i - 5) * w + 5], L[(i - 4) * w + 4], L[(i - 3) * w + 3], L[(i - 2) * w + 2],
+              L[(i - 1) * w + 1], u5, u4, u3, u2, u1);
+        b[i] = u5;
     }
 }
+
+#undef CHAIN
+#undef FWD
+#undef BWD
 
 static int64_t locate(const double *xn, int64_t nn, double x) {
     int64_t lo = 0, hi = nn - 1;
