@@ -19,6 +19,7 @@ per step (what the FMU's doStep does); best of several repeats, as a fraction of
     python benchmarks/bench_fe_window.py --fmu                # doStep through fmpy, per step (fe-window and fe)
     python benchmarks/bench_fe_window.py --native             # the C step core against the numba kernel
     python benchmarks/bench_fe_window.py --native-fmu         # the native FMU: doStep from the C importer, fmpy
+    python benchmarks/bench_fe_window.py --native-fmu --instructions   # and its instructions per doStep
     python benchmarks/bench_fe_window.py --reflection         # wave packet at a window end, dashpot scales
     python benchmarks/bench_fe_window.py --section-end        # a section end ahead (12 vs 16 spans), EN 50318 starts
     python benchmarks/bench_fe_window.py --two-pantographs    # two pantographs in one window, through the master
@@ -46,6 +47,9 @@ from fmus.pantograph_lumped.parameters import preset as pantograph_preset
 from orchestrator import stats
 
 STEP = 0.5e-3
+# the native window's doStep as shares of the 0.5 ms budget: the board also runs the rig's I/O, the
+# pantograph's safety and the logging in the same step
+GOALS = {"median": 0.1, "p99": 0.15, "max": 0.2}
 
 
 def coupled(cat, speed: float, x_end: float, pantograph: str = "3mass-hs") -> dict:
@@ -153,11 +157,14 @@ def fmu_cost(name: str, steps: int, speed: float = 300 / 3.6) -> dict:
             "shift_max_ms": float(ms[shift].max()) if shift.any() else float("nan"), "shift_steps": int(shift.sum())}
 
 
-def native_fmu_cost(spans: int, ahead: int, element: float, steps: int, repeats: int = 200) -> dict:
+def native_fmu_cost(spans: int, ahead: int, element: float, steps: int, repeats: int = 200,
+                    instructions: bool = False) -> dict:
     """catenary_fe_window_native on C270 (0.5 ms step), doStep wall time from the C importer (tests/c/importer.c,
     dlopen, empty environment, no Python): median, p99, max over `steps` steps of the default experiment and the
     median of `repeats` repetitions of a first step that shifts the window (x_start a quarter of a step's travel
-    before the shift point); also the allocations counted inside fmi2DoStep."""
+    before the shift point); also the allocations counted inside fmi2DoStep. With `instructions`, the
+    instructions executed inside fmi2DoStep counted by valgrind's callgrind (independent of the machine's load):
+    per regular step (1000 steps) and per shifting step (100 repetitions of the first step)."""
     import re
     import subprocess
     import tempfile
@@ -185,13 +192,24 @@ def native_fmu_cost(spans: int, ahead: int, element: float, steps: int, repeats:
         proc = subprocess.run(["/usr/bin/env", "-i", str(exe), str(unz), repr(steps * STEP), repr(STEP), str(repeats)],
                               capture_output=True, text=True, check=True)
         n = int(nb.model(overrides=over).arrays["n"])
+        counts = {}
+        if instructions:
+            def collected(stop: float, rep: int) -> int:
+                out = subprocess.run(["valgrind", "--tool=callgrind", "--toggle-collect=fmi2DoStep",
+                                      f"--callgrind-out-file={tmp / 'cg.out'}", str(exe), str(unz), repr(stop),
+                                      repr(STEP), str(rep)], capture_output=True, text=True, check=True).stderr
+                return int(re.search(r"Collected : (\d+)", out).group(1))
+
+            one = collected(STEP, 0)
+            counts = {"instructions_per_step": (collected(1000 * STEP, 0) - one) / 999,
+                      "instructions_shift_step": (collected(STEP, 100) - one) / 100}
 
     def grab(label):
         return float(re.search(label + r": ([0-9.]+)", proc.stderr).group(1)) * 1e-3
 
     return {"dofs": n, "median_ms": grab("median us per fmi2DoStep"), "p99_ms": grab("p99 us per fmi2DoStep"),
             "max_ms": grab("max us per fmi2DoStep"), "shift_ms": grab("first step median us"),
-            "allocations": int(re.search(r"calls during fmi2DoStep: (\d+)", proc.stderr).group(1))}
+            "allocations": int(re.search(r"calls during fmi2DoStep: (\d+)", proc.stderr).group(1)), **counts}
 
 
 def pulse_response(cat, n: int) -> np.ndarray:
@@ -326,6 +344,8 @@ def main(argv=None) -> int:
     ap.add_argument("--fmu", action="store_true", help="doStep through fmpy per step (fe-window and fe)")
     ap.add_argument("--native-fmu", action="store_true",
                     help="catenary_fe_window_native: doStep from the C importer (and through fmpy)")
+    ap.add_argument("--instructions", action="store_true",
+                    help="with --native-fmu: instructions per doStep counted by valgrind's callgrind")
     ap.add_argument("--lines", action="store_true", help="the recommended window on other lines")
     ap.add_argument("--spans", type=int, default=WindowParameters.window_spans)
     ap.add_argument("--ahead", type=int, default=WindowParameters.spans_ahead)
@@ -377,12 +397,25 @@ def main(argv=None) -> int:
               f"({best['numba'] / 0.5:.3f}); shifts {m.shifts}")
         return 0
     if a.native_fmu:
-        c = native_fmu_cost(a.spans, a.ahead, a.element, a.steps)
+        import os
+        import shutil
+        c = native_fmu_cost(a.spans, a.ahead, a.element, a.steps, instructions=a.instructions)
         print(f"catenary_fe_window_native, window {a.spans}/{a.ahead}, {a.element:g} m, {c['dofs']} dofs, C importer "
               f"(wall, {a.steps} steps of 0.5 ms): median {c['median_ms']:.4f} ms ({c['median_ms'] / 0.5:.3f} of "
               f"0.5 ms), p99 {c['p99_ms']:.4f} ms ({c['p99_ms'] / 0.5:.3f}), max {c['max_ms']:.4f} ms "
               f"({c['max_ms'] / 0.5:.3f}); a shifting step alone {c['shift_ms']:.4f} ms ({c['shift_ms'] / 0.5:.3f}); "
               f"allocations in doStep {c['allocations']}")
+        goals = {"median": (c["median_ms"], GOALS["median"]), "p99": (c["p99_ms"], GOALS["p99"]),
+                 "max": (c["max_ms"], GOALS["max"]), "shifting step": (c["shift_ms"], GOALS["max"])}
+        print("  against the goals (share of 0.5 ms): " + ", ".join(
+            f"{k} {v / 0.5:.3f} {'<=' if v / 0.5 <= g else '>'} {g:g}" for k, (v, g) in goals.items())
+              + f" (load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores: p99 and max are the machine's "
+                "while other processes share its cores)")
+        if a.instructions:
+            print(f"  instructions inside fmi2DoStep (callgrind): {c['instructions_per_step']:,.0f} per step, "
+                  f"{c['instructions_shift_step']:,.0f} on a shifting step")
+        elif shutil.which("valgrind"):
+            print("  (--instructions counts the instructions per doStep with callgrind, independent of the load)")
         f = fmu_cost("catenary_fe_window_native", a.steps)
         print(f"catenary_fe_window_native doStep through fmpy (wall, {a.steps} steps, {f['shift_steps']} support "
               f"crossings): median {f['median_ms']:.4f} ms ({f['median_ms'] / 0.5:.3f} of 0.5 ms), p99 "
