@@ -26,13 +26,6 @@ static int avx2_usable(void) {
 #define STEP_INLINE inline
 #endif
 
-/* Column of dof j in the span blocks of configuration c (fewin.h). */
-static int64_t rb_col(const FewinData *d, int c, int64_t j) {
-    const int64_t P = 4 * d->nps, N = d->n / P;
-    if (j < N * P) return d->rb_span[c][j / P] * P + j % P;
-    return d->rb_n[c] - (d->n - j);
-}
-
 /* y = c q + M p + K q, M and K symmetric in lower band storage (row i: entry (j + i, j) at column j),
  * each row summed in one pass over its 11 entries; the rows of a span away from its ends read one
  * block of the span blocks and vectorise, the few others look their columns up. */
@@ -43,16 +36,18 @@ static STEP_INLINE void newmark_rhs(const FewinData *d, int c, const double *p, 
     for (s = 0; s <= N; s++) {
         const int64_t j0 = s * P, j1 = s < N ? j0 + P : n;
         const int64_t f0 = j0 + w, f1 = s < N && j1 <= n - w ? j1 : j1 - w; /* the fast rows */
+        /* column of dof j0 in the blocks, and of dof j0 - P (the span before) */
+        const int64_t o0 = s < N ? d->rb_span[c][s] * P : nc - (n - j0), ob = s > 0 ? d->rb_span[c][s - 1] * P : 0;
         for (j = j0; j < j1; j++) {
             double t;
             int64_t o;
             if (j == f0 && f0 < f1) j = f1; /* the fast rows below */
             if (j >= j1) break;
-            o = rb_col(d, c, j);
+            o = o0 + (j - j0);
             t = cd[o] * q[j] + M[o] * p[j] + K[o] * q[j];
             for (int64_t i = 1; i <= w; i++) {
                 if (j - i >= 0) {
-                    const int64_t b = rb_col(d, c, j - i);
+                    const int64_t b = j - i >= j0 ? o - i : ob + (j - i - (j0 - P));
                     t += M[i * nc + b] * p[j - i] + K[i * nc + b] * q[j - i];
                 }
                 if (j + i < n) t += M[i * nc + o] * p[j + i] + K[i * nc + o] * q[j + i];
