@@ -107,7 +107,8 @@ def default_configs(span: float = 57.0, reduced: bool = False) -> list[Config]:
     cfgs.append(Config("limit", 5, 1520, 1520))  # beyond the bound: reported as refused
     # the modal model's absorbing window ends (fmus/catenary_modal/README.md, "Shift schemes")
     absorbing = ((3, 115, 75), (3, 342, 228), (5, 570, 380)) if reduced else (
-        (3, 115, 75), (3, 342, 228), (3, 456, 304), (4, 304, 203), (4, 456, 304), (5, 380, 253), (5, 570, 380))
+        (3, 115, 75), (3, 342, 228), (3, 456, 304), (4, 304, 203), (4, 456, 304), (4, 570, 380), (4, 684, 456),
+        (5, 380, 253), (5, 570, 380))
     cfgs += [Config("absorbing", ns, nc, nm, scheme="absorbing") for ns, nc, nm in absorbing]
     # the FE moving window (benchmarks/bench_fe_window.py --sweep recommends 7 spans, 3 ahead, 0.25 m)
     cfgs += [Config("window", ns, 0, 0, model="fe-window", ahead=na, element=h)

@@ -48,7 +48,7 @@ class Fewin(ctypes.Structure):
                 ("time", F), ("x_train", F), ("speed", F), ("forces", F * MAX_CONTACTS)] + \
                [(name, P) for name in ("u", "v", "acc", "seg", "zs_w", "zs_t", "T0", "e0", "seg0", "rhs", "p", "q",
                                        "wA", "wg", "widx")] + \
-               [("xc", F * MAX_CONTACTS)]
+               [("xc", F * MAX_CONTACTS), ("nonfinite", I64)]
 
 
 def _compiler() -> str:

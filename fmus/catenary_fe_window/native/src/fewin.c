@@ -2,6 +2,7 @@
  * the numba kernels', so the two agree to round-off). */
 #include "fewin.h"
 
+#include <float.h>
 #include <math.h>
 
 #define TINY 1e-100 /* below this a state value is flushed to zero (subnormal guard) */
@@ -297,6 +298,7 @@ static STEP_INLINE int64_t kernel_body(Fewin *m, int64_t n_steps, double dx_step
     double *u = m->u, *v = m->v, *acc = m->acc, *rhs = m->rhs, *p = m->p, *q = m->q;
     double N[4];
     int64_t bad = 0;
+    int nonfinite = 0;
     for (int64_t step = 0; step < n_steps; step++) {
         for (int64_t i = 0; i < n; i++) {
             q[i] = a1 * u[i] + a4 * v[i] + a5 * acc[i];
@@ -315,6 +317,7 @@ static STEP_INLINE int64_t kernel_body(Fewin *m, int64_t n_steps, double dx_step
         }
         twisted_solve(d->tw_L[c], d->tw_iface[c], d->tw_m[c], rhs, n);
         if (dropper_correction(m, rhs) > d->max_it) bad++;
+        nonfinite = 0; /* no early exit: the loop vectorises */
         for (int64_t i = 0; i < n; i++) {
             double a_new = a0 * (rhs[i] - u[i]) - a2 * v[i] - a3 * acc[i];
             double v_new = v[i] + (dt - gamma_dt) * acc[i] + gamma_dt * a_new;
@@ -322,11 +325,13 @@ static STEP_INLINE int64_t kernel_body(Fewin *m, int64_t n_steps, double dx_step
             if (fabs(u_new) < TINY) u_new = 0.0;
             if (fabs(v_new) < TINY) v_new = 0.0;
             if (fabs(a_new) < TINY) a_new = 0.0;
+            nonfinite |= !(fabs(u_new) <= DBL_MAX);
             u[i] = u_new;
             v[i] = v_new;
             acc[i] = a_new;
         }
     }
+    m->nonfinite = nonfinite;
     return bad;
 }
 
@@ -391,6 +396,7 @@ int64_t fewin_advance(Fewin *m, int64_t n_sub, double speed, const double *force
     int64_t bad = 0, left = n_sub;
     for (int64_t k = 0; k < m->n_contacts; k++) m->forces[k] = forces[k];
     m->speed = speed;
+    m->nonfinite = 0;
     while (left > 0) {
         int64_t steps = left;
         if (m->s0 < d->max_start_span && dx_step > 0.0) {

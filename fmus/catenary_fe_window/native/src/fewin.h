@@ -65,6 +65,7 @@ typedef struct {
     double *wA, *wg;     /* (nd, nd), (nd) */
     int64_t *widx;       /* (nd) */
     double xc[FEWIN_MAX_CONTACTS];
+    int64_t nonfinite; /* the last fewin_advance left a displacement that is not finite */
 } Fewin;
 
 /* Window whose first span is s0: static slices and end configuration (state untouched). */
@@ -75,7 +76,7 @@ int64_t fewin_start_span(const Fewin *m, double x_lead);
 void fewin_shift(Fewin *m);
 /* Advance n_sub internal steps with speed and forces (n_contacts values) held; shifts where the
  * leading contact point crosses a support. Returns the steps whose dropper iterations did not
- * converge. Inputs are checked by the caller. */
+ * converge; sets nonfinite when the displacements are no longer finite. Inputs are checked by the caller. */
 int64_t fewin_advance(Fewin *m, int64_t n_sub, double speed, const double *forces);
 /* Contact-wire height and its rate under the moving contact points (z, vz: n_contacts values). */
 void fewin_contact_outputs(const Fewin *m, double *z, double *vz);

@@ -5,7 +5,6 @@
 #include "fewin.h"
 #include "fmu_model.h"
 
-#include <float.h>
 #include <math.h>
 #include <stdio.h>
 #include <string.h>
@@ -308,11 +307,7 @@ int CFG_PREFIX(model_advance)(void *model, FmuValues *v, long n_sub) {
         if (!isfinite(v->r.contact_force[k])) return ERR_FORCE + (int)k;
     if (w->x_train + w->off_max + (double)n_sub * (speed * d->step) > d->x_max + 1e-9) return ERR_END;
     fewin_advance(w, (int64_t)n_sub, speed, v->r.contact_force);
-    {
-        int bad = 0; /* no early exit: the loop vectorises */
-        for (k = 0; k < d->n; k++) bad |= !(fabs(w->u[k]) <= DBL_MAX);
-        if (bad) return ERR_NOT_FINITE;
-    }
+    if (w->nonfinite) return ERR_NOT_FINITE;
     outputs(m, v);
     return 0;
 }
