@@ -30,9 +30,10 @@ static int avx2_usable(void) {
 /* y = c q + M p + K q, M and K symmetric in lower band storage (row i: entry (j + i, j) at column j),
  * each row summed in one pass over its 11 entries; the rows of a span away from its ends read one
  * block of the span blocks and vectorise, the few others look their columns up. */
-static STEP_INLINE void newmark_rhs(const FewinData *d, int c, const double *p, const double *q, double *y) {
+static STEP_INLINE void newmark_rhs(const FewinData *d, int c, const double *restrict p, const double *restrict q,
+                                     double *restrict y) {
     const int64_t w = FEWIN_BW, n = d->n, P = 4 * d->nps, N = n / P, nc = d->rb_n[c];
-    const double *M = d->rb_M[c], *K = d->rb_K[c], *cd = d->rb_c[c];
+    const double *restrict M = d->rb_M[c], *restrict K = d->rb_K[c], *restrict cd = d->rb_c[c];
     int64_t s, j;
     for (s = 0; s <= N; s++) {
         const int64_t j0 = s * P, j1 = s < N ? j0 + P : n;
@@ -57,10 +58,12 @@ static STEP_INLINE void newmark_rhs(const FewinData *d, int c, const double *p, 
         }
         if (s < N && f0 < f1) {
             const int64_t base = d->rb_span[c][s] * P - j0; /* column j of this span is base + j */
-            const double *m0 = M + base, *m1 = M + nc + base, *m2 = M + 2 * nc + base, *m3 = M + 3 * nc + base,
-                         *m4 = M + 4 * nc + base, *m5 = M + 5 * nc + base;
-            const double *k0 = K + base, *k1 = K + nc + base, *k2 = K + 2 * nc + base, *k3 = K + 3 * nc + base,
-                         *k4 = K + 4 * nc + base, *k5 = K + 5 * nc + base, *c0 = cd + base;
+            const double *restrict m0 = M + base, *restrict m1 = M + nc + base, *restrict m2 = M + 2 * nc + base,
+                         *restrict m3 = M + 3 * nc + base, *restrict m4 = M + 4 * nc + base,
+                         *restrict m5 = M + 5 * nc + base;
+            const double *restrict k0 = K + base, *restrict k1 = K + nc + base, *restrict k2 = K + 2 * nc + base,
+                         *restrict k3 = K + 3 * nc + base, *restrict k4 = K + 4 * nc + base,
+                         *restrict k5 = K + 5 * nc + base, *restrict c0 = cd + base;
             for (j = f0; j < f1; j++) {
                 double t = c0[j] * q[j] + m0[j] * p[j] + k0[j] * q[j];
                 t += m1[j - 1] * p[j - 1] + k1[j - 1] * q[j - 1] + m1[j] * p[j + 1] + k1[j] * q[j + 1];
@@ -295,7 +298,8 @@ static STEP_INLINE int64_t kernel_body(Fewin *m, int64_t n_steps, double dx_step
     const double a0 = d->a[0], a1 = d->a[1], a2 = d->a[2], a3 = d->a[3], a4 = d->a[4], a5 = d->a[5];
     const double gamma_dt = a1 / a0, dt = a2 / a0, alpha = d->alpha;
     const int64_t *dw = d->dw[c], *dtt = d->dt[c];
-    double *u = m->u, *v = m->v, *acc = m->acc, *rhs = m->rhs, *p = m->p, *q = m->q;
+    double *restrict u = m->u, *restrict v = m->v, *restrict acc = m->acc, *restrict rhs = m->rhs,
+                    *restrict p = m->p, *restrict q = m->q;
     double N[4];
     int64_t bad = 0;
     int nonfinite = 0;
