@@ -61,3 +61,49 @@ def test_c_core_steps_as_the_numba_kernel(lib, fe, window):
         assert configs == {(True, False), (False, False), (False, True)}
     np.testing.assert_allclose(c.u, m.u, rtol=0, atol=1e-10 * np.abs(m.u).max())
     np.testing.assert_array_equal(c.seg, m.seg)
+
+
+def _twisted_solve(tf, b):
+    """The C step's solve (fewin.c: twisted_solve) written out in numpy, row by row."""
+    L, m, n = tf.L, tf.m, b.size
+    x = b.copy()
+    for j in range(m):  # top chain downwards, bottom chain upwards
+        x[j] -= sum(L[j, i] * x[j - i] for i in range(1, 6) if j - i >= 0)
+    for j in range(n - 1, m + 4, -1):
+        x[j] -= sum(L[j, i] * x[j + i] for i in range(1, 6) if j + i < n)
+    PT, PB, QT, QB, Si = tf.iface
+    x[m:m + 5] = Si @ (x[m:m + 5] - PT @ x[m - 5:m] - PB @ x[m + 5:m + 10])
+    x[m - 5:m] -= QT @ x[m:m + 5]
+    x[m + 5:m + 10] -= QB @ x[m:m + 5]
+    for j in range(m - 1, -1, -1):
+        x[j] = L[j, 0] * x[j] - sum(L[j + i, i] * x[j + i] for i in range(1, 6))
+    for j in range(m + 5, n):
+        x[j] = L[j, 0] * x[j] - sum(L[j - i, i] * x[j - i] for i in range(1, 6))
+    return x
+
+
+@pytest.mark.parametrize("ends", ["absorbing", "pinned"])
+def test_the_c_steps_step_data_are_k_eff_and_the_bands_rearranged(ends):
+    """The twisted factor solves K_eff x = b as the FE kernel's banded Cholesky does (to round-off, for every
+    end configuration the window reaches), and the span blocks hold M, beta K_wires and c bit for bit (spans
+    share a block only where they are equal bit for bit)."""
+    from fmus.catenary_fe.kernels_loader import kernels
+
+    line = preset("c270").with_overrides(n_spans=6)
+    m = FEWindowCatenary(line, FEParameters(element_length=1.0), WindowParameters(window_spans=4, spans_ahead=1,
+                                                                                   window_ends=ends))
+    sysw = m.system
+    P = 4 * sysw.nodes_per_span
+    rng = np.random.default_rng(7)
+    assert len(sysw.configs) == (3 if ends == "absorbing" else 1)
+    for cfg in sysw.configs.values():
+        ig, tf, rb = cfg.integ, cfg.twisted, cfg.blocks
+        assert sysw.n - tf.m - 5 in (tf.m, tf.m + 1)
+        b = rng.standard_normal(sysw.n)
+        ref = b.copy()
+        kernels().band_cho_solve(ig.chol, ref)
+        assert np.max(np.abs(_twisted_solve(tf, b) - ref)) <= 1e-12 * np.max(np.abs(ref))
+        cols = np.concatenate([rb.span_of[s] * P + np.arange(P) for s in range(rb.span_of.size)]
+                              + [rb.c.size - 4 + np.arange(4)])
+        assert np.array_equal(rb.M[:, cols], ig.M_band) and np.array_equal(rb.K[:, cols], ig.KwB_band)
+        assert np.array_equal(rb.c[cols], ig.c_diag)
