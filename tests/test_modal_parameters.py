@@ -22,8 +22,8 @@ def test_presets_are_table_2():
         lc, lm = p.min_wavelengths()  # eq. 9
         assert lm == pytest.approx(lam_m, abs=0.01) and lc == pytest.approx(lam_c, abs=0.01)
         assert p.shift_scheme == "classic"  # the paper's shift forward
-    rt = ModalParameters.preset("rt-best")  # the sweep's recommendation: 3 spans, absorbing window ends
-    assert (rt.n_spans, rt.n_modes_messenger, rt.n_modes_contact, rt.shift_scheme) == (3, 228, 342, "absorbing")
+    rt = ModalParameters.preset("rt-best")  # the sweep's recommendation: 4 spans, absorbing window ends
+    assert (rt.n_spans, rt.n_modes_messenger, rt.n_modes_contact, rt.shift_scheme) == (4, 304, 456, "absorbing")
     assert ModalParameters.preset("5S-75-115").shift == "tum"  # alias, case-insensitive
     assert ModalParameters.preset("5s-75-115-tms").shift_position == pytest.approx(3.5 * 57)
     assert ModalParameters.preset("3s-75-115").shift_position == pytest.approx(2 * 57)

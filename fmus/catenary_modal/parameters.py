@@ -59,14 +59,15 @@ PRESETS: dict[str, tuple[int, int, int, str, str]] = {
     "5s-75-115-tms": (5, 75, 115, "tms", "classic"),
     "5s-50-135": (5, 50, 135, "tum", "classic"),
     # The recommended real-time model, from the convergence sweep against FE (`catenary-hil paper
-    # --sweep`): C270, 3mass-hs, 300 km/h, banded force r.m.s. +0.9 / +5.3 / +2.5 % to FE in
-    # 0-2 / 7-18 / 0-20 Hz; 570 coordinates, shift step about 0.3 of the 0.5 ms budget (native C).
-    "rt-best": (3, 228, 342, "tum", "absorbing"),
+    # --sweep`, with the dropper clamp masses): C270, 3mass-hs, 300 km/h, banded force r.m.s. +1.9 /
+    # +2.7 / +0.6 % to FE in 0-2 / 7-18 / 0-20 Hz, the smallest worst band of the 3-5 span windows that
+    # fit the 0.5 ms budget (none reaches 2 % in every band); 760 coordinates on 4 spans.
+    "rt-best": (4, 304, 456, "tum", "absorbing"),
 }
 ALIASES = {"5s-75-115": "5s-75-115-tum"}
 DEFAULT_PRESET = "3s-75-115"
 
-# Largest modal basis per wire: about six times the largest preset's (rt-best, Nc = 342); the step
+# Largest modal basis per wire: about four times the largest preset's (rt-best, Nc = 456); the step
 # data hold dense N x N shift matrices (32 MB each at N = 2000), checked before any is built.
 MAX_MODES = 2000
 MIN_SPANS, MAX_SPANS = 3, 5  # paper section 3.2: "a minimum of three and a maximum of five spans"
