@@ -13,6 +13,8 @@ of the semi-infinite tensioned string beyond it (T w_x = rho A c w_x = sqrt(T rh
 wave leaving the window); an end that is the section's own is pinned as in the FE model (its
 deflections decoupled: zero rows and columns in M, K, C and a unit diagonal in K, so they stay
 zero). Up to four end configurations (absorbing/pinned at each end) are factorised once.
+For the C step each also carries K_eff factorised from both ends (`TwistedFactor`) and its bands
+stored span by span (`SpanBlocks`).
 
 The static design is the FE model's (`design_statics`) on the whole section, so that the static
 contact-wire profile, dropper tensions and elongations under the window are the full model's at

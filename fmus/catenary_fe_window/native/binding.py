@@ -2,8 +2,9 @@
 
 `compile_library(out_dir)` builds src/fewin.c into a shared library with the C compiler in
 $CATENARY_HIL_CC, else gcc, cc or clang (C99, warnings are errors). `NativeWindow(model, lib)`
-points the C structs at the model's step data (matrices, factor, dropper influence, static
-design: the arrays the numba kernel steps, nothing recomputed) and allocates the C side's state
+points the C structs at the model's step data (the assembly's span blocks of M, beta K_wires and c,
+its twisted factor of K_eff, the dropper influence and static design; nothing recomputed here) and
+allocates the C side's state
 and work arrays once, here; the C step never allocates. It starts from the model's state and
 then steps on its own, so the two can be compared step by step.
 """
