@@ -2,8 +2,9 @@
 
 `compile_library(out_dir)` builds src/fewin.c into a shared library with the C compiler in
 $CATENARY_HIL_CC, else gcc, cc or clang (C99, warnings are errors). `NativeWindow(model, lib)`
-points the C structs at the model's step data (matrices, factor, dropper influence, static
-design: the arrays the numba kernel steps, nothing recomputed) and allocates the C side's state
+points the C structs at the model's step data (the assembly's span blocks of M, beta K_wires and c,
+its twisted factor of K_eff, the dropper influence and static design; nothing recomputed here) and
+allocates the C side's state
 and work arrays once, here; the C step never allocates. It starts from the model's state and
 then steps on its own, so the two can be compared step by step.
 """
@@ -36,8 +37,9 @@ class FewinData(ctypes.Structure):
                [("a", F * 6)] + \
                [(name, P) for name in ("xn", "drop_c", "drop_m", "kj", "eb", "Fb", "ks", "zs_w_full", "zs_t_full",
                                        "T0_full", "e0_full", "seg0_full")] + \
-               [(name, P * 4) for name in ("M_band", "KwB_band", "c_diag", "chol_R", "chol_C", "chol_invd", "Z", "G",
-                                           "z_lo", "z_hi", "dw", "dt")] + \
+               [(name, P * 4) for name in ("rb_M", "rb_K", "rb_c", "rb_span")] + [("rb_n", I64 * 4)] + \
+               [(name, P * 4) for name in ("tw_L", "tw_iface")] + [("tw_m", I64 * 4)] + \
+               [(name, P * 4) for name in ("Z", "G", "z_lo", "z_hi", "dw", "dt")] + \
                [("pinned_ends", I64)]
 
 
@@ -47,7 +49,7 @@ class Fewin(ctypes.Structure):
                 ("time", F), ("x_train", F), ("speed", F), ("forces", F * MAX_CONTACTS)] + \
                [(name, P) for name in ("u", "v", "acc", "seg", "zs_w", "zs_t", "T0", "e0", "seg0", "rhs", "p", "q",
                                        "wA", "wg", "widx")] + \
-               [("xc", F * MAX_CONTACTS)]
+               [("xc", F * MAX_CONTACTS), ("nonfinite", I64)]
 
 
 def _compiler() -> str:
@@ -111,10 +113,11 @@ class NativeWindow:
         for (left, right), cfg in sysw.configs.items():
             c, ig = 2 * int(left) + int(right), cfg.integ
             d.a[:] = list(ig.a)
-            for name, a, t in (("M_band", ig.M_band, np.float64), ("KwB_band", ig.KwB_band, np.float64),
-                               ("c_diag", ig.c_diag, np.float64), ("chol_R", ig.chol_R, np.float64),
-                               ("chol_C", ig.chol_C, np.float64), ("chol_invd", ig.chol_invd, np.float64),
-                               ("Z", ig.Z, np.float64), ("G", ig.G, np.float64), ("z_lo", ig.z_lo, np.int64),
+            d.tw_m[c], d.rb_n[c] = cfg.twisted.m, cfg.blocks.c.size
+            rb = cfg.blocks
+            for name, a, t in (("rb_M", rb.M, np.float64), ("rb_K", rb.K, np.float64), ("rb_c", rb.c, np.float64),
+                               ("rb_span", rb.span_of, np.int64), ("tw_L", cfg.twisted.L, np.float64),
+                               ("tw_iface", cfg.twisted.iface, np.float64), ("Z", ig.Z, np.float64), ("G", ig.G, np.float64), ("z_lo", ig.z_lo, np.int64),
                                ("z_hi", ig.z_hi, np.int64), ("dw", cfg.dw, np.int64), ("dt", cfg.dt, np.int64)):
                 getattr(d, name)[c] = ptr(a, t)
         d.pinned_ends = int(w.window_ends == "pinned")

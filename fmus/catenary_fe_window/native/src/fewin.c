@@ -1,50 +1,183 @@
-/* The FE moving-window catenary stepped in C; see fewin.h. Operation order follows the numba
- * kernels so the two agree to round-off (numba's fastmath may reassociate its sums). */
+/* The FE moving-window catenary stepped in C; see fewin.h (where its operation order differs from
+ * the numba kernels', so the two agree to round-off). */
 #include "fewin.h"
 
+#include <float.h>
 #include <math.h>
 
 #define TINY 1e-100 /* below this a state value is flushed to zero (subnormal guard) */
 
-static void newmark_rhs(const double *M, const double *K, const double *c, const double *p, const double *q, double *y,
-                        int64_t n) {
-    for (int64_t j = 0; j < n; j++) y[j] = c[j] * q[j] + M[j] * p[j] + K[j] * q[j];
-    for (int64_t i = 1; i <= FEWIN_BW; i++) {
-        const double *m_ = M + i * n, *k_ = K + i * n;
-        for (int64_t j = 0; j < n - i; j++) y[j + i] += m_[j] * p[j] + k_[j] * q[j];
-        for (int64_t j = 0; j < n - i; j++) y[j] += m_[j] * p[j + i] + k_[j] * q[j + i];
+/* On x86 with GCC or Clang the step is compiled twice, for the baseline ISA and for AVX2, and the one
+ * the CPU runs is chosen at the first step (cpuid). The loops vectorise across rows, each row's sum in
+ * its own lane in source order and no FMA (-ffp-contract=off), so both give the same bits. */
+#if (defined(__GNUC__) || defined(__clang__)) && defined(__x86_64__)
+#include <cpuid.h>
+#define FEWIN_DISPATCH 1
+#define STEP_INLINE __attribute__((always_inline)) inline
+static int avx2_usable(void) {
+    unsigned a, b, c, d, lo, hi;
+    if (!__get_cpuid(1, &a, &b, &c, &d) || !(c & bit_OSXSAVE) || !(c & bit_AVX)) return 0;
+    __asm__("xgetbv" : "=a"(lo), "=d"(hi) : "c"(0)); /* the OS saves the ymm registers */
+    if ((lo & 6u) != 6u || __get_cpuid_max(0, 0) < 7) return 0;
+    __cpuid_count(7, 0, a, b, c, d);
+    (void)hi;
+    return (b & bit_AVX2) != 0;
+}
+#else
+#define STEP_INLINE inline
+#endif
+
+/* y = c q + M p + K q, M and K symmetric in lower band storage (row i: entry (j + i, j) at column j),
+ * each row summed in one pass over its 11 entries; the rows of a span away from its ends read one
+ * block of the span blocks and vectorise, the few others look their columns up. */
+static STEP_INLINE void newmark_rhs(const FewinData *d, int c, const double *restrict p, const double *restrict q,
+                                     double *restrict y) {
+    const int64_t w = FEWIN_BW, n = d->n, P = 4 * d->nps, N = n / P, nc = d->rb_n[c];
+    const double *restrict M = d->rb_M[c], *restrict K = d->rb_K[c], *restrict cd = d->rb_c[c];
+    int64_t s, j;
+    for (s = 0; s <= N; s++) {
+        const int64_t j0 = s * P, j1 = s < N ? j0 + P : n;
+        const int64_t f0 = j0 + w, f1 = s < N && j1 <= n - w ? j1 : j1 - w; /* the fast rows */
+        /* column of dof j0 in the blocks, and of dof j0 - P (the span before) */
+        const int64_t o0 = s < N ? d->rb_span[c][s] * P : nc - (n - j0), ob = s > 0 ? d->rb_span[c][s - 1] * P : 0;
+        for (j = j0; j < j1; j++) {
+            double t;
+            int64_t o;
+            if (j == f0 && f0 < f1) j = f1; /* the fast rows below */
+            if (j >= j1) break;
+            o = o0 + (j - j0);
+            t = cd[o] * q[j] + M[o] * p[j] + K[o] * q[j];
+            for (int64_t i = 1; i <= w; i++) {
+                if (j - i >= 0) {
+                    const int64_t b = j - i >= j0 ? o - i : ob + (j - i - (j0 - P));
+                    t += M[i * nc + b] * p[j - i] + K[i * nc + b] * q[j - i];
+                }
+                if (j + i < n) t += M[i * nc + o] * p[j + i] + K[i * nc + o] * q[j + i];
+            }
+            y[j] = t;
+        }
+        if (s < N && f0 < f1) {
+            const int64_t base = d->rb_span[c][s] * P - j0; /* column j of this span is base + j */
+            const double *restrict m0 = M + base, *restrict m1 = M + nc + base, *restrict m2 = M + 2 * nc + base,
+                         *restrict m3 = M + 3 * nc + base, *restrict m4 = M + 4 * nc + base,
+                         *restrict m5 = M + 5 * nc + base;
+            const double *restrict k0 = K + base, *restrict k1 = K + nc + base, *restrict k2 = K + 2 * nc + base,
+                         *restrict k3 = K + 3 * nc + base, *restrict k4 = K + 4 * nc + base,
+                         *restrict k5 = K + 5 * nc + base, *restrict c0 = cd + base;
+            for (j = f0; j < f1; j++) {
+                double t = c0[j] * q[j] + m0[j] * p[j] + k0[j] * q[j];
+                t += m1[j - 1] * p[j - 1] + k1[j - 1] * q[j - 1] + m1[j] * p[j + 1] + k1[j] * q[j + 1];
+                t += m2[j - 2] * p[j - 2] + k2[j - 2] * q[j - 2] + m2[j] * p[j + 2] + k2[j] * q[j + 2];
+                t += m3[j - 3] * p[j - 3] + k3[j - 3] * q[j - 3] + m3[j] * p[j + 3] + k3[j] * q[j + 3];
+                t += m4[j - 4] * p[j - 4] + k4[j - 4] * q[j - 4] + m4[j] * p[j + 4] + k4[j] * q[j + 4];
+                t += m5[j - 5] * p[j - 5] + k5[j - 5] * q[j - 5] + m5[j] * p[j + 5] + k5[j] * q[j + 5];
+                y[j] = t;
+            }
+        }
     }
 }
 
-static void band5_solve(const double *R, const double *C, const double *invd, double *b, int64_t n) {
+/* b = K_eff^-1 b with the twisted factor (fewin.h): rows 0..m-1 eliminated downwards and rows n-1..m+5
+ * upwards in the same loop (two independent chains), the separator m..m+4 solved, then both
+ * back-substitutions outwards in one loop. L row j: 1/D_j, l(j, j -+ 1..5); the separator's rows are 0. */
+/* One row of an elimination chain: x5 (the oldest of the last five values) becomes the row's value
+ * d * b - l5 x5 - l4 x4 - l3 x3 - l2 x2 - l1 x1 (x1 the newest; the separate last product keeps the
+ * chain one multiply and one subtraction long). The unrolled loops rotate the names, not the values. */
+#define CHAIN(d, bj, l5, l4, l3, l2, l1, x5, x4, x3, x2, x1)                                                           \
+    do {                                                                                                               \
+        x5 = (d) * (bj) - (l5) * x5 - (l4) * x4 - (l3) * x3 - (l2) * x2;                                               \
+        x5 = x5 - (l1) * x1;                                                                                           \
+    } while (0)
+/* forward rows: top row k reads its own row of L, bottom row i = n - 1 - k its own */
+#define FWD(k, T5, T4, T3, T2, T1, U5, U4, U3, U2, U1)                                                                 \
+    do {                                                                                                               \
+        const double *l_ = L + (k) * w, *r_ = L + (n - 1 - (k)) * w;                                                   \
+        CHAIN(1.0, b[k], l_[5], l_[4], l_[3], l_[2], l_[1], T5, T4, T3, T2, T1);                                       \
+        CHAIN(1.0, b[n - 1 - (k)], r_[5], r_[4], r_[3], r_[2], r_[1], U5, U4, U3, U2, U1);                             \
+        b[k] = T5;                                                                                                     \
+        b[n - 1 - (k)] = U5;                                                                                           \
+    } while (0)
+/* backward rows: top row j = m - 1 - k and bottom row i = m + 5 + k read the columns of L below/above */
+#define BWD(k, T5, T4, T3, T2, T1, U5, U4, U3, U2, U1)                                                                 \
+    do {                                                                                                               \
+        const int64_t j_ = m - 1 - (k), i_ = m + FEWIN_BW + (k);                                                       \
+        CHAIN(L[j_ * w], b[j_], L[(j_ + 5) * w + 5], L[(j_ + 4) * w + 4], L[(j_ + 3) * w + 3], L[(j_ + 2) * w + 2],    \
+              L[(j_ + 1) * w + 1], T5, T4, T3, T2, T1);                                                                \
+        CHAIN(L[i_ * w], b[i_], L[(i_ - 5) * w + 5], L[(i_ - 4) * w + 4], L[(i_ - 3) * w + 3], L[(i_ - 2) * w + 2],    \
+              L[(i_ - 1) * w + 1], U5, U4, U3, U2, U1);                                                                \
+        b[j_] = T5;                                                                                                    \
+        b[i_] = U5;                                                                                                    \
+    } while (0)
+
+static STEP_INLINE void twisted_solve(const double *L, const double *iface, int64_t m, double *b, int64_t n) {
     const int w = FEWIN_BW + 1;
-    for (int64_t j = 0; j < 5; j++) {
-        double s = invd[j] * b[j];
-        for (int64_t i = 1; i <= j; i++) s -= R[j * w + i] * b[j - i];
-        b[j] = s;
+    const int64_t nb = n - m - FEWIN_BW; /* rows of the bottom chain: nb == m or m + 1 */
+    double t1 = 0, t2 = 0, t3 = 0, t4 = 0, t5 = 0, u1 = 0, u2 = 0, u3 = 0, u4 = 0, u5 = 0, tmp;
+    int64_t k;
+    for (k = 0; k + 5 <= m; k += 5) {
+        FWD(k, t5, t4, t3, t2, t1, u5, u4, u3, u2, u1);
+        FWD(k + 1, t4, t3, t2, t1, t5, u4, u3, u2, u1, u5);
+        FWD(k + 2, t3, t2, t1, t5, t4, u3, u2, u1, u5, u4);
+        FWD(k + 3, t2, t1, t5, t4, t3, u2, u1, u5, u4, u3);
+        FWD(k + 4, t1, t5, t4, t3, t2, u1, u5, u4, u3, u2);
     }
-    double b1 = b[4], b2 = b[3], b3 = b[2], b4 = b[1], b5 = b[0];
-    for (int64_t j = 5; j < n; j++) {
-        const double *r = R + j * w;
-        double s = invd[j] * b[j] - r[5] * b5 - r[4] * b4 - r[3] * b3 - r[2] * b2;
-        s = s - r[1] * b1;
-        b[j] = s;
-        b5 = b4; b4 = b3; b3 = b2; b2 = b1; b1 = s;
+    for (; k < m; k++) {
+        FWD(k, t5, t4, t3, t2, t1, u5, u4, u3, u2, u1);
+        tmp = t5; t5 = t4; t4 = t3; t3 = t2; t2 = t1; t1 = tmp;
+        tmp = u5; u5 = u4; u4 = u3; u3 = u2; u2 = u1; u1 = tmp;
     }
-    for (int64_t j = n - 1; j > n - 6; j--) {
-        double s = invd[j] * b[j];
-        for (int64_t i = 1; i < n - j; i++) s -= C[j * w + i] * b[j + i];
-        b[j] = s;
+    if (nb > m) { /* the bottom's row next to the separator */
+        const double *r = L + (m + FEWIN_BW) * w;
+        CHAIN(1.0, b[m + FEWIN_BW], r[5], r[4], r[3], r[2], r[1], u5, u4, u3, u2, u1);
+        b[m + FEWIN_BW] = u5;
     }
-    b1 = b[n - 5]; b2 = b[n - 4]; b3 = b[n - 3]; b4 = b[n - 2]; b5 = b[n - 1];
-    for (int64_t j = n - 6; j >= 0; j--) {
-        const double *c = C + j * w;
-        double s = invd[j] * b[j] - c[5] * b5 - c[4] * b4 - c[3] * b3 - c[2] * b2;
-        s = s - c[1] * b1;
-        b[j] = s;
-        b5 = b4; b4 = b3; b3 = b2; b2 = b1; b1 = s;
+    {
+        const double *PT = iface, *PB = iface + 25, *QT = iface + 50, *QB = iface + 75, *Si = iface + 100;
+        double r[FEWIN_BW], x[FEWIN_BW];
+        int a, c;
+        for (a = 0; a < FEWIN_BW; a++) {
+            double s = b[m + a];
+            for (c = 0; c < FEWIN_BW; c++) s -= PT[a * 5 + c] * b[m - 5 + c] + PB[a * 5 + c] * b[m + 5 + c];
+            r[a] = s;
+        }
+        for (a = 0; a < FEWIN_BW; a++) {
+            double s = 0.0;
+            for (c = 0; c < FEWIN_BW; c++) s += Si[a * 5 + c] * r[c];
+            x[a] = s;
+        }
+        for (a = 0; a < FEWIN_BW; a++) {
+            b[m + a] = x[a];
+            for (c = 0; c < FEWIN_BW; c++) {
+                b[m - 5 + a] -= QT[a * 5 + c] * x[c];
+                b[m + 5 + a] -= QB[a * 5 + c] * x[c];
+            }
+        }
+    }
+    t1 = b[m]; t2 = b[m + 1]; t3 = b[m + 2]; t4 = b[m + 3]; t5 = b[m + 4];
+    u1 = b[m + 4]; u2 = b[m + 3]; u3 = b[m + 2]; u4 = b[m + 1]; u5 = b[m];
+    for (k = 0; k + 5 <= m; k += 5) {
+        BWD(k, t5, t4, t3, t2, t1, u5, u4, u3, u2, u1);
+        BWD(k + 1, t4, t3, t2, t1, t5, u4, u3, u2, u1, u5);
+        BWD(k + 2, t3, t2, t1, t5, t4, u3, u2, u1, u5, u4);
+        BWD(k + 3, t2, t1, t5, t4, t3, u2, u1, u5, u4, u3);
+        BWD(k + 4, t1, t5, t4, t3, t2, u1, u5, u4, u3, u2);
+    }
+    for (; k < m; k++) {
+        BWD(k, t5, t4, t3, t2, t1, u5, u4, u3, u2, u1);
+        tmp = t5; t5 = t4; t4 = t3; t3 = t2; t2 = t1; t1 = tmp;
+        tmp = u5; u5 = u4; u4 = u3; u3 = u2; u2 = u1; u1 = tmp;
+    }
+    if (nb > m) { /* the bottom's last row */
+        const int64_t i = n - 1;
+        CHAIN(L[i * w], b[i], L[(i - 5) * w + 5], L[(i - 4) * w + 4], L[(i - 3) * w + 3], L[(i - 2) * w + 2],
+              L[(i - 1) * w + 1], u5, u4, u3, u2, u1);
+        b[i] = u5;
     }
 }
+
+#undef CHAIN
+#undef FWD
+#undef BWD
 
 static int64_t locate(const double *xn, int64_t nn, double x) {
     int64_t lo = 0, hi = nn - 1;
@@ -158,22 +291,24 @@ static int64_t dropper_correction(Fewin *m, double *uL) {
     return it_used;
 }
 
-static int64_t kernel(Fewin *m, int64_t n_steps, double dx_step) {
+static STEP_INLINE int64_t kernel_body(Fewin *m, int64_t n_steps, double dx_step) {
     const FewinData *d = &m->d;
     const int c = (int)m->cfg;
     const int64_t n = d->n, nk = m->n_contacts;
     const double a0 = d->a[0], a1 = d->a[1], a2 = d->a[2], a3 = d->a[3], a4 = d->a[4], a5 = d->a[5];
     const double gamma_dt = a1 / a0, dt = a2 / a0, alpha = d->alpha;
     const int64_t *dw = d->dw[c], *dtt = d->dt[c];
-    double *u = m->u, *v = m->v, *acc = m->acc, *rhs = m->rhs, *p = m->p, *q = m->q;
+    double *restrict u = m->u, *restrict v = m->v, *restrict acc = m->acc, *restrict rhs = m->rhs,
+                    *restrict p = m->p, *restrict q = m->q;
     double N[4];
     int64_t bad = 0;
+    int nonfinite = 0;
     for (int64_t step = 0; step < n_steps; step++) {
         for (int64_t i = 0; i < n; i++) {
             q[i] = a1 * u[i] + a4 * v[i] + a5 * acc[i];
             p[i] = a0 * u[i] + a2 * v[i] + a3 * acc[i] + alpha * q[i];
         }
-        newmark_rhs(d->M_band[c], d->KwB_band[c], d->c_diag[c], p, q, rhs, n);
+        newmark_rhs(d, c, p, q, rhs);
         for (int64_t k = 0; k < nk; k++) {
             m->xc[k] += dx_step;
             if (m->forces[k] != 0.0) {
@@ -184,8 +319,9 @@ static int64_t kernel(Fewin *m, int64_t n_steps, double dx_step) {
                     if (idx[j] >= 0) rhs[idx[j]] += m->forces[k] * N[j];
             }
         }
-        band5_solve(d->chol_R[c], d->chol_C[c], d->chol_invd[c], rhs, n);
+        twisted_solve(d->tw_L[c], d->tw_iface[c], d->tw_m[c], rhs, n);
         if (dropper_correction(m, rhs) > d->max_it) bad++;
+        nonfinite = 0; /* no early exit: the loop vectorises */
         for (int64_t i = 0; i < n; i++) {
             double a_new = a0 * (rhs[i] - u[i]) - a2 * v[i] - a3 * acc[i];
             double v_new = v[i] + (dt - gamma_dt) * acc[i] + gamma_dt * a_new;
@@ -193,13 +329,31 @@ static int64_t kernel(Fewin *m, int64_t n_steps, double dx_step) {
             if (fabs(u_new) < TINY) u_new = 0.0;
             if (fabs(v_new) < TINY) v_new = 0.0;
             if (fabs(a_new) < TINY) a_new = 0.0;
+            nonfinite |= !(fabs(u_new) <= DBL_MAX);
             u[i] = u_new;
             v[i] = v_new;
             acc[i] = a_new;
         }
     }
+    m->nonfinite = nonfinite;
     return bad;
 }
+
+static int64_t kernel_baseline(Fewin *m, int64_t n_steps, double dx_step) { return kernel_body(m, n_steps, dx_step); }
+
+#ifdef FEWIN_DISPATCH
+__attribute__((target("avx2"))) static int64_t kernel_avx2(Fewin *m, int64_t n_steps, double dx_step) {
+    return kernel_body(m, n_steps, dx_step);
+}
+
+static int64_t kernel(Fewin *m, int64_t n_steps, double dx_step) {
+    static int avx2 = -1; /* set once; every thread finds the same value */
+    if (avx2 < 0) avx2 = avx2_usable();
+    return avx2 ? kernel_avx2(m, n_steps, dx_step) : kernel_baseline(m, n_steps, dx_step);
+}
+#else
+static int64_t kernel(Fewin *m, int64_t n_steps, double dx_step) { return kernel_baseline(m, n_steps, dx_step); }
+#endif
 
 void fewin_place(Fewin *m, int64_t s0) {
     const FewinData *d = &m->d;
@@ -246,6 +400,7 @@ int64_t fewin_advance(Fewin *m, int64_t n_sub, double speed, const double *force
     int64_t bad = 0, left = n_sub;
     for (int64_t k = 0; k < m->n_contacts; k++) m->forces[k] = forces[k];
     m->speed = speed;
+    m->nonfinite = 0;
     while (left > 0) {
         int64_t steps = left;
         if (m->s0 < d->max_start_span && dx_step > 0.0) {

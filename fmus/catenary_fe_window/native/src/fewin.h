@@ -2,7 +2,10 @@
  *
  * A port of the numba step (fmus/catenary_fe/kernels.py: advance, dropper_correction,
  * contact_outputs) and of the window's placement and shift (fmus/catenary_fe_window/model.py,
- * kernels.py) in the same operation order. Every array is owned by the caller: the step data
+ * kernels.py). Two parts differ in their operation order, so the two agree to round-off: the
+ * right-hand side sums each row in one pass, and the solve runs the factor of both ends at once
+ * (two independent elimination chains meeting in a 5-dof separator, assembly.TwistedFactor), half
+ * the latency of one chain through all n rows. Every array is owned by the caller: the step data
  * (matrices, factor, dropper influence, static design) come from the Python assembly
  * (fmus/catenary_fe_window/assembly.py), the state and work arrays are allocated once by the
  * caller, so fewin_advance never allocates. External names are fewin_*. */
@@ -30,8 +33,14 @@ typedef struct {
     const double *T0_full, *e0_full;         /* (section droppers) */
     const int64_t *seg0_full;
     /* end configurations, index 2 * left_pinned + right_pinned (NULL where none) */
-    const double *M_band[4], *KwB_band[4], *c_diag[4]; /* (6, n), (6, n), (n) */
-    const double *chol_R[4], *chol_C[4], *chol_invd[4]; /* (n, 6), (n, 6), (n) */
+    /* banded M, beta K_wires (lower band storage) and c_diag, each distinct span once (assembly.SpanBlocks):
+     * column j < n - 4 is rb_span[j / (4 nps)] * 4 nps + j % (4 nps), the last node's after the spans */
+    const double *rb_M[4], *rb_K[4], *rb_c[4]; /* (6, rb_n), (6, rb_n), (rb_n) */
+    const int64_t *rb_span[4];                   /* (n / (4 nps)) */
+    int64_t rb_n[4];
+    /* K_eff factorised from both ends to a 5-dof separator at tw_m (assembly.TwistedFactor) */
+    const double *tw_L[4], *tw_iface[4]; /* (n, 6): 1/D, l; (5, 5, 5): P_T, P_B, Q_T, Q_B, S^-1 */
+    int64_t tw_m[4];
     const double *Z[4], *G[4];                          /* (nd, n), (nd, nd) */
     const int64_t *z_lo[4], *z_hi[4], *dw[4], *dt[4];
     int64_t pinned_ends; /* 1: window ends pinned everywhere (window_ends = "pinned") */
@@ -56,6 +65,7 @@ typedef struct {
     double *wA, *wg;     /* (nd, nd), (nd) */
     int64_t *widx;       /* (nd) */
     double xc[FEWIN_MAX_CONTACTS];
+    int64_t nonfinite; /* the last fewin_advance left a displacement that is not finite */
 } Fewin;
 
 /* Window whose first span is s0: static slices and end configuration (state untouched). */
@@ -66,7 +76,7 @@ int64_t fewin_start_span(const Fewin *m, double x_lead);
 void fewin_shift(Fewin *m);
 /* Advance n_sub internal steps with speed and forces (n_contacts values) held; shifts where the
  * leading contact point crosses a support. Returns the steps whose dropper iterations did not
- * converge. Inputs are checked by the caller. */
+ * converge; sets nonfinite when the displacements are no longer finite. Inputs are checked by the caller. */
 int64_t fewin_advance(Fewin *m, int64_t n_sub, double speed, const double *forces);
 /* Contact-wire height and its rate under the moving contact points (z, vz: n_contacts values). */
 void fewin_contact_outputs(const Fewin *m, double *z, double *vz);
