@@ -66,7 +66,7 @@ def test_force_path_delay_is_the_stated_samples(d):
 @pytest.mark.parametrize("delay_samples", [1, 2])
 def test_command_path_delay_is_the_transport_delay(delay_samples):
     """A wire step at sample j: the stroke does not move before the transport delay has passed."""
-    p = RigParameters(**IDEAL_CONVERTERS, transport_delay=delay_samples * 0.5e-3, shoe_mass=0.0)
+    p = RigParameters(**IDEAL_CONVERTERS, transport_delay=delay_samples * 0.5e-3, shoe_mass=0.0, velocity_trip=1.0)
     rig = HilRig(p, [0.0], [0.0], [0.0])
     x = []
     for k in range(8):
@@ -76,31 +76,39 @@ def test_command_path_delay_is_the_transport_delay(delay_samples):
     assert x[3 + delay_samples] > 1e-6
 
 
-def test_load_cell_reads_contact_force_minus_shoe_inertia():
-    """Sinusoidal shoe motion under a constant contact force: measured - contact = -m (mean acceleration),
-    from the shoe's own velocity outputs; its amplitude is m w^2 X (X the stroke amplitude)."""
+@pytest.mark.parametrize("d", [1, 2])
+def test_shoe_inertia_reaches_the_catenary_with_the_contact_force_delay(d):
+    """Sinusoidal shoe motion under a constant contact force F. The force held over a sample is the
+    pantograph's of its start, so the A/D pairs it with the shoe's mean acceleration over the sample
+    before, and the catenary gets it d samples on: after sample k, F - m (v_(k-d+1) - v_(k-d)) / T
+    exactly (v_j the shoe's velocity after sample j, at rest before the first). In frequency: the
+    inertia term over the stroke is m w^2 ZOH(jw) e^(-jw d T), the contact force's own delay d T
+    and the mean's half sample; one sample early it would be 2 degrees ahead at 12 Hz."""
     m, f, F = 1.5, 12.0, 120.0
-    rig = _rig(shoe_mass=m, load_cell_stiffness=1e12)
+    rig = HilRig(RigParameters(**IDEAL_CONVERTERS, shoe_mass=m, load_cell_stiffness=1e12, computation_delay=d),
+                 [0.0], [0.0], [F])
     T = rig.T
-    meas, v, z = [], [rig.vz_contact[0]], []
+    meas, v, x = [], [], []
     n = int(round(1.0 / T))
+    w = 2 * np.pi * f
     for k in range(n):
-        w = 2 * np.pi * f
         rig.sample([0.01 * math.sin(w * k * T)], [0.01 * w * math.cos(w * k * T)], [F], 0.0)
         meas.append(rig.force[0])
         v.append(rig.vz_contact[0])
-        z.append(rig.z_contact[0])
-    meas, v, z = np.array(meas), np.array(v), np.array(z)
-    a_mean = np.diff(v) / T
-    np.testing.assert_allclose(meas - F, -m * a_mean, atol=1e-9)
-    t = (np.arange(n) + 1) * T
-    keep = t > 0.25
-    X = abs(fundamental(z[keep], t[keep], f))
-    dF = abs(fundamental(meas[keep] - F, t[keep], f))
-    wT = 2 * np.pi * f * T
-    # the mean over a sample of a sine is the sine times sin(wT/2) / (wT/2); to 1 %: the servo's ripple
-    # at the sample rate (its response to the D/A staircase) aliases into the sampled velocity
-    assert dF == pytest.approx(m * (2 * np.pi * f) ** 2 * X * math.sin(wT / 2) / (wT / 2), rel=1e-2)
+        x.append(rig.act.x[0])
+    meas, v, x = np.array(meas), np.concatenate([[0.0, 0.0], v]), np.array(x)
+    k = np.arange(n)
+    expected = F - m * (v[k - d + 3 - 1] - v[k - d + 1]) / T  # v[j + 1] is the velocity after sample j
+    expected[:d] = F  # the pipe's and the A/D's start at rest
+    np.testing.assert_allclose(meas, expected, rtol=0, atol=1e-9)
+    t = (k + 1) * T
+    keep = (t > 0.25) & (t <= 0.25 + math.floor((t[-1] - 0.25) * f) / f)
+    ratio = fundamental(meas[keep] - F, t[keep], f) / fundamental(x[keep], t[keep], f)
+    closed = m * w * w * zoh_response(f, T) * np.exp(-1j * w * d * T)
+    # to 1 %: the servo's ripple at the sample rate (its response to the D/A staircase) aliases into
+    # the sampled velocity; the phase to 0.3 degrees, an eighth of the sample's 2.2 degrees at 12 Hz
+    assert abs(ratio) == pytest.approx(abs(closed), rel=1e-2)
+    assert abs(np.degrees(np.angle(ratio / closed))) < 0.3
 
 
 @pytest.mark.parametrize("from_model", [False, True])
@@ -153,9 +161,9 @@ def test_quantisation_step_and_range():
 
 def test_safety_stops_name_the_limit():
     rig = _rig(force_limit=300.0)
-    with pytest.raises(RigSafetyStop, match=r"load cell 1 reads \+400.0 N, beyond force_limit 300 N"):
+    with pytest.raises(RigSafetyStop, match=r"load cell 1 carries \+400.0 N, beyond force_limit 300 N"):
         rig.sample([0.0], [0.0], [400.0], 0.0)
-    rig = _rig(stroke_limit=0.05, stroke_full_scale=0.25, shoe_mass=0.0)
+    rig = _rig(stroke_limit=0.05, stroke_full_scale=0.25, shoe_mass=0.0, velocity_trip=1.0)
     with pytest.raises(RigSafetyStop, match=r"actuator 1 stroke \+0.05.* beyond stroke_limit 0.05 m"):
         for _ in range(400):
             rig.sample([0.1], [0.0], [100.0], 0.0)
@@ -190,7 +198,8 @@ def test_predictor_and_inverse_reduce_the_loop_phase_error(f):
     res = {}
     for name, kw in (("off", {}), ("predictor", {"predictor": True}), ("inverse", {"inverse": True}),
                      ("both", {"predictor": True, "inverse": True})):
-        rig = HilRig(RigParameters(**IDEAL_CONVERTERS, shoe_mass=0.0, **kw), [0.0], [0.0], [0.0])
+        # the wire starts moving at 0.5 m/s: the rod saturates for a moment, which the test lets pass
+        rig = HilRig(RigParameters(**IDEAL_CONVERTERS, shoe_mass=0.0, velocity_trip=1.0, **kw), [0.0], [0.0], [0.0])
         T, d = rig.T, rig.p.computation_delay
         w = 2 * np.pi * f
         z = []

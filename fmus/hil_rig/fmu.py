@@ -16,6 +16,8 @@ from __future__ import annotations
 
 from dataclasses import fields
 
+import numpy as np
+
 from pythonfmu.default_experiment import DefaultExperiment
 
 from ..common.fmi import FmuError, PortSlave, step_count
@@ -29,7 +31,8 @@ _UNITS = {"sample_rate": "Hz", "actuator_frequency": "Hz", "nominal_frequency": 
           "nominal_delay": "s", "ramp_time": "s", "stroke_limit": "m", "stroke_full_scale": "m",
           "stagger_amplitude": "m", "span_length": "m", "stagger_x0": "m", "velocity_limit": "m/s",
           "shoe_mass": "kg", "nominal_shoe_mass": "kg", "load_cell_stiffness": "N/m", "force_full_scale": "N",
-          "force_noise": "N", "force_limit": "N"}
+          "force_noise": "N", "force_limit": "N", "velocity_trip": "m/s", "tracking_limit": "m",
+          "observer_window": "s", "start_force": "N", "identify_amplitude": "m", "identify_time": "s"}
 _NOMINAL = {"nominal_frequency": "actuator_frequency", "nominal_damping": "actuator_damping",
             "nominal_delay": "transport_delay", "nominal_shoe_mass": "shoe_mass"}
 
@@ -38,12 +41,16 @@ RIG_PORTS = [Port("line", "parameter", "String", "", "",
 for _f in fields(RigParameters):
     if _f.name == "n_strips":
         continue
-    _v = getattr(_DEFAULT, _NOMINAL.get(_f.name, _f.name))
+    _v = 0.0 if _f.name == "start_force" else getattr(_DEFAULT, _NOMINAL.get(_f.name, _f.name))
     _t = "Boolean" if isinstance(_v, bool) else "Integer" if isinstance(_v, int) else "Real"
     _desc = DEFAULT_SOURCES.get(_f.name, "")
     if _f.name in _NOMINAL:
         _desc = f"the compensation's model of {_NOMINAL[_f.name]} (default: the actual value)"
+    if _f.name == "start_force":
+        _desc = "force each load cell carries at rest (default: the contact[s].force input at initialisation)"
     RIG_PORTS.append(Port(_f.name, "parameter", _t, _UNITS.get(_f.name, ""), _v, _desc or _f.name))
+MAX_SAMPLES = 2 ** 40  # 17 years at 2 kHz
+MAX_LINE_POSITION = 1e7  # m
 OVERRIDES = [p.name for p in RIG_PORTS if p.name != "line"]
 
 DIAGNOSTICS = []
@@ -52,9 +59,20 @@ for _s in range(1, MAX_STRIPS + 1):
         Port(f"actuator[{_s}].command", "output", "Real", "m", 0.0, f"stroke command of actuator {_s} after the D/A",
              initial="calculated"),
         Port(f"actuator[{_s}].stroke", "output", "Real", "m", 0.0, f"rod stroke of actuator {_s}", initial="calculated"),
-        Port(f"load_cell[{_s}].force", "output", "Real", "N", 0.0, f"force in load cell {_s} before the A/D",
+        Port(f"load_cell[{_s}].force", "output", "Real", "N", 0.0, f"force in load cell {_s} now",
              initial="calculated"),
+        Port(f"interface[{_s}].energy_real", "output", "Real", "J", 0.0,
+             f"work the pantograph did on shoe {_s} since the start", initial="calculated"),
+        Port(f"interface[{_s}].energy_virtual", "output", "Real", "J", 0.0,
+             f"work the rig's force {_s} did on the catenary since the start", initial="calculated"),
     ]
+IDENTIFIED = ("frequency", "damping", "delay")
+_ID_UNITS = {"frequency": "Hz", "damping": "", "delay": "s"}
+DIAGNOSTICS += [Port(f"identified.{n}{sd}", "output", "Real", _ID_UNITS[n], 0.0,
+                     f"{'standard deviation of the ' if sd else ''}servo {n} the identification found (0: not run)",
+                     initial="calculated") for n in IDENTIFIED for sd in ("", "_std")]
+DIAGNOSTICS += [Port("loop.stable", "output", "Boolean", "", True,
+                     "false once the stability observer finds the loop running away", initial="calculated")]
 
 
 class HilRigFmu(PortSlave):
@@ -92,6 +110,12 @@ class HilRigFmu(PortSlave):
         self.log_info(f"hil_rig: {p.n_strips} actuator(s), {p.sample_rate:g} Hz, servo {p.actuator_frequency:g} Hz / "
                       f"{p.actuator_damping:g}, delay {p.transport_delay * 1e3:g} ms + {p.computation_delay} sample(s); "
                       f"compensation: predictor {p.predictor}, inverse {p.inverse}, inertia {p.inertia_compensation}")
+        ide = self.model.identified
+        if ide is not None:
+            self.log_info(f"hil_rig: identified servo {ide.frequency:.4g} +- {ide.frequency_std:.2g} Hz, damping "
+                          f"{ide.damping:.4g} +- {ide.damping_std:.2g}, delay {ide.delay * 1e3:.4g} +- "
+                          f"{ide.delay_std * 1e3:.2g} ms (actual {p.actuator_frequency:g} Hz, {p.actuator_damping:g}, "
+                          f"{p.transport_delay * 1e3:g} ms); the compensation uses them")
 
     def _outputs(self) -> None:
         m, v = self.model, self.values
@@ -106,6 +130,13 @@ class HilRigFmu(PortSlave):
             v[f"actuator[{s}].command"] = float(m.u[s - 1]) if on else 0.0
             v[f"actuator[{s}].stroke"] = float(m.act.x[s - 1]) if on else 0.0
             v[f"load_cell[{s}].force"] = float(m.f_lc[s - 1]) if on else 0.0
+            v[f"interface[{s}].energy_real"] = float(m.obs.w_real[s - 1]) if on else 0.0
+            v[f"interface[{s}].energy_virtual"] = float(m.obs.w_virtual[s - 1]) if on else 0.0
+        v["loop.stable"] = not m.obs.reason
+        ident = m.identified.as_dict() if m.identified is not None else {}
+        for n in IDENTIFIED:
+            v[f"identified.{n}"] = float(ident.get(n, 0.0))
+            v[f"identified.{n}_std"] = float(ident.get(f"{n}_std", 0.0))
 
     def step(self, t: float, dt: float, n_sub: int) -> None:
         m = self.model
@@ -134,3 +165,44 @@ class HilRigFmu(PortSlave):
             raise FmuError("the state's noise generator words are not 32-bit words of a PCG64 state")
         if state["k"] < 0:
             raise FmuError(f"the state's sample count k = {state['k']} is negative")
+        self._check_physical(state)
+
+    def _check_physical(self, st) -> None:
+        """A restored state must be one the rig could have reached: strokes, commands and heights
+        within the converters' ranges, rod speeds within the velocity limit, forces within what the
+        cell and the inertia term can give, the time that of its sample count, the observer's
+        windows consistent."""
+        m = self.model
+        p, T = m.p, m.T
+        x_fs, v_lim = p.stroke_full_scale, p.velocity_limit
+        a_max = 2 * v_lim / T  # a rod speed changes by at most 2 v_lim within a sample
+        f_max = 2 * p.force_full_scale + (p.shoe_mass + m.m_nom) * a_max
+        v_wire = 10.0  # m/s: a contact wire moves at most about 0.5 m/s
+        c_max = abs(m.a1) * v_wire + abs(m.a2) * 2 * v_wire / T
+        w_max = f_max * 4 * x_fs * (st["k"] + 1)
+        m_, ms, n_, j_ = "m", "m/s", "N", "J"
+        bounds = {"act_x": (p.stroke_limit, m_), "act_line": (x_fs, m_), "u": (x_fs, m_), "nom_line": (x_fs, m_),
+                  "nom_x": (2 * x_fs, m_), "z0": (2 * x_fs, m_), "z_prev": (2 * x_fs, m_), "zc_prev": (2 * x_fs, m_),
+                  "z_off": (p.force_full_scale / p.load_cell_stiffness, m_), "act_v": (v_lim, ms),
+                  "nom_v": (v_lim, ms), "v_prev": (v_lim, ms), "vn_prev": (v_lim, ms), "vz_prev": (v_wire, ms),
+                  "a_prev": (a_max, "m/s2"), "an_prev": (a_max, "m/s2"), "lp_in": (c_max, m_),
+                  "lp_out": (2 * c_max, m_), "f_c": (f_max, n_), "f_lc": (f_max, n_), "f_out": (f_max, n_),
+                  "pipe": (f_max, n_), "obs_w_real": (w_max, j_), "obs_w_virtual": (w_max, j_)}
+        for name, (hi, unit) in bounds.items():
+            big = float(np.max(np.abs(st[name]))) if np.size(st[name]) else 0.0
+            if big > hi * (1 + 1e-9):
+                raise FmuError(f"the state's {name} holds {big:.6g} {unit}, beyond the {hi:.6g} {unit} the rig can reach")
+        k, t = st["k"], st["time"]
+        if abs(t - k * T) > 1e-9 * max(1.0, abs(t)) or k > MAX_SAMPLES:
+            raise FmuError(f"the state's time {t!r} s is not its sample count k = {k} times the sample period "
+                           f"{T:g} s (at most {MAX_SAMPLES} samples)")
+        if abs(st["x_train"]) > MAX_LINE_POSITION:
+            raise FmuError(f"the state's x_train = {st['x_train']!r} m is beyond +-{MAX_LINE_POSITION:g} m")
+        win = st["obs_win"]
+        if (win[:, 1:3] < 0).any() or (win[:, 3] < 0).any() or (win[:, 3] > 1).any() or \
+                (np.abs(win[:, 0]) > 2 * f_max * 4 * x_fs * m.obs.n_win).any():
+            raise FmuError("the state's stability observer windows hold negative work or response, generated work "
+                           "beyond what a window can carry, or a loss share outside 0..1")
+        if not (0 <= st["obs_i"] < m.obs.n_win and 0 <= st["obs_nloss"] <= st["obs_i"] and 0 <= st["obs_nw"] <= k):
+            raise FmuError(f"the state's observer counters (obs_i = {st['obs_i']}, obs_nloss = {st['obs_nloss']}, "
+                           f"obs_nw = {st['obs_nw']}) do not fit its window of {m.obs.n_win} samples and k = {k}")

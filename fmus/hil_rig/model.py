@@ -36,6 +36,7 @@ Closed forms the tests check: `servo_response` (G(jw) e^(-jw tau)), `zoh_respons
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -43,7 +44,7 @@ from scipy.linalg import expm
 
 from ..common.numba_cache import load_kernels
 from ..common.ports import strip_values
-from .parameters import RigParameterError, RigParameters
+from .parameters import IDENTIFY_PERIOD_HZ, RigParameterError, RigParameters
 
 _kernels = None
 
@@ -89,8 +90,19 @@ def quantise(value: float, bits: int, full_scale: float) -> float:
     return min(max(v, -full_scale), full_scale - q)
 
 
+ROLLOFF_DAMPING = 0.7
+
+
+def rolloff_frequency(p: RigParameters) -> float:
+    """Corner (Hz) of the low-pass on the actuator inverse's correction; 0 when there is none."""
+    return p.inverse_rolloff * p.nominal("frequency") if p.inverse and p.inverse_rolloff > 0 else 0.0
+
+
 def compensation_gains(p: RigParameters) -> tuple[float, float]:
-    """(a1, a2) of the command u = z + a1 vz + a2 az for the switched-on compensation."""
+    """(a1, a2) of the command u = z + L[a1 vz + a2 az] for the switched-on compensation, L the
+    roll-off (rolloff_frequency; 1 without): the product P(s) I(s) of predictor and inverse to
+    second order, with L's own low-frequency lag 2 zeta_r / w_r taken out of the s^2 term so that
+    1 + L (a1 s + a2 s^2) = P I + O(s^3)."""
     T = p.loop_delay() if p.predictor else 0.0
     if p.inverse:
         wn = 2 * math.pi * p.nominal("frequency")
@@ -98,7 +110,29 @@ def compensation_gains(p: RigParameters) -> tuple[float, float]:
     else:
         b1 = b2 = 0.0
     # (1 + T s + T^2 s^2 / 2)(1 + b1 s + b2 s^2) to second order
-    return T + b1, T * T / 2 + T * b1 + b2
+    a1, a2 = T + b1, T * T / 2 + T * b1 + b2
+    fr = rolloff_frequency(p)
+    if fr > 0:
+        a2 += a1 * 2 * ROLLOFF_DAMPING / (2 * math.pi * fr)
+    return a1, a2
+
+
+def biquad_lowpass(fc: float, zeta: float, T: float) -> tuple[np.ndarray, np.ndarray]:
+    """(b, a) of w_c^2 / (s^2 + 2 zeta w_c s + w_c^2) by the bilinear transform prewarped at fc
+    (a[0] = 1): its phase matches the continuous filter's to second order in w T."""
+    wc = 2.0 / T * math.tan(math.pi * fc * T)
+    k = 2.0 / T
+    a0 = k * k + 2 * zeta * wc * k + wc * wc
+    b = np.array([wc * wc, 2 * wc * wc, wc * wc]) / a0
+    a = np.array([1.0, (2 * wc * wc - 2 * k * k) / a0, (k * k - 2 * zeta * wc * k + wc * wc) / a0])
+    return b, a
+
+
+def rolloff_response(f, fc: float, zeta: float, T: float):
+    """Frequency response of biquad_lowpass at f (Hz)."""
+    b, a = biquad_lowpass(fc, zeta, T)
+    zi = np.exp(-2j * np.pi * np.asarray(f, dtype=float) * T)
+    return (b[0] + b[1] * zi + b[2] * zi * zi) / (a[0] + a[1] * zi + a[2] * zi * zi)
 
 
 # ---- actuator ----------------------------------------------------------------------------------
@@ -150,29 +184,214 @@ class Actuators:
         self.pos = int(st["pos"])
 
 
+# ---- identification of the actuator -------------------------------------------------------------
+@dataclass(frozen=True)
+class Identified:
+    """The servo identified from a multisine through one actuator: values and standard deviations."""
+    frequency: float
+    damping: float
+    delay: float
+    frequency_std: float
+    damping_std: float
+    delay_std: float
+    lines: int
+    residual: float  # r.m.s. of |H_measured - H_fitted| over the lines
+
+    def as_dict(self) -> dict:
+        return {k: getattr(self, k) for k in ("frequency", "damping", "delay", "frequency_std", "damping_std",
+                                              "delay_std", "lines", "residual")}
+
+
+def multisine(p: RigParameters) -> tuple[np.ndarray, np.ndarray]:
+    """The identification's command: log-spaced lines on the 1 / IDENTIFY_PERIOD_HZ grid from 2 Hz
+    to a quarter of the sample rate, Schroeder phases, scaled to identify_amplitude peak stroke and
+    at most half the velocity limit (sample to sample); (u per sample over identify_time, lines Hz)."""
+    fs = p.sample_rate
+    n_per = int(round(fs / IDENTIFY_PERIOD_HZ))
+    top = int(0.25 * fs / IDENTIFY_PERIOD_HZ)
+    bins = np.unique(np.round(np.geomspace(2, top, 40)).astype(int))
+    f = bins * IDENTIFY_PERIOD_HZ
+    t = np.arange(n_per) / fs
+    ph = -np.pi * np.arange(1, bins.size + 1) ** 2 / bins.size
+    one = np.sin(2 * np.pi * f[:, None] * t[None, :] + ph[:, None]).sum(axis=0)
+    scale = p.identify_amplitude / np.max(np.abs(one))
+    v_peak = np.max(np.abs(np.diff(np.append(one, one[0])))) * fs * scale
+    scale *= min(1.0, 0.5 * p.velocity_limit / v_peak)
+    n_periods = int(p.identify_time * IDENTIFY_PERIOD_HZ)
+    return np.tile(one * scale, n_periods), f
+
+
+def identify_servo(p: RigParameters) -> Identified:
+    """Drive one actuator of the rig (the actual servo, not the compensation's model) with the
+    multisine through the D/A, read its stroke through the stroke sensor (quantised like the D/A),
+    average the measured periods after the first, and fit G(jw) e^(-jw tau) ZOH(jw) in (f_n, zeta,
+    tau) by least squares on the complex response at the lines (scipy.optimize.least_squares,
+    starting from the compensation's model). Standard deviations from the residual and the
+    Jacobian: s^2 (J^T J)^-1."""
+    from scipy.optimize import least_squares
+    u, f = multisine(p)
+    T = p.sample_period
+    act = Actuators(1, p.actuator_frequency, p.actuator_damping, p.servo_step, p.delay_substeps, p.velocity_limit)
+    act.rest(0, 0.0)
+    k = kernels()
+    x = np.empty(u.size)
+    cmd = np.empty(u.size)
+    one = np.zeros(1)
+    for i in range(u.size):
+        one[0] = cmd[i] = quantise(float(u[i]), p.stroke_bits, p.stroke_full_scale)
+        act.pos = k.servo_advance(act.x, act.v, act.line, act.pos, one, p.servo_substeps, act.p00, act.p01,
+                                  act.p10, act.p11, act.g0, act.g1, act.h, act.v_max, act.nd)
+        x[i] = quantise(float(act.x[0]), p.stroke_bits, p.stroke_full_scale)
+    n_per = int(round(p.sample_rate / IDENTIFY_PERIOD_HZ))
+    n_periods = u.size // n_per
+    xs = x[n_per:n_periods * n_per].reshape(n_periods - 1, n_per).mean(axis=0)
+    us = cmd[n_per:n_periods * n_per].reshape(n_periods - 1, n_per).mean(axis=0)
+    bins = np.round(f / IDENTIFY_PERIOD_HZ).astype(int)
+    # x[i] is the stroke at t_(i+1): one sample after the command u[i] set at t_i
+    H = np.fft.rfft(xs)[bins] / np.fft.rfft(us)[bins] * np.exp(-2j * np.pi * f * T)
+    zoh = zoh_response(f, T)
+
+    def resid(th):
+        e = H - servo_response(f, th[0], th[1], th[2]) * zoh
+        return np.concatenate([e.real, e.imag])
+
+    x0 = [p.nominal("frequency"), p.nominal("damping"), min(p.nominal("delay"), 0.04)]
+    fit = least_squares(resid, x0, bounds=([0.05, 0.01, 0.0], [0.5 * p.sample_rate, 5.0, 0.05]), x_scale=[10, 0.1, 1e-4])
+    r = fit.fun
+    dof = max(r.size - 3, 1)
+    s2 = float(r @ r) / dof
+    try:
+        cov = np.linalg.inv(fit.jac.T @ fit.jac) * s2
+        sd = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+    except np.linalg.LinAlgError:
+        sd = np.full(3, np.inf)
+    return Identified(float(fit.x[0]), float(fit.x[1]), float(fit.x[2]), float(sd[0]), float(sd[1]), float(sd[2]),
+                      int(f.size), float(np.sqrt(np.mean(np.abs(H - servo_response(f, *fit.x) * zoh) ** 2))))
+
+
+# ---- loop stability ----------------------------------------------------------------------------
+class StabilityObserver:
+    """Energy (passivity) observer of the virtual-real interface and the growth of the response.
+
+    Per sample and strip it books the work the pantograph did on the shoe, W_real += F_c dz_c (its
+    force held over the sample times the shoe's displacement), and the work the rig did on the
+    catenary, W_virtual += F_cat dz_w (the force the catenary held over its step times the wire's
+    displacement): an interface that is energy-consistent has W_virtual = W_real; W_virtual -
+    W_real > 0 is energy the rig's lags generate. Per window of observer_window it keeps the
+    energy generated, the gross work through the port (sum of |F_c dz_c|), the r.m.s. of the
+    contact force about its window mean (the response) and the share of samples without contact.
+
+    The loop runs away (`verdict`) when, in each of GROW_WINDOWS windows in a row, the interface
+    generates energy (more than ACTIVE_SHARE of the gross work) while the response grows by
+    GROWTH per window; or when it goes on generating energy while the contact is lost in
+    LOSS_WINDOWS windows in a row (the run-away held by the loss of contact).
+    """
+
+    GROW_WINDOWS = 3
+    GROWTH = 1.25
+    ACTIVE_SHARE = 0.05
+    LOSS_WINDOWS = 3
+    LOSS_SHARE = 0.01
+
+    def __init__(self, n: int, T: float, window: float):
+        self.n_win = max(int(round(window / T)), 1)
+        self.w_real, self.w_virtual = np.zeros(n), np.zeros(n)
+        # the last windows, oldest first: (generated J, gross J, response N, loss share); nw: windows closed
+        self.win = np.zeros((max(self.GROW_WINDOWS + 1, self.LOSS_WINDOWS), 4))
+        self.nw = 0
+        self._reset_window()
+        self.reason = ""
+
+    def _reset_window(self):
+        self.i, self.gen, self.gross, self.fsum, self.f2sum, self.nloss = 0, 0.0, 0.0, 0.0, 0.0, 0
+
+    def book(self, f_c: np.ndarray, dz_c: np.ndarray, f_cat: np.ndarray, dz_w: np.ndarray) -> None:
+        wr, wv = f_c * dz_c, f_cat * dz_w
+        self.w_real += wr
+        self.w_virtual += wv
+        self.gen += float(np.sum(wv - wr))
+        self.gross += float(np.sum(np.abs(wr)))
+        ft = float(np.sum(f_c))
+        self.fsum += ft
+        self.f2sum += ft * ft
+        self.nloss += int(ft <= 0.0)
+        self.i += 1
+        if self.i == self.n_win:
+            m = self.fsum / self.i
+            self.win[:-1] = self.win[1:]
+            self.win[-1] = (self.gen, self.gross, math.sqrt(max(self.f2sum / self.i - m * m, 0.0)), self.nloss / self.i)
+            self.nw += 1
+            self._reset_window()
+            if not self.reason:
+                self.reason = self.verdict()
+
+    def verdict(self) -> str:
+        """Why the loop is running away ('' while it is not), from the last windows."""
+        w = [tuple(r) for r in self.win[len(self.win) - min(self.nw, len(self.win)):]]
+        n = self.GROW_WINDOWS
+        if len(w) > n:
+            last = w[-n - 1:]
+            active = all(g > self.ACTIVE_SHARE * max(gr, 1e-30) for g, gr, _, _ in last[1:])
+            growth = [b[2] / max(a[2], 1e-30) for a, b in zip(last[:-1], last[1:])]
+            if active and min(growth) > self.GROWTH:
+                return (f"the loop runs away: the contact force's oscillation grew {last[-1][2] / max(last[0][2], 1e-30):.3g}"
+                        f" times over {n} windows while the interface generated "
+                        f"{sum(g for g, _, _, _ in last[1:]):.3g} J")
+        m = self.LOSS_WINDOWS
+        if len(w) >= m:
+            last = w[-m:]
+            if all(lo > self.LOSS_SHARE and g > self.ACTIVE_SHARE * max(gr, 1e-30) for g, gr, _, lo in last):
+                return (f"the loop runs away, held by loss of contact: contact lost in {100 * np.mean([lo for *_, lo in last]):.3g} %"
+                        f" of {m} windows in a row while the interface generated {sum(g for g, *_ in last):.3g} J "
+                        f"({100 * sum(g for g, *_ in last) / max(sum(gr for _, gr, _, _ in last), 1e-30):.3g} % of the work through it)")
+        return ""
+
+    def state(self) -> dict:
+        return {"obs_w_real": self.w_real.copy(), "obs_w_virtual": self.w_virtual.copy(), "obs_win": self.win.copy(),
+                "obs_acc": np.array([self.gen, self.gross, self.fsum, self.f2sum]), "obs_i": self.i,
+                "obs_nloss": self.nloss, "obs_nw": self.nw}
+
+    def set_state(self, st: dict) -> None:
+        self.w_real[:], self.w_virtual[:] = st["obs_w_real"], st["obs_w_virtual"]
+        self.win[:] = st["obs_win"]
+        self.gen, self.gross, self.fsum, self.f2sum = (float(v) for v in st["obs_acc"])
+        self.i, self.nloss, self.nw = int(st["obs_i"]), int(st["obs_nloss"]), int(st["obs_nw"])
+        self.reason = ""
+
+
 # ---- the rig -----------------------------------------------------------------------------------
 class HilRig:
     """The rig between a catenary (z, vz in; measured force out) and a pantograph (force in; stroke out)."""
 
     def __init__(self, params: RigParameters, z_wire, vz_wire, force, x_train: float = 0.0):
-        self.p = p = params
         kernels()  # compiled or loaded from the cache here, not in the first sample
+        self.identified = None
+        if params.identify:
+            self.identified = identify_servo(params)
+            params = replace(params, nominal_frequency=self.identified.frequency,
+                             nominal_damping=self.identified.damping, nominal_delay=self.identified.delay)
+        self.p = p = params
         n = p.n_strips
         self.ns = n
         self.T = p.sample_period
         self.act = Actuators(n, p.actuator_frequency, p.actuator_damping, p.servo_step, p.delay_substeps,
                              p.velocity_limit)
         nd_nom = p.nominal("delay") / p.servo_step
-        if abs(nd_nom - round(nd_nom)) > 1e-6:
+        if self.identified is None and abs(nd_nom - round(nd_nom)) > 1e-6:
             raise RigParameterError(f"rig: nominal_delay = {p.nominal('delay')!r} must be a whole number of servo "
                                     f"steps ({p.servo_step:.6g} s)")
+        # an identified delay: the nominal model's delay line holds the nearest whole servo step
         self.nom = Actuators(n, p.nominal("frequency"), p.nominal("damping"), p.servo_step, int(round(nd_nom)),
                              p.velocity_limit)
         self.a1, self.a2 = compensation_gains(p)
+        fr = rolloff_frequency(p)
+        self.lp = biquad_lowpass(fr, ROLLOFF_DAMPING, self.T) if fr > 0 else None
         self.m_nom = p.nominal("shoe_mass") if p.inertia_compensation else 0.0
         self.rng = np.random.default_rng(p.noise_seed)
         self.u = np.zeros(n)
         self.f_c = np.zeros(n)
+        if p.start_force is not None:
+            force = [p.start_force] * n
         self.reset(z_wire, vz_wire, force, x_train)
 
     def _arr(self, name, values) -> np.ndarray:
@@ -189,28 +408,38 @@ class HilRig:
         self.u[:] = zw - f / kc
         self.z_off = f / kc  # cell deflection at rest, carried by the command's reference
         self.vz_prev = vz.copy()
+        self.z_prev = zw.copy()
         self.v_prev, self.vn_prev = np.zeros(self.ns), np.zeros(self.ns)
+        self.a_prev, self.an_prev = np.zeros(self.ns), np.zeros(self.ns)
+        self.lp_in, self.lp_out = np.zeros((self.ns, 2)), np.zeros((self.ns, 2))  # roll-off's last two in / out
+        self.f_c[:] = f
         self.f_lc = f.copy()
         d = self.p.computation_delay
         self.pipe = np.tile(f, (d, 1))  # A/D samples waiting for the catenary, oldest first
         self.f_out = f.copy()
+        self.zc_prev = self.z_contact
+        self.obs = StabilityObserver(self.ns, self.T, self.p.observer_window)
         self.x_train = float(x_train)
         self.k = 0
         self.time = 0.0
 
     # ---- one sample ---------------------------------------------------------------------------
     def _adc(self, f_c: np.ndarray) -> np.ndarray:
-        """A/D of the cells over the sample just ended (the shoes' mean accelerations from their velocities)."""
+        """A/D of the cells. The contact force held over the sample is the pantograph's of t_k, which
+        it gave for the shoe's motion up to t_k: the converter pairs it with the shoe's mean
+        acceleration over the sample that ended at t_k (from the shoe's velocities), so that the
+        inertia term reaches the catenary with the same computation delay as the contact force."""
         p, T, out = self.p, self.T, np.empty(self.ns)
         for s in range(self.ns):
             a = (self.act.v[s] - self.v_prev[s]) / T
             a_nom = (self.nom.v[s] - self.vn_prev[s]) / T
             self.v_prev[s], self.vn_prev[s] = self.act.v[s], self.nom.v[s]
-            f_lc = f_c[s] - p.shoe_mass * a
-            self.f_lc[s] = f_lc
-            meas = f_lc + (p.force_noise * self.rng.standard_normal() if p.force_noise > 0 else 0.0)
+            self.f_lc[s] = f_c[s] - p.shoe_mass * a  # the cell now (its deflection places the shoe)
+            meas = f_c[s] - p.shoe_mass * self.a_prev[s]
+            meas += p.force_noise * self.rng.standard_normal() if p.force_noise > 0 else 0.0
             meas = quantise(meas, p.force_bits, p.force_full_scale)
-            out[s] = meas + self.m_nom * (a_nom if p.inertia_from_model else a)
+            out[s] = meas + self.m_nom * (self.an_prev[s] if p.inertia_from_model else self.a_prev[s])
+            self.a_prev[s], self.an_prev[s] = a, a_nom
         return out
 
     def ramp(self, t: float) -> float:
@@ -220,15 +449,29 @@ class HilRig:
         r = t / self.p.ramp_time
         return r * r * (3 - 2 * r)
 
+    def _rolled_off(self, s: int, c: float) -> float:
+        if self.lp is None:
+            return c
+        (b0, b1, b2), (_, a1, a2) = self.lp
+        xi, yo = self.lp_in[s], self.lp_out[s]
+        y = b0 * c + b1 * xi[0] + b2 * xi[1] - a1 * yo[0] - a2 * yo[1]
+        xi[1], xi[0] = xi[0], c
+        yo[1], yo[0] = yo[0], y
+        return y
+
     def sample(self, z_wire, vz_wire, f_contact, x_train: float) -> None:
         p, T = self.p, self.T
+        f_sent = self.f_out.copy()  # what the catenary held over the step that gave z_wire
         self.f_c[:] = f_contact
         r = self.ramp(self.time)
+        dz_w = np.empty(self.ns)
         for s in range(self.ns):
             z, vz = float(z_wire[s]), float(vz_wire[s])
             az = (vz - self.vz_prev[s]) / T
             self.vz_prev[s] = vz
-            u = z + self.a1 * vz + self.a2 * az
+            dz_w[s] = z - self.z_prev[s]
+            self.z_prev[s] = z
+            u = z + self._rolled_off(s, self.a1 * vz + self.a2 * az)
             u = self.z0[s] + r * (u - self.z0[s]) - self.z_off[s]
             self.u[s] = quantise(u, p.stroke_bits, p.stroke_full_scale)
         self.act.advance(self.u, p.servo_substeps)
@@ -239,6 +482,9 @@ class HilRig:
         self.pipe[:-1] = self.pipe[1:]
         self.pipe[-1] = self._adc(self.f_c)
         self.f_out[:] = self.pipe[0]
+        zc = self.z_contact
+        self.obs.book(self.f_c, zc - self.zc_prev, f_sent, dz_w)
+        self.zc_prev = zc
         self._check()
 
     def advance(self, n_samples: int, z_wire, vz_wire, f_contact, x_train: float, speed: float = 0.0) -> None:
@@ -250,14 +496,27 @@ class HilRig:
             self.sample(zw + vz * (j * self.T) if j else zw, vz, fc, x_train + speed * (j + 1) * self.T)
 
     def _check(self) -> None:
-        p = self.p
+        """The safety chain on the rig's own sensors (stroke, rod speed, cell force, stroke against
+        the commands' nominal stroke) and, with stability_stop, the stability observer."""
+        p, t = self.p, self.time
         for s in range(self.ns):
-            if abs(self.act.x[s]) > p.stroke_limit:
-                raise RigSafetyStop(f"rig safety stop at t = {self.time:.6g} s: actuator {s + 1} stroke "
-                                    f"{self.act.x[s]:+.4f} m beyond stroke_limit {p.stroke_limit:g} m")
-            if abs(self.f_out[s]) > p.force_limit:
-                raise RigSafetyStop(f"rig safety stop at t = {self.time:.6g} s: load cell {s + 1} reads "
-                                    f"{self.f_out[s]:+.1f} N, beyond force_limit {p.force_limit:g} N")
+            x, v = self.act.x[s], self.act.v[s]
+            if abs(x) > p.stroke_limit:
+                raise RigSafetyStop(f"rig safety stop at t = {t:.6g} s: actuator {s + 1} stroke "
+                                    f"{x:+.4f} m beyond stroke_limit {p.stroke_limit:g} m")
+            if abs(v) > p.velocity_trip:
+                raise RigSafetyStop(f"rig safety stop at t = {t:.6g} s: actuator {s + 1} rod speed "
+                                    f"{v:+.3f} m/s beyond velocity_trip {p.velocity_trip:g} m/s")
+            if abs(self.f_lc[s]) > p.force_limit:
+                raise RigSafetyStop(f"rig safety stop at t = {t:.6g} s: load cell {s + 1} carries "
+                                    f"{self.f_lc[s]:+.1f} N, beyond force_limit {p.force_limit:g} N")
+            err = x - self.nom.x[s]
+            if abs(err) > p.tracking_limit:
+                raise RigSafetyStop(f"rig safety stop at t = {t:.6g} s: actuator {s + 1} stroke {x:+.4f} m is "
+                                    f"{err * 1e3:+.1f} mm off the stroke its commands give ({self.nom.x[s]:+.4f} m), "
+                                    f"beyond tracking_limit {p.tracking_limit * 1e3:g} mm")
+        if p.stability_stop and self.obs.reason:
+            raise RigSafetyStop(f"rig safety stop at t = {t:.6g} s: {self.obs.reason}")
 
     # ---- outputs ------------------------------------------------------------------------------
     @property
@@ -288,6 +547,7 @@ class HilRig:
         for tag, a in (("act", self.act), ("nom", self.nom)):
             st[f"{tag}_x"], st[f"{tag}_v"], st[f"{tag}_line"] = a.x.copy(), a.v.copy(), a.line.copy()
             st[f"{tag}_pos"] = a.pos
+        st.update(self.obs.state())
         g = self.rng.bit_generator.state
         st["rng"] = np.array([(g["state"]["state"] >> (32 * i)) & 0xFFFFFFFF for i in range(4)]
                              + [(g["state"]["inc"] >> (32 * i)) & 0xFFFFFFFF for i in range(4)]
@@ -300,6 +560,7 @@ class HilRig:
         for tag, a in (("act", self.act), ("nom", self.nom)):
             a.x[:], a.v[:], a.line[:] = st[f"{tag}_x"], st[f"{tag}_v"], st[f"{tag}_line"]
             a.pos = int(st[f"{tag}_pos"])
+        self.obs.set_state(st)
         self.k, self.time, self.x_train = int(st["k"]), float(st["time"]), float(st["x_train"])
         w = [int(v) for v in st["rng"]]
         g = self.rng.bit_generator.state
@@ -308,4 +569,5 @@ class HilRig:
         g["has_uint32"], g["uinteger"] = w[8], w[9]
         self.rng.bit_generator.state = g
 
-    _ARRAYS = ("u", "vz_prev", "v_prev", "vn_prev", "f_lc", "f_out", "z0", "z_off", "pipe")
+    _ARRAYS = ("u", "vz_prev", "z_prev", "v_prev", "vn_prev", "a_prev", "an_prev", "lp_in", "lp_out", "f_c", "f_lc",
+               "f_out", "zc_prev", "z0", "z_off", "pipe")

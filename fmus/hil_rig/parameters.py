@@ -18,6 +18,15 @@ from dataclasses import dataclass, fields, replace
 from ..common.ports import MAX_STRIPS
 
 
+MAX_SAMPLE_RATE = 100e3  # Hz
+MAX_DELAY = 0.05  # s
+MAX_DELAY_LINE = 100_000  # servo steps held per actuator
+MAX_WINDOW = 10.0  # s
+MAX_IDENTIFY_TIME = 60.0  # s
+MAX_IDENTIFY_SAMPLES = 2_000_000
+IDENTIFY_PERIOD_HZ = 1.0  # the multisine's period is 1 / this: its frequency lines lie on this grid
+
+
 class RigParameterError(ValueError):
     """A rig parameter that breaks a rule; the message names parameter, value and rule."""
 
@@ -39,7 +48,18 @@ DEFAULT_SOURCES = {
     "force_bits": "16 bit A/D (DS1006 class boards)",
     "stroke_full_scale": "assumption: +-0.25 m D/A range of the stroke command",
     "stroke_bits": "16 bit D/A",
-    "force_limit": "assumption: 500 N, about three times the mean contact force at 300 km/h",
+    "force_limit": "assumption: 4000 N, the load cell's overload watch at 80 % of its +-5 kN range (the cell also "
+                   "carries the shoe's inertia, 1.2-2.2 kN under the compensated command)",
+    "velocity_trip": "assumption: 0.95 m/s, the rod speed watch just below the valve's 1 m/s",
+    "tracking_limit": "assumption: 20 mm between the measured stroke and the stroke the nominal servo model gives "
+                      "for the same commands (a few mm at the dropper kinks)",
+    "inverse_rolloff": "assumption: the actuator inverse rolled off by a second-order low-pass (damping 0.7) at 4 "
+                       "times the nominal servo frequency, so that its gain stays bounded up to the Nyquist frequency",
+    "stability_stop": "the safety chain also stops a loop the stability observer finds running away",
+    "observer_window": "assumption: 0.2 s windows of the stability observer (several periods of the 5-30 Hz contact "
+                       "modes)",
+    "identify_amplitude": "assumption: 2 mm peak stroke of the identification's multisine",
+    "identify_time": "assumption: 3 s of identification: one settling period and two measured periods of 1 s",
     "ramp_time": "assumption: 0.5 s smooth ramp-in of the stroke command from the static state",
     "stagger_amplitude": "0.2 m, the usual zig-zag of a high-speed line (paper: triangular wave over two spans)",
 }
@@ -63,15 +83,25 @@ class RigParameters:
     force_full_scale (N), force_bits; stroke_full_scale (m), stroke_bits: converter ranges (+- full
         scale) and resolution; bits = 0 turns quantisation off.
     force_noise (N r.m.s., Gaussian, seeded by noise_seed) added before the A/D.
-    force_limit (N): a measured force beyond it stops the test. ramp_time (s): the stroke command
-        blends from the static state to the catenary's over this time.
+    Safety chain, on the rig's own sensors: stroke_limit (m), velocity_trip (m/s, the rod speed),
+        force_limit (N, the load cell), tracking_limit (m, the measured stroke against the stroke the
+        nominal servo model gives for the same commands), and with stability_stop the stability
+        observer (a loop that runs away: model.StabilityObserver) over windows of observer_window (s).
+    start_force (N per strip): the force each cell carries at rest, so that the catenary's first step
+        is loaded (None: the `contact[s].force` input at initialisation).
+    ramp_time (s): the stroke command blends from the static state to the catenary's over this time.
     stagger_amplitude (m), span_length (m), stagger_x0 (m, a support where the wire is at
         +amplitude): the slider's triangular wave over two spans.
     predictor, inverse, inertia_compensation: the board's compensation (each switchable); the
         inertia compensation takes the shoe's acceleration from an accelerometer on the shoe (as
         line measurements do, EN 50317), or with inertia_from_model from the nominal actuator model
         driven by the same commands (velocity limit included);
+    inverse_rolloff: the actuator inverse's correction passes a second-order low-pass (damping 0.7)
+        at inverse_rolloff times the nominal frequency (0: none);
     nominal_*: the actuator and shoe model the compensation uses (defaults: the actual ones).
+    identify: before the test the rig drives each actuator with a multisine (identify_amplitude peak
+        stroke, within the velocity limit, over identify_time), fits the servo's frequency, damping
+        and delay from the measured stroke (model.identify_servo) and gives the compensation those.
     """
 
     n_strips: int = 1
@@ -91,7 +121,12 @@ class RigParameters:
     stroke_bits: int = 16
     force_noise: float = 0.0
     noise_seed: int = 1
-    force_limit: float = 500.0
+    force_limit: float = 4000.0
+    velocity_trip: float = 0.95
+    tracking_limit: float = 0.02
+    stability_stop: bool = True
+    observer_window: float = 0.2
+    start_force: float | None = None
     ramp_time: float = 0.5
     stagger_amplitude: float = 0.2
     span_length: float = 57.0
@@ -100,6 +135,10 @@ class RigParameters:
     inverse: bool = False
     inertia_compensation: bool = False
     inertia_from_model: bool = False
+    inverse_rolloff: float = 4.0
+    identify: bool = False
+    identify_amplitude: float = 0.002
+    identify_time: float = 3.0
     nominal_frequency: float | None = None
     nominal_damping: float | None = None
     nominal_delay: float | None = None
@@ -170,10 +209,23 @@ class RigParameters:
 
         whole("n_strips", 1, MAX_STRIPS)
         for n in ("sample_rate", "actuator_frequency", "actuator_damping", "stroke_limit", "velocity_limit",
-                  "load_cell_stiffness", "force_full_scale", "stroke_full_scale", "force_limit", "span_length"):
+                  "load_cell_stiffness", "force_full_scale", "stroke_full_scale", "force_limit", "span_length",
+                  "velocity_trip", "tracking_limit", "observer_window", "identify_amplitude", "identify_time"):
             positive(n)
-        for n in ("transport_delay", "shoe_mass", "force_noise", "ramp_time", "stagger_amplitude"):
+        for n in ("transport_delay", "shoe_mass", "force_noise", "ramp_time", "stagger_amplitude", "inverse_rolloff"):
             non_negative(n)
+        if self.start_force is not None:
+            v = self.start_force
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and abs(v) <= self.force_full_scale):
+                bad("start_force", f"must be finite and within the load cell's range +-{self.force_full_scale:g} N")
+        # the delay lines and the identification's records are sized from these: bounded before allocation
+        for name, hi, why in (("sample_rate", MAX_SAMPLE_RATE, "a real-time board's rate"),
+                              ("transport_delay", MAX_DELAY, "a servo valve's latency"),
+                              ("observer_window", MAX_WINDOW, "several periods of the contact modes"),
+                              ("identify_time", MAX_IDENTIFY_TIME, "an identification run"),
+                              ("ramp_time", MAX_WINDOW, "a ramp-in")):
+            if getattr(self, name) > hi:
+                bad(name, f"must be at most {hi:g} ({why})")
         if not math.isfinite(self.stagger_x0):
             bad("stagger_x0", "must be finite")
         whole("servo_substeps", 1, 1000)
@@ -185,12 +237,25 @@ class RigParameters:
         if abs(d - round(d)) > 1e-6:
             bad("transport_delay", f"must be a whole number of servo steps (sample period / servo_substeps = "
                                    f"{self.servo_step:.6g} s); change servo_substeps or the delay")
+        if self.servo_substeps * self.transport_delay * self.sample_rate > MAX_DELAY_LINE:
+            bad("transport_delay", f"needs a delay line of {self.delay_substeps + 1} servo steps, more than "
+                                   f"{MAX_DELAY_LINE}; lower servo_substeps, sample_rate or the delay")
+        if self.identify_time * self.sample_rate > MAX_IDENTIFY_SAMPLES:
+            bad("identify_time", f"is {self.identify_time * self.sample_rate:.6g} samples at sample_rate "
+                                 f"{self.sample_rate:g} Hz, more than {MAX_IDENTIFY_SAMPLES}")
+        if self.identify_time < 3.0 / IDENTIFY_PERIOD_HZ:
+            bad("identify_time", f"must hold one settling and two measured periods of the multisine "
+                                 f"({3.0 / IDENTIFY_PERIOD_HZ:g} s)")
         if self.stroke_full_scale < self.stroke_limit:
             bad("stroke_full_scale", f"must cover the stroke limit {self.stroke_limit} m")
         for name, rule in (("nominal_frequency", "positive"), ("nominal_damping", "positive"),
                            ("nominal_delay", "non_negative"), ("nominal_shoe_mass", "non_negative")):
             if getattr(self, name) is not None:
                 positive(name) if rule == "positive" else non_negative(name)
-        for n in ("predictor", "inverse", "inertia_compensation", "inertia_from_model"):
+        for n in ("predictor", "inverse", "inertia_compensation", "inertia_from_model", "stability_stop", "identify"):
             if not isinstance(getattr(self, n), bool):
                 bad(n, "must be true or false")
+        if self.inverse and self.inverse_rolloff > 0 and \
+                self.inverse_rolloff * self.nominal("frequency") >= 0.5 * self.sample_rate:
+            bad("inverse_rolloff", f"times the nominal servo frequency {self.nominal('frequency'):g} Hz must lie "
+                                   f"below the Nyquist frequency {0.5 * self.sample_rate:g} Hz")
