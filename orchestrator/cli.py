@@ -119,6 +119,9 @@ def parser() -> argparse.ArgumentParser:
                     help="also run the rig with its actuator bandwidth halved and with its delays doubled")
     hi.add_argument("--against", default=None, metavar="PRESET",
                     help="also run pantograph PRESET (e.g. 3mass-hw) ideal and on the compensated rig")
+    hi.add_argument("--each", action="store_true", help="also run each compensation alone")
+    hi.add_argument("--identify", action="store_true",
+                    help="the rig identifies its actuators (multisine) before each test and compensates with that")
     hi.add_argument("--open-loop", type=int, nargs="?", const=4, default=None, metavar="N",
                     help="also the paper's open-loop HILS, iterated N times (default 4)")
     return p

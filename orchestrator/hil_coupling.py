@@ -14,6 +14,8 @@ orchestrator/hil.py is the study.
 
 from __future__ import annotations
 
+import contextlib
+import math
 import tempfile
 import warnings
 from dataclasses import dataclass, replace
@@ -24,12 +26,15 @@ from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
 
 from fmus.common import ports
+from fmus.common.timestep import step_count
 from . import master, results, schema
 from .coupling import Link, Plan, plan_for
 from .scenario import Scenario
 from .session import Session
 
 RIG = "rig"
+IDENTIFIED = ("frequency", "damping", "delay")  # the rig FMU's identified.* outputs
+RUNAWAY = "the loop runs away"  # how the rig's stability observer begins its reason
 
 
 class HilError(RuntimeError):
@@ -47,8 +52,12 @@ class Record:
     force_catenary: np.ndarray
     status: str
     reason: str = ""
-    cell_max_N: float = float("nan")  # largest |force| in a load cell (before the A/D), with the rig
+    cell_max_N: float = float("nan")  # largest |force| in a load cell, with the rig
     accel_max: float = float("nan")  # largest |acceleration| of a shoe (m/s2), from its velocity
+    energy_real: np.ndarray | None = None  # J: work of the pantograph on the shoes since the start (rig only)
+    energy_virtual: np.ndarray | None = None  # J: work of the rig's forces on the catenary since the start
+    stable: bool = True  # false when the rig's stability observer found the loop running away
+    identified: dict | None = None  # the servo the rig identified: {name: value, name_std: value}
 
 
 # --- the rig in the coupling plan ---------------------------------------------------------------
@@ -89,6 +98,36 @@ def rig_settings(sc: Scenario, rig: dict) -> dict:
     return {"n_strips": int(sc.pantographs[0].n_strips), **span, **rig}
 
 
+def rest_force(sc: Scenario, fmus: dict[str, Path]) -> float:
+    """The force per strip the scenario's pantograph 1 presses with at rest (N): its FMU initialised
+    alone on a wire at rest, as the master initialises it. The master starts the rig before the
+    pantograph, so the rig's cells are given it (`start_force`) to start loaded."""
+    ns = int(sc.pantographs[0].n_strips)
+    params = {"extrapolate_wire": sc.coupling == "jacobi", **sc.pantograph_fmu_parameters(1)}
+    with Session() as session:
+        pan = session.open("pantograph", _pantograph_path(sc, fmus))
+        _start(pan, params, {"speed": sc.speed, **{ports.strip(s, w): 0.0 for s in range(1, ns + 1)
+                                                  for w in ("z_wire", "vz_wire")}}, sc.step_s, sc.n_steps)
+        try:
+            f = pan.fmu.getReal([pan.vars[ports.strip(s, "force")].valueReference for s in range(1, ns + 1)])
+        except FMICallException as e:
+            raise _failed(pan, e) from None
+    return float(np.mean(f))
+
+
+def check_sample_rate(sc: Scenario, rig: dict) -> None:
+    """The scenario's step must be a whole number of rig samples; said before the first step."""
+    rate = rig.get("sample_rate", 2000.0)
+    if isinstance(rate, bool) or not isinstance(rate, (int, float)) or not 0 < rate < math.inf:
+        return  # the FMU's own rule names it
+    try:
+        step_count(sc.step_s, 1.0 / rate)
+    except ValueError:
+        raise HilError(f"[rig] sample_rate = {rate!r} Hz: the scenario's step [run] step_s = {sc.step_s:g} s must be "
+                       f"a whole number of rig samples (1 / sample_rate = {1.0 / rate:.6g} s); set [rig] sample_rate to "
+                       f"a multiple of {1.0 / sc.step_s:g} Hz")
+
+
 def rig_plan(sc: Scenario, rig: dict, pantograph_inputs: set[str]) -> Plan:
     """The scenario's plan with the rig inserted after the catenary (one pantograph). An added link
     to an input the pantograph FMU does not declare (`pantograph_inputs`) is left out."""
@@ -105,7 +144,10 @@ def rig_plan(sc: Scenario, rig: dict, pantograph_inputs: set[str]) -> Plan:
 def with_rig(sc: Scenario, fmus: dict[str, Path], rig: dict) -> tuple[Plan, dict[str, Path]]:
     """The plan and FMU files of master.run for `sc` with the rig (parameters `rig`) between the
     catenary and pantograph 1; `fmus` holds the hil_rig FMU under "hil_rig"."""
+    check_sample_rate(sc, rig)
     pan_md = read_model_description(str(_pantograph_path(sc, fmus)))
+    if "start_force" not in rig:
+        rig = {**rig, "start_force": rest_force(sc, fmus)}
     plan = rig_plan(sc, rig, {v.name for v in pan_md.modelVariables if v.causality == "input"})
     return plan, {**fmus, RIG: Path(fmus["hil_rig"])}
 
@@ -126,16 +168,18 @@ def check_rig(fmus: dict[str, Path], rig: dict) -> None:
 
 
 # --- one coupled case through the master ----------------------------------------------------------
-def couple(sc: Scenario, fmus: dict[str, Path], rig: dict | None = None) -> Record:
+def couple(sc: Scenario, fmus: dict[str, Path], rig: dict | None = None, out: Path | None = None) -> Record:
     """Run `sc` (one pantograph) through the master; with `rig` (hil_rig FMU parameters) the rig sits
     between the catenary and the pantograph. A rig safety stop or an FMU error ends the run: status
     'error' with the master's reason (the FMU's message), the samples so far kept. A system that
-    cannot start (a rig parameter the FMU refuses) raises HilError."""
+    cannot start (a rig parameter the FMU refuses) raises HilError. `out`: the run's results folder
+    (results, run.json) kept there; else a temporary one."""
     if len(sc.pantographs) != 1:
         raise HilError(f"scenario {sc.name!r} has {len(sc.pantographs)} pantographs; a HIL rig tests one")
     ns = int(sc.pantographs[0].n_strips)
     plan, paths = (None, dict(fmus)) if rig is None else with_rig(sc, fmus, rig)
-    with tempfile.TemporaryDirectory(prefix="cathil-hil-") as d, warnings.catch_warnings():
+    with (contextlib.nullcontext(str(out)) if out is not None else tempfile.TemporaryDirectory(prefix="cathil-hil-")) \
+            as d, warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)  # the scenario check's notes, said once by the study
         try:
             rep = master.run(sc, paths, out=Path(d), progress=False, plan=plan, overwrite=True)
@@ -149,6 +193,8 @@ def couple(sc: Scenario, fmus: dict[str, Path], rig: dict | None = None) -> Reco
         if rig is not None:
             names += [f"{RIG}.load_cell[{s}].force" for s in range(1, ns + 1)]
             names += [f"{RIG}.{ports.contact(s, 'vz')}" for s in range(1, ns + 1)]
+            names += [f"{RIG}.interface[{s}].energy_{w}" for s in range(1, ns + 1) for w in ("real", "virtual")]
+            names += [f"{RIG}.loop.stable"] + [f"{RIG}.identified.{n}{sd}" for n in IDENTIFIED for sd in ("", "_std")]
         data = results.read(d, list(dict.fromkeys(names)))
     force = sum(data[c] for c in cols["force"])
     fc = sum(data[schema.contact_column(k, "force")] for k in ks)
@@ -157,8 +203,16 @@ def couple(sc: Scenario, fmus: dict[str, Path], rig: dict | None = None) -> Reco
         cell_max = float(max(np.max(np.abs(data[f"{RIG}.load_cell[{s}].force"][1:])) for s in range(1, ns + 1)))
         acc_max = float(max(np.max(np.abs(np.diff(data[f"{RIG}.{ports.contact(s, 'vz')}"]))) for s in range(1, ns + 1))
                         / sc.step_s)
-    return Record(data[schema.TIME], data[cols["x"]], force, data[schema.column("pantograph", ports.strip(1, "z"), 1)],
-                  fc, rep.status, rep.reason, cell_max, acc_max)
+    rec = Record(data[schema.TIME], data[cols["x"]], force, data[schema.column("pantograph", ports.strip(1, "z"), 1)],
+                 fc, rep.status, rep.reason, cell_max, acc_max)
+    if rig is not None and len(data):
+        rec.energy_real = sum(np.asarray(data[f"{RIG}.interface[{s}].energy_real"]) for s in range(1, ns + 1))
+        rec.energy_virtual = sum(np.asarray(data[f"{RIG}.interface[{s}].energy_virtual"]) for s in range(1, ns + 1))
+        rec.stable = bool(np.all(np.asarray(data[f"{RIG}.loop.stable"]))) and RUNAWAY not in rep.reason
+        if float(data[f"{RIG}.identified.frequency"][0]) > 0:
+            rec.identified = {f"{n}{sd}": float(data[f"{RIG}.identified.{n}{sd}"][0])
+                              for n in IDENTIFIED for sd in ("", "_std")}
+    return rec
 
 
 # --- the open loop's halves ---------------------------------------------------------------------

@@ -306,7 +306,9 @@ def _rig_instance(folder):
 
 def test_fmu_state_round_trip_and_crafted_states_refused(rig_fmu):
     """A saved rig state restores to the same samples bit for bit (the noise generator included); a
-    state whose delay-line position or noise words are out of range is refused with a message, and
+    state whose delay-line position or noise words are out of range, or that the rig could not have
+    reached (a stroke beyond its limit, a rod faster than its valve, a force beyond the cell and
+    inertia, a time not its sample count, a train beyond any line), is refused with a message, and
     the instance runs on."""
     from fmus.common import fmu_state
     from fmus.hil_rig.fmu import HilRigFmu
@@ -330,7 +332,13 @@ def test_fmu_state_round_trip_and_crafted_states_refused(rig_fmu):
         assert go(30) == ref and np.std(ref) > 0.1  # the noise replays too
         ident, build_id = fmu_state.identity(blob)
         for change, words in ((lambda m: m.update(act_pos=10**6), "act_pos = 1000000 is outside the delay line"),
-                              (lambda m: m["rng"].__setitem__(0, -1), "noise generator words")):
+                              (lambda m: m["rng"].__setitem__(0, -1), "noise generator words"),
+                              (lambda m: m["act_x"].__setitem__(0, 1e300), "act_x holds 1e+300 m, beyond the 0.2 m"),
+                              (lambda m: m["act_v"].__setitem__(0, 5.0), "act_v holds 5 m/s, beyond the 1 m/s"),
+                              (lambda m: m["pipe"].__setitem__(0, 1e6), "pipe holds 1e+06 N"),
+                              (lambda m: m.update(time=1e300), "is not its sample count"),
+                              (lambda m: m.update(k=2 ** 62, time=2.0 ** 62 * 0.5e-3), "at most"),
+                              (lambda m: m.update(x_train=1e300), "x_train = 1e+300 m")):
             snap = fmu_state.decode(blob, HilRigFmu.PORTS, ident, build_id)
             change(snap.model)
             bad = inst.fmu.deSerializeFMUstate(fmu_state.encode(snap, HilRigFmu.PORTS, ident, build_id))
@@ -341,3 +349,130 @@ def test_fmu_state_round_trip_and_crafted_states_refused(rig_fmu):
         assert len(go(2)) == 2
     finally:
         inst.close()
+
+
+# --- second pass: roll-off, identification, stability observer, sensor safety, bounds ------------
+@pytest.mark.parametrize("f", [20.0, 900.0])
+def test_rolled_off_inverse_command_is_its_closed_form_and_bounded(f):
+    """The actuator inverse alone on a 40 Hz servo: the D/A command's response to a wire sinusoid is
+    1 + L(jw) (a1 jw + a2 jw (1 - e^(-jwT)) / T) (az the backward difference of the wire rate, L the
+    bilinear roll-off at 4 x 40 Hz); at 900 Hz its gain stays below 3, where without the roll-off it
+    is over 100 (the inverse's s^2 term at the Nyquist frequency)."""
+    from fmus.hil_rig.model import ROLLOFF_DAMPING, compensation_gains, rolloff_response
+    kw = dict(actuator_frequency=40.0, inverse=True, shoe_mass=0.0, velocity_limit=1e3, velocity_trip=1e3,
+              stroke_limit=0.2, tracking_limit=1.0, stability_stop=False)
+    A = 1e-6
+    w = 2 * np.pi * f
+    gains = {}
+    for ro in (4.0, 0.0):
+        rig = HilRig(RigParameters(**IDEAL_CONVERTERS, inverse_rolloff=ro, **kw), [0.0], [0.0], [0.0])
+        T = rig.T
+        n = 4000
+        u = []
+        for k in range(n):
+            t = (k + 1) * T
+            rig.sample([A * math.sin(w * t)], [A * w * math.cos(w * t)], [0.0], 0.0)
+            u.append(rig.u[0] + rig.z_off[0])
+        t = (np.arange(n) + 1) * T
+        keep = t > 0.5
+        gains[ro] = fundamental(np.array(u)[keep], t[keep], f) / (-1j * A)
+        a1, a2 = compensation_gains(rig.p)
+        L = rolloff_response(f, ro * 40.0, ROLLOFF_DAMPING, T) if ro else 1.0
+        closed = 1 + L * (a1 * 1j * w + a2 * 1j * w * (1 - np.exp(-1j * w * T)) / T)
+        assert abs(gains[ro] / closed - 1) < 1e-6
+    if f > 500:
+        assert abs(gains[4.0]) < 3.0 and abs(gains[0.0]) > 100.0
+
+
+def test_identification_finds_the_servo_and_the_compensation_uses_it():
+    """A 40 Hz servo whose compensation believes 80 Hz: the multisine (within its stroke and half
+    the velocity limit) identifies frequency, damping and delay, each within 5 standard deviations
+    and 2 % of the actual; the rig then compensates with the identified model."""
+    from fmus.hil_rig.model import identify_servo, multisine
+    p = RigParameters(actuator_frequency=40.0, nominal_frequency=80.0, transport_delay=1e-3)
+    u, f = multisine(p)
+    assert np.max(np.abs(u)) <= p.identify_amplitude * (1 + 1e-12)
+    assert np.max(np.abs(np.diff(u))) * p.sample_rate <= 0.5 * p.velocity_limit * (1 + 1e-12)
+    ide = identify_servo(p)
+    for got, sd, true in ((ide.frequency, ide.frequency_std, 40.0), (ide.damping, ide.damping_std, 0.7),
+                          (ide.delay, ide.delay_std, 1e-3)):
+        assert abs(got - true) < 5 * sd and sd < 0.02 * true and abs(got / true - 1) < 0.02, (got, sd, true)
+    rig = HilRig(replace_params(p, identify=True, inverse=True), [0.0], [0.0], [100.0])
+    assert rig.identified == ide
+    assert rig.p.nominal("frequency") == ide.frequency and rig.p.nominal("delay") == ide.delay
+
+
+def replace_params(p, **kw):
+    from dataclasses import replace
+    return replace(p, **kw)
+
+
+def test_energy_observer_books_the_work_of_the_held_forces():
+    """A wire rising 2 mm at constant rate under a constant 100 N, the shoe massless on a stiff cell:
+    the work on the catenary is 100 N x 2 mm exactly (the force held over each step), the
+    pantograph's work on the shoe 100 N times the shoe's rise, and the two agree once it settles."""
+    rig = HilRig(RigParameters(**IDEAL_CONVERTERS, shoe_mass=0.0, load_cell_stiffness=1e12), [0.0], [0.0], [100.0])
+    n = 400
+    for k in range(n):
+        rig.sample([2e-3 * (k + 1) / n], [2e-3 / (n * rig.T)], [100.0], 0.0)
+    for _ in range(200):
+        rig.sample([2e-3], [0.0], [100.0], 0.0)
+    assert rig.obs.w_virtual[0] == pytest.approx(100.0 * 2e-3, rel=1e-12)
+    assert rig.obs.w_real[0] == pytest.approx(100.0 * (rig.z_contact[0] - 0.0), rel=1e-9)
+    assert rig.obs.w_real[0] == pytest.approx(rig.obs.w_virtual[0], rel=1e-4)
+    assert rig.obs.reason == ""
+
+
+def test_stability_observer_finds_an_active_growing_loop():
+    """Windows in which the interface gives the catenary more work than the pantograph put in, while
+    the force oscillation grows: a run-away with its reason; the same oscillation passive: none;
+    active with the contact lost window after window: a run-away held by loss of contact."""
+    from fmus.hil_rig.model import StabilityObserver
+    T, n_win = 0.5e-3, 400
+
+    def drive(grow, active, lose):
+        obs = StabilityObserver(1, T, n_win * T)
+        amp = 10.0
+        for k in range(6 * n_win):
+            if k % n_win == 0:
+                amp *= grow
+            f = 100.0 + amp * math.sin(2 * math.pi * 20 * k * T)
+            if lose and k % 10 == 0:
+                f = 0.0
+            dz = 1e-5 * math.cos(2 * math.pi * 20 * k * T)
+            obs.book(np.array([f]), np.array([dz]), np.array([f]), np.array([dz + active * abs(dz)]))
+        return obs.reason
+    assert "runs away" in drive(1.5, 0.5, False) and "grew" in drive(1.5, 0.5, False)
+    assert drive(1.5, -0.2, False) == "" and drive(1.0, 0.5, False) == ""
+    assert "held by loss of contact" in drive(1.0, 0.5, True)
+
+
+def test_safety_chain_watches_rod_speed_and_tracking():
+    rig = _rig(velocity_trip=0.1, shoe_mass=0.0)
+    with pytest.raises(RigSafetyStop, match=r"rod speed \+0\.1\d\d m/s beyond velocity_trip 0.1 m/s"):
+        for _ in range(100):
+            rig.sample([0.001], [0.0], [100.0], 0.0)
+    # the commands' nominal model believes 80 Hz, the servo is 10 Hz: a step leaves it behind
+    rig = _rig(actuator_frequency=10.0, nominal_frequency=80.0, tracking_limit=0.002, shoe_mass=0.0)
+    with pytest.raises(RigSafetyStop, match=r"off the stroke its commands give .* beyond tracking_limit 2 mm"):
+        for _ in range(100):
+            rig.sample([0.01], [0.0], [100.0], 0.0)
+
+
+def test_rig_starts_loaded_with_start_force():
+    """start_force: each cell carries it at rest, the first force handed on is it, not the input's."""
+    rig = HilRig(RigParameters(**IDEAL_CONVERTERS, start_force=150.0), [0.01], [0.0], [0.0])
+    assert rig.force[0] == 150.0 and rig.z_contact[0] == pytest.approx(0.01, abs=1e-12)
+    assert rig.act.x[0] == pytest.approx(0.01 - 150.0 / rig.p.load_cell_stiffness)
+
+
+@pytest.mark.parametrize("kw, words", [
+    ({"sample_rate": 1e12}, "sample_rate = 1000000000000.0 must be at most 100000"),
+    ({"transport_delay": 1e6}, "transport_delay = 1000000.0 must be at most 0.05"),
+    ({"servo_substeps": 1000, "sample_rate": 1e5, "transport_delay": 0.01}, "needs a delay line of 1000001"),
+    ({"identify_time": 1e9}, "identify_time = 1000000000.0 must be at most 60"),
+    ({"inverse": True, "inverse_rolloff": 400.0}, "must lie below the Nyquist frequency 1000 Hz"),
+])
+def test_sizes_are_bounded_before_allocation(kw, words):
+    with pytest.raises(RigParameterError, match=words):
+        RigParameters(**kw)

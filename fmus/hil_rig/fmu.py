@@ -140,7 +140,14 @@ class HilRigFmu(PortSlave):
 
     def step(self, t: float, dt: float, n_sub: int) -> None:
         m = self.model
-        n = step_count(dt, m.T)
+        try:
+            n = step_count(dt, m.T)
+        except FmuError as e:
+            if "integer multiple" not in str(e):
+                raise
+            raise FmuError(f"communication step {dt!r} s is not a whole number of rig samples (sample_rate = "
+                           f"{m.p.sample_rate:g} Hz, 1 / sample_rate = {m.T:.6g} s): set sample_rate to a multiple of "
+                           f"1 / step") from None
         z, vz, f = self._inputs(m.ns)
         try:
             m.advance(n, z, vz, f, self.values["x_train"], self.values["speed"])

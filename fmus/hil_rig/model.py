@@ -287,9 +287,12 @@ class StabilityObserver:
     LOSS_WINDOWS windows in a row (the run-away held by the loss of contact).
     """
 
+    # On the default scenario the stable uncompensated rig's windows generate between -13 % and +8 %
+    # of the gross work, the compensated rig's within +-2 %; the loop that runs away (servo 40 Hz,
+    # 1 ms delay) 8-59 %, mostly over 20 %, with contact lost in most windows.
     GROW_WINDOWS = 3
     GROWTH = 1.25
-    ACTIVE_SHARE = 0.05
+    ACTIVE_SHARE = 0.15
     LOSS_WINDOWS = 3
     LOSS_SHARE = 0.01
 
