@@ -337,7 +337,7 @@ def plot(result: dict, path: Path, title: str) -> Path:
     fig, axes = plt.subplots(2, 1, figsize=(7, 7), sharex=True)
     styles = {"ideal": ("k", "-"), "uncompensated": ("tab:red", "--"), "compensated": ("tab:blue", "-.")}
     for case, sp in result["spectra"].items():
-        c, ls = styles[case]
+        c, ls = styles.get(case, (None, ":"))
         axes[0].loglog(sp["f_Hz"], 1e3 * np.asarray(sp["z_m"]), color=c, ls=ls, marker="o", ms=3, label=case)
         axes[1].loglog(sp["f_Hz"], sp["force_N"], color=c, ls=ls, marker="o", ms=3, label=case)
     axes[0].set_ylabel("contact point displacement zc (mm)")

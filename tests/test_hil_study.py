@@ -174,5 +174,67 @@ def test_a_scenario_with_a_rig_table_runs_the_rig_inside_the_master(tmp_path):
     assert (d["pantograph1.strip[1].z_wire"] == d["rig.contact[1].z"]).all()
     assert (d["rig.contact[1].force"] == d["pantograph1.strip[1].force"]).all()
     assert (d["rig.strip[1].z_wire"] == d["catenary.contact[1].z"]).all()
+    # the rig starts loaded: the catenary's first step gets the pantograph's force at rest
+    assert d["catenary.contact[1].force"][0] == pytest.approx(d["pantograph1.strip[1].force"][0], rel=1e-12)
+    assert d["catenary.contact[1].force"][0] > 50.0
     # the rig is not transparent: its 60 Hz servo moves the shoe off the wire
     assert abs(d["rig.contact[1].z"] - d["catenary.contact[1].z"]).max() > 1e-5
+
+
+def test_bad_rig_files_and_sample_rate_are_one_error_line(fmus, tmp_path, capsys):
+    """rig = 5, a folder, a non-UTF-8 file, and a sample rate that does not divide the step: one
+    `error:` line each naming what is wrong, before the first step."""
+    rig = tmp_path / "rig.toml"
+    cases = [("rig = 5\n", "rig = 5 must be a table"), (None, "is a folder"),
+             (b"[rig]\nshoe_mass = 1.0 # \xff\xfe\n", "not UTF-8"),
+             ("[rig]\nsample_rate = 3000.0\n", "[rig] sample_rate = 3000.0 Hz: the scenario's step [run] step_s")]
+    for text, words in cases:
+        path = tmp_path / "folder" if text is None else rig
+        if text is None:
+            path.mkdir(exist_ok=True)
+        elif isinstance(text, bytes):
+            rig.write_bytes(text)
+        else:
+            rig.write_text(text)
+        rc = cli.main(["hil", "default", "--rig", str(path), "--out", str(tmp_path / "o")])
+        err = capsys.readouterr().err.strip().splitlines()
+        assert rc == 2 and len(err) == 1 and err[0].startswith("error: ") and words in err[0], (words, err)
+        assert not (tmp_path / "o" / "runs").exists()  # refused before any run
+
+
+def test_a_stopped_case_is_a_finding_and_the_others_are_kept(fmus, tmp_path):
+    """A cell force limit below the static force stops every rig case: each row says why, with its
+    loss of contact and stability; the ideal coupling's row is complete; each run keeps its run.json."""
+    sc = _sc()
+    res = hil.study(sc, fmus, {"force_limit": 100.0}, out=tmp_path)
+    rows = {r["case"]: r for r in res["rows"]}
+    assert "std_N" in rows["ideal"] and rows["ideal"]["loss_of_contact_pct"] == 0.0
+    for case in ("uncompensated", "compensated"):
+        r = rows[case]
+        assert "std_N" not in r and "beyond force_limit 100 N" in r["stop_reason"], r
+        assert "loss_of_contact_pct" in r and r["stable"] is True
+    runs = sorted((tmp_path / "runs").iterdir())
+    assert len(runs) == 3
+    assert all(json.loads((d / "run.json").read_text())["status"] in ("completed", "error") for d in runs)
+
+
+def test_a_running_away_loop_is_reported_unstable(fmus, tmp_path, capsys):
+    """A 40 Hz servo behind 1 ms of delay, uncompensated: the loop runs away (the interface generates
+    energy while the contact is lost); the stability observer stops it and says so in hil.json and
+    hil.md; the compensated case on the same rig runs to the end and is kept."""
+    sc_file = tmp_path / "s.toml"
+    sc_file.write_text(Path(scenario.shipped()["default"]).read_text()
+                       .replace('x_end_m = 684.0', f'x_end_m = {114.0 + 2.0 * SPAN}')
+                       .replace('x_from_m = 228.0', f'x_from_m = {114.0 + 0.5 * SPAN}')
+                       .replace('x_to_m = 684.0', f'x_to_m = {114.0 + 2.0 * SPAN}'))
+    rig = tmp_path / "rig.toml"
+    rig.write_text("[rig]\nactuator_frequency = 40.0\ntransport_delay = 0.001\n")
+    rc = cli.main(["hil", str(sc_file), "--rig", str(rig), "--out", str(tmp_path / "out")])
+    assert rc == 0
+    doc = json.loads((tmp_path / "out" / "hil.json").read_text())
+    rows = {r["case"]: r for r in doc["rows"]}
+    assert rows["uncompensated"]["stable"] is False and "the loop runs away" in rows["uncompensated"]["stop_reason"]
+    assert rows["uncompensated"]["loss_of_contact_pct"] > 1.0
+    assert rows["compensated"]["stable"] is True and "pct_std" in rows["compensated"]
+    assert "**no**" in (tmp_path / "out" / "hil.md").read_text()
+    assert "warning: case uncompensated: loop unstable" in capsys.readouterr().err

@@ -7,9 +7,14 @@ then diagnostics outputs per actuator (`actuator[s].command`, the D/A value; `ac
 `load_cell[s].force`, the cell's force before the A/D).
 
 Initialisation puts every actuator at rest with its shoe at the `strip[s].z_wire` input, its cell
-carrying the `contact[s].force` input. Each doStep is a whole number of rig samples (the
-communication step must be a multiple of 1 / sample_rate). A safety stop (stroke or force limit)
-returns fmi2Error with the limit, the actuator, the value and the time in the log.
+carrying `start_force` when the importer set it (the co-simulation master initialises the rig
+before the pantograph, so orchestrator/hil_coupling.py gives it the pantograph's force at rest and
+the catenary's first step is loaded), else the `contact[s].force` input. With `identify` it first
+identifies its actuators (model.identify_servo) and compensates with what it found
+(`identified.*` outputs). Each doStep is a whole number of rig samples (the communication step
+must be a multiple of 1 / sample_rate). A safety stop (stroke, rod speed, cell force, tracking, or
+the stability observer's run-away) returns fmi2Error with the watch, the actuator, the value and
+the time in the log; `interface[s].energy_*` and `loop.stable` are the observer's.
 """
 
 from __future__ import annotations

@@ -4,7 +4,9 @@ One `HilRig.sample(...)` is one sample period T = 1 / sample_rate of the real-ti
 t_k to t_k+1, per strip s:
 
 1. Command: the catenary's wire height z (and rate vz) with the compensation
-   u = z + a1 vz + a2 az (az the backward difference of vz over one sample), where
+   u = z + L[a1 vz + a2 az] (az the backward difference of vz over one sample; L a second-order
+   low-pass at inverse_rolloff times the nominal servo frequency when the inverse is on, its lag
+   taken out of a2, so that the inverse's gain stays bounded up to the Nyquist frequency), where
    predictor over the loop delay T_l (RigParameters.loop_delay: d T + tau - T/2 against the ideal
    coupling) (exp(s T_l) to second order): a1 += T_l, a2 += T_l^2 / 2;
    inverse of the nominal servo (1 / G_nom to second order, within its bandwidth):
@@ -16,21 +18,25 @@ t_k to t_k+1, per strip s:
    zero-order-hold input) at T / servo_substeps; the rod speed saturates at velocity_limit.
 3. A/D at t_k+1: the load cell carries F_lc = F_c - m_shoe a (F_c the pantograph's contact force
    on the shoe, upward, held over the sample; a the shoe's acceleration, upward: the cell
-   accelerates the shoe). The converter integrates over the sample (its anti-aliasing), so it
-   reads F_c - m_shoe (v(t_k+1) - v(t_k)) / T, plus noise, quantised. With inertia compensation
-   the board adds m_nom times the shoe's mean acceleration over the sample, from an accelerometer
-   on the shoe, or (inertia_from_model) from its nominal actuator model driven by the same
-   commands. The force handed to the catenary at t_k+1 is that sample when
-   computation_delay = 1, the one of d - 1 samples before for d.
+   accelerates the shoe). The converter integrates over a sample (its anti-aliasing). F_c is the
+   pantograph's force of t_k, the answer to the shoe's motion up to t_k, so the reading pairs it
+   with the shoe's mean acceleration over the sample that ended at t_k:
+   F_c - m_shoe (v(t_k) - v(t_k-1)) / T, plus noise, quantised; contact force and inertia then
+   reach the catenary with the same delay. With inertia compensation the board adds m_nom times
+   that same mean acceleration, from an accelerometer on the shoe, or (inertia_from_model) from
+   its nominal actuator model driven by the same commands. The force handed to the catenary at
+   t_k+1 is that sample when computation_delay = 1, the one of d - 1 samples before for d.
 4. Outputs at t_k+1: the contact point (the shoe) at z_c = x + F_lc / k_cell (the cell's
    resonance with the shoe, sqrt(k_cell / m_shoe), lies far above the band: quasi-static), its
    rate x', the slider's lateral position y(x_train) = A (4 |frac((x - x0) / 2L) - 1/2| - 1)
    (+A at the support x0, -A one span on), and the measured force.
-5. Safety: a stroke beyond stroke_limit or a measured force beyond force_limit stops the test
-   (RigSafetyStop, with the strip, time and value).
+5. Safety, on the rig's sensors: a stroke beyond stroke_limit, a rod speed beyond velocity_trip, a
+   cell force beyond force_limit, a stroke more than tracking_limit off the one the nominal servo
+   model gives for the same commands, and (stability_stop) a loop the StabilityObserver finds
+   running away stop the test (RigSafetyStop, with the watch, strip, time and value).
 
 Closed forms the tests check: `servo_response` (G(jw) e^(-jw tau)), `zoh_response`, `stagger`,
-`quantise`.
+`quantise`, `rolloff_response`. `identify_servo` fits the servo from a multisine through the rig.
 """
 
 from __future__ import annotations
