@@ -164,7 +164,8 @@ def _progress(total: int):
         from tqdm import tqdm
     except ImportError:  # no bar without tqdm
         return None
-    return tqdm(total=total, unit="run", desc="hil", file=sys.stderr, leave=False)
+    # on a terminal only: an error or a warning stays one line where stderr is read by a program
+    return tqdm(total=total, unit="run", desc="hil", file=sys.stderr, leave=False, disable=not sys.stderr.isatty())
 
 
 class _Runs:

@@ -270,6 +270,8 @@ def pantograph_on_rig(sc: Scenario, fmus: dict[str, Path], z: np.ndarray, vz: np
     def vrs(inst, names):
         return [inst.vars[n].valueReference for n in names]
 
+    if rig is not None and "start_force" not in rig:
+        rig = {**rig, "start_force": rest_force(sc, fmus)}
     with Session() as session:
         pan = session.open("pantograph", _pantograph_path(sc, fmus))
         r = session.open(RIG, Path(fmus["hil_rig"])) if rig is not None else None
