@@ -196,8 +196,10 @@ def test_predictor_and_inverse_reduce_the_loop_phase_error(f):
     takes part of its phase out, both together nearly all of it."""
     A = 0.004  # m: 0.5 m/s at 20 Hz, inside the velocity limit
     res = {}
-    for name, kw in (("off", {}), ("predictor", {"predictor": True}), ("inverse", {"inverse": True}),
-                     ("both", {"predictor": True, "inverse": True})):
+    # the inverse with the inertia compensation on (no shoe mass here): its roll-off at 8 x the servo
+    for name, kw in (("off", {}), ("predictor", {"predictor": True}),
+                     ("inverse", {"inverse": True, "inertia_compensation": True}),
+                     ("both", {"predictor": True, "inverse": True, "inertia_compensation": True})):
         # the wire starts moving at 0.5 m/s: the rod saturates for a moment, which the test lets pass
         rig = HilRig(RigParameters(**IDEAL_CONVERTERS, shoe_mass=0.0, velocity_trip=1.0, **kw), [0.0], [0.0], [0.0])
         T, d = rig.T, rig.p.computation_delay
@@ -356,15 +358,16 @@ def test_fmu_state_round_trip_and_crafted_states_refused(rig_fmu):
 def test_rolled_off_inverse_command_is_its_closed_form_and_bounded(f):
     """The actuator inverse alone on a 40 Hz servo: the D/A command's response to a wire sinusoid is
     1 + L(jw) (a1 jw + a2 jw (1 - e^(-jwT)) / T) (az the backward difference of the wire rate, L the
-    bilinear roll-off at 4 x 40 Hz); at 900 Hz its gain stays below 3, where without the roll-off it
-    is over 100 (the inverse's s^2 term at the Nyquist frequency)."""
+    bilinear roll-off, at the servo's 40 Hz without inertia compensation); at 900 Hz its gain stays
+    below 3, where without the roll-off it is over 100 (the inverse's s^2 term at the Nyquist
+    frequency)."""
     from fmus.hil_rig.model import ROLLOFF_DAMPING, compensation_gains, rolloff_response
     kw = dict(actuator_frequency=40.0, inverse=True, shoe_mass=0.0, velocity_limit=1e3, velocity_trip=1e3,
               stroke_limit=0.2, tracking_limit=1.0, stability_stop=False)
     A = 1e-6
     w = 2 * np.pi * f
     gains = {}
-    for ro in (4.0, 0.0):
+    for ro in (8.0, 0.0):
         rig = HilRig(RigParameters(**IDEAL_CONVERTERS, inverse_rolloff=ro, **kw), [0.0], [0.0], [0.0])
         T = rig.T
         n = 4000
@@ -377,11 +380,11 @@ def test_rolled_off_inverse_command_is_its_closed_form_and_bounded(f):
         keep = t > 0.5
         gains[ro] = fundamental(np.array(u)[keep], t[keep], f) / (-1j * A)
         a1, a2 = compensation_gains(rig.p)
-        L = rolloff_response(f, ro * 40.0, ROLLOFF_DAMPING, T) if ro else 1.0
+        L = rolloff_response(f, min(ro, 1.0) * 40.0, ROLLOFF_DAMPING, T) if ro else 1.0  # no inertia compensation
         closed = 1 + L * (a1 * 1j * w + a2 * 1j * w * (1 - np.exp(-1j * w * T)) / T)
         assert abs(gains[ro] / closed - 1) < 1e-6
     if f > 500:
-        assert abs(gains[4.0]) < 3.0 and abs(gains[0.0]) > 100.0
+        assert abs(gains[8.0]) < 3.0 and abs(gains[0.0]) > 100.0
 
 
 def test_identification_finds_the_servo_and_the_compensation_uses_it():
@@ -471,7 +474,6 @@ def test_rig_starts_loaded_with_start_force():
     ({"transport_delay": 1e6}, "transport_delay = 1000000.0 must be at most 0.05"),
     ({"servo_substeps": 1000, "sample_rate": 1e5, "transport_delay": 0.01}, "needs a delay line of 1000001"),
     ({"identify_time": 1e9}, "identify_time = 1000000000.0 must be at most 60"),
-    ({"inverse": True, "inverse_rolloff": 400.0}, "must lie below the Nyquist frequency 1000 Hz"),
 ])
 def test_sizes_are_bounded_before_allocation(kw, words):
     with pytest.raises(RigParameterError, match=words):

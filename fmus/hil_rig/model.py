@@ -99,9 +99,22 @@ def quantise(value: float, bits: int, full_scale: float) -> float:
 ROLLOFF_DAMPING = 0.7
 
 
+ROLLOFF_MAX = 0.4  # of the sample rate: the bilinear low-pass's corner stays clear of the Nyquist frequency
+
+
 def rolloff_frequency(p: RigParameters) -> float:
-    """Corner (Hz) of the low-pass on the actuator inverse's correction; 0 when there is none."""
-    return p.inverse_rolloff * p.nominal("frequency") if p.inverse and p.inverse_rolloff > 0 else 0.0
+    """Corner (Hz) of the low-pass on the actuator inverse's correction; 0 when there is none.
+
+    inverse_rolloff times the nominal servo frequency with the inertia compensation on; without
+    it at most the servo's own frequency: the shoe's uncompensated inertia, fed to the catenary
+    one and a half samples late, closes a loop with the contact wire near 220 Hz on the default
+    scenario, which a command wider than the servo drives unstable (the inverse alone rolled off
+    at 1.5 times the servo frequency stops within 0.13 s, at 1 times it runs). The bilinear
+    low-pass has its zero at the Nyquist frequency, so the command's gain stays bounded there."""
+    if not p.inverse or p.inverse_rolloff <= 0:
+        return 0.0
+    factor = p.inverse_rolloff if p.inertia_compensation else min(p.inverse_rolloff, 1.0)
+    return min(factor * p.nominal("frequency"), ROLLOFF_MAX * p.sample_rate)
 
 
 def compensation_gains(p: RigParameters) -> tuple[float, float]:

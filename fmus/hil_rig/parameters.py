@@ -53,8 +53,9 @@ DEFAULT_SOURCES = {
     "velocity_trip": "assumption: 0.95 m/s, the rod speed watch just below the valve's 1 m/s",
     "tracking_limit": "assumption: 20 mm between the measured stroke and the stroke the nominal servo model gives "
                       "for the same commands (a few mm at the dropper kinks)",
-    "inverse_rolloff": "assumption: the actuator inverse rolled off by a second-order low-pass (damping 0.7) at 4 "
-                       "times the nominal servo frequency, so that its gain stays bounded up to the Nyquist frequency",
+    "inverse_rolloff": "assumption: the actuator inverse rolled off by a bilinear second-order low-pass (damping 0.7) "
+                       "at 8 times the nominal servo frequency with the inertia compensation (at most 0.4 times the "
+                       "sample rate), at most at the servo frequency without it (model.rolloff_frequency)",
     "stability_stop": "the safety chain also stops a loop the stability observer finds running away",
     "observer_window": "assumption: 0.2 s windows of the stability observer (several periods of the 5-30 Hz contact "
                        "modes)",
@@ -97,7 +98,8 @@ class RigParameters:
         line measurements do, EN 50317), or with inertia_from_model from the nominal actuator model
         driven by the same commands (velocity limit included);
     inverse_rolloff: the actuator inverse's correction passes a second-order low-pass (damping 0.7)
-        at inverse_rolloff times the nominal frequency (0: none);
+        at inverse_rolloff times the nominal frequency, at most 1 times without the inertia
+        compensation (model.rolloff_frequency; 0: none);
     nominal_*: the actuator and shoe model the compensation uses (defaults: the actual ones).
     identify: before the test the rig drives each actuator with a multisine (identify_amplitude peak
         stroke, within the velocity limit, over identify_time), fits the servo's frequency, damping
@@ -135,7 +137,7 @@ class RigParameters:
     inverse: bool = False
     inertia_compensation: bool = False
     inertia_from_model: bool = False
-    inverse_rolloff: float = 4.0
+    inverse_rolloff: float = 8.0
     identify: bool = False
     identify_amplitude: float = 0.002
     identify_time: float = 3.0
@@ -255,7 +257,3 @@ class RigParameters:
         for n in ("predictor", "inverse", "inertia_compensation", "inertia_from_model", "stability_stop", "identify"):
             if not isinstance(getattr(self, n), bool):
                 bad(n, "must be true or false")
-        if self.inverse and self.inverse_rolloff > 0 and \
-                self.inverse_rolloff * self.nominal("frequency") >= 0.5 * self.sample_rate:
-            bad("inverse_rolloff", f"times the nominal servo frequency {self.nominal('frequency'):g} Hz must lie "
-                                   f"below the Nyquist frequency {0.5 * self.sample_rate:g} Hz")
