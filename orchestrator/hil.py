@@ -19,8 +19,16 @@ for the whole run, so a ramped rig would differ from (a) by its start, not by it
 contact force is the pantograph's (what the line test measures on the pantograph), the contact
 point displacement its strip 1 height.
 
+Every row carries the loss of contact, whether the rig's stability observer found the loop
+stable, and for a case the rig's safety chain stopped (a sensor limit, a loop running away) the
+reason: a stopped case is a finding, the other cases are kept, only the ideal coupling must run to
+the end. Each rig row also carries the energy through the interface (`energy_figure`, drawn in
+`hil_energy.png`), and each run keeps its results and run.json under `runs/`. `--each` adds each
+compensation alone; `--identify` has the rig identify its actuators before each test and
+compensate with what it found (identified values beside the actual ones in hil.md / hil.json).
+
 `--robustness` adds the rig with its actuator bandwidth halved and its delays doubled (the
-compensation's model updated, and not); `--against PRESET` runs another pantograph (the
+compensation's model updated, not updated, and identified); `--against PRESET` runs another pantograph (the
 hardware-like 3mass-hw) ideal and on the compensated rig; `--open-loop N` the paper's open-loop
 HILS (section 1): the wire of the numerical run played to the pantograph on the rig, the force it
 gives fed to the catenary offline, and again, N times.

@@ -29,7 +29,7 @@ from fmus.common import ports
 from fmus.common.timestep import step_count
 from . import master, results, schema
 from .coupling import Link, Plan, plan_for
-from .scenario import Scenario
+from .scenario import Scenario, ScenarioError
 from .session import Session
 
 RIG = "rig"
@@ -116,14 +116,15 @@ def rest_force(sc: Scenario, fmus: dict[str, Path]) -> float:
 
 
 def check_sample_rate(sc: Scenario, rig: dict) -> None:
-    """The scenario's step must be a whole number of rig samples; said before the first step."""
+    """The scenario's step must be a whole number of rig samples; said before the first step
+    (ScenarioError, which `run` and `hil` turn into their one error line)."""
     rate = rig.get("sample_rate", 2000.0)
     if isinstance(rate, bool) or not isinstance(rate, (int, float)) or not 0 < rate < math.inf:
         return  # the FMU's own rule names it
     try:
         step_count(sc.step_s, 1.0 / rate)
     except ValueError:
-        raise HilError(f"[rig] sample_rate = {rate!r} Hz: the scenario's step [run] step_s = {sc.step_s:g} s must be "
+        raise ScenarioError(f"[rig] sample_rate = {rate!r} Hz: the scenario's step [run] step_s = {sc.step_s:g} s must be "
                        f"a whole number of rig samples (1 / sample_rate = {1.0 / rate:.6g} s); set [rig] sample_rate to "
                        f"a multiple of {1.0 / sc.step_s:g} Hz")
 
