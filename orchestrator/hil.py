@@ -438,7 +438,8 @@ def main(args) -> int:
     (out / "hil.json").write_text(json.dumps(doc, indent=1))
     md = markdown(res["rows"], sc, rig)
     for name, ex in (res.get("extra") or {}).items():
-        md += f"\n{name} ({', '.join(f'{k} = {v:g}' for k, v in ex['rig'].items())}):\n\n" + _table(ex["rows"])
+        said = ", ".join(f"{k} = {str(v).lower() if isinstance(v, bool) else f'{v:g}'}" for k, v in ex["rig"].items())
+        md += f"\n{name} ({said}):\n\n" + _table(ex["rows"])
     if "against" in res:
         ag = res["against"]
         md += f"\n{ag['description']}:\n\n| case | std % | 0-2 Hz % | 7-18 Hz % | 0-20 Hz % |\n|---|---|---|---|---|\n"

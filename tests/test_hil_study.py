@@ -158,7 +158,7 @@ def test_a_scenario_with_a_rig_table_runs_the_rig_inside_the_master(tmp_path):
     after the catenary, each spliced link recorded on both sides: the catenary gets the rig's
     measured force, the pantograph the rig's shoe as its wire, the rig the pantograph's force."""
     from orchestrator import results, run
-    sc = _sc(actuator_frequency=60.0, ramp_time=0.0)
+    sc = _sc(actuator_frequency=60.0, ramp_time=0.0, identify=True)
     sc.x_end_m = 114.0 + 0.2 * SPAN
     sc.analysis_from_m, sc.analysis_to_m = 114.0 + 0.05 * SPAN, 114.0 + 0.2 * SPAN
     res = run.run_scenario(sc, tmp_path / "r", plots=False, progress=False)
@@ -174,6 +174,9 @@ def test_a_scenario_with_a_rig_table_runs_the_rig_inside_the_master(tmp_path):
     assert (d["pantograph1.strip[1].z_wire"] == d["rig.contact[1].z"]).all()
     assert (d["rig.contact[1].force"] == d["pantograph1.strip[1].force"]).all()
     assert (d["rig.strip[1].z_wire"] == d["catenary.contact[1].z"]).all()
+    # the rig identified its 60 Hz servo before the test, with its uncertainty
+    assert d["rig.identified.frequency"][0] == pytest.approx(60.0, rel=0.01)
+    assert 0 < d["rig.identified.frequency_std"][0] < 0.6
     # the rig starts loaded: the catenary's first step gets the pantograph's force at rest
     assert d["catenary.contact[1].force"][0] == pytest.approx(d["pantograph1.strip[1].force"][0], rel=1e-12)
     assert d["catenary.contact[1].force"][0] > 50.0
