@@ -66,7 +66,7 @@ def test_force_path_delay_is_the_stated_samples(d):
 @pytest.mark.parametrize("delay_samples", [1, 2])
 def test_command_path_delay_is_the_transport_delay(delay_samples):
     """A wire step at sample j: the stroke does not move before the transport delay has passed."""
-    p = RigParameters(**IDEAL_CONVERTERS, transport_delay=delay_samples * 0.5e-3, shoe_mass=0.0, velocity_trip=1.0)
+    p = RigParameters(**IDEAL_CONVERTERS, transport_delay=delay_samples * 0.5e-3, shoe_mass=0.0)
     rig = HilRig(p, [0.0], [0.0], [0.0])
     x = []
     for k in range(8):
@@ -163,7 +163,7 @@ def test_safety_stops_name_the_limit():
     rig = _rig(force_limit=300.0)
     with pytest.raises(RigSafetyStop, match=r"load cell 1 carries \+400.0 N, beyond force_limit 300 N"):
         rig.sample([0.0], [0.0], [400.0], 0.0)
-    rig = _rig(stroke_limit=0.05, stroke_full_scale=0.25, shoe_mass=0.0, velocity_trip=1.0)
+    rig = _rig(stroke_limit=0.05, stroke_full_scale=0.25, shoe_mass=0.0, saturation_time=1.0)
     with pytest.raises(RigSafetyStop, match=r"actuator 1 stroke \+0.05.* beyond stroke_limit 0.05 m"):
         for _ in range(400):
             rig.sample([0.1], [0.0], [100.0], 0.0)
@@ -179,7 +179,7 @@ def test_ramp_in_starts_from_the_static_state():
 
 
 def test_velocity_limit_saturates_the_rod():
-    rig = _rig(velocity_limit=0.2, stroke_limit=0.2, shoe_mass=0.0)
+    rig = _rig(velocity_limit=0.2, stroke_limit=0.2, shoe_mass=0.0, saturation_time=1.0)
     vmax = 0.0
     for _ in range(2000):
         rig.sample([0.15], [0.0], [100.0], 0.0)
@@ -201,7 +201,7 @@ def test_predictor_and_inverse_reduce_the_loop_phase_error(f):
                      ("inverse", {"inverse": True, "inertia_compensation": True}),
                      ("both", {"predictor": True, "inverse": True, "inertia_compensation": True})):
         # the wire starts moving at 0.5 m/s: the rod saturates for a moment, which the test lets pass
-        rig = HilRig(RigParameters(**IDEAL_CONVERTERS, shoe_mass=0.0, velocity_trip=1.0, **kw), [0.0], [0.0], [0.0])
+        rig = HilRig(RigParameters(**IDEAL_CONVERTERS, shoe_mass=0.0, saturation_time=1.0, **kw), [0.0], [0.0], [0.0])
         T, d = rig.T, rig.p.computation_delay
         w = 2 * np.pi * f
         z = []
@@ -362,7 +362,7 @@ def test_rolled_off_inverse_command_is_its_closed_form_and_bounded(f):
     below 3, where without the roll-off it is over 100 (the inverse's s^2 term at the Nyquist
     frequency)."""
     from fmus.hil_rig.model import ROLLOFF_DAMPING, compensation_gains, rolloff_response
-    kw = dict(actuator_frequency=40.0, inverse=True, shoe_mass=0.0, velocity_limit=1e3, velocity_trip=1e3,
+    kw = dict(actuator_frequency=40.0, inverse=True, shoe_mass=0.0, velocity_limit=1e3,
               stroke_limit=0.2, tracking_limit=1.0, stability_stop=False)
     A = 1e-6
     w = 2 * np.pi * f
@@ -455,6 +455,12 @@ def test_safety_chain_watches_rod_speed_and_tracking():
     with pytest.raises(RigSafetyStop, match=r"rod speed \+0\.1\d\d m/s beyond velocity_trip 0.1 m/s"):
         for _ in range(100):
             rig.sample([0.001], [0.0], [100.0], 0.0)
+    # a rod held at its velocity limit: the watch waits saturation_time, brief saturations pass
+    rig = _rig(velocity_limit=0.2, saturation_time=0.01, shoe_mass=0.0)
+    with pytest.raises(RigSafetyStop, match=r"rod at its velocity_limit 0.2 m/s for 10.5 ms, beyond saturation_time 10 ms"):
+        for _ in range(400):
+            rig.sample([0.15], [0.0], [100.0], 0.0)
+    assert 0.010 < rig.time < 0.03
     # the commands' nominal model believes 80 Hz, the servo is 10 Hz: a step leaves it behind
     rig = _rig(actuator_frequency=10.0, nominal_frequency=80.0, tracking_limit=0.002, shoe_mass=0.0)
     with pytest.raises(RigSafetyStop, match=r"off the stroke its commands give .* beyond tracking_limit 2 mm"):

@@ -37,7 +37,7 @@ _UNITS = {"sample_rate": "Hz", "actuator_frequency": "Hz", "nominal_frequency": 
           "stagger_amplitude": "m", "span_length": "m", "stagger_x0": "m", "velocity_limit": "m/s",
           "shoe_mass": "kg", "nominal_shoe_mass": "kg", "load_cell_stiffness": "N/m", "force_full_scale": "N",
           "force_noise": "N", "force_limit": "N", "velocity_trip": "m/s", "tracking_limit": "m",
-          "observer_window": "s", "start_force": "N", "identify_amplitude": "m", "identify_time": "s"}
+          "observer_window": "s", "start_force": "N", "saturation_time": "s", "identify_amplitude": "m", "identify_time": "s"}
 _NOMINAL = {"nominal_frequency": "actuator_frequency", "nominal_damping": "actuator_damping",
             "nominal_delay": "transport_delay", "nominal_shoe_mass": "shoe_mass"}
 
@@ -46,13 +46,15 @@ RIG_PORTS = [Port("line", "parameter", "String", "", "",
 for _f in fields(RigParameters):
     if _f.name == "n_strips":
         continue
-    _v = 0.0 if _f.name == "start_force" else getattr(_DEFAULT, _NOMINAL.get(_f.name, _f.name))
+    _v = 0.0 if _f.name in ("start_force", "velocity_trip") else getattr(_DEFAULT, _NOMINAL.get(_f.name, _f.name))
     _t = "Boolean" if isinstance(_v, bool) else "Integer" if isinstance(_v, int) else "Real"
     _desc = DEFAULT_SOURCES.get(_f.name, "")
     if _f.name in _NOMINAL:
         _desc = f"the compensation's model of {_NOMINAL[_f.name]} (default: the actual value)"
     if _f.name == "start_force":
         _desc = "force each load cell carries at rest (default: the contact[s].force input at initialisation)"
+    if _f.name == "velocity_trip":
+        _desc = "rod speed beyond which the test stops (default: none, the saturation_time watch holds)"
     RIG_PORTS.append(Port(_f.name, "parameter", _t, _UNITS.get(_f.name, ""), _v, _desc or _f.name))
 MAX_SAMPLES = 2 ** 40  # 17 years at 2 kHz
 MAX_LINE_POSITION = 1e7  # m
@@ -215,6 +217,9 @@ class HilRigFmu(PortSlave):
                 (np.abs(win[:, 0]) > 2 * f_max * 4 * x_fs * m.obs.n_win).any():
             raise FmuError("the state's stability observer windows hold negative work or response, generated work "
                            "beyond what a window can carry, or a loss share outside 0..1")
+        sat = st["saturated"]
+        if (sat < 0).any() or (sat * T > p.saturation_time + T).any():
+            raise FmuError(f"the state's saturated counts {sat.tolist()} are outside 0..saturation_time / sample period")
         if not (0 <= st["obs_i"] < m.obs.n_win and 0 <= st["obs_nloss"] <= st["obs_i"] and 0 <= st["obs_nw"] <= k):
             raise FmuError(f"the state's observer counters (obs_i = {st['obs_i']}, obs_nloss = {st['obs_nloss']}, "
                            f"obs_nw = {st['obs_nw']}) do not fit its window of {m.obs.n_win} samples and k = {k}")

@@ -30,7 +30,8 @@ t_k to t_k+1, per strip s:
    resonance with the shoe, sqrt(k_cell / m_shoe), lies far above the band: quasi-static), its
    rate x', the slider's lateral position y(x_train) = A (4 |frac((x - x0) / 2L) - 1/2| - 1)
    (+A at the support x0, -A one span on), and the measured force.
-5. Safety, on the rig's sensors: a stroke beyond stroke_limit, a rod speed beyond velocity_trip, a
+5. Safety, on the rig's sensors: a stroke beyond stroke_limit, a rod saturated at its velocity
+   limit for longer than saturation_time (or faster than velocity_trip where set), a
    cell force beyond force_limit, a stroke more than tracking_limit off the one the nominal servo
    model gives for the same commands, and (stability_stop) a loop the StabilityObserver finds
    running away stop the test (RigSafetyStop, with the watch, strip, time and value).
@@ -435,6 +436,7 @@ class HilRig:
         self.a_prev, self.an_prev = np.zeros(self.ns), np.zeros(self.ns)
         self.lp_in, self.lp_out = np.zeros((self.ns, 2)), np.zeros((self.ns, 2))  # roll-off's last two in / out
         self.f_c[:] = f
+        self.saturated = np.zeros(self.ns, dtype=np.int64)  # samples in a row at the velocity limit
         self.f_lc = f.copy()
         d = self.p.computation_delay
         self.pipe = np.tile(f, (d, 1))  # A/D samples waiting for the catenary, oldest first
@@ -526,9 +528,14 @@ class HilRig:
             if abs(x) > p.stroke_limit:
                 raise RigSafetyStop(f"rig safety stop at t = {t:.6g} s: actuator {s + 1} stroke "
                                     f"{x:+.4f} m beyond stroke_limit {p.stroke_limit:g} m")
-            if abs(v) > p.velocity_trip:
+            if p.velocity_trip is not None and abs(v) > p.velocity_trip:
                 raise RigSafetyStop(f"rig safety stop at t = {t:.6g} s: actuator {s + 1} rod speed "
                                     f"{v:+.3f} m/s beyond velocity_trip {p.velocity_trip:g} m/s")
+            self.saturated[s] = self.saturated[s] + 1 if abs(v) >= p.velocity_limit * (1 - 1e-12) else 0
+            if self.saturated[s] * self.T > p.saturation_time:
+                raise RigSafetyStop(f"rig safety stop at t = {t:.6g} s: actuator {s + 1} rod at its velocity_limit "
+                                    f"{p.velocity_limit:g} m/s for {self.saturated[s] * self.T * 1e3:.3g} ms, beyond "
+                                    f"saturation_time {p.saturation_time * 1e3:g} ms")
             if abs(self.f_lc[s]) > p.force_limit:
                 raise RigSafetyStop(f"rig safety stop at t = {t:.6g} s: load cell {s + 1} carries "
                                     f"{self.f_lc[s]:+.1f} N, beyond force_limit {p.force_limit:g} N")
@@ -592,4 +599,4 @@ class HilRig:
         self.rng.bit_generator.state = g
 
     _ARRAYS = ("u", "vz_prev", "z_prev", "v_prev", "vn_prev", "a_prev", "an_prev", "lp_in", "lp_out", "f_c", "f_lc",
-               "f_out", "zc_prev", "z0", "z_off", "pipe")
+               "f_out", "zc_prev", "z0", "z_off", "pipe", "saturated")

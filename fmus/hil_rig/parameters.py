@@ -50,7 +50,9 @@ DEFAULT_SOURCES = {
     "stroke_bits": "16 bit D/A",
     "force_limit": "assumption: 4000 N, the load cell's overload watch at 80 % of its +-5 kN range (the cell also "
                    "carries the shoe's inertia, 1.2-2.2 kN under the compensated command)",
-    "velocity_trip": "assumption: 0.95 m/s, the rod speed watch just below the valve's 1 m/s",
+    "velocity_trip": "rod speed watch below the valve's limit (default: none; the saturation watch holds)",
+    "saturation_time": "assumption: 10 ms at the valve's velocity limit stops the test (the rod no longer follows "
+                       "its command; at the static profile's kinks it saturates for 1-2 ms)",
     "tracking_limit": "assumption: 20 mm between the measured stroke and the stroke the nominal servo model gives "
                       "for the same commands (a few mm at the dropper kinks)",
     "inverse_rolloff": "assumption: the actuator inverse rolled off by a bilinear second-order low-pass (damping 0.7) "
@@ -84,7 +86,8 @@ class RigParameters:
     force_full_scale (N), force_bits; stroke_full_scale (m), stroke_bits: converter ranges (+- full
         scale) and resolution; bits = 0 turns quantisation off.
     force_noise (N r.m.s., Gaussian, seeded by noise_seed) added before the A/D.
-    Safety chain, on the rig's own sensors: stroke_limit (m), velocity_trip (m/s, the rod speed),
+    Safety chain, on the rig's own sensors: stroke_limit (m), the rod speed (saturated at
+        velocity_limit for longer than saturation_time (s), or beyond velocity_trip (m/s) if set),
         force_limit (N, the load cell), tracking_limit (m, the measured stroke against the stroke the
         nominal servo model gives for the same commands), and with stability_stop the stability
         observer (a loop that runs away: model.StabilityObserver) over windows of observer_window (s).
@@ -124,7 +127,8 @@ class RigParameters:
     force_noise: float = 0.0
     noise_seed: int = 1
     force_limit: float = 4000.0
-    velocity_trip: float = 0.95
+    velocity_trip: float | None = None
+    saturation_time: float = 0.01
     tracking_limit: float = 0.02
     stability_stop: bool = True
     observer_window: float = 0.2
@@ -212,10 +216,12 @@ class RigParameters:
         whole("n_strips", 1, MAX_STRIPS)
         for n in ("sample_rate", "actuator_frequency", "actuator_damping", "stroke_limit", "velocity_limit",
                   "load_cell_stiffness", "force_full_scale", "stroke_full_scale", "force_limit", "span_length",
-                  "velocity_trip", "tracking_limit", "observer_window", "identify_amplitude", "identify_time"):
+                  "tracking_limit", "observer_window", "identify_amplitude", "identify_time", "saturation_time"):
             positive(n)
         for n in ("transport_delay", "shoe_mass", "force_noise", "ramp_time", "stagger_amplitude", "inverse_rolloff"):
             non_negative(n)
+        if self.velocity_trip is not None:
+            positive("velocity_trip")
         if self.start_force is not None:
             v = self.start_force
             if not (isinstance(v, (int, float)) and math.isfinite(v) and abs(v) <= self.force_full_scale):
