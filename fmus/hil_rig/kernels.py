@@ -6,6 +6,7 @@ README.md and model.py.
 
 import math
 
+import numpy as np
 from numba import njit
 
 
@@ -28,4 +29,16 @@ def servo_advance(x, v, line, pos, u, n_steps, p00, p01, p10, p11, g0, g1, h, v_
                 vn = math.copysign(v_max, vn)
                 xn = xs + 0.5 * h * (max(min(vs, v_max), -v_max) + vn)
             x[s], v[s] = xn, vn
+    return pos
+
+
+@njit(cache=True)
+def servo_drive(x, v, line, pos, useq, n_steps, p00, p01, p10, p11, g0, g1, h, v_max, nd, out):
+    """Actuator 0 driven by the command sequence useq, one command held per sample of n_steps servo
+    steps; out[i] its stroke after sample i. Returns the new pos."""
+    u = np.empty(1)
+    for i in range(useq.shape[0]):
+        u[0] = useq[i]
+        pos = servo_advance(x, v, line, pos, u, n_steps, p00, p01, p10, p11, g0, g1, h, v_max, nd)
+        out[i] = x[0]
     return pos

@@ -118,6 +118,14 @@ def rolloff_frequency(p: RigParameters) -> float:
     return min(factor * p.nominal("frequency"), ROLLOFF_MAX * p.sample_rate)
 
 
+def quantise_array(values: np.ndarray, bits: int, full_scale: float) -> np.ndarray:
+    """`quantise` of every value."""
+    if bits == 0:
+        return np.asarray(values, dtype=float).copy()
+    q = 2.0 * full_scale / (1 << bits)
+    return np.clip(np.round(np.asarray(values, dtype=float) / q) * q, -full_scale, full_scale - q)
+
+
 def compensation_gains(p: RigParameters) -> tuple[float, float]:
     """(a1, a2) of the command u = z + L[a1 vz + a2 az] for the switched-on compensation, L the
     roll-off (rolloff_frequency; 1 without): the product P(s) I(s) of predictor and inverse to
@@ -253,15 +261,11 @@ def identify_servo(p: RigParameters) -> Identified:
     T = p.sample_period
     act = Actuators(1, p.actuator_frequency, p.actuator_damping, p.servo_step, p.delay_substeps, p.velocity_limit)
     act.rest(0, 0.0)
-    k = kernels()
+    cmd = quantise_array(u, p.stroke_bits, p.stroke_full_scale)
     x = np.empty(u.size)
-    cmd = np.empty(u.size)
-    one = np.zeros(1)
-    for i in range(u.size):
-        one[0] = cmd[i] = quantise(float(u[i]), p.stroke_bits, p.stroke_full_scale)
-        act.pos = k.servo_advance(act.x, act.v, act.line, act.pos, one, p.servo_substeps, act.p00, act.p01,
-                                  act.p10, act.p11, act.g0, act.g1, act.h, act.v_max, act.nd)
-        x[i] = quantise(float(act.x[0]), p.stroke_bits, p.stroke_full_scale)
+    act.pos = kernels().servo_drive(act.x, act.v, act.line, act.pos, cmd, p.servo_substeps, act.p00, act.p01,
+                                    act.p10, act.p11, act.g0, act.g1, act.h, act.v_max, act.nd, x)
+    x = quantise_array(x, p.stroke_bits, p.stroke_full_scale)
     n_per = int(round(p.sample_rate / IDENTIFY_PERIOD_HZ))
     n_periods = u.size // n_per
     xs = x[n_per:n_periods * n_per].reshape(n_periods - 1, n_per).mean(axis=0)

@@ -23,7 +23,7 @@ MAX_DELAY = 0.05  # s
 MAX_DELAY_LINE = 100_000  # servo steps held per actuator
 MAX_WINDOW = 10.0  # s
 MAX_IDENTIFY_TIME = 60.0  # s
-MAX_IDENTIFY_SAMPLES = 2_000_000
+MAX_IDENTIFY_SAMPLES = 400_000
 IDENTIFY_PERIOD_HZ = 1.0  # the multisine's period is 1 / this: its frequency lines lie on this grid
 
 
