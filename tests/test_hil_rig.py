@@ -429,11 +429,12 @@ def test_energy_observer_books_the_work_of_the_held_forces():
 def test_stability_observer_finds_an_active_growing_loop():
     """Windows in which the interface gives the catenary more work than the pantograph put in, while
     the force oscillation grows: a run-away with its reason; the same oscillation passive: none;
-    active with the contact lost window after window: a run-away held by loss of contact."""
+    active with the contact lost (or a rod at its velocity limit) window after window: a run-away
+    held by loss of contact (or by the valve)."""
     from fmus.hil_rig.model import StabilityObserver
     T, n_win = 0.5e-3, 400
 
-    def drive(grow, active, lose):
+    def drive(grow, active, lose, saturate=False):
         obs = StabilityObserver(1, T, n_win * T)
         amp = 10.0
         for k in range(6 * n_win):
@@ -443,11 +444,14 @@ def test_stability_observer_finds_an_active_growing_loop():
             if lose and k % 10 == 0:
                 f = 0.0
             dz = 1e-5 * math.cos(2 * math.pi * 20 * k * T)
-            obs.book(np.array([f]), np.array([dz]), np.array([f]), np.array([dz + active * abs(dz)]))
+            obs.book(np.array([f]), np.array([dz]), np.array([f]), np.array([dz + active * abs(dz)]),
+                     saturate and k % 10 == 0)
         return obs.reason
     assert "runs away" in drive(1.5, 0.5, False) and "grew" in drive(1.5, 0.5, False)
     assert drive(1.5, -0.2, False) == "" and drive(1.0, 0.5, False) == ""
     assert "held by loss of contact" in drive(1.0, 0.5, True)
+    assert "held by the valve" in drive(1.0, 0.5, False, saturate=True)
+    assert drive(1.0, -0.2, False, saturate=True) == ""
 
 
 def test_safety_chain_watches_rod_speed_and_tracking():

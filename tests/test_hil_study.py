@@ -241,3 +241,18 @@ def test_a_running_away_loop_is_reported_unstable(fmus, tmp_path, capsys):
     assert rows["compensated"]["stable"] is True and "pct_std" in rows["compensated"]
     assert "**no**" in (tmp_path / "out" / "hil.md").read_text()
     assert "warning: case uncompensated: loop unstable" in capsys.readouterr().err
+
+
+def test_each_compensation_alone_is_stable(fmus):
+    """Predictor, rolled-off inverse and inertia compensation, each alone on the default rig: every
+    case runs to the end with the loop stable, the interface generating less than 5 % of the work
+    through it (the inverse rolled off at 8 times the servo without the inertia compensation: over
+    300 %, held by the valve's velocity limit)."""
+    sc = _sc()
+    res = hil.study(sc, fmus, {}, each=True)
+    rows = {r["case"]: r for r in res["rows"]}
+    for case in ("predictor alone", "inverse alone", "inertia compensation alone", "compensated"):
+        assert rows[case]["status"] == "completed" and rows[case]["stable"], rows[case]
+        assert rows[case]["loss_of_contact_pct"] == 0.0
+    for case in ("predictor alone", "inverse alone"):
+        assert abs(rows[case]["energy"]["generated_pct"]) < 5.0, rows[case]["energy"]

@@ -213,13 +213,14 @@ class HilRigFmu(PortSlave):
         if abs(st["x_train"]) > MAX_LINE_POSITION:
             raise FmuError(f"the state's x_train = {st['x_train']!r} m is beyond +-{MAX_LINE_POSITION:g} m")
         win = st["obs_win"]
-        if (win[:, 1:3] < 0).any() or (win[:, 3] < 0).any() or (win[:, 3] > 1).any() or \
+        if (win[:, 1:3] < 0).any() or (win[:, 3:] < 0).any() or (win[:, 3:] > 1).any() or \
                 (np.abs(win[:, 0]) > 2 * f_max * 4 * x_fs * m.obs.n_win).any():
             raise FmuError("the state's stability observer windows hold negative work or response, generated work "
                            "beyond what a window can carry, or a loss share outside 0..1")
         sat = st["saturated"]
         if (sat < 0).any() or (sat * T > p.saturation_time + T).any():
             raise FmuError(f"the state's saturated counts {sat.tolist()} are outside 0..saturation_time / sample period")
-        if not (0 <= st["obs_i"] < m.obs.n_win and 0 <= st["obs_nloss"] <= st["obs_i"] and 0 <= st["obs_nw"] <= k):
+        if not (0 <= st["obs_i"] < m.obs.n_win and 0 <= st["obs_nloss"] <= st["obs_i"] and
+                0 <= st["obs_nsat"] <= st["obs_i"] and 0 <= st["obs_nw"] <= k):
             raise FmuError(f"the state's observer counters (obs_i = {st['obs_i']}, obs_nloss = {st['obs_nloss']}, "
                            f"obs_nw = {st['obs_nw']}) do not fit its window of {m.obs.n_win} samples and k = {k}")

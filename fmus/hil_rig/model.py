@@ -110,8 +110,10 @@ def rolloff_frequency(p: RigParameters) -> float:
     it at most the servo's own frequency: the shoe's uncompensated inertia, fed to the catenary
     one and a half samples late, closes a loop with the contact wire near 220 Hz on the default
     scenario, which a command wider than the servo drives unstable (the inverse alone rolled off
-    at 1.5 times the servo frequency stops within 0.13 s, at 1 times it runs). The bilinear
-    low-pass has its zero at the Nyquist frequency, so the command's gain stays bounded there."""
+    at 8 times the servo frequency oscillates there, held by the valve's velocity limit, the
+    interface generating 3.4 times the work through it; at 1 times it runs, generating 0.3 %).
+    The bilinear low-pass has its zero at the Nyquist frequency, so the command's gain stays
+    bounded there."""
     if not p.inverse or p.inverse_rolloff <= 0:
         return 0.0
     factor = p.inverse_rolloff if p.inertia_compensation else min(p.inverse_rolloff, 1.0)
@@ -303,12 +305,14 @@ class StabilityObserver:
     displacement): an interface that is energy-consistent has W_virtual = W_real; W_virtual -
     W_real > 0 is energy the rig's lags generate. Per window of observer_window it keeps the
     energy generated, the gross work through the port (sum of |F_c dz_c|), the r.m.s. of the
-    contact force about its window mean (the response) and the share of samples without contact.
+    contact force about its window mean (the response), the share of samples without contact and
+    the share with a rod at its velocity limit.
 
     The loop runs away (`verdict`) when, in each of GROW_WINDOWS windows in a row, the interface
     generates energy (more than ACTIVE_SHARE of the gross work) while the response grows by
-    GROWTH per window; or when it goes on generating energy while the contact is lost in
-    LOSS_WINDOWS windows in a row (the run-away held by the loss of contact).
+    GROWTH per window; or when it goes on generating energy while the contact is lost, or a rod is
+    held at its velocity limit, in LOSS_WINDOWS windows in a row (the run-away held by the loss of
+    contact or by the valve).
     """
 
     # On the default scenario the stable uncompensated rig's windows generate between -13 % and +8 %
@@ -324,15 +328,16 @@ class StabilityObserver:
         self.n_win = max(int(round(window / T)), 1)
         self.w_real, self.w_virtual = np.zeros(n), np.zeros(n)
         # the last windows, oldest first: (generated J, gross J, response N, loss share); nw: windows closed
-        self.win = np.zeros((max(self.GROW_WINDOWS + 1, self.LOSS_WINDOWS), 4))
+        self.win = np.zeros((max(self.GROW_WINDOWS + 1, self.LOSS_WINDOWS), 5))
         self.nw = 0
         self._reset_window()
         self.reason = ""
 
     def _reset_window(self):
-        self.i, self.gen, self.gross, self.fsum, self.f2sum, self.nloss = 0, 0.0, 0.0, 0.0, 0.0, 0
+        self.i, self.gen, self.gross, self.fsum, self.f2sum, self.nloss, self.nsat = 0, 0.0, 0.0, 0.0, 0.0, 0, 0
 
-    def book(self, f_c: np.ndarray, dz_c: np.ndarray, f_cat: np.ndarray, dz_w: np.ndarray) -> None:
+    def book(self, f_c: np.ndarray, dz_c: np.ndarray, f_cat: np.ndarray, dz_w: np.ndarray,
+             saturated: bool = False) -> None:
         wr, wv = f_c * dz_c, f_cat * dz_w
         self.w_real += wr
         self.w_virtual += wv
@@ -342,11 +347,13 @@ class StabilityObserver:
         self.fsum += ft
         self.f2sum += ft * ft
         self.nloss += int(ft <= 0.0)
+        self.nsat += int(saturated)
         self.i += 1
         if self.i == self.n_win:
             m = self.fsum / self.i
             self.win[:-1] = self.win[1:]
-            self.win[-1] = (self.gen, self.gross, math.sqrt(max(self.f2sum / self.i - m * m, 0.0)), self.nloss / self.i)
+            self.win[-1] = (self.gen, self.gross, math.sqrt(max(self.f2sum / self.i - m * m, 0.0)), self.nloss / self.i,
+                            self.nsat / self.i)
             self.nw += 1
             self._reset_window()
             if not self.reason:
@@ -358,31 +365,36 @@ class StabilityObserver:
         n = self.GROW_WINDOWS
         if len(w) > n:
             last = w[-n - 1:]
-            active = all(g > self.ACTIVE_SHARE * max(gr, 1e-30) for g, gr, _, _ in last[1:])
+            active = all(g > self.ACTIVE_SHARE * max(gr, 1e-30) for g, gr, *_ in last[1:])
             growth = [b[2] / max(a[2], 1e-30) for a, b in zip(last[:-1], last[1:])]
             if active and min(growth) > self.GROWTH:
                 return (f"the loop runs away: the contact force's oscillation grew {last[-1][2] / max(last[0][2], 1e-30):.3g}"
                         f" times over {n} windows while the interface generated "
-                        f"{sum(g for g, _, _, _ in last[1:]):.3g} J")
+                        f"{sum(g for g, *_ in last[1:]):.3g} J")
         m = self.LOSS_WINDOWS
         if len(w) >= m:
             last = w[-m:]
-            if all(lo > self.LOSS_SHARE and g > self.ACTIVE_SHARE * max(gr, 1e-30) for g, gr, _, lo in last):
-                return (f"the loop runs away, held by loss of contact: contact lost in {100 * np.mean([lo for *_, lo in last]):.3g} %"
-                        f" of {m} windows in a row while the interface generated {sum(g for g, *_ in last):.3g} J "
-                        f"({100 * sum(g for g, *_ in last) / max(sum(gr for _, gr, _, _ in last), 1e-30):.3g} % of the work through it)")
+            active = all(g > self.ACTIVE_SHARE * max(gr, 1e-30) for g, gr, *_ in last)
+            share = f"{100 * sum(g for g, *_ in last) / max(sum(r[1] for r in last), 1e-30):.3g} % of the work through it"
+            if active and all(r[3] > self.LOSS_SHARE for r in last):
+                return (f"the loop runs away, held by loss of contact: contact lost in {100 * np.mean([r[3] for r in last]):.3g} %"
+                        f" of {m} windows in a row while the interface generated {sum(g for g, *_ in last):.3g} J ({share})")
+            if active and all(r[4] > self.LOSS_SHARE for r in last):
+                return (f"the loop runs away, held by the valve: a rod at its velocity limit in "
+                        f"{100 * np.mean([r[4] for r in last]):.3g} % of {m} windows in a row while the interface "
+                        f"generated {sum(g for g, *_ in last):.3g} J ({share})")
         return ""
 
     def state(self) -> dict:
         return {"obs_w_real": self.w_real.copy(), "obs_w_virtual": self.w_virtual.copy(), "obs_win": self.win.copy(),
                 "obs_acc": np.array([self.gen, self.gross, self.fsum, self.f2sum]), "obs_i": self.i,
-                "obs_nloss": self.nloss, "obs_nw": self.nw}
+                "obs_nloss": self.nloss, "obs_nsat": self.nsat, "obs_nw": self.nw}
 
     def set_state(self, st: dict) -> None:
         self.w_real[:], self.w_virtual[:] = st["obs_w_real"], st["obs_w_virtual"]
         self.win[:] = st["obs_win"]
         self.gen, self.gross, self.fsum, self.f2sum = (float(v) for v in st["obs_acc"])
-        self.i, self.nloss, self.nw = int(st["obs_i"]), int(st["obs_nloss"]), int(st["obs_nw"])
+        self.i, self.nloss, self.nsat, self.nw = int(st["obs_i"]), int(st["obs_nloss"]), int(st["obs_nsat"]), int(st["obs_nw"])
         self.reason = ""
 
 
@@ -511,7 +523,8 @@ class HilRig:
         self.pipe[-1] = self._adc(self.f_c)
         self.f_out[:] = self.pipe[0]
         zc = self.z_contact
-        self.obs.book(self.f_c, zc - self.zc_prev, f_sent, dz_w)
+        self.obs.book(self.f_c, zc - self.zc_prev, f_sent, dz_w, bool(np.any(
+            np.abs(self.act.v) >= p.velocity_limit * (1 - 1e-12))))
         self.zc_prev = zc
         self._check()
 
