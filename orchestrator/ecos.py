@@ -11,8 +11,9 @@ with `signals` empty, steps without reading (for timing).
 `simulate()` runs the standalone `ecos` command-line binary that the ecospy wheel ships instead: a
 process without Python, which loads the FMUs itself (an SSP of Python-free FMUs only: `export-ssp
 --native`). Its CSV prints every real with 6 decimals (std::to_string); `probe()` adds connections
-that scale chosen outputs by 2**20 (exact in binary) into unused inputs, whose CSV columns then hold
-those outputs to about 5e-13 of their unit.
+that scale chosen outputs by PROBE_SCALE (a power of two: exact in binary) into unused inputs, whose
+CSV columns then hold those outputs to 5e-7 / PROBE_SCALE of their unit. The scale is bounded by
+the input's own range: a native catenary refuses a contact force beyond ports.MAX_CONTACT_FORCE.
 """
 
 from __future__ import annotations
@@ -54,7 +55,10 @@ def environment() -> dict:
     return env
 
 
-PROBE_SCALE = 2.0**20  # the probes' factor: a power of two, so scaling and unscaling are exact
+# the probes' factor: a power of two, so scaling and unscaling are exact; 8 x a contact force below
+# 625 N stays inside the 5 kN a native catenary accepts on its contact inputs
+PROBE_SCALE = 2.0**3
+PROBE_RESOLUTION = 5e-7 / PROBE_SCALE  # the CSV's half last digit, in the probed output's unit
 
 
 def standalone_binary(folder: Path) -> Path:

@@ -4,14 +4,18 @@ pantograph) and its contact force is our master's Jacobi run of the same scenari
 
 Ecos steps every FMU from the outputs of the previous communication point (Jacobi), as our master's
 Jacobi coupling does, on the same FMUs with the same parameters: the same numbers. Its CSV prints
-6 decimals, so the force is read through a probe connection that carries it times 2**20 (exact in
-binary) into the catenary's unused contact[2].force input: its column resolves 5e-7 / 2**20 ~ 5e-13 N,
-well below the 1e-9 N asked of the agreement. That the probe changes nothing is checked too.
+6 decimals, so the force is read through a probe connection that carries it times ecos.PROBE_SCALE
+(a power of two, exact in binary) into the catenary's unused contact[2].force input: its column
+resolves 5e-7 / PROBE_SCALE ~ 6e-8 N (the scale is bounded by the 5 kN the catenary accepts on a
+contact input). The agreement is checked to that resolution; libcosim, which hands the values over
+in full precision, runs the same SSP with our numbers to 1e-9 N (test_cosim_libcosimpy).
+That the probe changes nothing is checked too.
 """
 
 import numpy as np
 import pytest
 
+from fmus.common import ports
 from orchestrator import ecos, master, results, scenario, ssp
 from orchestrator.run import ensure_fmus
 
@@ -75,7 +79,8 @@ def test_standalone_ecos_runs_it_without_python_and_matches_our_jacobi_run(syste
     F_ecos = probed["::".join(PROBE)] / ecos.PROBE_SCALE
     F_ours = system["F"]
     assert len(F_ours) == n
-    assert np.max(np.abs(F_ecos - F_ours)) < 1e-9
+    assert np.max(np.abs(F_ours)) * ecos.PROBE_SCALE < ports.MAX_CONTACT_FORCE  # the probe is inside its range
+    assert np.max(np.abs(F_ecos - F_ours)) <= ecos.PROBE_RESOLUTION + 1e-12
     # and the 6-decimal column agrees to its rounding
     assert np.max(np.abs(plain["::".join(FORCE)] - F_ours)) <= 5e-7 + 1e-9
     assert np.ptp(F_ours) > 10.0  # a live pantograph: the force moves by tens of newtons
@@ -103,11 +108,9 @@ x_to_m = 154.0
 """
 
 
-@pytest.mark.xfail(strict=True, reason="the native C core computes its outputs at the end of initialisation, "
-                   "not when they are read in initialization mode (fmu_core.c core_get_real): Ecos and libcosim "
-                   "then initialise each pantograph from the catenary's start values (0 m), and a start off a "
-                   "support presses the pantograph into the wire by the wire's initial height")
 def test_standalone_ecos_two_pantographs_of_two_presets_starting_mid_span(system, tmp_path):
+    """Off a support the wire starts deflected: an engine that initialises the pantographs from the
+    catenary's outputs read in initialization mode gets the wire height the start gives, as our master."""
     toml = tmp_path / "two.toml"
     toml.write_text(TWO_PRESETS)
     sc = ssp.native_scenario(scenario.load(str(toml)))
@@ -123,4 +126,4 @@ def test_standalone_ecos_two_pantographs_of_two_presets_starting_mid_span(system
                            ssp.PARAMETER_SET, tmp_path)
     for p in (1, 2):
         F_ecos = got[f"catenary::contact[{p + 2}].force"] / ecos.PROBE_SCALE
-        assert np.max(np.abs(F_ecos - ours[f"pantograph{p}.strip[1].force"])) < 1e-9, p
+        assert np.max(np.abs(F_ecos - ours[f"pantograph{p}.strip[1].force"])) <= ecos.PROBE_RESOLUTION + 1e-12, p

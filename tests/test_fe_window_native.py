@@ -87,7 +87,7 @@ def test_the_c_steps_step_data_are_k_eff_and_the_bands_rearranged(ends):
     """The twisted factor solves K_eff x = b as the FE kernel's banded Cholesky does (to round-off, for every
     end configuration the window reaches), and the span blocks hold M, beta K_wires and c bit for bit (spans
     share a block only where they are equal bit for bit)."""
-    from fmus.catenary_fe.kernels_loader import kernels
+    from fmus.common.fe.kernels_loader import kernels
 
     line = preset("c270").with_overrides(n_spans=6)
     m = FEWindowCatenary(line, FEParameters(element_length=1.0), WindowParameters(window_spans=4, spans_ahead=1,

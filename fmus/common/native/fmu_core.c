@@ -54,6 +54,7 @@ struct Instance {
     char name[NAMELEN];
     int logging_on;
     InstState state;
+    int start_stale; /* in initialization mode: a value was set since the outputs were last computed */
     StepData sd;
     void *blob;  /* the step data read from resources/ (NULL in an embedded build) */
     void *model; /* model_bytes() of model storage */
@@ -377,6 +378,7 @@ int CFG_PREFIX(core_setup)(Instance *c, const char *fn, double start, int stop_d
 int CFG_PREFIX(core_enter_init)(Instance *c, const char *fn) {
     if (!CFG_PREFIX(core_allowed)(c, F_ENTER_INIT, fn)) return CORE_ERROR;
     c->state = S_INIT;
+    c->start_stale = 1;
     return CORE_OK;
 }
 
@@ -407,16 +409,27 @@ int CFG_PREFIX(core_reset)(Instance *c, const char *fn) {
 
 /* ---- get / set ------------------------------------------------------------------------------- */
 
+/* An output read in initialization mode is the one the start gives from the values set so far
+ * (FMI 2.0 section 3.2.3 and FMI 3.0: calculated outputs are available there); an importer that
+ * initialises its FMUs one after the other reads them before exitInitializationMode. */
+static int outputs_at_start(Instance *c, const char *fn, const FmuVar *v) {
+    if (c->state != S_INIT || v->causality != FMU_OUTPUT || !c->start_stale) return CORE_OK;
+    c->time = c->start_time;
+    if (CFG_PREFIX(model_start)(c->model, &c->v, c->err, ERRLEN) != 0) FAIL(c, "%s in initialization mode: %s", fn, c->err);
+    c->start_stale = 0;
+    return CORE_OK;
+}
+
 int CFG_PREFIX(core_get_real)(Instance *c, const char *fn, unsigned long vr, double *out) {
     const FmuVar *v = lookup(c, fn, vr, FMU_REAL);
-    if (!v) return CORE_ERROR;
+    if (!v || outputs_at_start(c, fn, v)) return CORE_ERROR;
     *out = v->causality == FMU_CONSTANT ? c->konst[vr].real : *real_at(&c->v, (int)vr);
     return CORE_OK;
 }
 
 int CFG_PREFIX(core_get_int)(Instance *c, const char *fn, FmuType type, unsigned long vr, int32_t *out) {
     const FmuVar *v = lookup(c, fn, vr, type);
-    if (!v) return CORE_ERROR;
+    if (!v || outputs_at_start(c, fn, v)) return CORE_ERROR;
     *out = v->causality == FMU_CONSTANT ? (int32_t)c->konst[vr].integer : *int_at(&c->v, (int)vr);
     return CORE_OK;
 }
@@ -474,10 +487,12 @@ int CFG_PREFIX(core_check_string)(Instance *c, const char *fn, unsigned long vr,
 
 void CFG_PREFIX(core_put_real)(Instance *c, unsigned long vr, double x) {
     if (CFG_VARS[vr].causality != FMU_CONSTANT) *real_at(&c->v, (int)vr) = x;
+    c->start_stale = 1;
 }
 
 void CFG_PREFIX(core_put_int)(Instance *c, unsigned long vr, int32_t x) {
     if (CFG_VARS[vr].causality != FMU_CONSTANT) *int_at(&c->v, (int)vr) = x;
+    c->start_stale = 1;
 }
 
 /* ---- step ------------------------------------------------------------------------------------ */

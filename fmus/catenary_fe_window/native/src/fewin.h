@@ -1,6 +1,6 @@
 /* The FE moving-window catenary stepped in C: equations only (no FMI type, no allocation, no I/O).
  *
- * A port of the numba step (fmus/catenary_fe/kernels.py: advance, dropper_correction,
+ * A port of the numba step (fmus/common/fe/kernels.py: advance, dropper_correction,
  * contact_outputs) and of the window's placement and shift (fmus/catenary_fe_window/model.py,
  * kernels.py). Two parts differ in their operation order, so the two agree to round-off: the
  * right-hand side sums each row in one pass, and the solve runs the factor of both ends at once
