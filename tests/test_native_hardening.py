@@ -208,3 +208,45 @@ def test_a_restored_state_must_be_one_the_model_could_reach(unzipped, name):
         assert word in msg, f"{name}: {what}: {msg}"
     inst.step(inst.get("step"))  # a refused state changes nothing: the instance steps on
     inst.close()
+
+
+PANTOGRAPH = "pantograph_lumped_native"
+
+
+def test_a_restored_pantograph_state_must_be_one_the_pantograph_could_reach(tmp_path_factory):
+    """The native pantograph's model doubles (n_strips, x[3], v[3], strip z, vz, tilt, tilt rate,
+    lateral wire, pneumatic force and reference, head start height, strip forces, contact flags,
+    losses, time out of contact): a forged body or strip position, velocity, force or time out of
+    contact beyond any run is refused, naming it; the state as saved is accepted."""
+    if build.REGISTRY[PANTOGRAPH].missing() is not None:
+        pytest.skip("no native pantograph here")
+    fmu = build.ensure([PANTOGRAPH], tmp_path_factory.mktemp("fmus"))[PANTOGRAPH]
+    folder = extract(str(fmu), str(tmp_path_factory.mktemp("unzip")))
+    inst = _instance(folder)
+    for _ in range(40):
+        inst.setv("strip[1].z_wire", 0.0)
+        inst.setv("strip[1].vz_wire", 0.0)
+        inst.step(inst.get("step"))
+    assert inst.get("strip[1].force") > 0  # a loaded pantograph
+    state = inst.fmu.getFMUstate()
+    blob = inst.fmu.serializeFMUstate(state)
+    inst.fmu.freeFMUstate(state)
+    config = (Path(folder) / "sources" / "config.h").read_text()
+    n_strips = int(re.search(r"#define CFG_LEN_strip_force (\d+)", config).group(1))
+    bodies = 3
+    forces = 1 + 2 * bodies + 5 * n_strips + 3
+    forgeries = [("body position", 1, 1e300, "body position 1"), ("body velocity", 1 + bodies, -1e4, "body velocity 1"),
+                 ("strip position", 1 + 2 * bodies, 60.0, "strip position 1"),
+                 ("strip velocity", 1 + 2 * bodies + n_strips, 1e3, "strip velocity 1"),
+                 ("pneumatic force", 1 + 2 * bodies + 5 * n_strips, 1e300, "pneumatic force"),
+                 ("strip force", forces, -1e300, "strip force"),
+                 ("time out of contact", forces + 3 * n_strips, 1e300, "out of contact")]
+    assert _restore(inst, StateBlock(blob, config).sealed()) == (0, "")  # the control
+    for what, index, value, word in forgeries:
+        s = StateBlock(blob, config)
+        s.set_model(index, value)
+        status, msg = _restore(inst, s.sealed())
+        assert status == 3, f"a pantograph state with its {what} forged was accepted"
+        assert word in msg, f"{what}: {msg}"
+    inst.step(inst.get("step"))  # a refused state changes nothing: the instance steps on
+    inst.close()

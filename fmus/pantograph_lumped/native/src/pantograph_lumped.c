@@ -199,8 +199,39 @@ int CFG_PREFIX(model_state_check)(const void *model, const FmuValues *v, const d
         snprintf(err, errlen, "the FMU state is of %g strip(s) but n_strips = %d", in[0], (int)v->i.n_strips);
         return -1;
     }
+    /* a state the model can reach, as the native catenaries check theirs: bodies and strips within twice
+     * the port table's wire height and velocity, forces within twice the contact force a catenary takes,
+     * time out of contact within a run */
+    for (s = 0; s < 2 * PL_MAX_BODIES + 2 * PL_MAX_STRIPS; s++) {
+        const int body = s < 2 * PL_MAX_BODIES, velocity = body ? s >= PL_MAX_BODIES : s >= 2 * PL_MAX_BODIES + PL_MAX_STRIPS;
+        const double bound = 2.0 * (velocity ? CFG_MAX_WIRE_VELOCITY : CFG_MAX_WIRE_HEIGHT), x = in[1 + s];
+        if (!(fabs(x) <= bound)) {
+            snprintf(err, errlen, "the FMU state's %s %s %d = %g %s is beyond %g %s: not a state the pantograph can reach",
+                     body ? "body" : "strip", velocity ? "velocity" : "position",
+                     (body ? s % PL_MAX_BODIES : (s - 2 * PL_MAX_BODIES) % PL_MAX_STRIPS) + 1, x, velocity ? "m/s" : "m",
+                     bound, velocity ? "m/s" : "m");
+            return -1;
+        }
+    }
+    for (s = 0; s < 3 + PL_MAX_STRIPS; s++) {
+        /* f_pn, f_ref, z_head0, then the strip forces */
+        const double x = in[1 + 2 * PL_MAX_BODIES + 5 * PL_MAX_STRIPS + s];
+        const double bound = 2.0 * (s == 2 ? CFG_MAX_WIRE_HEIGHT : CFG_MAX_CONTACT_FORCE);
+        if (!(fabs(x) <= bound)) {
+            snprintf(err, errlen, "the FMU state's %s = %g is beyond %g: not a state the pantograph can reach",
+                     s == 0 ? "pneumatic force" : s == 1 ? "pneumatic reference force" : s == 2 ? "head start height"
+                                                                                          : "strip force",
+                     x, bound);
+            return -1;
+        }
+    }
     for (s = 0; s < PL_MAX_STRIPS; s++) {
         const double c = in[base + s], e = in[base + PL_MAX_STRIPS + s], t_off = in[base + 2 * PL_MAX_STRIPS + s];
+        if (!(t_off <= CFG_MAX_RUN_TIME)) {
+            snprintf(err, errlen, "the FMU state's strip %d has been out of contact for %g s, more than a run (%g s)",
+                     s + 1, t_off, CFG_MAX_RUN_TIME);
+            return -1;
+        }
         if ((c != 0.0 && c != 1.0) || !(e >= 0.0) || e != floor(e) || !(t_off >= 0.0)) {
             snprintf(err, errlen,
                      "the FMU state's strip %d has contact flag %g, %g losses of contact, %g s out of contact: the flag "
