@@ -1,19 +1,11 @@
 """`catenary-hil build`: the registry of catenary-hil FMUs and their incremental build.
 
-REGISTRY maps an FMU name (the .fmu file name) to its builder:
-- 'catenary_modal'        pythonfmu, fmus/catenary_modal/fmu.py, class CatenaryModal (without native/)
-- 'catenary_fe'           pythonfmu, fmus/catenary_fe/fmu.py (its one PortSlave subclass)
-- 'catenary_fe_window'    pythonfmu, fmus/catenary_fe_window/fmu.py (the FE library is fmus/common/fe)
-- 'pantograph_lumped'     pythonfmu, fmus/pantograph_lumped/fmu.py, class PantographLumped (without native/)
-- 'hil_rig'               pythonfmu, fmus/hil_rig/fmu.py, class HilRigFmu
-- 'catenary_modal_native' native C, `fmus.catenary_modal.native.build.build(out_dir, preset=None,
-                          overrides=None[, embedded=True][, platforms=...]) -> Path` (imported only
-                          when that FMU is built; embedded: the step data compiled into the sources,
-                          no resources/; fmi_version=3: the FMI 3.0 build, `<name>_fmi3.fmu`)
-- 'catenary_fe_window_native' native C, `fmus.catenary_fe_window.native.build.build` (same signature;
-                          the line and the window's parameters as overrides)
-- 'pantograph_lumped_native' native C, `fmus.pantograph_lumped.native.build.build` (same signature;
-                          the pantograph preset, its body, uplift and hw.* parameters as overrides)
+REGISTRY maps an FMU name (the .fmu file name) to its builder, from the model table of
+fmus/registry.py (`catenary-hil build --help` lists them): a pythonfmu FMU is built from
+fmus/<model>/fmu.py (without its native/ folder); a native C FMU by
+`<module>.build(out_dir, preset=None, overrides=None[, embedded=True][, platforms=...]) -> Path`
+(imported only when that FMU is built; embedded: the step data compiled into the sources, no
+resources/; fmi_version=3: the FMI 3.0 build, `<name>_fmi3.fmu`).
 
 `ensure(names, out, options)` returns {name: path}. The build options (a native build's preset,
 overrides and platforms) are the only truth of which FMU a caller gets: the FMU of the default
@@ -33,122 +25,32 @@ take most of a full build and are needed only to ship the FMU to another machine
 from __future__ import annotations
 
 import hashlib
-import importlib
 import json
-import platform
 import sys
 from contextlib import contextmanager
-from dataclasses import dataclass, field
 from pathlib import Path
 
-from .common.fmu_build import COMMON_DIR, BuildError, build_fmu, source_hash
+from .common.fmu_build import BuildError
+from .registry import FMUS_DIR, HOST_PLATFORM, MODELS, NativeFmu, PythonFmu  # noqa: F401  (re-exported)
 
 try:
     import fcntl
 except ImportError:  # not POSIX: builds are not serialised between processes
     fcntl = None
 
-FMUS_DIR = Path(__file__).resolve().parent
 DEFAULT_OUT = "build/fmus"
 STAMP_VERSION = "1"  # bump when the build procedure changes what an FMU contains
 # the FMI 2.0 platform folders a native FMU can carry binaries for
 ALL_PLATFORMS = ("darwin64", "linux64", "win64")
-HOST_PLATFORM = {"Linux": "linux64", "Windows": "win64", "Darwin": "darwin64"}.get(platform.system(), "linux64")
 
 
 class MissingFmu(BuildError):
     """A registered FMU whose sources are not there (yet)."""
 
 
-def _shown(path: Path) -> str:
-    try:
-        return str(path.relative_to(FMUS_DIR.parent))
-    except ValueError:
-        return str(path)
-
-
-@dataclass(frozen=True)
-class PythonFmu:
-    """A pythonfmu FMU built from fmus/<folder>/<module>.py."""
-
-    folder: str
-    class_name: str | None = None  # None: the one PortSlave subclass in the module
-    module: str = "fmu"
-    exclude: tuple[str, ...] = ()  # entries of the folder that are not part of this FMU
-    uses: tuple[str, ...] = ()  # other model folders under fmus/ whose modules this one imports
-
-    def missing(self) -> str | None:
-        src = FMUS_DIR / self.folder / f"{self.module}.py"
-        return None if src.is_file() else f"{_shown(src)} does not exist yet"
-
-    OPTIONS = ()  # a pythonfmu FMU takes no build options
-
-    def digest(self, options: dict) -> str:
-        return source_hash(FMUS_DIR / self.folder, COMMON_DIR, self.exclude, self.uses)
-
-    def build(self, name: str, out: Path, options: dict) -> Path:
-        return build_fmu(FMUS_DIR / self.folder, self.class_name, out, fmu_name=name, module=self.module,
-                         exclude=self.exclude, uses=self.uses)
-
-
-@dataclass(frozen=True)
-class NativeFmu:
-    """A native FMU whose builder is `<module>.build(out_dir, preset=None, overrides=None) -> Path`."""
-
-    module: str
-    sources: tuple[str, ...] = field(default=("catenary_modal",))  # folders under fmus/ it is made from
-
-    def _module_file(self) -> Path:
-        return FMUS_DIR.parent / (self.module.replace(".", "/") + ".py")
-
-    def missing(self) -> str | None:
-        f = self._module_file()
-        return None if f.is_file() else f"{_shown(f)} does not exist yet"
-
-    OPTIONS = ("preset", "overrides", "platforms", "embedded", "fmi_version")
-
-    def digest(self, options: dict) -> str:
-        h = hashlib.sha256()
-        for folder in self.sources:
-            h.update(source_hash(FMUS_DIR / folder, COMMON_DIR).encode())
-        h.update(json.dumps({"preset": options.get("preset"), "overrides": options.get("overrides") or {}},
-                            sort_keys=True).encode())
-        if options.get("platforms"):
-            h.update(json.dumps(options["platforms"]).encode())
-        if options.get("embedded"):
-            h.update(b"embedded")
-        if options.get("fmi_version", 2) != 2:
-            h.update(f"fmi{options['fmi_version']}".encode())
-        return h.hexdigest()
-
-    def build(self, name: str, out: Path, options: dict) -> Path:
-        builder = importlib.import_module(self.module)
-        extra = {"platforms": tuple(options.get("platforms") or (HOST_PLATFORM,))}
-        if options.get("embedded"):
-            extra["embedded"] = True
-        if options.get("fmi_version", 2) != 2:
-            extra["fmi_version"] = options["fmi_version"]
-        path = Path(builder.build(out, preset=options.get("preset"), overrides=options.get("overrides") or None,
-                                  **extra))
-        if not path.is_file():
-            raise BuildError(f"{self.module}.build returned {path}, which does not exist")
-        return path
-
-
-REGISTRY: dict[str, PythonFmu | NativeFmu] = {
-    # native/: the C build
-    "catenary_modal": PythonFmu("catenary_modal", "CatenaryModal", exclude=("native",)),
-    "catenary_fe": PythonFmu("catenary_fe"),
-    "catenary_fe_window": PythonFmu("catenary_fe_window", exclude=("native",)),
-    "pantograph_lumped": PythonFmu("pantograph_lumped", "PantographLumped", exclude=("native",)),
-    "catenary_modal_native": NativeFmu("fmus.catenary_modal.native.build"),
-    "hil_rig": PythonFmu("hil_rig", "HilRigFmu"),
-    # --preset names its line preset; --preset/--set reach it only when it is named with --only
-    "catenary_fe_window_native": NativeFmu("fmus.catenary_fe_window.native.build",
-                                           sources=("catenary_fe_window",)),
-    # --preset names the pantograph preset; --set fixes its body, uplift and hw.* parameters
-    "pantograph_lumped_native": NativeFmu("fmus.pantograph_lumped.native.build", sources=("pantograph_lumped",)),
-}
+REGISTRY: dict[str, PythonFmu | NativeFmu] = {m.fmu: m.builder for m in MODELS}
+# the native FMUs a full `catenary-hil build` gives the --preset/--set of the command line
+DEFAULT_OPTIONED = tuple(m.fmu for m in MODELS if m.cli_options)
 
 
 def _entry(name: str):
@@ -277,7 +179,7 @@ def build_all(out=DEFAULT_OUT, only=None, *, preset=None, overrides=None, embedd
                 raise MissingFmu(f"cannot build {n}.fmu: {why}")
             report(f"skipped {n}.fmu: {why}")
             continue
-        native = isinstance(entry, NativeFmu) and (n == "catenary_modal_native" or bool(only))
+        native = isinstance(entry, NativeFmu) and (n in DEFAULT_OPTIONED or bool(only))
         try:
             built[n] = ensure([n], out, options(preset if native else None, overrides if native else None,
                                                 platforms if isinstance(entry, NativeFmu) else None,

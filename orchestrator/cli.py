@@ -21,6 +21,8 @@ import argparse  # noqa: E402
 import importlib  # noqa: E402
 import os  # noqa: E402
 
+from fmus import registry  # noqa: E402  (the model table: data only, no model is imported)
+
 # subcommand -> module whose main(args) runs it
 HANDLERS = {
     "build": "fmus.build",
@@ -42,12 +44,14 @@ HANDLERS = {
 # Over 80 lines, but declarations only: one add_parser block per command, in the order of --help.
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="catenary-hil", description=__doc__.splitlines()[0])
+    catenaries = registry.words("catenary")
+    fmus = ", ".join(f"{m.fmu} ({m.summary})" for m in registry.models())
     sub = p.add_subparsers(dest="command", required=True)
 
     b = sub.add_parser("build", help="build the FMUs")
     b.add_argument("--out", default="build/fmus", help="output folder (default build/fmus)")
     b.add_argument("--only", nargs="*", default=None,
-                   help="build only these FMUs (catenary_modal, catenary_fe, catenary_fe_window, pantograph_lumped, catenary_modal_native, catenary_fe_window_native)")
+                   help=f"build only these FMUs: {fmus}")
     b.add_argument("--preset", default=None, help="modal preset baked into the native FMU (default: its default)")
     b.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                    help="parameter override baked into the native FMU (repeatable)")
@@ -63,7 +67,7 @@ def parser() -> argparse.ArgumentParser:
 
     r = sub.add_parser("run", help="run a coupled pantograph-catenary simulation")
     r.add_argument("scenario", nargs="?", default=None, help="scenario TOML file or shipped scenario name")
-    r.add_argument("--catenary", choices=["modal", "fe", "fe-window", "fe-window-native", "native"], default=None, help="catenary model")
+    r.add_argument("--catenary", choices=catenaries, default=None, help="catenary model")
     r.add_argument("--speed", type=float, default=None, help="train speed (km/h)")
     r.add_argument("--out", default=None, help="results folder (default out/<scenario>)")
     r.add_argument("--coupling", choices=["gauss-seidel", "jacobi"], default=None)
@@ -85,7 +89,7 @@ def parser() -> argparse.ArgumentParser:
 
     v = sub.add_parser("validate", help="acceptance tests (EN 50318)")
     v.add_argument("reference", choices=["en50318"], help="the acceptance test")
-    v.add_argument("--catenary", choices=["fe", "fe-window", "fe-window-native", "modal", "native"], default="fe")
+    v.add_argument("--catenary", choices=catenaries, default="fe")
     v.add_argument("--out", default="out/validate-en50318")
     v.add_argument("--scheduler", default=None, metavar="ADDRESS", help="run the two speeds on this Dask cluster")
     v.add_argument("--spread", type=int, default=None, metavar="N",
@@ -93,7 +97,7 @@ def parser() -> argparse.ArgumentParser:
 
     e = sub.add_parser("export-ssp", help="write a scenario's coupled system as an SSP file")
     e.add_argument("scenario", help="scenario TOML file or shipped scenario name")
-    e.add_argument("--catenary", choices=["modal", "fe", "fe-window", "fe-window-native", "native"], default=None)
+    e.add_argument("--catenary", choices=catenaries, default=None)
     e.add_argument("--out", default=None, help="SSP file (default out/<scenario>.ssp)")
     e.add_argument("--native", action="store_true", help="Python-free FMUs only: the native catenary and pantographs")
 

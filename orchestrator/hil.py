@@ -44,7 +44,7 @@ from pathlib import Path
 import numpy as np
 
 from . import stats
-from .hil_coupling import HilError, Record, catenary_alone, check_rig, couple, pantograph_on_rig
+from .hil_coupling import RIG_FMU, HilError, Record, catenary_alone, check_rig, couple, pantograph_on_rig
 from .scenario import Scenario, ScenarioError, check, check_out, load
 
 CASES = ("ideal", "uncompensated", "compensated")
@@ -199,7 +199,7 @@ def ensure_fmus(sc: Scenario) -> dict[str, Path]:
     from .run import ensure_fmus as ensure_run, fmu_dir
     from fmus import build
     paths = ensure_run(sc)
-    paths.update({k: Path(p) for k, p in build.ensure(["hil_rig"], fmu_dir()).items()})
+    paths.update({k: Path(p) for k, p in build.ensure([RIG_FMU], fmu_dir()).items()})
     return paths
 
 

@@ -23,6 +23,7 @@ import numpy as np
 from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
 
+from fmus import registry
 from fmus.common import ports
 from . import master, results, schema
 from .coupling import Link, Plan, plan_for
@@ -30,6 +31,7 @@ from .scenario import Scenario
 from .session import Session
 
 RIG = "rig"
+RIG_FMU = registry.one("rig").fmu  # the rig's FMU name (fmus/registry.py)
 
 
 class HilError(RuntimeError):
@@ -104,20 +106,20 @@ def rig_plan(sc: Scenario, rig: dict, pantograph_inputs: set[str]) -> Plan:
 
 def with_rig(sc: Scenario, fmus: dict[str, Path], rig: dict) -> tuple[Plan, dict[str, Path]]:
     """The plan and FMU files of master.run for `sc` with the rig (parameters `rig`) between the
-    catenary and pantograph 1; `fmus` holds the hil_rig FMU under "hil_rig"."""
+    catenary and pantograph 1; `fmus` holds the rig FMU under its FMU name."""
     pan_md = read_model_description(str(_pantograph_path(sc, fmus)))
     plan = rig_plan(sc, rig, {v.name for v in pan_md.modelVariables if v.causality == "input"})
-    return plan, {**fmus, RIG: Path(fmus["hil_rig"])}
+    return plan, {**fmus, RIG: Path(fmus[RIG_FMU])}
 
 
 def _pantograph_path(sc: Scenario, fmus: dict[str, Path]) -> Path:
     p = sc.pantographs[0]
-    return Path(p.fmu) if p.fmu else Path(fmus["pantograph_lumped"])
+    return Path(p.fmu) if p.fmu else Path(fmus[sc.pantograph_fmu_key(1)])
 
 
 def check_rig(fmus: dict[str, Path], rig: dict) -> None:
     """Refuse rig parameters the hil_rig FMU does not declare, before any run starts."""
-    md = read_model_description(str(fmus["hil_rig"]))
+    md = read_model_description(str(fmus[RIG_FMU]))
     known = {v.name for v in md.modelVariables if v.causality == "parameter"}
     unknown = sorted(set(rig) - known)
     if unknown:
@@ -218,7 +220,7 @@ def pantograph_on_rig(sc: Scenario, fmus: dict[str, Path], z: np.ndarray, vz: np
 
     with Session() as session:
         pan = session.open("pantograph", _pantograph_path(sc, fmus))
-        r = session.open(RIG, Path(fmus["hil_rig"])) if rig is not None else None
+        r = session.open(RIG, Path(fmus[RIG_FMU])) if rig is not None else None
         current = pan
         try:
             wire0 = [z[0], vz[0]]

@@ -102,10 +102,10 @@ def _fmu_paths(sc: Scenario, fmus: dict[str, Path]) -> dict[str, Path]:
                           f"`catenary-hil build --only {sc.catenary_fmu_name}`")
     paths = {"catenary": Path(cat)}
     for i, p in enumerate(sc.pantographs, 1):
-        pp = Path(p.fmu) if p.fmu else fmus.get("pantograph_lumped")
+        pp = Path(p.fmu) if p.fmu else fmus.get(sc.pantograph_fmu_key(i))
         if pp is None or not Path(pp).is_file():
             raise MasterError(f"pantograph {i} FMU not found ({pp}); build it with "
-                              f"`catenary-hil build --only pantograph_lumped`")
+                              f"`catenary-hil build --only {sc.pantograph_fmu_name(i)}`")
         paths[schema.role("pantograph", i)] = Path(pp)
     return paths
 

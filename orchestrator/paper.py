@@ -143,8 +143,9 @@ def scenario(study: Study, label: str, model: str, preset: str | None, parameter
 
 
 def fmu_names(models) -> list[str]:
-    from .scenario import CATENARY_FMUS
-    return sorted({CATENARY_FMUS[m] for m in models}) + ["pantograph_lumped"]
+    from fmus import registry
+    return (sorted({registry.fmu_name("catenary", m) for m in models})
+            + [registry.fmu_name("pantograph", registry.DEFAULT_PANTOGRAPH)])
 
 
 # --- jobs (top-level functions: they run in worker processes, orchestrator.executor) ------------

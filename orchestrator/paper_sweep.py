@@ -43,11 +43,15 @@ from pathlib import Path
 
 import numpy as np
 
+from fmus import registry
+
 from . import executor, paper
 
 BUDGET_US = 500.0  # the paper's 0.5 ms real-time step (2 kHz HIL rig)
 NATIVE_SERIES = ("spans", "limit", "absorbing", "window")  # native build timed for these (a C build each, about 5 s)
-NATIVE_FMUS = {"modal": "catenary_modal_native", "fe-window": "catenary_fe_window_native"}  # by catenary model
+# the native FMU of a catenary model (fmus/registry.py), by its word: modal, fe-window
+NATIVE_FMUS = {m.word: registry.fmu_name("catenary", m.native) for m in registry.models("catenary")
+               if m.native is not None and m.native != m.word}
 MODAL_PRESET = "3s-75-115"  # the modal configurations' base preset (C270)
 RT_BEST_TOLERANCE_PCT = 1.0  # rt-best: the smallest model whose worst band is within this of the best's
 

@@ -28,29 +28,31 @@ def fmu_dir() -> Path:
 
 def ensure_fmus(scenario: Scenario, out: Path | None = None) -> dict[str, Path]:
     """The FMU files the scenario needs, built (or rebuilt when their sources or options changed)
-    by fmus.build, each for its own build options."""
+    by fmus.build, each for its own build options: {FMU name: path}, and {role: path} for a
+    pantograph whose model is built for its own preset and parameters (Scenario.pantograph_fmu_key)."""
     from fmus import build
     out = Path(out or fmu_dir())
-    needs = {}
+    needs = {}  # key -> (FMU name, build options)
     if not scenario.catenary_fmu:
-        needs[scenario.catenary_fmu_name] = build_options(scenario, scenario.catenary_fmu_name)
-    if any(p.fmu is None for p in scenario.pantographs):
-        needs["pantograph_lumped"] = {}
+        needs[scenario.catenary_fmu_name] = (scenario.catenary_fmu_name,
+                                             build_options(scenario, scenario.catenary_fmu_name))
+    for p, pan in enumerate(scenario.pantographs, 1):
+        if pan.fmu is None:
+            needs[scenario.pantograph_fmu_key(p)] = (scenario.pantograph_fmu_name(p),
+                                                     scenario.pantograph_build_options(p))
+    names = sorted({name for name, _ in needs.values()})
     try:
-        return {name: build.ensure([name], out, opts)[name] for name, opts in needs.items()}
+        return {key: build.ensure([name], out, opts)[name] for key, (name, opts) in needs.items()}
     except (build.BuildError, OSError) as e:  # a model that cannot be built is a missing FMU: say which and why
-        raise master.MasterError(f"cannot build the FMU(s) {', '.join(needs)}: {type(e).__name__}: {e}") from e
+        raise master.MasterError(f"cannot build the FMU(s) {', '.join(names)}: {type(e).__name__}: {e}") from e
 
 
 def build_options(sc: Scenario, name: str) -> dict:
-    """The build options of FMU `name` for the scenario: a native catenary FMU carries its matrices,
-    so its preset, line and line/model parameters (the FE window's also its step) are fixed by its
-    build; the pythonfmu FMUs take none."""
-    if name == "catenary_modal_native":
-        return {"preset": sc.catenary_preset, "overrides": {"line": sc.line_parameter(), **sc.catenary_parameters}}
-    if name == "catenary_fe_window_native":  # no model preset; its step is fixed by the build too
-        return {"overrides": {"line": sc.line_parameter(), "step": float(sc.step_s), **sc.catenary_parameters}}
-    return {}
+    """The build options of FMU `name` for the scenario (fmus/registry.py): a native catenary FMU
+    carries its matrices, so its preset, line and line/model parameters (the FE window's also its
+    step) are fixed by its build; the pythonfmu FMUs take none."""
+    from fmus import registry
+    return registry.by_fmu(name).build_options(sc)
 
 
 @dataclass
@@ -108,10 +110,11 @@ def run_scenario(scenario: Scenario, out: str | Path, realtime: bool = False, pl
     check(scenario)
     fmus = ensure_fmus(scenario) if fmus is None else fmus
     if scenario.rig is not None and master_kw.get("plan") is None:  # [rig]: the HIL rig inserted by the plan
-        from fmus import build
+        from fmus import build, registry
         from .hil_coupling import with_rig
-        if "hil_rig" not in fmus:
-            fmus = {**fmus, **build.ensure(["hil_rig"], fmu_dir())}
+        rig = registry.one("rig").fmu
+        if rig not in fmus:
+            fmus = {**fmus, **build.ensure([rig], fmu_dir())}
         plan, fmus = with_rig(scenario, fmus, scenario.rig)
         master_kw = {**master_kw, "plan": plan}
     report = _run(scenario, fmus, out, loop, realtime, progress, overwrite, master_kw)

@@ -1,7 +1,7 @@
 """Scenarios: what a coupled pantograph-catenary run is, read from TOML and checked before it starts.
 
-A scenario names the catenary model (one word switches modal / fe / fe-window / native: the FMUs share their
-ports), the line and its parameters, one or more pantographs with their collector strips and
+A scenario names the catenary model (one word switches between the models of fmus/registry.py: the FMUs
+share their ports), the line and its parameters, one or more pantographs with their collector strips and
 positions on the train, the speed, where the run starts and ends, the analysis section, the
 communication step and the coupling scheme. Shipped scenarios live in orchestrator/scenarios/.
 
@@ -12,7 +12,7 @@ m/s inside the code; keys carry their unit where it is not SI):
     description = "..."
 
     [catenary]
-    model = "modal"              # modal | fe | fe-window | fe-window-native | native
+    model = "modal"              # a catenary word of fmus/registry.py: modal | fe | fe-window | native | ...
     line = "c270"                # a line preset (fmus/common/lines) or a line file, relative to this file
     preset = "3s-75-115"         # the modal window's preset (modal and native; the FE has none)
     [catenary.parameters]        # any other parameter of the catenary FMU, by its FMI name
@@ -23,6 +23,7 @@ m/s inside the code; keys carry their unit where it is not SI):
     span_length = 63.0
 
     [[pantograph]]               # one table per pantograph; pantograph 1 first
+    model = "lumped"             # lumped (pythonfmu) | native (C, built for this preset and parameters)
     preset = "3mass-hs"
     n_strips = 1                 # collector strips, 1..2
     strip_spacing_m = 0.0        # distance between the strips (centred on position_m)
@@ -68,21 +69,22 @@ from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 
+from fmus import registry
 from fmus.common import ports
 from fmus.common.line import Line, LineError, from_table as line_from_table, load as load_line, presets as line_presets
+
+from . import schema
 
 FILTER_ORDER = 8  # orchestrator.stats.FILTER_ORDER (kept here so reading a scenario never imports scipy)
 
 START_SPANS, END_SPANS = 2, 8  # a run's default start and end, in spans of its line from the first support
 
-# catenary model word -> FMU name (fmus.build)
-CATENARY_FMUS = {"modal": "catenary_modal", "fe": "catenary_fe", "fe-window": "catenary_fe_window",
-                 "native": "catenary_modal_native", "fe-window-native": "catenary_fe_window_native"}
+# catenary model word -> FMU name (fmus/registry.py)
+CATENARY_FMUS = {m.word: m.fmu for m in registry.models("catenary")}
 # catenary model words whose line is periodic by construction: the modal window shifts span by span
 # over identical spans, so a run may go on past the tension section's length (the FE models the
 # section itself and must leave it before its last span)
-PERIODIC_CATENARIES = ("modal", "native")
-PANTOGRAPH_FMU = "pantograph_lumped"
+PERIODIC_CATENARIES = tuple(m.word for m in registry.models("catenary") if m.periodic)
 COUPLINGS = ("gauss-seidel", "jacobi")
 STARTS = ("rest", "equilibrium")
 # EN 50119 recommends a speed below 70 % of the contact wire's wave speed
@@ -96,12 +98,13 @@ class ScenarioError(ValueError):
 
 @dataclass
 class Pantograph:
+    model: str = registry.DEFAULT_PANTOGRAPH  # a pantograph word of fmus/registry.py
     preset: str = "3mass-hs"
     n_strips: int = 1
     strip_spacing_m: float = 0.0
     position_m: float = 0.0
     parameters: dict = field(default_factory=dict)
-    fmu: str | None = None  # explicit FMU file; None = the built pantograph_lumped.fmu
+    fmu: str | None = None  # explicit FMU file; None = the built FMU of the model
     ports: dict | None = None  # [pantograph.ports]: our port -> portmap.Entry (their variable)
 
     def strip_offsets(self) -> list[float]:
@@ -114,7 +117,7 @@ class Pantograph:
 class Scenario:
     name: str = "scenario"
     description: str = ""
-    catenary_model: str = "modal"
+    catenary_model: str = registry.DEFAULT_CATENARY
     line: str = "c270"  # preset name or line file as written ("[line]" for a table in the scenario)
     line_table: dict | None = None  # the scenario's own [line] table
     catenary_preset: str | None = None
@@ -144,8 +147,28 @@ class Scenario:
         return self.speed_kmh / 3.6
 
     @property
+    def catenary_entry(self) -> registry.Model:
+        return registry.model("catenary", self.catenary_model)
+
+    @property
     def catenary_fmu_name(self) -> str:
         return CATENARY_FMUS[self.catenary_model]
+
+    def pantograph_entry(self, p: int) -> registry.Model:
+        return registry.model("pantograph", self.pantographs[p - 1].model)
+
+    def pantograph_fmu_name(self, p: int) -> str:
+        return self.pantograph_entry(p).fmu
+
+    def pantograph_build_options(self, p: int) -> dict:
+        """The build options pantograph p's model takes from the scenario ({} for a pythonfmu FMU)."""
+        return self.pantograph_entry(p).build_options(self, p)
+
+    def pantograph_fmu_key(self, p: int) -> str:
+        """Pantograph p's key in a run's FMU map ({key: .fmu path}, orchestrator.run.ensure_fmus): its FMU
+        name when it is the default build (shared by every such pantograph), else its role (a build of its
+        own, for its preset and parameters)."""
+        return self.pantograph_fmu_name(p) if not self.pantograph_build_options(p) else schema.role("pantograph", p)
 
     @property
     def end_time(self) -> float:
@@ -207,7 +230,7 @@ class Scenario:
         """Parameters the scenario gives the catenary FMU (only these are set)."""
         params = {"line": self.line_parameter(), "n_contacts": len(self.contacts()), "x_start": float(self.x_start_m),
                   "step": float(self.step_s)}
-        if self.catenary_preset is not None and self.catenary_model in ("modal", "native"):
+        if self.catenary_preset is not None and self.catenary_entry.preset:
             params["preset"] = self.catenary_preset
         for k, (_, _, off) in enumerate(self.contacts(), 1):
             params[ports.contact(k, "offset")] = float(off)
@@ -247,7 +270,8 @@ class Scenario:
                           **({"fmu": self.catenary_fmu} if self.catenary_fmu else {}),
                           **({"ports": _ports_table(self.catenary_ports)} if self.catenary_ports else {}),
                           "parameters": dict(self.catenary_parameters)},
-             "pantograph": [{"preset": p.preset, "n_strips": p.n_strips, "strip_spacing_m": p.strip_spacing_m,
+             "pantograph": [{**({"model": p.model} if p.model != registry.DEFAULT_PANTOGRAPH else {}),
+                             "preset": p.preset, "n_strips": p.n_strips, "strip_spacing_m": p.strip_spacing_m,
                              "position_m": p.position_m, "parameters": dict(p.parameters),
                              **({"fmu": p.fmu} if p.fmu else {}),
                              **({"ports": _ports_table(p.ports)} if p.ports else {})} for p in self.pantographs],
@@ -267,8 +291,8 @@ class Scenario:
         """A copy with the command line's overrides."""
         s = copy.deepcopy(self)
         if catenary is not None:
-            if (catenary == "fe") != (s.catenary_model == "fe"):
-                s.catenary_preset = None  # a preset is the modal model's (python and native); the FE has none
+            if not registry.model("catenary", catenary).preset:
+                s.catenary_preset = None  # a preset is the modal model's (python and native); the FE models have none
             s.catenary_model = catenary
             s.catenary_fmu = None
             s.catenary_ports = None
@@ -288,7 +312,7 @@ def _ports_table(entries: dict) -> dict:
 _KEYS = {
     "": {"name", "description", "catenary", "line", "pantograph", "run", "analysis", "outputs", "rig"},
     "catenary": {"model", "line", "preset", "parameters", "fmu", "ports"},
-    "pantograph": {"preset", "n_strips", "strip_spacing_m", "position_m", "parameters", "fmu", "ports"},
+    "pantograph": {"model", "preset", "n_strips", "strip_spacing_m", "position_m", "parameters", "fmu", "ports"},
     "run": {"speed_kmh", "x_start_m", "x_end_m", "duration_s", "step_s", "coupling", "start"},
     "analysis": {"x_from_m", "x_to_m", "filter_order"},
     "outputs": {"every", "plots"},
@@ -393,7 +417,8 @@ def from_dict(d: dict, source: str = "") -> Scenario:
             raise ScenarioError(f"{where}: [[pantograph]] {i} = {p!r} must be a table (preset, n_strips, ...)")
         _unknown("pantograph", p, where)
         t = f"pantograph {i}"
-        pantographs.append(Pantograph(preset=_get(p, "preset", "str", where, t, "3mass-hs"),
+        pantographs.append(Pantograph(model=_get(p, "model", "str", where, t, registry.DEFAULT_PANTOGRAPH),
+                                      preset=_get(p, "preset", "str", where, t, "3mass-hs"),
                                       n_strips=_get(p, "n_strips", "int", where, t, 1),
                                       strip_spacing_m=_get(p, "strip_spacing_m", "number", where, t, 0.0),
                                       position_m=_get(p, "position_m", "number", where, t, 0.0),
@@ -485,14 +510,18 @@ def check(s: Scenario) -> list[str]:
     if s.catenary_model not in CATENARY_FMUS:
         raise ScenarioError(f"{where}: [catenary] model = {s.catenary_model!r} is not one of "
                             f"{', '.join(CATENARY_FMUS)}")
+    for i, p in enumerate(s.pantographs, 1):
+        if p.model not in registry.words("pantograph"):
+            raise ScenarioError(f"{where}: pantograph {i} model = {p.model!r} is not one of "
+                                f"{', '.join(registry.words('pantograph'))}")
     try:
         line = s.line_obj()
     except LineError as e:
         raise ScenarioError(f"{where}: {'[line]' if s.line_table is not None else '[catenary] line'}: {e}") from None
     _check_fmu_files(s, where)
-    if s.catenary_preset is not None and s.catenary_model == "fe":
-        notes.append(f"[catenary] preset = {s.catenary_preset!r} is the modal window's preset: the FE catenary has "
-                     "none and models the whole tension section")
+    if s.catenary_preset is not None and not s.catenary_entry.preset:
+        notes.append(f"[catenary] preset = {s.catenary_preset!r} is the modal window's preset: the "
+                     f"{s.catenary_model} catenary has none")
     _check_run(s, line, where, notes)
     _check_pantographs(s, where)
     notes += _check_port_maps(s, where)

@@ -13,9 +13,9 @@ communication step goes in an OSP annotation (libcosim's fixed-step algorithm) a
 in the system's description.
 
 With `--native`, every FMU of the SSP is Python-free (`native_scenario`): the scenario's catenary model
-is replaced by its native build (modal -> native, fe-window -> fe-window-native) and each pantograph
-by `pantograph_lumped_native` built for its preset and parameters (fmus.build, constants of that
-build), so an engine that never loads libpython (the standalone `ecos` binary) runs it; the master's
+is replaced by its native build (modal -> native, fe-window -> fe-window-native: each model's
+`native` in fmus/registry.py) and each pantograph by its native model (`pantograph_lumped_native`)
+built for its preset and parameters (fmus.build, constants of that build), so an engine that never loads libpython (the standalone `ecos` binary) runs it; the master's
 run of that same scenario is its reference.
 
 Every component's parameter set has the same name, PARAMETER_SET. SSP 1.0 applies every
@@ -36,32 +36,26 @@ from xml.sax.saxutils import quoteattr
 
 from fmpy import read_model_description
 
+from fmus import registry
 from fmus.common import ports
 from . import schema
 from .coupling import plan_for
 from .master import settable_parameters
-from .scenario import CATENARY_FMUS, Scenario, ScenarioError, check, load
+from .scenario import Scenario, ScenarioError, check, load
 
 SSD = "http://ssp-standard.org/SSP1/SystemStructureDescription"
 SSC = "http://ssp-standard.org/SSP1/SystemStructureCommon"
 SSV = "http://ssp-standard.org/SSP1/SystemStructureParameterValues"
 OSP = "https://opensimulationplatform.com/SSP/1.0"
-NATIVE_PANTOGRAPH = "pantograph_lumped_native"  # the pantograph FMU of a --native export (fmus.build)
+# the pantograph FMU of a --native export of the default pantograph (fmus/registry.py)
+NATIVE_PANTOGRAPH = registry.model("pantograph", registry.model("pantograph", registry.DEFAULT_PANTOGRAPH).native).fmu
 PARAMETER_SET = "scenario"  # the one name of every component's parameter set (see the module docstring)
 
 
 def native_catenaries() -> dict[str, str]:
     """Catenary model word -> the word of its native build (a native word maps to itself), from the
-    scenario's FMU table and the build registry: a model `w` has one when `<FMU of w>_native` is a
-    native FMU of fmus.build.REGISTRY."""
-    from fmus.build import REGISTRY, NativeFmu
-    by_fmu = {fmu: word for word, fmu in CATENARY_FMUS.items()}
-    out = {}
-    for word, fmu in CATENARY_FMUS.items():
-        native = fmu if isinstance(REGISTRY.get(fmu), NativeFmu) else f"{fmu}_native"
-        if isinstance(REGISTRY.get(native), NativeFmu) and native in by_fmu:
-            out[word] = by_fmu[native]
-    return out
+    model registry (fmus/registry.py)."""
+    return {m.word: m.native for m in registry.models("catenary") if m.native is not None}
 
 
 def _python_fmu(path: Path) -> bool:
@@ -74,7 +68,6 @@ def native_scenario(sc: Scenario, out: Path | None = None) -> Scenario:
     (`fmu = PATH`) stays as it is unless pythonfmu made it. ScenarioError (one line) for a catenary
     model without a native build or a given pythonfmu FMU."""
     from fmus import build
-    from fmus.pantograph_lumped.parameters import DEFAULT_PRESET
     from .run import fmu_dir
     words = native_catenaries()
     if sc.catenary_fmu:
@@ -93,14 +86,17 @@ def native_scenario(sc: Scenario, out: Path | None = None) -> Scenario:
                 raise ScenarioError(f"pantograph {p}: fmu = {pan.fmu!r}: a pythonfmu FMU, and --native exports "
                                     f"Python-free FMUs only")
             continue
-        # the default preset without parameters is the default build (`catenary-hil build` makes it too)
-        options = ({} if pan.preset == DEFAULT_PRESET and not pan.parameters else
-                   {"preset": pan.preset, "overrides": dict(pan.parameters)})
+        word = s.pantograph_entry(p).native
+        if word is None:
+            raise ScenarioError(f"pantograph {p}: model = {pan.model!r}: no native build, and --native exports "
+                                f"Python-free FMUs only")
+        pan.model = word
+        name, options = s.pantograph_fmu_name(p), s.pantograph_build_options(p)
         try:
-            pan.fmu = str(build.ensure([NATIVE_PANTOGRAPH], Path(out or fmu_dir()), options)[NATIVE_PANTOGRAPH].resolve())
+            pan.fmu = str(build.ensure([name], Path(out or fmu_dir()), options)[name].resolve())
         except (build.BuildError, OSError) as e:
             raise ScenarioError(f"pantograph {p} (preset {pan.preset!r}, parameters {pan.parameters}): "
-                                f"cannot build {NATIVE_PANTOGRAPH}: {e}") from None
+                                f"cannot build {name}: {e}") from None
     return s
 
 
@@ -109,7 +105,7 @@ def _components(sc: Scenario, fmus: dict[str, Path]) -> list[dict]:
     cat = Path(sc.catenary_fmu) if sc.catenary_fmu else Path(fmus[sc.catenary_fmu_name])
     comps = [{"name": "catenary", "fmu": cat, "params": {"speed": sc.speed, **sc.catenary_fmu_parameters()}}]
     for p, pan in enumerate(sc.pantographs, 1):
-        path = Path(pan.fmu) if pan.fmu else Path(fmus["pantograph_lumped"])
+        path = Path(pan.fmu) if pan.fmu else Path(fmus[sc.pantograph_fmu_key(p)])
         comps.append({"name": schema.role("pantograph", p), "fmu": path, "params": {"speed": sc.speed,
                                                                           **sc.pantograph_fmu_parameters(p)}})
     return comps

@@ -334,8 +334,9 @@ def build_fmus(runs: list[Run], root: Path | None = None) -> list[dict[str, str]
     out = []
     for r in runs:
         sc = r.scenario
-        if sc.catenary_model == "native":
-            opts = {"line": sc.line_parameter(), "preset": sc.catenary_preset, "parameters": sc.catenary_parameters}
+        opts = {"catenary": sc.catenary_entry.build_options(sc),
+                "pantographs": [sc.pantograph_build_options(p) for p in range(1, len(sc.pantographs) + 1)]}
+        if any(opts["catenary"].values()) or any(opts["pantographs"]):  # a native build of the run's own
             tag = "native-" + digest(build_fmus, opts)[:12]
             folder = root / tag
         else:
@@ -365,8 +366,9 @@ def check_parameters(study: Study, runs: list[Run], fmus: list[dict[str, str]]) 
             p = parameter_name(key)
             if p is None:
                 continue
-            table, _, name = p
-            fmu = f.get(r.scenario.catenary_fmu_name) if table == "catenary" else f.get("pantograph_lumped")
+            table, index, name = p
+            fmu = (f.get(r.scenario.catenary_fmu_name) if table == "catenary"
+                   else f.get(r.scenario.pantograph_fmu_key(min(index, len(r.scenario.pantographs) - 1) + 1)))
             if table == "catenary" and r.scenario.catenary_fmu:
                 fmu = r.scenario.catenary_fmu
             if fmu is None:

@@ -32,11 +32,15 @@ from pathlib import Path
 
 import numpy as np
 
+from fmus import registry
 from fmus.common import ports
 
 SOURCES = ("runner.c",)
 HEADERS = ()
-PANTOGRAPH_FMU = "pantograph_lumped_native"
+# the native builds of the default catenary and pantograph (fmus/registry.py)
+CATENARY = registry.model("catenary", registry.DEFAULT_CATENARY).native
+PANTOGRAPH = registry.model("pantograph", registry.DEFAULT_PANTOGRAPH).native
+PANTOGRAPH_FMU = registry.model("pantograph", PANTOGRAPH).fmu
 PERCENTILES = {"p50": 50.0, "p99": 99.0, "p99_9": 99.9, "p99_99": 99.99}
 DEFAULT_PRIORITY = 80
 
@@ -81,7 +85,7 @@ def scenario(name: str | None = None, seconds: float | None = None):
     """The rt-bench system: a scenario (default: the shipped `default`) with the native catenary,
     run for `seconds` (statistics over the whole run), checked as the master checks it."""
     from ..scenario import check, load
-    sc = load(name).with_changes(catenary="native")
+    sc = load(name).with_changes(catenary=CATENARY)
     if len(sc.pantographs) != 1:
         raise RtBenchError(f"scenario {sc.name!r}: the runner couples one pantograph, the scenario has "
                            f"{len(sc.pantographs)}")
@@ -111,11 +115,10 @@ def pantograph_fmu(sc, out: Path | None = None) -> Path:
     its preset and parameters (constants of that build)."""
     from fmus import build
     from ..run import fmu_dir
-    from fmus.pantograph_lumped.parameters import DEFAULT_PRESET
     pan = sc.pantographs[0]
-    # the default preset without parameters is the default build (`catenary-hil build` makes it too)
-    options = ({} if pan.preset == DEFAULT_PRESET and not pan.parameters else
-               {"preset": pan.preset, "overrides": dict(pan.parameters)})
+    sc = sc.with_changes()
+    sc.pantographs[0].model = PANTOGRAPH
+    options = sc.pantograph_build_options(1)
     try:
         return build.ensure([PANTOGRAPH_FMU], Path(out or fmu_dir()), options)[PANTOGRAPH_FMU]
     except (build.BuildError, OSError) as e:
