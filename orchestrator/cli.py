@@ -45,7 +45,7 @@ HANDLERS = {
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="catenary-hil", description=__doc__.splitlines()[0])
     catenaries = registry.words("catenary")
-    fmus = ", ".join(f"{m.fmu} ({m.summary})" for m in registry.models())
+    fmus = "; ".join(f"{m.fmu}: {m.summary}" for m in registry.models())
     sub = p.add_subparsers(dest="command", required=True)
 
     b = sub.add_parser("build", help="build the FMUs")

@@ -226,6 +226,49 @@ def test_coupled_to_the_native_catenary_it_gives_the_pythonfmu_run(tmp_path_fact
     assert d_py["pantograph1.strip[1].force"].std() > 1.0  # a real loop: the force moves with the span
 
 
+def test_pantograph_model_native_runs_through_run_and_gives_the_pythonfmu_force(tmp_path):
+    """`model = "native"` in [[pantograph]]: run.ensure_fmus builds each pantograph's own C build (the
+    default build for pantograph 1, a variant for pantograph 2's preset and parameter), and the run
+    gives the lumped pythonfmu pantographs' contact forces bit for bit."""
+    from orchestrator import run
+    from orchestrator.scenario import check, from_dict
+
+    def scenario(model):
+        pans = [{"model": model, "preset": "3mass-hs"},
+                {"model": model, "preset": "en50318", "position_m": -5.0, "n_strips": 2, "strip_spacing_m": 0.6,
+                 "parameters": {"static_force": 110.0}}]
+        return from_dict({"name": f"two-{model}", "catenary": {"model": "native"}, "pantograph": pans,
+                          "run": {"speed_kmh": 300.0, "x_start_m": 114.0, "duration_s": 0.5},
+                          "analysis": {"x_from_m": 114.0, "x_to_m": 150.0}})
+
+    lumped, native_ = scenario("lumped"), scenario("native")
+    check(native_)
+    fmus = run.ensure_fmus(native_)
+    assert fmus["pantograph_lumped_native"].name == "pantograph_lumped_native.fmu"  # the default build
+    assert fmus["pantograph2"].parent.name.startswith("pantograph_lumped_native-")  # its own build
+    assert "pantograph_lumped" not in fmus
+    out = {}
+    for sc in (lumped, native_):
+        res = run.run_scenario(sc, tmp_path / sc.name, plots=False, progress=False)
+        assert res.report.ok, res.report.reason
+        out[sc.name] = results.read(tmp_path / sc.name)
+    py, c = out["two-lumped"], out["two-native"]
+    forces = [f"pantograph{p}.strip[{s}].force" for p, n in ((1, 1), (2, 2)) for s in range(1, n + 1)]
+    for col in forces + ["pantograph1.z_head", "pantograph2.z_head"]:
+        assert np.array_equal(c[col], py[col]), col
+    for col in forces:
+        assert py[col].std() > 1.0, col  # a real loop: the force moves with the span
+    # pantograph 2's build holds its own parameter: the static uplift differs from pantograph 1's
+    assert abs(py["pantograph2.strip[1].force"].mean() - py["pantograph1.strip[1].force"].mean()) > 1.0
+
+
+def test_an_unknown_pantograph_model_is_one_error_naming_it():
+    from orchestrator.scenario import ScenarioError, check, from_dict
+    sc = from_dict({"pantograph": [{"model": "lumped"}, {"model": "c"}]})
+    with pytest.raises(ScenarioError, match=r"pantograph 2 model = 'c' is not one of lumped, native"):
+        check(sc)
+
+
 # --- builds: FMI 3.0, embedded -----------------------------------------------------------------
 
 @pytest.mark.parametrize("kw", [{"fmi_version": 3}, {"embedded": True}])
