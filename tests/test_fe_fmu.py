@@ -9,7 +9,6 @@ import numpy as np
 import pytest
 from fmpy import read_model_description, simulate_fmu
 from fmpy.fmi1 import FMICallException
-from fmpy.validation import validate_fmu
 
 from fmus.catenary_fe.model import FECatenary
 from fmus.common.fe.parameters import FEParameters
@@ -24,18 +23,14 @@ V = 300 / 3.6
 fmu, unzipped = fmu_fixtures("catenary_fe")
 
 
-def test_model_description_is_clean_and_declares_the_shared_ports(fmu):
-    assert validate_fmu(str(fmu)) == []
+def test_model_description_adds_the_fe_parameters_after_the_shared_ports(fmu):
+    # validation and the shared ports' attributes: tests/test_fmu_contract.py
     md = read_model_description(str(fmu))
     assert md.modelName == "catenary_fe"
     names = [v.name for v in md.modelVariables]
     shared = [p.name for p in catenary_ports()]
     assert names[:len(shared)] == shared
     assert names[len(shared):] == ["element_length", "n_spans", "newmark_gamma"] + [p.name for p in static_force_ports()]
-    units = {v.name: v.unit for v in md.modelVariables}
-    for p in catenary_ports():
-        if p.type == "Real":
-            assert (units[p.name] or "") == p.unit, p.name
 
 
 def test_default_experiment_is_a_constant_force_on_c270(fmu):

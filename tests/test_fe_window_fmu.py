@@ -14,7 +14,6 @@ import numpy as np
 import pytest
 from fmpy import read_model_description, simulate_fmu
 from fmpy.fmi1 import FMICallException
-from fmpy.validation import validate_fmu
 
 from fmus.catenary_fe.model import FECatenary
 from fmus.common.fe.parameters import FEParameters
@@ -33,8 +32,8 @@ H = 0.5e-3
 fmu, unzipped = fmu_fixtures("catenary_fe_window")
 
 
-def test_model_description_is_clean_and_declares_the_shared_ports(fmu):
-    assert validate_fmu(str(fmu)) == []
+def test_model_description_adds_the_window_parameters_after_the_shared_ports(fmu):
+    # validation and the shared ports' attributes: tests/test_fmu_contract.py
     md = read_model_description(str(fmu))
     assert md.modelName == "catenary_fe_window"
     names = [v.name for v in md.modelVariables]

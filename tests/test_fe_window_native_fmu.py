@@ -29,7 +29,6 @@ from fmus.catenary_fe_window.model import FEWindowCatenary
 from fmus.catenary_fe_window.native import build as native
 from fmus.catenary_fe_window.parameters import WindowParameters
 from fmus.common.line import preset
-from fmus.common.ports import catenary_ports
 
 from fmu_instance import Instance
 
@@ -76,12 +75,11 @@ def outputs(s: Instance) -> np.ndarray:
 
 # --- contract ---------------------------------------------------------------------------------
 
-def test_validates_declares_the_ports_and_ships_sources_and_three_platforms(fmu):
-    assert validate_fmu(str(fmu)) == []
+def test_a_build_fixes_its_window_and_ships_sources_and_three_platforms(fmu):
+    # validation and the shared ports' attributes of the default build: tests/test_fmu_contract.py
     md = read_model_description(str(fmu))
     names = [v.name for v in md.modelVariables]
     assert names == [p.name for p in native.window_ports()]
-    assert names[:len(catenary_ports())] == [p.name for p in catenary_ports()]
     var = {v.name: v for v in md.modelVariables}
     for name in ("line", "n_spans", "window_spans", "spans_ahead", "element_length", "contact_wire.tension"):
         assert (var[name].causality, var[name].variability) == ("local", "constant"), name

@@ -10,7 +10,6 @@ import pytest
 from fmpy import read_model_description, simulate_fmu
 from fmpy.fmi2 import (fmi2Error)
 from fmpy.fmi1 import FMICallException
-from fmpy.validation import validate_fmu
 
 from fmus.catenary_modal.model import ModalCatenary
 from fmus.catenary_modal.parameters import ModalParameters
@@ -24,8 +23,8 @@ V = 300 / 3.6
 fmu, unzipped = fmu_fixtures("catenary_modal")
 
 
-def test_model_description_is_clean_and_declares_the_shared_ports(fmu):
-    assert validate_fmu(str(fmu)) == []
+def test_model_description_adds_the_modal_parameters_after_the_shared_ports(fmu):
+    # validation and the shared ports' attributes: tests/test_fmu_contract.py
     md = read_model_description(str(fmu))
     assert md.coSimulation.modelIdentifier and md.modelName == "catenary_modal"
     names = [v.name for v in md.modelVariables]
@@ -34,10 +33,6 @@ def test_model_description_is_clean_and_declares_the_shared_ports(fmu):
     assert names[len(shared):] == (["preset", "window_spans", "n_modes_contact", "n_modes_messenger", "shift",
                                     "shift_scheme"] + [p.name for p in static_force_ports()])
     assert float(md.defaultExperiment.stopTime) == 3.0
-    units = {v.name: v.unit for v in md.modelVariables}
-    for p in catenary_ports():
-        if p.type == "Real":
-            assert (units[p.name] or "") == p.unit, p.name
 
 
 def test_default_experiment_is_a_constant_force_over_several_spans_with_shifts(fmu):

@@ -30,11 +30,9 @@ def fmu3(tmp_path_factory):
     return nb.build(tmp_path_factory.mktemp("fmi3"), platforms=("linux64",), fmi_version=3)
 
 
-def test_fmi3_build_validates_and_declares_the_same_ports(fmu3):
-    from fmpy.validation import validate_fmu
-
+def test_fmi3_build_declares_the_fmi2_ports_in_order(fmu3):
+    # validation and the shared ports' attributes: tests/test_fmu_contract.py
     assert fmu3.name == "catenary_modal_native_fmi3.fmu"
-    assert validate_fmu(str(fmu3)) == []
     md = read_model_description(str(fmu3))
     assert md.fmiVersion == "3.0" and md.coSimulation.canGetAndSetFMUstate
     ports = modal_catenary_ports()

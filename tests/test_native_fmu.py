@@ -31,7 +31,7 @@ from fmus.catenary_modal.native import build as nb
 from fmus.common.native import stepdata
 from fmus.catenary_modal.parameters import PRESETS, ModalParameters
 from fmus.catenary_modal.parameters import modal_catenary_ports
-from fmus.common.ports import MAX_CONTACTS, catenary_ports, fmi_initial, fmi_variability, static_force_ports
+from fmus.common.ports import MAX_CONTACTS, fmi_initial, static_force_ports
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
 
@@ -228,7 +228,8 @@ def test_instantiate_refuses_a_resource_of_another_version_or_build(unzipped, tm
 
 # --- the modelDescription contract -----------------------------------------------------------
 
-def test_model_description_matches_the_pythonfmu_ports(unzipped):
+def test_model_description_fixes_the_line_and_model_and_ships_its_sources(unzipped):
+    # validation and the shared ports' causality, variability, unit and start: tests/test_fmu_contract.py
     md = read_model_description(str(unzipped), validate=True)
     assert md.coSimulation.needsExecutionTool is False
     assert md.coSimulation.canGetAndSetFMUstate and md.coSimulation.canSerializeFMUstate
@@ -241,26 +242,14 @@ def test_model_description_matches_the_pythonfmu_ports(unzipped):
     assert [v.name for v in md.modelVariables] == [p.name for p in ports]
     fixed = []
     for vr, (v, p) in enumerate(zip(md.modelVariables, ports)):
-        assert v.valueReference == vr and v.type == p.type, p.name
-        assert (v.unit or "") == (p.unit if p.type == "Real" else ""), p.name
-        assert v.description.startswith(p.description), p.name
+        assert v.valueReference == vr and v.description.startswith(p.description), p.name
         if "fixed by this native build" in v.description:
             # what the build fixes is a constant (FMI 2.0 has no constant parameter)
             fixed.append(p.name)
             assert p.causality == "parameter" and (v.causality, v.variability) == ("local", "constant"), p.name
-        else:
-            assert v.causality == p.causality and v.variability == fmi_variability(p), p.name
-            assert fmi_initial(p) is None or v.initial == fmi_initial(p), p.name
-        if v.initial == "calculated":
-            assert v.start is None, p.name
-            continue
-        # default build: every start value equals the pythonfmu FMU's
-        start = {"Real": float, "Integer": int, "String": str}.get(p.type, lambda s: s == "true")(v.start)
-        assert start == p.start, p.name
     assert len(fixed) == 16 and {"line", "preset", "contact_wire.tension", "n_modes_contact", "shift"} <= set(fixed)
     for runtime in ("n_contacts", "x_start", "step", "contact[1].offset"):
         assert runtime not in fixed
-    assert set(p.name for p in catenary_ports()) <= set(v.name for v in md.modelVariables)
     # outputs: no direct feedthrough, and those set by initialisation are initial unknowns
     outputs = [p.name for p in ports if p.causality == "output"]
     assert [u.variable.name for u in md.outputs] == outputs
@@ -273,12 +262,6 @@ def test_model_description_matches_the_pythonfmu_ports(unzipped):
     assert (base["N"].kg, base["N"].m, base["N"].s) == (1, 1, -2)
     assert (base["m/s"].m, base["m/s"].s) == (1, -1) and base["N.m2"].m == 3
     assert all(base[p.unit] is not None for p in ports if p.type == "Real" and p.unit)
-
-
-def test_fmpy_validate_is_clean(fmu_path):
-    from fmpy.validation import validate_fmu
-
-    assert validate_fmu(str(fmu_path)) == []
 
 
 # --- parity with the numba model -------------------------------------------------------------

@@ -24,7 +24,6 @@ from fmpy.fmi1 import FMICallException
 
 from fmus import build as registry
 from fmus.common.native.codegen import PLATFORMS
-from fmus.common.ports import fmi_initial, fmi_variability
 from fmus.pantograph_lumped.fmu import PantographLumped
 from fmus.pantograph_lumped.native import build as pb
 from fmus.pantograph_lumped.parameters import preset
@@ -89,10 +88,9 @@ def drive(fmu, n_strips: int, start: dict, seconds: float = 2.0) -> np.ndarray:
 
 # --- the model description contract ----------------------------------------------------------
 
-def test_model_description_is_the_pythonfmu_pantographs(tmp_path_factory, tmp_path):
-    from fmpy.validation import validate_fmu
+def test_model_description_fixes_the_preset_and_body_and_ships_its_sources(tmp_path_factory, tmp_path):
+    # validation and the shared ports' causality, variability, unit and start: tests/test_fmu_contract.py
     fmu = native(tmp_path_factory)
-    assert validate_fmu(str(fmu)) == []
     md = read_model_description(str(unzip(fmu, tmp_path / "u")), validate=True)
     assert md.coSimulation.needsExecutionTool is False
     assert md.coSimulation.canGetAndSetFMUstate and md.coSimulation.canSerializeFMUstate
@@ -102,21 +100,10 @@ def test_model_description_is_the_pythonfmu_pantographs(tmp_path_factory, tmp_pa
     assert [v.name for v in md.modelVariables] == [p.name for p in ports]
     fixed = []
     for vr, (v, p) in enumerate(zip(md.modelVariables, ports)):
-        assert v.valueReference == vr and v.type == p.type, p.name
-        assert (v.unit or "") == (p.unit if p.type == "Real" else ""), p.name
-        assert v.description.startswith(p.description), p.name
+        assert v.valueReference == vr and v.description.startswith(p.description), p.name
         if "fixed by this native build" in v.description:
             fixed.append(p.name)
             assert p.causality == "parameter" and (v.causality, v.variability) == ("local", "constant"), p.name
-        else:
-            assert v.causality == p.causality and v.variability == fmi_variability(p), p.name
-            assert fmi_initial(p) is None or v.initial == fmi_initial(p), p.name
-        if v.initial == "calculated":
-            assert v.start is None, p.name
-            continue
-        # the default build (3mass-hs): every start value equals the pythonfmu FMU's
-        start = {"Real": float, "Integer": int, "String": str}.get(p.type, lambda s: s == "true")(v.start)
-        assert start == p.start, p.name
     runtime = {"n_strips", "step", "extrapolate_wire"}
     assert set(fixed) == {p.name for p in ports if p.causality == "parameter"} - runtime
     assert [u.variable.name for u in md.outputs] == [p.name for p in ports if p.causality == "output"]
@@ -141,11 +128,9 @@ def test_model_description_matches_the_built_pythonfmu_fmus(tmp_path_factory, py
             assert (a.causality, a.variability, a.initial) == (b.causality, b.variability, b.initial), a.name
 
 
-def test_fmi3_build_validates_with_the_same_variables(tmp_path_factory):
-    from fmpy.validation import validate_fmu
+def test_fmi3_build_has_the_same_variables(tmp_path_factory):
     fmu3 = native(tmp_path_factory, fmi_version=3)
     assert fmu3.name == "pantograph_lumped_native_fmi3.fmu"
-    assert validate_fmu(str(fmu3)) == []
     md3 = read_model_description(str(fmu3))
     md2 = read_model_description(str(native(tmp_path_factory)))
     assert md3.fmiVersion == "3.0"

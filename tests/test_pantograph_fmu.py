@@ -8,10 +8,8 @@ import pytest
 from fmpy import extract, read_model_description, simulate_fmu
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Slave
-from fmpy.validation import validate_fmu
 
 from fmus import build
-from fmus.common.ports import pantograph_ports
 from fmus.pantograph_lumped.model import LumpedPantograph
 from fmus.pantograph_lumped.parameters import en50367_mean_force, preset
 
@@ -65,12 +63,10 @@ class Pantograph:
         return self.fmu.getReal([self.vr[name]])[0]
 
 
-def test_model_description(fmu):
-    assert validate_fmu(str(fmu)) == []
+def test_model_description_adds_the_body_parameters(fmu):
+    # validation and the shared ports: tests/test_fmu_contract.py
     md = read_model_description(str(fmu))
     names = [v.name for v in md.modelVariables]
-    shared = [p.name for p in pantograph_ports()]
-    assert names[:len(shared)] == shared  # the shared port table first, in order
     assert {"static_force", "aero_coefficient", "contact_stiffness", "body[3].damping"} <= set(names)
     assert md.coSimulation.modelIdentifier == "pantograph_lumped"
 
