@@ -74,3 +74,23 @@ def test_model_description_validates_and_declares_its_roles_shared_ports(model):
             assert float(v.start) == pytest.approx(p.start, rel=2.0 ** -52, abs=0.0), (m.fmu, p.name)
         else:
             assert _start(p, v.start) == p.start, (m.fmu, p.name)
+
+
+def test_the_readme_table_and_the_command_line_name_every_model_of_the_registry():
+    import re
+    from pathlib import Path
+
+    from orchestrator import cli
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    table = readme.split("| FMU (`catenary-hil build`", 1)[1].split("\n\n", 1)[0]  # "What is in the box"
+    rows = dict(re.findall(r"^\| `(\w+)\.fmu` [^|]*\| ([^|]*?) \|", table, re.M))
+    expect = {m.fmu: (f"`{m.word}`" if m.role == "catenary" else f"{m.role} `{m.word}`") if m.word else "(`[rig]`)"
+              for m in registry.MODELS}
+    assert rows == expect
+    sub = next(a for a in cli.parser()._actions if a.dest == "command").choices
+    for command in ("run", "validate", "export-ssp"):
+        catenary = next(a for a in sub[command]._actions if a.dest == "catenary")
+        assert list(catenary.choices) == registry.words("catenary"), command
+    only = next(a for a in sub["build"]._actions if a.dest == "only")
+    assert all(m.fmu in only.help for m in registry.MODELS)
