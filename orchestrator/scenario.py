@@ -291,7 +291,7 @@ class Scenario:
         """A copy with the command line's overrides."""
         s = copy.deepcopy(self)
         if catenary is not None:
-            if not registry.model("catenary", catenary).preset:
+            if catenary in registry.words("catenary") and not registry.model("catenary", catenary).preset:
                 s.catenary_preset = None  # a preset is the modal model's (python and native); the FE models have none
             s.catenary_model = catenary
             s.catenary_fmu = None
