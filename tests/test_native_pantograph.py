@@ -245,6 +245,13 @@ def test_pantograph_model_native_runs_through_run_and_gives_the_pythonfmu_force(
         assert py[col].std() > 1.0, col  # a real loop: the force moves with the span
     # pantograph 2's build holds its own parameter: the static uplift differs from pantograph 1's
     assert abs(py["pantograph2.strip[1].force"].mean() - py["pantograph1.strip[1].force"].mean()) > 1.0
+    # the study loop (orchestrator.fastloop) takes the same per-pantograph FMU map
+    fast = {sc.name: run.run_scenario(sc, tmp_path / f"{sc.name}-fast", plots=False, progress=False, loop="fast")
+            for sc in (lumped, native_)}
+    rep = fast["two-native"].report
+    assert rep.ok and not any("not the fast loop" in n for n in rep.notes), rep.notes  # no fallback to the master
+    for p in ("pantograph1", "pantograph2"):
+        assert fast["two-native"].stats[p] == fast["two-lumped"].stats[p], p
 
 
 def test_an_unknown_pantograph_model_is_one_error_naming_it():
