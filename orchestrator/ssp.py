@@ -15,8 +15,9 @@ in the system's description.
 With `--native`, every FMU of the SSP is Python-free (`native_scenario`): the scenario's catenary model
 is replaced by its native build (modal -> native, fe-window -> fe-window-native: each model's
 `native` in fmus/registry.py) and each pantograph by its native model (`pantograph_lumped_native`)
-built for its preset and parameters (fmus.build, constants of that build), so an engine that never loads libpython (the standalone `ecos` binary) runs it; the master's
-run of that same scenario is its reference.
+built for its preset and parameters (fmus.build, constants of that build), so an engine that never
+loads libpython (the standalone `ecos` binary) runs it; the master's run of that same scenario is its
+reference.
 
 Every component's parameter set has the same name, PARAMETER_SET. SSP 1.0 applies every
 ParameterBinding of a component; engines differ in what they do with the set's name, and one name
