@@ -24,7 +24,6 @@ from fmpy.fmi1 import FMICallException
 
 from fmus import build as registry
 from fmus.common.native.codegen import PLATFORMS
-from fmus.common.ports import fmi_initial, fmi_variability
 from fmus.pantograph_lumped.fmu import PantographLumped
 from fmus.pantograph_lumped.native import build as pb
 from fmus.pantograph_lumped.parameters import preset
@@ -89,10 +88,9 @@ def drive(fmu, n_strips: int, start: dict, seconds: float = 2.0) -> np.ndarray:
 
 # --- the model description contract ----------------------------------------------------------
 
-def test_model_description_is_the_pythonfmu_pantographs(tmp_path_factory, tmp_path):
-    from fmpy.validation import validate_fmu
+def test_model_description_fixes_the_preset_and_body_and_ships_its_sources(tmp_path_factory, tmp_path):
+    # validation and the shared ports' causality, variability, unit and start: tests/test_fmu_contract.py
     fmu = native(tmp_path_factory)
-    assert validate_fmu(str(fmu)) == []
     md = read_model_description(str(unzip(fmu, tmp_path / "u")), validate=True)
     assert md.coSimulation.needsExecutionTool is False
     assert md.coSimulation.canGetAndSetFMUstate and md.coSimulation.canSerializeFMUstate
@@ -102,21 +100,10 @@ def test_model_description_is_the_pythonfmu_pantographs(tmp_path_factory, tmp_pa
     assert [v.name for v in md.modelVariables] == [p.name for p in ports]
     fixed = []
     for vr, (v, p) in enumerate(zip(md.modelVariables, ports)):
-        assert v.valueReference == vr and v.type == p.type, p.name
-        assert (v.unit or "") == (p.unit if p.type == "Real" else ""), p.name
-        assert v.description.startswith(p.description), p.name
+        assert v.valueReference == vr and v.description.startswith(p.description), p.name
         if "fixed by this native build" in v.description:
             fixed.append(p.name)
             assert p.causality == "parameter" and (v.causality, v.variability) == ("local", "constant"), p.name
-        else:
-            assert v.causality == p.causality and v.variability == fmi_variability(p), p.name
-            assert fmi_initial(p) is None or v.initial == fmi_initial(p), p.name
-        if v.initial == "calculated":
-            assert v.start is None, p.name
-            continue
-        # the default build (3mass-hs): every start value equals the pythonfmu FMU's
-        start = {"Real": float, "Integer": int, "String": str}.get(p.type, lambda s: s == "true")(v.start)
-        assert start == p.start, p.name
     runtime = {"n_strips", "step", "extrapolate_wire"}
     assert set(fixed) == {p.name for p in ports if p.causality == "parameter"} - runtime
     assert [u.variable.name for u in md.outputs] == [p.name for p in ports if p.causality == "output"]
@@ -141,11 +128,9 @@ def test_model_description_matches_the_built_pythonfmu_fmus(tmp_path_factory, py
             assert (a.causality, a.variability, a.initial) == (b.causality, b.variability, b.initial), a.name
 
 
-def test_fmi3_build_validates_with_the_same_variables(tmp_path_factory):
-    from fmpy.validation import validate_fmu
+def test_fmi3_build_has_the_same_variables(tmp_path_factory):
     fmu3 = native(tmp_path_factory, fmi_version=3)
     assert fmu3.name == "pantograph_lumped_native_fmi3.fmu"
-    assert validate_fmu(str(fmu3)) == []
     md3 = read_model_description(str(fmu3))
     md2 = read_model_description(str(native(tmp_path_factory)))
     assert md3.fmiVersion == "3.0"
@@ -224,6 +209,56 @@ def test_coupled_to_the_native_catenary_it_gives_the_pythonfmu_run(tmp_path_fact
     for col in [c for c in d_py.dtype.names if c.startswith(("pantograph1.", "catenary.contact[1]"))]:
         assert np.array_equal(d_c[col], d_py[col]), col
     assert d_py["pantograph1.strip[1].force"].std() > 1.0  # a real loop: the force moves with the span
+
+
+def test_pantograph_model_native_runs_through_run_and_gives_the_pythonfmu_force(tmp_path):
+    """`model = "native"` in [[pantograph]]: run.ensure_fmus builds each pantograph's own C build (the
+    default build for pantograph 1, a variant for pantograph 2's preset and parameter), and the run
+    gives the lumped pythonfmu pantographs' contact forces bit for bit."""
+    from orchestrator import run
+    from orchestrator.scenario import check, from_dict
+
+    def scenario(model):
+        pans = [{"model": model, "preset": "3mass-hs"},
+                {"model": model, "preset": "en50318", "position_m": -5.0, "n_strips": 2, "strip_spacing_m": 0.6,
+                 "parameters": {"static_force": 110.0}}]
+        return from_dict({"name": f"two-{model}", "catenary": {"model": "native"}, "pantograph": pans,
+                          "run": {"speed_kmh": 300.0, "x_start_m": 114.0, "duration_s": 0.5},
+                          "analysis": {"x_from_m": 114.0, "x_to_m": 150.0}})
+
+    lumped, native_ = scenario("lumped"), scenario("native")
+    check(native_)
+    fmus = run.ensure_fmus(native_)
+    assert fmus["pantograph_lumped_native"].name == "pantograph_lumped_native.fmu"  # the default build
+    assert fmus["pantograph2"].parent.name.startswith("pantograph_lumped_native-")  # its own build
+    assert "pantograph_lumped" not in fmus
+    out = {}
+    for sc in (lumped, native_):
+        res = run.run_scenario(sc, tmp_path / sc.name, plots=False, progress=False)
+        assert res.report.ok, res.report.reason
+        out[sc.name] = results.read(tmp_path / sc.name)
+    py, c = out["two-lumped"], out["two-native"]
+    forces = [f"pantograph{p}.strip[{s}].force" for p, n in ((1, 1), (2, 2)) for s in range(1, n + 1)]
+    for col in forces + ["pantograph1.z_head", "pantograph2.z_head"]:
+        assert np.array_equal(c[col], py[col]), col
+    for col in forces:
+        assert py[col].std() > 1.0, col  # a real loop: the force moves with the span
+    # pantograph 2's build holds its own parameter: the static uplift differs from pantograph 1's
+    assert abs(py["pantograph2.strip[1].force"].mean() - py["pantograph1.strip[1].force"].mean()) > 1.0
+    # the study loop (orchestrator.fastloop) takes the same per-pantograph FMU map
+    fast = {sc.name: run.run_scenario(sc, tmp_path / f"{sc.name}-fast", plots=False, progress=False, loop="fast")
+            for sc in (lumped, native_)}
+    rep = fast["two-native"].report
+    assert rep.ok and not any("not the fast loop" in n for n in rep.notes), rep.notes  # no fallback to the master
+    for p in ("pantograph1", "pantograph2"):
+        assert fast["two-native"].stats[p] == fast["two-lumped"].stats[p], p
+
+
+def test_an_unknown_pantograph_model_is_one_error_naming_it():
+    from orchestrator.scenario import ScenarioError, check, from_dict
+    sc = from_dict({"pantograph": [{"model": "lumped"}, {"model": "c"}]})
+    with pytest.raises(ScenarioError, match=r"pantograph 2 model = 'c' is not one of lumped, native"):
+        check(sc)
 
 
 # --- builds: FMI 3.0, embedded -----------------------------------------------------------------
