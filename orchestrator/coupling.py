@@ -199,44 +199,34 @@ class Exchange:
                 self.feedback[r].send()
 
 
-class GaussSeidel:
-    def __init__(self, exchange: Exchange):
-        self.x = exchange
-        # per FMU in order: its forward inputs, itself, its linked outputs (None where it has none)
-        self._seq = [(exchange.forward[i.role], i, exchange.outputs.get(i.role)) for i in exchange.instances]
-        self._feedback = [f for f in (exchange.feedback[i.role] for i in exchange.instances) if f is not None]
-
-    def start(self) -> None:
-        """The exchange after initialisation: the FMUs started on the outputs before them."""
-        self.x.send_feedback()
-
-    def step(self, t: float, h: float) -> None:
-        for forward, inst, outputs in self._seq:
-            if forward is not None:
-                forward.send()
-            inst.do_step(t, h)
-            if outputs is not None:
-                outputs.read()
-        for inputs in self._feedback:
-            inputs.send()
+def start(name: str, exchange: Exchange) -> None:
+    """The exchange after initialisation under scheme `name`: Gauss-Seidel sends the feedback
+    inputs (the FMUs started on the outputs before them), Jacobi every input."""
+    if name not in SCHEMES:
+        raise ValueError(f"coupling = {name!r}: one of {', '.join(SCHEMES)}")
+    (exchange.send_feedback if name == "gauss-seidel" else exchange.send_all)()
 
 
-class Jacobi:
-    def __init__(self, exchange: Exchange):
-        self.x = exchange
-        self._seq = [(i, exchange.outputs.get(i.role)) for i in exchange.instances]
-
-    def start(self) -> None:
-        self.x.send_all()
-
-    def step(self, t: float, h: float) -> None:
-        for inst, outputs in self._seq:
-            inst.do_step(t, h)
-            if outputs is not None:
-                outputs.read()
-        self.x.send_all()
-
-
-def scheme(name: str, exchange: Exchange):
-    """The stepping scheme of that name over `exchange`."""
-    return {"gauss-seidel": GaussSeidel, "jacobi": Jacobi}[name](exchange)
+def program(name: str, plan: Plan) -> list[tuple[str, str, str]]:
+    """One communication step of scheme `name` as (op, role, block) in order: ("set", role,
+    "forward" | "feedback") sends those inputs of role from their sources' newest outputs,
+    ("step", role, "") steps it t -> t+h, ("get", role, "outputs") reads and checks its linked
+    outputs. orchestrator.stepper runs it compiled."""
+    has_out = {r for r in plan.order if plan.outputs_of(r)}
+    fwd = {r for r in plan.order if any(plan.before(lk.source, r) for lk in plan.inputs_of(r))}
+    back = {r for r in plan.order if any(not plan.before(lk.source, r) for lk in plan.inputs_of(r))}
+    ops = []
+    if name == "gauss-seidel":
+        for r in plan.order:
+            ops += [("set", r, "forward")] if r in fwd else []
+            ops += [("step", r, "")] + ([("get", r, "outputs")] if r in has_out else [])
+        ops += [("set", r, "feedback") for r in plan.order if r in back]
+    elif name == "jacobi":
+        for r in plan.order:
+            ops += [("step", r, "")] + ([("get", r, "outputs")] if r in has_out else [])
+        for r in plan.order:
+            ops += [("set", r, "forward")] if r in fwd else []
+            ops += [("set", r, "feedback")] if r in back else []
+    else:
+        raise ValueError(f"coupling = {name!r}: one of {', '.join(SCHEMES)}")
+    return ops

@@ -7,12 +7,16 @@ own module:
 
 - `session`  the FMU instances of a run (fmpy), their log messages, callbacks and unpacking;
 - `coupling` the plan (which output feeds which input) and the Gauss-Seidel and Jacobi schemes;
-- `recorder` one row of every recorded port per communication step;
+- `recorder` the recorded ports (one row of every recorded port per communication step);
+- `stepper`  the loop: the scheme's program and the recorder's reads compiled with numba, FMI
+             called by address, a block of steps at a time;
 - `clock`    real-time pacing and the progress bar; `stop` SIGINT / SIGTERM between steps;
 - `results`  the record on disk (run.json says how the run ended).
 
 This module checks the system, starts it (parameters, initialisation, first exchange) and runs the
-loop. Parameters are set only where the scenario gives them; one the FMU does not declare is an
+loop block by block: between blocks it writes the block's rows, checks for SIGINT / SIGTERM,
+updates the progress bar; under `--realtime` (and with `inject`) a block is one step, paced by
+the clock. Parameters are set only where the scenario gives them; one the FMU does not declare is an
 error before anything runs. The master sets the catenary's n_contacts, contact[k].offset,
 x_start (and contact[k].static_force for [run] start = "equilibrium", refused on a catenary FMU
 that does not declare it), the FMUs' speed input, and tells the pantograph which instant its wire input belongs to
@@ -36,16 +40,20 @@ import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
 from fmpy.fmi1 import FMICallException
 
 from fmus.common import ports
 from . import portmap, results as results_mod, schema
 from .clock import NoClock, Progress, RealTimeClock
-from .coupling import Exchange, NonFinite, Plan, plan_for, scheme as make_scheme
+from .coupling import Exchange, NonFinite, Plan, plan_for, start as start_exchange
 from .recorder import Recorder
 from .scenario import Scenario, check
-from .session import FmuCallError, Instance, Session, SessionError, describe, status_name
+from .session import Instance, Session, SessionError, describe, status_name
+from .stepper import Stepper, kernels
 from .stop import StopRequest
+
+BLOCK_S = 0.05  # wall time of one block of steps: how soon a signal is seen
 
 
 class MasterError(RuntimeError):
@@ -68,8 +76,8 @@ class RunReport:
     reason: str = ""
     out: Path | None = None
     fmu_step_s: dict = field(default_factory=dict)  # role -> wall time in doStep
-    fmu_io_s: dict = field(default_factory=dict)  # role -> wall time in get/set
-    record_s: float = 0.0  # wall time recording (FMI gets of every port, checking, writing)
+    record_s: float = 0.0  # wall time recording (FMI gets of every recorded port, checking)
+    cpu_s: float = 0.0  # CPU time of the loop (this process, all its threads)
     realtime: dict | None = None
     fmu_warnings: dict = field(default_factory=dict)  # role -> warnings the FMU logged
     notes: list = field(default_factory=list)
@@ -80,16 +88,16 @@ class RunReport:
         return self.status == "completed"
 
     def timing(self) -> dict:
-        """Real-time factor and, per step, the FMUs' doStep time, the coupling exchange (FMI get/set),
-        the recording and the master's own bookkeeping."""
+        """Real-time factor and, per step, the CPU time, the FMUs' doStep time, the recording (its FMI
+        gets and checks) and the coupling (the exchange's FMI get/set, the loop, writing the rows)."""
         n = max(self.steps, 1)
-        fmu, io = sum(self.fmu_step_s.values()), sum(self.fmu_io_s.values())
+        fmu = sum(self.fmu_step_s.values())
         return {"steps": self.steps, "simulated_s": self.time_s, "wall_s": self.wall_s,
                 "realtime_factor": self.wall_s / self.time_s if self.time_s > 0 else float("nan"),
-                "per_step_us": 1e6 * self.wall_s / n,
+                "per_step_us": 1e6 * self.wall_s / n, "cpu_per_step_us": 1e6 * self.cpu_s / n,
                 "fmu_doStep_us": {r: 1e6 * t / n for r, t in self.fmu_step_s.items()},
-                "fmi_get_set_us": 1e6 * io / n, "recording_us": 1e6 * self.record_s / n,
-                "master_overhead_us": 1e6 * (self.wall_s - fmu - io - self.record_s) / n}
+                "recording_us": 1e6 * self.record_s / n,
+                "coupling_us": 1e6 * (self.wall_s - fmu - self.record_s) / n}
 
 
 # --- the system: FMU files, ports, parameters ------------------------------------------------
@@ -322,24 +330,30 @@ def _warm_up(insts: list[Instance], h: float) -> None:
 
 def run(scenario: Scenario, fmus: dict[str, Path], out: Path | None = None, realtime: bool = False,
         progress: bool | None = None, stop_at_step: int | None = None, inject=None, plan: Plan | None = None,
-        overwrite: bool = False, notes: list[str] | tuple = ()) -> RunReport:
+        overwrite: bool = False, notes: list[str] | tuple = (), record: str = "all") -> RunReport:
     """Run a scenario with the given FMU files ({fmu name: path}) and stream its results into out.
 
     stop_at_step / inject are for tests: stop (as Ctrl-C would) before step n, or call
     inject(step, instances) before every step (e.g. to feed a NaN). `plan`: a coupling plan other
     than the scenario's own (an FMU inserted; its role's FMU file in `fmus` under the role).
     `overwrite`: replace the results of an earlier run in `out` (else results.FolderError).
-    `notes`: said in run.json besides the scenario check's notes.
+    `notes`: said in run.json besides the scenario check's notes. `record`: "all" (every port) or
+    "statistics" (schema.columns_for_statistics: what stats.json and spectra.json read, for studies).
     Raises ScenarioError / MasterError before the first step when the system cannot start; after
     that, errors end the run with status 'error' and are reported in the returned RunReport
     (and run.json), with every sample up to the failing step kept.
     """
+    if record not in RECORDS:
+        raise ValueError(f"record = {record!r}: one of {', '.join(RECORDS)}")
     notes = checked_notes(scenario, notes)
-    with started(scenario, fmus, out, overwrite, notes, plan=plan, meta={"loop": "master"},
-                 flush_every=20 if realtime else 500) as (system, writer):
-        if writer is not None:
-            system.recorder.sink = writer
+    kernels()  # compiled (or loaded from the cache) before any FMU starts
+    with started(scenario, fmus, out, overwrite, notes, plan=plan, meta={"record": record},
+                 flush_every=20 if realtime else FLUSH_ROWS, record=record) as (system, writer):
         return _run_loop(system, writer, realtime, progress, StopRequest(stop_at_step), inject, notes)
+
+
+RECORDS = ("all", "statistics")
+FLUSH_ROWS = 500  # rows per record batch (one block of steps at most)
 
 
 def checked_notes(scenario: Scenario, extra=()) -> list[str]:
@@ -352,23 +366,21 @@ def checked_notes(scenario: Scenario, extra=()) -> list[str]:
 
 @contextlib.contextmanager
 def started(scenario: Scenario, fmus: dict[str, Path], out: Path | None, overwrite: bool, notes: list,
-            plan: Plan | None = None, columns=None, meta: dict | None = None, flush_every: int = 500):
+            plan: Plan | None = None, meta: dict | None = None, flush_every: int = 500, record: str = "all"):
     """The started system of a run and the writer of its results folder (None without `out`):
     the folder claimed before any FMU is loaded, the FMUs freed and the folder released after.
-    `columns(system)` gives the recorded (columns, units), by default the recorder's; `meta` adds
-    to run.json."""
+    `record`: the recorded columns (run's `record`); `meta` adds to run.json."""
     plan = plan or plan_for(scenario.contacts(), scenario.speed)
     paths = _fmu_paths(scenario, fmus)
     paths.update({r: Path(fmus[r]) for r in plan.order if r not in paths})
     claim = results_mod.Claim(out, overwrite) if out is not None else None  # before any FMU is loaded
     try:
         with Session() as session:
-            system = _System.start(scenario, plan, session, paths, notes)
+            system = _System.start(scenario, plan, session, paths, notes, record)
             writer = None
             if claim is not None:
-                names, units = columns(system) if columns else (system.recorder.columns, system.recorder.units)
-                writer = results_mod.ResultsWriter(claim, names, units, {**system.meta(notes), **(meta or {})},
-                                                   flush_every=flush_every)
+                writer = results_mod.ResultsWriter(claim, system.recorder.columns, system.recorder.units,
+                                                   {**system.meta(notes), **(meta or {})}, flush_every=flush_every)
             with writer if writer is not None else contextlib.nullcontext():
                 yield system, writer
     finally:
@@ -378,17 +390,17 @@ def started(scenario: Scenario, fmus: dict[str, Path], out: Path | None, overwri
 
 @dataclass
 class _System:
-    """The started system of one run: its scenario, the plan bound to the instances, the scheme
-    stepping it and the recorder reading it."""
+    """The started system of one run: its scenario, the plan bound to the instances, what is
+    recorded and the compiled loop stepping and recording it."""
 
     sc: Scenario
     exchange: Exchange
-    scheme: object
     recorder: Recorder
+    stepper: Stepper
 
     @classmethod
     def start(cls, sc: Scenario, plan: Plan, session: Session, paths: dict[str, Path],
-              notes: list | None = None) -> "_System":
+              notes: list | None = None, record: str = "all") -> "_System":
         """Load, check, instantiate and initialise every FMU, then the first exchange."""
         params = _parameters(sc)
         given = {r: {**params.get(r, {}), **plan.constants.get(r, {})} for r in plan.order}
@@ -398,13 +410,17 @@ class _System:
                   for r, p in params.items()}
         exchange = Exchange(plan, insts)
         _start(insts, plan, exchange, params, sc.n_steps * sc.step_s)
-        scheme = make_scheme(sc.coupling, exchange)
-        scheme.start()
+        start_exchange(sc.coupling, exchange)
         n_strips = {schema.role("pantograph", i): p.n_strips for i, p in enumerate(sc.pantographs, 1)}
         # an inserted FMU with strip ports: its n_strips setting says how many are recorded
         n_strips.update({r: int(c["n_strips"]) for r, c in plan.constants.items()
                          if r not in n_strips and "n_strips" in c})
-        return cls(sc, exchange, scheme, Recorder(exchange.instances, len(sc.contacts()), n_strips))
+        only = None
+        if record == "statistics":
+            only = schema.columns_for_statistics({"contacts": [{"k": k, "pantograph": p, "strip": s} for k, (p, s, _)
+                                                               in enumerate(sc.contacts(), 1)]})
+        recorder = Recorder(exchange.instances, len(sc.contacts()), n_strips, only)
+        return cls(sc, exchange, recorder, Stepper(exchange, sc.coupling, recorder))
 
     def meta(self, notes: list) -> dict:
         sc = self.sc
@@ -445,30 +461,58 @@ class End:
         return cls("error", f"{e} at step {step} (t = {step * h:.6g} s); the rows written before are kept", step, 1)
 
 
-def _loop(system: _System, clock, bar: Progress, stop: StopRequest, inject) -> End:
-    """Step the system to the end of the scenario, or until it must stop."""
-    sc, scheme, recorder = system.sc, system.scheme, system.recorder
-    h, n, step = sc.step_s, sc.n_steps, 0
+def _ended(fail, step: int, h: float) -> End:
+    """How the loop ended on a stepper.Failure at `step`."""
+    if fail.columns:
+        return End.non_finite(list(fail.columns), step, h)
+    return End.fmi_error(FMICallException(function=fail.function, status=fail.status), fail.instance, step, h)
+
+
+def _loop(system: _System, writer, clock, bar: Progress, stop: StopRequest, inject, one_by_one: bool) -> End:
+    """Step the system to the end of the scenario, or until it must stop: blocks of about BLOCK_S of
+    wall time (one step each when `one_by_one`), each block's rows written after it."""
+    sc, stepper = system.sc, system.stepper
+    h, n, every = sc.step_s, sc.n_steps, sc.record_every
+    most = 1 if one_by_one else FLUSH_ROWS * every  # steps of a block: at most one record batch of rows
+    rows = np.empty((most // every + 1, len(system.recorder.columns)))
+    step, size = 0, min(most, 64)
+
+    def write(k: int) -> None:
+        if writer is not None and k:
+            if one_by_one:
+                for r in range(k):
+                    writer.append(rows[r])
+            else:
+                writer.append_columns(rows[:k].T)
+
     try:
-        recorder.record(0.0)
+        fail = stepper.record(0.0, rows, 0)
+        if fail is not None:
+            return _ended(fail, 0, h)
+        write(1)
         clock.start()
-        for step in range(n):
+        while step < n:
             why = stop.requested(step)
             if why:
                 return End.interrupted(why, step, h, stop.exit_code)
             if inject is not None:
                 inject(step, system.exchange.instances)
+            m = min(size, n - step)
+            if stop.stop_at_step is not None:
+                m = min(m, stop.stop_at_step - step)
             clock.begin_step()
-            scheme.step(step * h, h)
-            if (step + 1) % sc.record_every == 0 or step + 1 == n:
-                recorder.record((step + 1) * h)
+            t0 = time.perf_counter()
+            done, k, fail = stepper.run(step, m, h, every, n - 1, rows, 0)
+            elapsed = time.perf_counter() - t0
             clock.end_step(step)
-            bar.update(step + 1)
+            write(k)
+            step += done
+            bar.update(step)
+            if fail is not None:
+                return _ended(fail, step, h)
+            if not one_by_one:
+                size = max(1, min(most, int(BLOCK_S * m / max(elapsed, 1e-9))))
         return End("completed", "", n)
-    except NonFinite as e:
-        return End.non_finite(e.columns, step, h)
-    except FmuCallError as e:
-        return End.fmi_error(e, e.instance, step, h)
     except results_mod.WriteError as e:
         return End.write_error(e, step, h)
 
@@ -480,19 +524,19 @@ def _run_loop(system: _System, writer, realtime: bool, progress, stop: StopReque
         _warm_up(insts, sc.step_s)
     clock = RealTimeClock(sc.step_s, sc.n_steps) if realtime else NoClock()
     bar = Progress(progress, sc.name, sc.speed_kmh, sc.step_s, sc.n_steps)
-    wall0 = time.perf_counter()
+    wall0, cpu0 = time.perf_counter(), time.process_time()
     try:
         with stop:
-            end = _loop(system, clock, bar, stop, inject)
+            end = _loop(system, writer, clock, bar, stop, inject, realtime or inject is not None)
     finally:
         bar.close()
-    wall = time.perf_counter() - wall0
+    wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
     x_now = float(sc.x_start_m + sc.speed * end.steps * sc.step_s)  # an FMU in error may refuse further calls
     report = RunReport(status=end.status, steps=end.steps, time_s=end.steps * sc.step_s, x_train_m=x_now, wall_s=wall,
                        reason=end.reason, out=writer.folder if writer is not None else None,
-                       fmu_step_s={i.role: i.step_s for i in insts}, fmu_io_s={i.role: i.io_s for i in insts},
-                       record_s=system.recorder.elapsed_s, realtime=clock.report(end.steps), notes=notes,
-                       exit_code=end.exit_code, fmu_warnings={i.role: list(i.warnings) for i in insts if i.warnings})
+                       fmu_step_s=system.stepper.step_s, record_s=system.stepper.record_s, cpu_s=cpu,
+                       realtime=clock.report(end.steps), notes=notes, exit_code=end.exit_code,
+                       fmu_warnings={i.role: list(i.warnings) for i in insts if i.warnings})
     if writer is not None:
         record_end(writer, report)
     return report

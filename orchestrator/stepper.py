@@ -1,0 +1,186 @@
+"""The master's stepping core: the coupling program and the recorder compiled into one numba loop.
+
+`Stepper(exchange, scheme, recorder)` lays the started system out as arrays (orchestrator.loop_kernels):
+per FMU the addresses of its FMI get/set/doStep functions (fmpy's loaded functions) and its
+instance; per block (the linked outputs of an FMU, its forward and feedback inputs, each recorded
+read) its value references and, for a port map, its unit conversion; the scheme as a program
+(coupling.program). `run(step0, n, out, row0)` then steps n communication steps without returning
+to Python, the recorded rows written into `out`; the master calls it block by block, between blocks
+checking for signals, writing the rows, pacing the clock. The loop keeps the GIL, so a pythonfmu
+FMU runs its Python code inside it, its log messages reaching its session.Instance as ever.
+
+The same FMI calls with the same values in the same order as the schemes' definition, so the
+numbers are those of any other implementation of the scheme to the bit.
+"""
+
+from __future__ import annotations
+
+import ctypes
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from fmus.common.numba_cache import load_kernels
+from . import coupling
+
+_FUNCTIONS2 = ("fmi2DoStep", "fmi2GetReal", "fmi2SetReal", "fmi2GetInteger", "fmi2GetBoolean")
+_FUNCTIONS3 = ("fmi3DoStep", "fmi3GetFloat64", "fmi3SetFloat64", "fmi3GetInt32", "fmi3GetBoolean")
+_KIND = {"Real": 0, "Integer": 1, "Boolean": 2}
+_kernels = None
+
+
+def kernels():
+    """The compiled loop, loaded once through the per-user numba cache (before any FMU starts)."""
+    global _kernels
+    if _kernels is None:
+        _kernels = load_kernels(Path(__file__).with_name("loop_kernels.py"))
+        _warm_up(_kernels)
+    return _kernels
+
+
+def _clock_gettime() -> int:
+    return ctypes.cast(ctypes.CDLL(None).clock_gettime, ctypes.c_void_p).value
+
+
+def function_name(inst, call: int) -> str:
+    """The FMI function of column `call` of an instance's function table."""
+    return (_FUNCTIONS3 if inst.fmi3 else _FUNCTIONS2)[call]
+
+
+@dataclass
+class Failure:
+    """Why a block of steps stopped early: an FMI status > 1 of `function` of `instance`, or
+    non-finite values (`columns`)."""
+
+    status: int
+    instance: object = None
+    function: str = ""
+    columns: tuple = ()
+
+
+class Stepper:
+    def __init__(self, exchange: coupling.Exchange, scheme: str, recorder):
+        self.k = kernels()
+        self.instances = exchange.instances
+        self.columns = recorder.columns
+        index = {inst.role: f for f, inst in enumerate(self.instances)}
+        blocks = []  # (fmu index, names, kind, sources: slot per name or -1)
+        where = {}  # (role, output) -> slot of the linked outputs
+        named = {}  # (role, "outputs" | "forward" | "feedback") -> block index
+        slot = 0
+
+        def add(f, names, kind, sources=None):
+            nonlocal slot
+            blocks.append((f, list(names), kind, sources or [-1] * len(names), slot))
+            slot += len(names)
+            return len(blocks) - 1
+
+        plan = exchange.plan
+        for r in plan.order:
+            if r in exchange.outputs:
+                b = add(index[r], exchange.outputs[r].block.names, "Real")
+                named[(r, "outputs")] = b
+                where.update({(r, n): blocks[b][4] + j for j, n in enumerate(blocks[b][1])})
+        for r in plan.order:
+            for part in ("forward", "feedback"):
+                links = [lk for lk in plan.inputs_of(r) if plan.before(lk.source, r) == (part == "forward")]
+                if links:
+                    named[(r, part)] = add(index[r], [lk.input for lk in links], "Real",
+                                           [where[(lk.source, lk.output)] for lk in links])
+        # the recorded reads; the catenary's x_train column is its Real read's x_train where it has one
+        reads = list(recorder.reads)
+        rec_slot = []
+        x_train_alias = len(reads) > 1 and reads[1][0] is reads[0][0] and reads[1][2] == "Real" and \
+            "x_train" in reads[1][1]
+        if x_train_alias:
+            reads = reads[1:]
+        rec_blocks = []
+        for inst, names, kind in reads:
+            b = add(index[inst.role], names, kind)
+            rec_blocks.append(b)
+            rec_slot += [blocks[b][4] + j for j in range(len(names))]
+        if x_train_alias:
+            rec_slot.insert(0, blocks[rec_blocks[0]][4] + blocks[rec_blocks[0]][1].index("x_train"))
+        S = slot
+        self.blocks = blocks
+        vr, scale, shift, src = np.zeros(S, np.uint32), np.ones(S), np.zeros(S), np.full(S, -1, np.int64)
+        conv = np.zeros(len(blocks), np.bool_)
+        for b, (f, names, kind, sources, s0) in enumerate(blocks):
+            inst = self.instances[f]
+            for j, n in enumerate(names):
+                v = inst.vars[n]
+                vr[s0 + j] = v.valueReference
+                if kind == "Real":
+                    scale[s0 + j], shift[s0 + j] = getattr(v, "scale", 1.0), getattr(v, "shift", 0.0)
+                src[s0 + j] = sources[j]
+            conv[b] = bool(np.any(scale[s0:s0 + len(names)] != 1.0) or np.any(shift[s0:s0 + len(names)] != 0.0))
+        ops = {"set": self.k.SET, "step": self.k.DO_STEP, "get": self.k.GET}
+        prog = [(ops[op], index[r] if op == "step" else named[(r, part)])
+                for op, r, part in coupling.program(scheme, plan)]
+        fn = np.array([[ctypes.cast(inst.fmu._functions[name], ctypes.c_void_p).value
+                        for name in (_FUNCTIONS3 if inst.fmi3 else _FUNCTIONS2)] for inst in self.instances],
+                      dtype=np.int64)
+        self.prog = np.array(prog, dtype=np.int64).reshape(-1, 2)
+        self.fmus = (fn, np.array([int(i.fmu.component) for i in self.instances], dtype=np.int64),
+                     np.array([i.fmi3 for i in self.instances], dtype=np.bool_))
+        self.layout = (np.array([b[0] for b in blocks], np.int64), np.array([_KIND[b[2]] for b in blocks], np.int64),
+                       np.array([b[4] for b in blocks], np.int64), np.array([len(b[1]) for b in blocks], np.int64),
+                       conv, vr, scale, shift)
+        self.src = src
+        self.pool, self.raw = np.zeros(S), np.zeros(S)
+        self.iraw, self.braw = np.zeros(S, np.int32), np.zeros(S, np.uint8)
+        self.rec_blocks, self.rec_slot = np.array(rec_blocks, np.int64), np.array(rec_slot, np.int64)
+        self.clock = _clock_gettime()
+        self.ts = np.zeros(2, np.int64)
+        self.step_ns = np.zeros(len(self.instances), np.int64)
+        self.rec_ns = np.zeros(1, np.int64)
+
+    @property
+    def step_s(self) -> dict:
+        """{role: wall time in doStep}."""
+        return {i.role: 1e-9 * float(t) for i, t in zip(self.instances, self.step_ns)}
+
+    @property
+    def record_s(self) -> float:
+        return 1e-9 * float(self.rec_ns[0])
+
+    def record(self, t: float, out: np.ndarray, row: int) -> Failure | None:
+        """Row `row` of out: the recorded values now, at time t."""
+        st, f, call, b = self.k.record_row(t, *self.fmus, *self.layout, self.pool, self.raw, self.iraw, self.braw,
+                                           self.rec_blocks, self.rec_slot, out, row)
+        return self._failure(st, f, call, b, out, row)
+
+    def run(self, step0: int, n: int, h: float, record_every: int, last_step: int, out: np.ndarray,
+            row0: int) -> tuple[int, int, Failure | None]:
+        """Steps step0 .. step0 + n - 1; returns (steps done, rows written into out from row0, why it stopped
+        early or None)."""
+        done, rows, st, f, call, b = self.k.run_block(
+            step0, n, h, record_every, last_step, *self.fmus, self.prog, *self.layout, self.src, self.pool,
+            self.raw, self.iraw, self.braw, self.rec_blocks, self.rec_slot, self.clock, self.ts, self.step_ns,
+            self.rec_ns, out, row0)
+        return done, rows, self._failure(st, f, call, b, out, row0 + rows)
+
+    def _failure(self, st, f, call, b, out, row) -> Failure | None:
+        if st == 0:
+            return None
+        if st == self.k.NON_FINITE_ROW:
+            return Failure(st, columns=tuple(c for c, x in zip(self.columns[1:], out[row, 1:]) if not np.isfinite(x)))
+        inst = self.instances[f]
+        if st == self.k.NON_FINITE:
+            names, s0 = self.blocks[b][1], self.blocks[b][4]
+            return Failure(st, inst, columns=tuple(f"{inst.role}.{n}" for j, n in enumerate(names)
+                                                   if not np.isfinite(self.pool[s0 + j])))
+        return Failure(int(st), inst, function_name(inst, call))
+
+
+def _warm_up(k) -> None:
+    """Compile (or load from the cache) the loop for the argument types the Stepper passes."""
+    i64, u32, f64 = np.zeros(1, np.int64), np.zeros(1, np.uint32), np.zeros(1)
+    fmus = (np.zeros((1, 5), np.int64), i64, np.zeros(1, np.bool_))
+    layout = (i64, i64, i64, i64, np.zeros(1, np.bool_), u32, f64, f64)
+    bufs = (f64, f64, np.zeros(1, np.int32), np.zeros(1, np.uint8))
+    out = np.zeros((1, 2))
+    k.run_block(0, 0, 0.0005, 1, 0, *fmus, np.zeros((1, 2), np.int64), *layout, i64, *bufs, i64, i64, 0,
+                np.zeros(2, np.int64), i64, i64, out, 0)
+    k.record_row(0.0, *fmus, *layout, *bufs, np.zeros(0, np.int64), np.zeros(0, np.int64), out, 0)
