@@ -54,6 +54,8 @@ from .stepper import Stepper, kernels
 from .stop import StopRequest
 
 BLOCK_S = 0.05  # wall time of one block of steps: how soon a signal is seen
+FLUSH_ROWS = 500  # rows per record batch
+FLUSH_S = 1.0  # the rows are written at least this often (wall time)
 
 
 class MasterError(RuntimeError):
@@ -347,13 +349,12 @@ def run(scenario: Scenario, fmus: dict[str, Path], out: Path | None = None, real
         raise ValueError(f"record = {record!r}: one of {', '.join(RECORDS)}")
     notes = checked_notes(scenario, notes)
     kernels()  # compiled (or loaded from the cache) before any FMU starts
-    with started(scenario, fmus, out, overwrite, notes, plan=plan, meta={"record": record},
+    with started(scenario, fmus, out, overwrite, notes, plan=plan, meta={"recorded": record},
                  flush_every=20 if realtime else FLUSH_ROWS, record=record) as (system, writer):
         return _run_loop(system, writer, realtime, progress, StopRequest(stop_at_step), inject, notes)
 
 
 RECORDS = ("all", "statistics")
-FLUSH_ROWS = 500  # rows per record batch (one block of steps at most)
 
 
 def checked_notes(scenario: Scenario, extra=()) -> list[str]:
@@ -470,48 +471,57 @@ def _ended(fail, step: int, h: float) -> End:
 
 def _loop(system: _System, writer, clock, bar: Progress, stop: StopRequest, inject, one_by_one: bool) -> End:
     """Step the system to the end of the scenario, or until it must stop: blocks of about BLOCK_S of
-    wall time (one step each when `one_by_one`), each block's rows written after it."""
+    wall time (one step each when `one_by_one`). Rows are written in batches of FLUSH_ROWS (and at
+    least every FLUSH_S), one by one when `one_by_one`, and all of them before the loop returns."""
     sc, stepper = system.sc, system.stepper
     h, n, every = sc.step_s, sc.n_steps, sc.record_every
-    most = 1 if one_by_one else FLUSH_ROWS * every  # steps of a block: at most one record batch of rows
-    rows = np.empty((most // every + 1, len(system.recorder.columns)))
-    step, size = 0, min(most, 64)
+    cap = 1 if one_by_one else FLUSH_ROWS
+    rows = np.empty((cap + 1, len(system.recorder.columns)))  # + the last step's row off the record_every grid
+    state = {"filled": 0, "written": time.monotonic()}
 
-    def write(k: int) -> None:
+    def write() -> None:
+        k = state["filled"]
         if writer is not None and k:
             if one_by_one:
-                for r in range(k):
-                    writer.append(rows[r])
+                writer.append(rows[0])
             else:
                 writer.append_columns(rows[:k].T)
+        state["filled"], state["written"] = 0, time.monotonic()
 
+    step, size = 0, 64
     try:
         fail = stepper.record(0.0, rows, 0)
         if fail is not None:
             return _ended(fail, 0, h)
-        write(1)
+        state["filled"] = 1
         clock.start()
         while step < n:
+            if state["filled"] >= cap or time.monotonic() - state["written"] > FLUSH_S:
+                write()
             why = stop.requested(step)
             if why:
+                write()
                 return End.interrupted(why, step, h, stop.exit_code)
             if inject is not None:
                 inject(step, system.exchange.instances)
-            m = min(size, n - step)
+            # at most the rows the buffer has room for: recorded steps s + 1 = every, 2 every, ... in the block
+            room = (step // every + cap - state["filled"] + 1) * every - 1 - step
+            m = min(1 if one_by_one else size, room, n - step)
             if stop.stop_at_step is not None:
                 m = min(m, stop.stop_at_step - step)
             clock.begin_step()
             t0 = time.perf_counter()
-            done, k, fail = stepper.run(step, m, h, every, n - 1, rows, 0)
+            done, k, fail = stepper.run(step, m, h, every, n - 1, rows, state["filled"])
             elapsed = time.perf_counter() - t0
             clock.end_step(step)
-            write(k)
+            state["filled"] += k
             step += done
             bar.update(step)
             if fail is not None:
+                write()
                 return _ended(fail, step, h)
-            if not one_by_one:
-                size = max(1, min(most, int(BLOCK_S * m / max(elapsed, 1e-9))))
+            size = max(1, int(BLOCK_S * m / max(elapsed, 1e-9)))
+        write()
         return End("completed", "", n)
     except results_mod.WriteError as e:
         return End.write_error(e, step, h)
