@@ -1,19 +1,25 @@
-"""Per-step cost of one coupled system in three loops, measured in one run: our master
-(orchestrator.master, with and without its recording of every port to disk), the fast study loop
-(orchestrator.fastloop, numba calling fmi2 directly, with and without writing its results), and Ecos
-(ecospy, stepping the exported SSP, nothing read back).
+"""Per-step cost of one coupled system in the master's one loop and in Ecos, measured in one run:
+the master (orchestrator.master: its compiled loop, orchestrator.stepper) recording every port to
+disk, recording a study's columns (record="statistics", what `sweep`, `paper` and `validate` runs
+write), and without a results folder; Ecos (ecospy, stepping the exported SSP, nothing read back).
 
 System: the shipped `default` scenario with the native catenary (c270, 3s-75-115; `--catenary
-modal` for the pythonfmu one) and the pythonfmu pantograph (3mass-hs), 300 km/h, 0.5 ms; the same
-FMU files in every loop. Ecos's
-fixed-step algorithm is the Jacobi scheme; ours run Gauss-Seidel (the cost per step is the same:
-the same FMI calls in another order). Each loop runs `--repeat` times, interleaved, so a change of
-the machine's load hits all of them alike; the table gives the median and the best of the repeats,
-and the ratios use the medians. CPU us/step (median; the fast loop's process, Ecos's child with all
-its threads) is what a step costs the machine: a loop stepping FMUs in parallel threads would show
-a wall time below its CPU time.
+modal` for the pythonfmu one) and the pythonfmu pantograph (3mass-hs; `--pantograph native` for
+`pantograph_lumped_native`, built for the preset as `rt-bench` builds it), 300 km/h, 0.5 ms; the
+same FMU files in every loop. Ecos's fixed-step algorithm is the Jacobi scheme; ours run
+Gauss-Seidel (the cost per step is the same: the same FMI calls in another order). Each loop runs
+`--repeat` times, interleaved, so a change of the machine's load hits all of them alike; the table
+gives the median and the best of the repeats, and the ratios use the medians. CPU us/step (median;
+our process, Ecos's child with all its threads) is what a step costs the machine: a loop stepping
+FMUs in parallel threads would show a wall time below its CPU time.
+
+The FMUs' own cost: `doStep only` steps the started system in the same compiled loop with a program
+of the FMUs' doStep calls alone (no exchange, no recording: a C-level loop of doStep calls), and the
+master's run.json times every doStep inside the coupled loop (`fmu_doStep_us`); the coupling's
+overhead is the master's wall time over the sum of the doStep times.
 
     python benchmarks/bench_master_vs_ecos.py [--seconds 5] [--repeat 3] [--catenary native|modal]
+                                              [--pantograph pythonfmu|native]
 """
 
 from __future__ import annotations
@@ -22,18 +28,39 @@ import argparse
 import os
 import statistics
 import tempfile
+import time
 import warnings
 from pathlib import Path
 
-from orchestrator import ecos, fastloop, master, scenario, ssp
+import numpy as np
+
+from orchestrator import ecos, master, scenario, ssp
 from orchestrator.run import ensure_fmus
 
 
-def system(seconds: float, catenary: str = "native") -> scenario.Scenario:
+def system(seconds: float, catenary: str = "native", pantograph: str = "pythonfmu") -> scenario.Scenario:
     sc = scenario.load("default").with_changes(catenary=catenary)
     sc.duration_s, sc.x_end_m = float(seconds), None
     sc.analysis_from_m = sc.analysis_to_m = None
+    if pantograph == "native":
+        from orchestrator import rtbench
+        sc.pantographs[0].fmu = str(rtbench.pantograph_fmu(sc))
     return sc
+
+
+def do_steps_only(sc: scenario.Scenario, fmus: dict) -> tuple[float, float]:
+    """(wall, CPU) seconds of the started system's FMUs stepped n times by the compiled loop with
+    only their doStep calls in the program."""
+    with master.started(sc, fmus, None, False, []) as (system, _):
+        st = system.stepper
+        st.prog = np.array([(st.k.DO_STEP, f) for f in range(len(st.instances))], dtype=np.int64)
+        st.rec_blocks, st.rec_slot = np.zeros(0, np.int64), np.zeros(0, np.int64)
+        rows = np.empty((2, len(system.recorder.columns)))
+        wall0, cpu0 = time.perf_counter(), time.process_time()
+        done, _, fail = st.run(0, sc.n_steps, sc.step_s, sc.n_steps + 1, sc.n_steps + 1, rows, 0)
+        wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
+        assert fail is None and done == sc.n_steps, fail
+    return wall, cpu
 
 
 def main() -> None:
@@ -42,22 +69,28 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--catenary", choices=["native", "modal"], default="native",
                     help="native C catenary (default) or the pythonfmu modal one")
+    ap.add_argument("--pantograph", choices=["pythonfmu", "native"], default="pythonfmu",
+                    help="the pythonfmu pantograph (default) or pantograph_lumped_native")
     args = ap.parse_args()
     warnings.simplefilter("ignore")
-    sc = system(args.seconds, args.catenary)
+    sc = system(args.seconds, args.catenary, args.pantograph)
     fmus = ensure_fmus(sc)
     n = sc.n_steps
-    fastloop.kernels()
+    master.kernels()
+    load0 = os.getloadavg()
+    dostep_in_loop = []
     with tempfile.TemporaryDirectory(prefix="bench-ecos-") as d:
         d = Path(d)
         path = ssp.export(sc, fmus, d / "system.ssp")
-        def fast(i, out):
-            r = fastloop.run(sc, fmus, out=out)
-            return r.wall_s, r.cpu_s
-
         failures = []
 
-        def eco(i):
+        def ours(out, record="all"):
+            r = master.run(sc, fmus, out=out, progress=False, overwrite=True, record=record)
+            if out is not None and record == "all":
+                dostep_in_loop.append(sum(r.fmu_step_s.values()))
+            return r.wall_s, r.cpu_s
+
+        def eco():
             try:
                 r = ecos.run(path, sc.step_s, n, [], ssp.PARAMETER_SET)
             except ecos.EcosError as e:  # a crash of Ecos's child loses that sample, not the benchmark
@@ -66,37 +99,39 @@ def main() -> None:
             return r["wall_s"], r["cpu_s"]
 
         loops = {
-            "master (records every port to disk)": lambda i: (master.run(sc, fmus, out=d / f"m{i}",
-                                                                         progress=False).wall_s, None),
-            "master (no recording)": lambda i: (master.run(sc, fmus, out=None, progress=False).wall_s, None),
-            "fastloop (writes its results)": lambda i: fast(i, d / f"f{i}"),
-            "fastloop (in memory)": lambda i: fast(i, None),
+            "master (records every port to disk)": lambda: ours(d / "all"),
+            "master (a study's columns to disk)": lambda: ours(d / "stats", "statistics"),
+            "master (no results folder)": lambda: ours(None),
+            "doStep only (the FMUs' own cost)": lambda: do_steps_only(sc, fmus),
             "ecos (nothing read back)": eco,
         }
         us = {name: [] for name in loops}
         cpu = {name: [] for name in loops}
-        for i in range(args.repeat):
+        for _ in range(args.repeat):
             for name, f in loops.items():
-                wall_s, cpu_s = f(i)
+                wall_s, cpu_s = f()
                 if wall_s is None:
                     continue
                 us[name].append(1e6 * wall_s / n)
-                if cpu_s is not None:
-                    cpu[name].append(1e6 * cpu_s / n)
+                cpu[name].append(1e6 * cpu_s / n)
+    load1 = os.getloadavg()
     med = {k: statistics.median(v) for k, v in us.items()}
-    ecos_us = med["ecos (nothing read back)"]
-    print(f"{args.catenary} catenary: {n} steps of {sc.step_s * 1e3:g} ms per run, {args.repeat} runs each "
-          f"({len(us['ecos (nothing read back)'])} of Ecos); load average "
-          f"{os.getloadavg()[0]:.2f}, {os.cpu_count()} CPUs")
-    print(f"{'loop':<40}{'median us/step':>16}{'best':>10}{'/ ecos':>10}{'CPU us/step':>14}")
+    cmed = {k: statistics.median(v) for k, v in cpu.items()}
+    ecos_us, ecos_cpu = med["ecos (nothing read back)"], cmed["ecos (nothing read back)"]
+    print(f"{args.catenary} catenary, {args.pantograph} pantograph: {n} steps of {sc.step_s * 1e3:g} ms per run, "
+          f"{args.repeat} runs each ({len(us['ecos (nothing read back)'])} of Ecos); load average "
+          f"{load0[0]:.2f} before, {load1[0]:.2f} after, {os.cpu_count()} CPUs")
+    print(f"{'loop':<40}{'median us/step':>16}{'best':>10}{'/ ecos':>10}{'CPU us/step':>14}{'/ ecos CPU':>12}")
     for name, v in us.items():
-        c = f"{statistics.median(cpu[name]):>14.1f}" if cpu[name] else f"{'-':>14}"
-        print(f"{name:<40}{med[name]:>16.1f}{min(v):>10.1f}{med[name] / ecos_us:>10.2f}{c}")
+        print(f"{name:<40}{med[name]:>16.1f}{min(v):>10.1f}{med[name] / ecos_us:>10.2f}{cmed[name]:>14.1f}"
+              f"{cmed[name] / ecos_cpu:>12.2f}")
     for f in failures:
         print(f"ecos sample lost: {f}")
-    print(f"master / fastloop (in memory): {med['master (no recording)'] / med['fastloop (in memory)']:.2f}; "
-          f"master with recording / fastloop writing: "
-          f"{med['master (records every port to disk)'] / med['fastloop (writes its results)']:.2f}")
+    own = med["doStep only (the FMUs' own cost)"]
+    inside = 1e6 * statistics.median(dostep_in_loop) / n
+    print(f"master recording every port / doStep only: {med['master (records every port to disk)'] / own:.2f}; "
+          f"doStep inside the coupled loop {inside:.1f} us/step, master recording every port / that: "
+          f"{med['master (records every port to disk)'] / inside:.2f}")
 
 
 if __name__ == "__main__":

@@ -29,7 +29,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 from foreign_fmus import NOMINAL_MM, renamed_fmi3, their_pantograph  # noqa: E402
 
-from orchestrator import fastloop, master, portmap, scenario  # noqa: E402
+from orchestrator import master, portmap, scenario  # noqa: E402
 from orchestrator.run import ensure_fmus  # noqa: E402
 
 MAP_KN = {"strip[1].force": "F_contact", "strip[1].z_wire": {"name": "wire_height", "offset": -NOMINAL_MM / 1000},
@@ -75,11 +75,9 @@ def main() -> None:
         times: dict[tuple[str, str], list[float]] = {}
         for _ in range(args.repeat):
             for label, sc in scs.items():
-                rep = master.run(sc, fmus, progress=False)
-                times.setdefault((label, "master"), []).append(rep.wall_s / rep.steps)
-                rep = fastloop.run(sc, fmus)
-                loop = "fast" if isinstance(rep, fastloop.FastRun) else "fast -> master"
-                times.setdefault((label, loop), []).append(rep.wall_s / rep.steps)
+                for record in master.RECORDS:
+                    rep = master.run(sc, fmus, out=Path(d) / "run", progress=False, overwrite=True, record=record)
+                    times.setdefault((label, f"record {record}"), []).append(rep.wall_s / rep.steps)
     print(f"{'system':<20} {'loop':<16} {'us/step':>9} {'/ 0.5 ms':>9}")
     for (label, loop), ts in times.items():
         us = 1e6 * statistics.median(ts)

@@ -377,7 +377,7 @@ def started(scenario: Scenario, fmus: dict[str, Path], out: Path | None, overwri
     claim = results_mod.Claim(out, overwrite) if out is not None else None  # before any FMU is loaded
     try:
         with Session() as session:
-            system = _System.start(scenario, plan, session, paths, notes, record)
+            system = _System.start(scenario, plan, session, paths, notes, record, reads=claim is not None)
             writer = None
             if claim is not None:
                 writer = results_mod.ResultsWriter(claim, system.recorder.columns, system.recorder.units,
@@ -401,8 +401,9 @@ class _System:
 
     @classmethod
     def start(cls, sc: Scenario, plan: Plan, session: Session, paths: dict[str, Path],
-              notes: list | None = None, record: str = "all") -> "_System":
-        """Load, check, instantiate and initialise every FMU, then the first exchange."""
+              notes: list | None = None, record: str = "all", reads: bool = True) -> "_System":
+        """Load, check, instantiate and initialise every FMU, then the first exchange. `reads`: read
+        the recorded ports (a run without a results folder reads none)."""
         params = _parameters(sc)
         given = {r: {**params.get(r, {}), **plan.constants.get(r, {})} for r in plan.order}
         insts = _open(session, {r: paths[r] for r in plan.order}, given, sc, notes)
@@ -421,7 +422,7 @@ class _System:
             only = schema.columns_for_statistics({"contacts": [{"k": k, "pantograph": p, "strip": s} for k, (p, s, _)
                                                                in enumerate(sc.contacts(), 1)]})
         recorder = Recorder(exchange.instances, len(sc.contacts()), n_strips, only)
-        return cls(sc, exchange, recorder, Stepper(exchange, sc.coupling, recorder))
+        return cls(sc, exchange, recorder, Stepper(exchange, sc.coupling, recorder, reads))
 
     def meta(self, notes: list) -> dict:
         sc = self.sc

@@ -2,7 +2,7 @@
 statistics (stats.json, printed as a table) and plots.
 
 `run_scenario()` is the library form the validation, the paper study, the sweep and the benchmarks
-call (the studies with `loop="fast"`, orchestrator.fastloop).
+call (the studies with `loop="fast"`: only the statistics' columns recorded).
 """
 
 from __future__ import annotations
@@ -68,10 +68,8 @@ def run_scenario(scenario: Scenario, out: str | Path, realtime: bool = False, pl
                  loop: str = "master", **master_kw) -> Outcome:
     """Check, build, run, analyse and plot one scenario into folder `out`.
 
-    `loop`: "master" (orchestrator.master: every port recorded, real time, progress) or "fast"
-    (orchestrator.fastloop, for studies: the same numbers, only the statistics' columns). A run
-    the fast loop does not do (fastloop.unsupported: --realtime, a progress bar, an inserted FMU)
-    goes to the master, with a warning and a note in run.json saying why.
+    `loop`: "master" (every port recorded) or "fast" (for studies: only the statistics' columns
+    recorded, master.run(record="statistics")); the same loop and numbers either way.
 
     Raises ScenarioError / MasterError when the system cannot start, results.FolderError when `out`
     is in use or holds an earlier run (unless overwrite); a run that stops later (FMU error, NaN,
@@ -114,16 +112,8 @@ def run_scenario(scenario: Scenario, out: str | Path, realtime: bool = False, pl
 
 def _run(scenario: Scenario, fmus: dict, out: Path, loop: str, realtime: bool, progress, overwrite: bool,
          master_kw: dict) -> master.RunReport:
-    if loop == "fast":
-        from . import fastloop
-        kw = {k: v for k, v in master_kw.items() if k not in ("stop_at_step", "notes")}
-        why = fastloop.unsupported(realtime=realtime, progress=progress, **kw)
-        if why is None:
-            return fastloop.run(scenario, fmus, out=out, overwrite=overwrite,
-                                stop_at_step=master_kw.get("stop_at_step"), notes=master_kw.get("notes", ()))
-        master_kw = {**master_kw, "notes": [*master_kw.get("notes", ()),
-                                            f"run by the master, not the fast loop: it does not do {why}"]}
-    return master.run(scenario, fmus, out=out, realtime=realtime, progress=progress, overwrite=overwrite, **master_kw)
+    return master.run(scenario, fmus, out=out, realtime=realtime, progress=progress, overwrite=overwrite,
+                      record="statistics" if loop == "fast" else "all", **master_kw)
 
 
 def main(args) -> int:

@@ -1,6 +1,6 @@
 """The master's stepping core: the coupling program and the recorder compiled into one numba loop.
 
-`Stepper(exchange, scheme, recorder)` lays the started system out as arrays (orchestrator.loop_kernels):
+`Stepper(exchange, scheme, recorder, reads)` lays the started system out as arrays (orchestrator.loop_kernels):
 per FMU the addresses of its FMI get/set/doStep functions (fmpy's loaded functions) and its
 instance; per block (the linked outputs of an FMU, its forward and feedback inputs, each recorded
 read) its value references and, for a port map, its unit conversion; the scheme as a program
@@ -60,7 +60,7 @@ class Failure:
 
 
 class Stepper:
-    def __init__(self, exchange: coupling.Exchange, scheme: str, recorder):
+    def __init__(self, exchange: coupling.Exchange, scheme: str, recorder, reads: bool = True):
         self.k = kernels()
         self.instances = exchange.instances
         self.columns = recorder.columns
@@ -89,7 +89,7 @@ class Stepper:
                     named[(r, part)] = add(index[r], [lk.input for lk in links], "Real",
                                            [where[(lk.source, lk.output)] for lk in links])
         # the recorded reads; the catenary's x_train column is its Real read's x_train where it has one
-        reads = list(recorder.reads)
+        reads = list(recorder.reads) if reads else []  # without reads a row holds only its time
         rec_slot = []
         x_train_alias = len(reads) > 1 and reads[1][0] is reads[0][0] and reads[1][2] == "Real" and \
             "x_train" in reads[1][1]

@@ -23,7 +23,7 @@ import numpy as np
 import pytest
 
 from foreign_fmus import NOMINAL_MM, renamed_fmi3, their_pantograph, their_pantograph_fmi3
-from orchestrator import fastloop, hil_coupling, master, portmap, results, scenario, sweep
+from orchestrator import hil_coupling, master, portmap, results, scenario, sweep
 from orchestrator.run import ensure_fmus, run_scenario
 
 MAP = {"strip[1].force": "F_contact",
@@ -111,19 +111,20 @@ def test_their_pantograph_gives_our_contact_force_and_statistics(tmp_path, fmus,
     assert results.units(meta)["pantograph1.strip[1].force"] == "N"
 
 
-def test_the_fast_loop_converts_in_the_loop_as_the_master(tmp_path, fmus, theirs):
-    """The sweep's job (the fast loop) on the mapped pantograph: the master's numbers to the bit,
-    and our pantograph's statistics to round-off."""
+def test_a_study_run_converts_as_the_full_run(tmp_path, fmus, theirs):
+    """The sweep's job (only the statistics' columns) on the mapped pantograph: the full record's
+    numbers to the bit, and our pantograph's statistics to round-off."""
     sc = _scenario(pantograph=theirs, ports=MAP)
-    fast = fastloop.run(sc, fmus)
-    assert isinstance(fast, fastloop.FastRun) and fast.ok, fast.reason
+    fast_rep = master.run(sc, fmus, out=tmp_path / "s", record="statistics")
+    assert fast_rep.ok, fast_rep.reason
+    fast = results.read(tmp_path / "s")
     ref = master.run(sc, fmus, out=tmp_path / "m")
     m = results.read(tmp_path / "m")
-    assert np.array_equal(fast.data["pantograph1.strip[1].force"], m["pantograph1.strip[1].force"])
-    assert np.array_equal(fast.data["catenary.contact[1].z"], m["catenary.contact[1].z"]) and ref.ok
+    assert np.array_equal(fast["pantograph1.strip[1].force"], m["pantograph1.strip[1].force"])
+    assert np.array_equal(fast["catenary.contact[1].z"], m["catenary.contact[1].z"]) and ref.ok
     job = sweep.scenario_job(sc.to_dict(), sc.source, {k: str(v) for k, v in fmus.items()}, str(tmp_path / "f"))
     ours = sweep.scenario_job(_scenario().to_dict(), "", {k: str(v) for k, v in fmus.items()}, str(tmp_path / "o"))
-    assert results.read_meta(tmp_path / "f")["loop"] == "fast"
+    assert results.read_meta(tmp_path / "f")["recorded"] == "statistics"
     _close_stats(job["stats"], ours["stats"])
 
 
@@ -164,11 +165,11 @@ def test_an_fmi3_catenary_of_other_names_gives_the_fmi2_numbers(tmp_path, fmus):
         assert d.dtype.names == ref.dtype.names, run
         for col in ref.dtype.names:
             assert np.array_equal(d[col], ref[col]), (run, col)
-    fast = fastloop.run(with_catenary(their, names), fmus, out=tmp_path / "fast")  # fmi3 calls by address
-    assert isinstance(fast, fastloop.FastRun) and fast.ok, fast.reason
-    assert results.read_meta(tmp_path / "fast")["loop"] == "fast"
-    for col in fast.data.dtype.names:
-        assert np.array_equal(fast.data[col], ref[col]), col
+    fast = master.run(with_catenary(their, names), fmus, out=tmp_path / "fast", record="statistics")
+    assert fast.ok, fast.reason
+    d = results.read(tmp_path / "fast")
+    for col in d.dtype.names:
+        assert np.array_equal(d[col], ref[col]), col
 
 
 # --- refusals: one error line per failure, naming our port and the rule ----------------------
