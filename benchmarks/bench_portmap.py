@@ -6,11 +6,11 @@ Systems (the shipped `default` scenario, native catenary, 300 km/h, 0.5 ms):
 - `their SI`: the third-party pythonfmu pantograph of tests/foreign_fmus.py (other names, SI
   units: the map renames only, so every loop takes the unconverted path);
 - `their kN`: the same slave in kN, mm, mm/s, km/h with offset and sign (converted in every loop);
-- `FMI 3.0 catenary`: the native catenary's FMI 3.0 build, renamed, with our pantograph (the fast
-  loop calls its fmi3 functions by address).
+- `FMI 3.0 catenary`: the native catenary's FMI 3.0 build, renamed, with our pantograph (the loop
+  calls its fmi3 functions by address).
 
-Each loop (master without recording, fast loop without writing) runs every system `--repeat`
-times, interleaved; the table gives the median us/step and its ratio to the 0.5 ms step. The
+The master, recording every port and a study's columns, runs every system `--repeat` times,
+interleaved; the table gives the median us/step and its ratio to the 0.5 ms step. The
 conversion's own cost is `their kN` minus `their SI`.
 
     python benchmarks/bench_portmap.py [--seconds 2] [--repeat 3]

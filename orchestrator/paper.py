@@ -7,8 +7,8 @@ What it runs (modified C270 line, 3-mass pantograph, 300 km/h, as the paper's se
   in the middle of the tension section) and the Table 2 presets 3s-75-115, 3s-50-135, 5s-75-115,
   5s-50-135 (`fmus.catenary_modal.stiffness.stiffness_profile`, the window placed as the model
   places it);
-- Figures 5-7 and Table 3 (sec. 4.2): coupled pantograph-catenary runs through the fast
-  study loop (orchestrator.run.run_scenario(loop="fast"), the master's system, the FMUs loaded with
+- Figures 5-7 and Table 3 (sec. 4.2): coupled pantograph-catenary runs through the master
+  recording the statistics' columns (orchestrator.run.run_scenario(loop="fast"), the FMUs loaded with
   fmpy) for FE, 3s-75-115, 3s-50-135,
   5s-75-115-TUM, 5s-75-115-TMS (and 5s-50-135, which the paper dropped after Figure 4): contact
   point displacement along four spans, 1/3-octave band r.m.s. spectra of displacement and force,
@@ -178,8 +178,8 @@ SIGNALS = ("x_m", "z_m", "force_N")  # read back from the run folder, not carrie
 
 def run_job(study: Study, label: str, model: str, preset: str | None, fmus: dict, folder: str,
             parameters: dict | None = None, loop: str = "fast") -> dict:
-    """One coupled run into `folder`, by the fast study loop (or `loop` = "master", which also
-    times each FMU's doStep); returns its statistics and timings (the signals stay in the folder:
+    """One coupled run into `folder`, recording the statistics' columns (or `loop` = "master": every
+    port); returns its statistics and timings (the signals stay in the folder:
     `collect_run`). Raises RuntimeError when the run did not complete."""
     from .run import run_scenario
 

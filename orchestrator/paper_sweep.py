@@ -150,8 +150,8 @@ def kernel_step_us(cfg: Config, line: str = "c270", steps: int = 2000, repeats: 
 
 
 def fmu_step_us(cfg: Config, fmus: dict, out: Path, study: paper.Study) -> float | None:
-    """doStep time (us) of the pythonfmu modal FMU in a short coupled run through the master (the
-    fast loop does not time each FMU), run alone (the pool's runs share the cores, so their doStep
+    """doStep time (us) of the pythonfmu modal FMU in a short coupled run through the master, run
+    alone (the pool's runs share the cores, so their doStep
     times are not the FMU's)."""
     short = replace(study, lead_spans=1, analysis_spans=2)
     try:

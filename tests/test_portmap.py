@@ -4,10 +4,10 @@ its port table, behind a port map, against our own FMUs.
 - Parity: a pythonfmu pantograph (tests/foreign_fmus.py) whose ports are named otherwise and
   scaled in kN, mm, mm/s and km/h, with its height from the rail and its wire velocity downward
   positive, wraps our lumped model; behind the map it gives our pantograph's contact force and
-  statistics to round-off, through the master, the fast loop (`sweep`'s job) and the HIL rig's
+  statistics to round-off, through the master, a study's record (`sweep`'s job) and the HIL rig's
   coupling. A hand-written C FMI 3.0 pantograph in kN and mm gives the same one-mass model's force
   behind our ports. An FMI 3.0 catenary (the native build, its variables renamed) gives the FMI
-  2.0 build's numbers bit for bit, through the master and the fast loop.
+  2.0 build's numbers bit for bit, in the full record and a study's.
 - Conversion: the units of their model description give the scale of each port (closed form).
 - Refusals: every bad map is one `error:` line naming our port and the rule, before any FMU loads.
 """
