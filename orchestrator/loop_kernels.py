@@ -12,7 +12,10 @@ scheme): rows (op, arg) of SET block, DO_STEP fmu, GET block. A block is a run o
 and one type: value references, our SI values (`pool`), their values (`raw`, `iraw`, `braw`) and,
 for a port map, ours = scale * theirs + shift. A set block first copies each slot's source
 (`src`, the linked output's slot). A get block of the program is checked finite; the recorded
-blocks are read on every recorded step and their slots written as one row of `out`.
+blocks are read on every recorded step and their slots written as one row of `out`; on a
+recorded step a program get block with a recorded read (`merged`: that read's index, -1 for none)
+takes its values from that read instead, one FMI get for both (the stepper merges only where no
+call reaches the FMU between the two).
 """
 
 import math
@@ -173,10 +176,13 @@ def get_block(b, fn, comp, fmi3, blk_fmu, blk_kind, blk_start, blk_n, blk_conv, 
 
 @njit(cache=True)
 def record_row(t, fn, comp, fmi3, blk_fmu, blk_kind, blk_start, blk_n, blk_conv, vr, scale, shift, pool, raw, iraw,
-               braw, rec_blocks, rec_slot, out, row):
-    """Reads the recorded blocks and writes row `row` of out: t, then pool[rec_slot]. Returns
-    (status, fmu, function, block): NON_FINITE_ROW for a row with a NaN or infinite value."""
+               braw, rec_blocks, rec_slot, rec_read, out, row):
+    """Reads the recorded blocks not read yet in this step (rec_read[i]: block i is) and writes row
+    `row` of out: t, then pool[rec_slot]. Returns (status, fmu, function, block): NON_FINITE_ROW for
+    a row with a NaN or infinite value."""
     for i in range(rec_blocks.shape[0]):
+        if rec_read[i]:
+            continue
         b = rec_blocks[i]
         st, call = get_block(b, fn, comp, fmi3, blk_fmu, blk_kind, blk_start, blk_n, blk_conv, vr, scale, shift,
                              pool, raw, iraw, braw)
@@ -197,7 +203,7 @@ def record_row(t, fn, comp, fmi3, blk_fmu, blk_kind, blk_start, blk_n, blk_conv,
 @njit(cache=True)
 def run_block(step0, n_steps, h, record_every, last_step, fn, comp, fmi3, prog,
               blk_fmu, blk_kind, blk_start, blk_n, blk_conv, vr, scale, shift, src, pool, raw, iraw, braw,
-              rec_blocks, rec_slot, clock_fn, ts, step_ns, rec_ns, out, row0):
+              rec_blocks, rec_slot, merged, rec_read, clock_fn, ts, step_ns, rec_ns, out, row0):
     """Steps step0 .. step0 + n_steps - 1 by the program `prog`, a recorded row into out (from row0)
     after every record_every-th step and after last_step. step_ns[f] adds FMU f's time in doStep,
     rec_ns[0] the recording's. Returns (steps done, rows written, status, fmu, function, block):
@@ -207,6 +213,7 @@ def run_block(step0, n_steps, h, record_every, last_step, fn, comp, fmi3, prog,
     for i in range(n_steps):
         step = step0 + i
         t = step * h
+        recording = (step + 1) % record_every == 0 or step == last_step
         for o in range(prog.shape[0]):
             op, a = prog[o, 0], prog[o, 1]
             if op == DO_STEP:
@@ -219,8 +226,17 @@ def run_block(step0, n_steps, h, record_every, last_step, fn, comp, fmi3, prog,
                 if st > 1:
                     return i, row - row0, st, a, F_DO_STEP, -1
             elif op == GET:
-                st, call = get_block(a, fn, comp, fmi3, blk_fmu, blk_kind, blk_start, blk_n, blk_conv, vr, scale,
-                                     shift, pool, raw, iraw, braw)
+                r = merged[a] if recording else -1
+                if r >= 0:  # the recorded read, then this block's values from it (src: their slots there)
+                    b = rec_blocks[r]
+                    st, call = get_block(b, fn, comp, fmi3, blk_fmu, blk_kind, blk_start, blk_n, blk_conv, vr, scale,
+                                         shift, pool, raw, iraw, braw)
+                    rec_read[r] = True
+                    for j in range(blk_start[a], blk_start[a] + blk_n[a]):
+                        pool[j] = pool[src[j]]
+                else:
+                    st, call = get_block(a, fn, comp, fmi3, blk_fmu, blk_kind, blk_start, blk_n, blk_conv, vr, scale,
+                                         shift, pool, raw, iraw, braw)
                 if st > 1:
                     return i, row - row0, st, blk_fmu[a], call, a
                 for j in range(blk_start[a], blk_start[a] + blk_n[a]):
@@ -241,12 +257,13 @@ def run_block(step0, n_steps, h, record_every, last_step, fn, comp, fmi3, prog,
                 st = _call(fmi3[f], fn[f, F_SET_REAL], comp[f], vr, s0, n, raw)
                 if st > 1:
                     return i, row - row0, st, f, F_SET_REAL, a
-        if (step + 1) % record_every == 0 or step == last_step:
+        if recording:
             t0 = now_ns(clock_fn, ts)
             st, f, call, b = record_row((step + 1) * h, fn, comp, fmi3, blk_fmu, blk_kind, blk_start, blk_n,
                                         blk_conv, vr, scale, shift, pool, raw, iraw, braw, rec_blocks, rec_slot,
-                                        out, row)
+                                        rec_read, out, row)
             rec_ns[0] += now_ns(clock_fn, ts) - t0
+            rec_read[:] = False
             if st:
                 return i, row - row0, st, f, call, b
             row += 1

@@ -116,8 +116,22 @@ class Stepper:
                 src[s0 + j] = sources[j]
             conv[b] = bool(np.any(scale[s0:s0 + len(names)] != 1.0) or np.any(shift[s0:s0 + len(names)] != 0.0))
         ops = {"set": self.k.SET, "step": self.k.DO_STEP, "get": self.k.GET}
-        prog = [(ops[op], index[r] if op == "step" else named[(r, part)])
-                for op, r, part in coupling.program(scheme, plan)]
+        program = coupling.program(scheme, plan)
+        prog = [(ops[op], index[r] if op == "step" else named[(r, part)]) for op, r, part in program]
+        # an FMU's linked outputs come from its recorded Real read where nothing reaches the FMU
+        # between its get and the end of the step (the pantographs under Gauss-Seidel)
+        merged = np.full(len(blocks), -1, np.int64)
+        for o, (op, r, part) in enumerate(program):
+            if op != "get" or any(r2 == r for _, r2, _ in program[o + 1:]):
+                continue
+            b = named[(r, "outputs")]
+            for i, rb in enumerate(rec_blocks):
+                names = blocks[rb][1]
+                if blocks[rb][0] == index[r] and blocks[rb][2] == "Real" and set(blocks[b][1]) <= set(names):
+                    merged[b] = i
+                    for j, n in enumerate(blocks[b][1]):
+                        src[blocks[b][4] + j] = blocks[rb][4] + names.index(n)
+                    break
         fn = np.array([[ctypes.cast(inst.fmu._functions[name], ctypes.c_void_p).value
                         for name in (_FUNCTIONS3 if inst.fmi3 else _FUNCTIONS2)] for inst in self.instances],
                       dtype=np.int64)
@@ -131,6 +145,7 @@ class Stepper:
         self.pool, self.raw = np.zeros(S), np.zeros(S)
         self.iraw, self.braw = np.zeros(S, np.int32), np.zeros(S, np.uint8)
         self.rec_blocks, self.rec_slot = np.array(rec_blocks, np.int64), np.array(rec_slot, np.int64)
+        self.merged, self.rec_read = merged, np.zeros(len(rec_blocks), np.bool_)
         self.clock = _clock_gettime()
         self.ts = np.zeros(2, np.int64)
         self.step_ns = np.zeros(len(self.instances), np.int64)
@@ -147,8 +162,9 @@ class Stepper:
 
     def record(self, t: float, out: np.ndarray, row: int) -> Failure | None:
         """Row `row` of out: the recorded values now, at time t."""
+        self.rec_read[:] = False
         st, f, call, b = self.k.record_row(t, *self.fmus, *self.layout, self.pool, self.raw, self.iraw, self.braw,
-                                           self.rec_blocks, self.rec_slot, out, row)
+                                           self.rec_blocks, self.rec_slot, self.rec_read, out, row)
         return self._failure(st, f, call, b, out, row)
 
     def run(self, step0: int, n: int, h: float, record_every: int, last_step: int, out: np.ndarray,
@@ -157,7 +173,8 @@ class Stepper:
         early or None)."""
         done, rows, st, f, call, b = self.k.run_block(
             step0, n, h, record_every, last_step, *self.fmus, self.prog, *self.layout, self.src, self.pool,
-            self.raw, self.iraw, self.braw, self.rec_blocks, self.rec_slot, self.clock, self.ts, self.step_ns,
+            self.raw, self.iraw, self.braw, self.rec_blocks, self.rec_slot, self.merged, self.rec_read, self.clock,
+            self.ts, self.step_ns,
             self.rec_ns, out, row0)
         return done, rows, self._failure(st, f, call, b, out, row0 + rows)
 
@@ -181,6 +198,7 @@ def _warm_up(k) -> None:
     layout = (i64, i64, i64, i64, np.zeros(1, np.bool_), u32, f64, f64)
     bufs = (f64, f64, np.zeros(1, np.int32), np.zeros(1, np.uint8))
     out = np.zeros((1, 2))
-    k.run_block(0, 0, 0.0005, 1, 0, *fmus, np.zeros((1, 2), np.int64), *layout, i64, *bufs, i64, i64, 0,
+    no = np.zeros(1, np.bool_)
+    k.run_block(0, 0, 0.0005, 1, 0, *fmus, np.zeros((1, 2), np.int64), *layout, i64, *bufs, i64, i64, i64, no, 0,
                 np.zeros(2, np.int64), i64, i64, out, 0)
-    k.record_row(0.0, *fmus, *layout, *bufs, np.zeros(0, np.int64), np.zeros(0, np.int64), out, 0)
+    k.record_row(0.0, *fmus, *layout, *bufs, np.zeros(0, np.int64), np.zeros(0, np.int64), no, out, 0)
