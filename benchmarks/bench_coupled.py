@@ -78,8 +78,8 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     print(f"coupled run through the master: C270, 3mass-hs, 300 km/h, step 0.5 ms, {args.seconds:g} s simulated; "
           f"{os.cpu_count()} cores, load {os.getloadavg()[0]:.2f}")
-    head = (f"{'catenary':<10}{'preset':<15}{'cat doStep':>11}{'pan doStep':>11}{'exchange':>10}{'recording':>10}"
-            f"{'master':>8}{'total':>8}{'/0.5ms':>8}{'RT factor':>10}")
+    head = (f"{'catenary':<10}{'preset':<15}{'cat doStep':>11}{'pan doStep':>11}{'coupling':>10}{'recording':>10}"
+            f"{'total':>8}{'/0.5ms':>8}{'RT factor':>10}")
     print(head)
     print(f"{'':<25}{'(us/step)':>11}")
     for cat in args.catenary:
@@ -92,7 +92,7 @@ def main(argv=None) -> int:
                 continue
             f = t["fmu_doStep_us"]
             print(f"{cat:<10}{preset or '-':<15}{f['catenary']:>11.1f}{f['pantograph1']:>11.1f}"
-                  f"{t['fmi_get_set_us']:>10.1f}{t['recording_us']:>10.1f}{t['master_overhead_us']:>8.1f}"
+                  f"{t['coupling_us']:>10.1f}{t['recording_us']:>10.1f}"
                   f"{t['per_step_us']:>8.1f}{t['per_step_us'] / 500:>8.2f}{t['realtime_factor']:>10.3f}")
             sys.stdout.flush()
     if args.realtime:

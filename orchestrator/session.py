@@ -24,7 +24,6 @@ import ctypes
 import itertools
 import shutil
 import tempfile
-import time
 import warnings
 import weakref
 from collections import deque
@@ -134,9 +133,8 @@ class Block:
     (`values` is a numpy view of the buffer). Variables of a port map with a unit or sign of their
     own are converted (`values` in our SI units, the buffer in theirs: portmap.PortVar)."""
 
-    def __init__(self, instance: "Instance", names: list[str], kind: str, timed: bool = True):
+    def __init__(self, instance: "Instance", names: list[str], kind: str):
         self.instance, self.names, self.kind, self.n = instance, list(names), kind, len(names)
-        self.timed = timed  # count the wall time in the instance's io_s
         variables = [instance.vars[n] for n in names]
         self.vr = (fmi2ValueReference * self.n)(*[v.valueReference for v in variables])
         fmu = instance.fmu
@@ -161,7 +159,6 @@ class Block:
 
     def get(self) -> np.ndarray:
         if self.n:
-            t0 = time.perf_counter()
             try:
                 self._get(self.instance.fmu.component, self.vr, self.n, self.buf)
             except FMICallException as e:
@@ -170,14 +167,11 @@ class Block:
                 buf, vals = self.buf, self.values
                 for j, a, b in self._conv:
                     vals[j] = a * buf[j] + b
-            if self.timed:
-                self.instance.io_s += time.perf_counter() - t0
         return self.values
 
     def set(self, values=None) -> None:
         """Send `values` (or what is in `values` already) to the FMU."""
         if self.n:
-            t0 = time.perf_counter()
             if values is not None:
                 self.values[:] = values
             if self.converted:  # theirs = (ours - shift) / scale
@@ -188,7 +182,6 @@ class Block:
                 self._set(self.instance.fmu.component, self.vr, self.n, self.buf)
             except FMICallException as e:
                 raise FmuCallError(self.instance, e.function, e.status) from None
-            self.instance.io_s += time.perf_counter() - t0
 
 
 class Instance:
@@ -202,8 +195,6 @@ class Instance:
         self.vars = dict(binding.vars) if binding is not None else {v.name: v for v in md.modelVariables}
         self.messages: deque[str] = deque(maxlen=100)
         self.warnings: list[str] = []
-        self.step_s = 0.0  # wall time inside doStep
-        self.io_s = 0.0  # wall time inside get/set
         self.token = next(_TOKENS)
         self._instantiated = False
         self._load(unzipdir)
@@ -267,16 +258,9 @@ class Instance:
         else:
             self.fmu.setString(vr, [str(value)])
 
-    def do_step(self, t: float, h: float) -> None:
-        t0 = time.perf_counter()
-        try:
-            self.fmu.fmi2DoStep(self.fmu.component, t, h, 1)
-        except FMICallException as e:
-            raise FmuCallError(self, e.function, e.status) from None
-        self.step_s += time.perf_counter() - t0
 
-    def block(self, names: list[str], kind: str = "Real", timed: bool = True) -> Block:
-        return Block(self, names, kind, timed)
+    def block(self, names: list[str], kind: str = "Real") -> Block:
+        return Block(self, names, kind)
 
     def unit(self, name: str) -> str:
         v = self.vars[name]
@@ -309,8 +293,6 @@ class Instance3(Instance):
         self.fmu = FMU3Slave(guid=md.guid, unzipDirectory=unzipdir, modelIdentifier=md.coSimulation.modelIdentifier,
                              instanceName=self.role)
         self._stop_time = None
-        self._flags = [fmi3Boolean() for _ in range(3)] + [fmi3Float64()]
-        self._refs = [ctypes.byref(f) for f in self._flags]
 
     def instantiate(self) -> None:
         """fmi3InstantiateCoSimulation with logging off, no event mode, no early return."""
@@ -339,16 +321,6 @@ class Instance3(Instance):
         else:
             self.fmu.setString(vr, [str(value)])
 
-    def do_step(self, t: float, h: float) -> None:
-        t0 = time.perf_counter()
-        try:
-            self.fmu.fmi3DoStep(self.fmu.component, t, h, True, *self._refs)
-        except FMICallException as e:
-            raise FmuCallError(self, e.function, e.status) from None
-        if self._flags[1].value:  # terminateSimulation: the FMU cannot go on
-            self.log(3, "", f"fmi3DoStep asked to terminate the simulation at t = {t + h:.6g} s")
-            raise FmuCallError(self, "fmi3DoStep", 3)
-        self.step_s += time.perf_counter() - t0
 
     def _free_instance(self) -> None:
         self.fmu.fmi3FreeInstance(self.fmu.component)
