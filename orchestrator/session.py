@@ -258,6 +258,11 @@ class Instance:
         else:
             self.fmu.setString(vr, [str(value)])
 
+    def do_step(self, t: float, h: float) -> None:
+        try:
+            self.fmu.fmi2DoStep(self.fmu.component, t, h, 1)
+        except FMICallException as e:
+            raise FmuCallError(self, e.function, e.status) from None
 
     def block(self, names: list[str], kind: str = "Real") -> Block:
         return Block(self, names, kind)
@@ -293,6 +298,8 @@ class Instance3(Instance):
         self.fmu = FMU3Slave(guid=md.guid, unzipDirectory=unzipdir, modelIdentifier=md.coSimulation.modelIdentifier,
                              instanceName=self.role)
         self._stop_time = None
+        self._flags = [fmi3Boolean() for _ in range(3)] + [fmi3Float64()]
+        self._refs = [ctypes.byref(f) for f in self._flags]
 
     def instantiate(self) -> None:
         """fmi3InstantiateCoSimulation with logging off, no event mode, no early return."""
@@ -321,6 +328,14 @@ class Instance3(Instance):
         else:
             self.fmu.setString(vr, [str(value)])
 
+    def do_step(self, t: float, h: float) -> None:
+        try:
+            self.fmu.fmi3DoStep(self.fmu.component, t, h, True, *self._refs)
+        except FMICallException as e:
+            raise FmuCallError(self, e.function, e.status) from None
+        if self._flags[1].value:  # terminateSimulation: the FMU cannot go on
+            self.log(3, "", f"fmi3DoStep asked to terminate the simulation at t = {t + h:.6g} s")
+            raise FmuCallError(self, "fmi3DoStep", 3)
 
     def _free_instance(self) -> None:
         self.fmu.fmi3FreeInstance(self.fmu.component)
