@@ -6,11 +6,11 @@ Systems (the shipped `default` scenario, native catenary, 300 km/h, 0.5 ms):
 - `their SI`: the third-party pythonfmu pantograph of tests/foreign_fmus.py (other names, SI
   units: the map renames only, so every loop takes the unconverted path);
 - `their kN`: the same slave in kN, mm, mm/s, km/h with offset and sign (converted in every loop);
-- `FMI 3.0 catenary`: the native catenary's FMI 3.0 build, renamed, with our pantograph (the fast
-  loop calls its fmi3 functions by address).
+- `FMI 3.0 catenary`: the native catenary's FMI 3.0 build, renamed, with our pantograph (the loop
+  calls its fmi3 functions by address).
 
-Each loop (master without recording, fast loop without writing) runs every system `--repeat`
-times, interleaved; the table gives the median us/step and its ratio to the 0.5 ms step. The
+The master, recording every port and a study's columns, runs every system `--repeat` times,
+interleaved; the table gives the median us/step and its ratio to the 0.5 ms step. The
 conversion's own cost is `their kN` minus `their SI`.
 
     python benchmarks/bench_portmap.py [--seconds 2] [--repeat 3]
@@ -29,7 +29,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 from foreign_fmus import NOMINAL_MM, renamed_fmi3, their_pantograph  # noqa: E402
 
-from orchestrator import fastloop, master, portmap, scenario  # noqa: E402
+from orchestrator import master, portmap, scenario  # noqa: E402
 from orchestrator.run import ensure_fmus  # noqa: E402
 
 MAP_KN = {"strip[1].force": "F_contact", "strip[1].z_wire": {"name": "wire_height", "offset": -NOMINAL_MM / 1000},
@@ -75,11 +75,9 @@ def main() -> None:
         times: dict[tuple[str, str], list[float]] = {}
         for _ in range(args.repeat):
             for label, sc in scs.items():
-                rep = master.run(sc, fmus, progress=False)
-                times.setdefault((label, "master"), []).append(rep.wall_s / rep.steps)
-                rep = fastloop.run(sc, fmus)
-                loop = "fast" if isinstance(rep, fastloop.FastRun) else "fast -> master"
-                times.setdefault((label, loop), []).append(rep.wall_s / rep.steps)
+                for record in master.RECORDS:
+                    rep = master.run(sc, fmus, out=Path(d) / "run", progress=False, overwrite=True, record=record)
+                    times.setdefault((label, f"record {record}"), []).append(rep.wall_s / rep.steps)
     print(f"{'system':<20} {'loop':<16} {'us/step':>9} {'/ 0.5 ms':>9}")
     for (label, loop), ts in times.items():
         us = 1e6 * statistics.median(ts)
