@@ -105,13 +105,20 @@ def rest_force(sc: Scenario, fmus: dict[str, Path]) -> float:
     alone on a wire at rest, as the master initialises it. The master starts the rig before the
     pantograph, so the rig's cells are given it (`start_force`) to start loaded."""
     ns = int(sc.pantographs[0].n_strips)
+    role, path = schema.role("pantograph", 1), _pantograph_path(sc, fmus)
     params = {"extrapolate_wire": sc.coupling == "jacobi", **sc.pantograph_fmu_parameters(1)}
+    inputs = {"speed": sc.speed, **{ports.strip(s, w): 0.0 for s in range(1, ns + 1) for w in ("z_wire", "vz_wire")}}
+    try:
+        binding = master.port_bindings({role: path}, sc, []).get(role)  # another tool's FMU: by its port map
+    except master.MasterError as e:
+        raise HilError(str(e)) from None
     with Session() as session:
-        pan = session.open("pantograph", _pantograph_path(sc, fmus))
-        _start(pan, params, {"speed": sc.speed, **{ports.strip(s, w): 0.0 for s in range(1, ns + 1)
-                                                  for w in ("z_wire", "vz_wire")}}, sc.step_s, sc.n_steps)
+        pan = session.open(role, path, binding)
+        if binding is not None:
+            params = master.bound_parameters(pan, params, sc, None)
+        _start(pan, params, {k: v for k, v in inputs.items() if k in pan.vars}, sc.step_s, sc.n_steps)
         try:
-            f = pan.fmu.getReal([pan.vars[ports.strip(s, "force")].valueReference for s in range(1, ns + 1)])
+            f = pan.block([ports.strip(s, "force") for s in range(1, ns + 1)]).get()
         except FMICallException as e:
             raise _failed(pan, e) from None
     return float(np.mean(f))
@@ -222,11 +229,11 @@ def couple(sc: Scenario, fmus: dict[str, Path], rig: dict | None = None, out: Pa
 def _start(inst, params: dict, inputs: dict, h: float, n_steps: int) -> None:
     try:
         inst.instantiate()
-        inst.fmu.setupExperiment(startTime=0.0, stopTime=n_steps * h)
+        inst.setup(n_steps * h)
         inst.set_values({k: v for k, v in params.items() if k in inst.vars})
         inst.set_values(inputs)
-        inst.fmu.enterInitializationMode()
-        inst.fmu.exitInitializationMode()
+        inst.enter_initialization()
+        inst.exit_initialization()
     except FMICallException as e:
         raise HilError(f"{inst.role} ({inst.path.name}): {e.function} failed during initialisation"
                        + (": " + " | ".join(list(inst.messages)[-3:]) if inst.messages else "")) from None

@@ -209,14 +209,14 @@ def _open(session: Session, paths: dict[str, Path], params: dict[str, dict], sc:
     """Load every FMU and check its ports and the scenario's parameters, before any is instantiated.
     A catenary or pantograph with a port map (or of FMI 3.0) is bound to our ports first
     (orchestrator.portmap), every failure one line, before any FMU is loaded."""
-    bindings = _bindings(paths, sc, notes if notes is not None else [])
+    bindings = port_bindings(paths, sc, notes if notes is not None else [])
     try:
         insts = {role: session.open(role, path, bindings.get(role)) for role, path in paths.items()}
     except SessionError as e:
         raise MasterError(str(e)) from None
     for role, inst in insts.items():
         if role in bindings:
-            params[role] = _bound_parameters(inst, params[role], sc, notes)
+            params[role] = bound_parameters(inst, params[role], sc, notes)
         elif role == "catenary" or role.startswith("pantograph"):  # an inserted FMU has ports of its own
             _check_ports(inst, ports.catenary_ports() if role == "catenary" else ports.pantograph_ports())
         if role == "catenary":
@@ -225,7 +225,7 @@ def _open(session: Session, paths: dict[str, Path], params: dict[str, dict], sc:
     return insts
 
 
-def _bindings(paths: dict[str, Path], sc: Scenario | None, notes: list) -> dict:
+def port_bindings(paths: dict[str, Path], sc: Scenario | None, notes: list) -> dict:
     """{role: portmap.Binding} of the catenary and pantographs that have a port map or are FMI 3.0."""
     out, errors = {}, []
     for role, path in paths.items():
@@ -249,7 +249,7 @@ def _bindings(paths: dict[str, Path], sc: Scenario | None, notes: list) -> dict:
     return out
 
 
-def _bound_parameters(inst: Instance, params: dict, sc: Scenario, notes: list | None) -> dict:
+def bound_parameters(inst: Instance, params: dict, sc: Scenario, notes: list | None) -> dict:
     """The parameters of a bound FMU: the master's own settings of our ports (preset, step, n_strips,
     line, ...) where the FMU has that port, mapped or by our name, else left out (said in the notes);
     every [*.parameters] entry by the FMU's own name, checked as for any FMU."""
@@ -407,7 +407,7 @@ class _System:
         params = _parameters(sc)
         given = {r: {**params.get(r, {}), **plan.constants.get(r, {})} for r in plan.order}
         insts = _open(session, {r: paths[r] for r in plan.order}, given, sc, notes)
-        # a bound FMU gets only the master's settings it has a port for (_bound_parameters)
+        # a bound FMU gets only the master's settings it has a port for (bound_parameters)
         params = {r: {k: v for k, v in p.items() if insts[r].binding is None or k in given[r]}
                   for r, p in params.items()}
         exchange = Exchange(plan, insts)
