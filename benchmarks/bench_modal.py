@@ -23,7 +23,7 @@ import numpy as np
 
 from fmus.catenary_modal.assembly import assemble, stability_bound
 from fmus.catenary_modal.model import ModalCatenary, kernels
-from fmus.catenary_modal.parameters import PRESETS, ModalParameters
+from fmus.catenary_modal.parameters import MAX_MODES, PRESETS, ModalParameters
 
 BUDGET = 0.5e-3  # s
 V = 300 / 3.6
@@ -169,6 +169,8 @@ def main() -> None:
     for n_spans in (3, 5):
         for n in sizes:
             nc = int(round(n * 115 / 190))
+            if max(nc, n - nc) > MAX_MODES:
+                continue  # beyond what the model takes (parameters.MAX_MODES per wire)
             p = ModalParameters.preset("3s-75-115", n_spans=n_spans, n_modes_contact=nc, n_modes_messenger=n - nc)
             m = model_for(p)
             steps = max(200, int(n_steps * 190 / n))
