@@ -3,7 +3,10 @@ contact wire and the Newmark step with nonlinear droppers (bilinear with slack, 
 piecewise-linear force-elongation law).
 
 Arrays and scalars only; imports only numpy, numba and math (loaded through
-fmus/common/numba_cache.py so the compiled cache survives fresh FMU unpacking).
+fmus/common/numba_cache.py so the compiled cache survives fresh FMU unpacking). Plain double
+arithmetic, no fastmath (no reassociation, no fused multiply-add): a fresh and a cached compile, and
+a compile for any x86-64 CPU (NUMBA_CPU_NAME=generic or the host), step the same bits, and so does
+the C port of the window's step (fmus/catenary_fe_window/native, -ffp-contract=off).
 
 Step (Newmark, Bathe's constants a0..a5), for the dynamics linearised about the static design:
     K_eff u' = f' + M (a0 u + a2 v + a3 a) + C (a1 u + a4 v + a5 a) + B g(u')
@@ -44,7 +47,7 @@ def band_cho_solve(L, b):
         b[j] = s / L[0, j]
 
 
-@njit(cache=True, fastmath=True)
+@njit(cache=True)
 def newmark_rhs(M_band, KwB_band, c_diag, p, q, y):
     """y = M p + (beta K_wires) q + diag(c_diag) q for symmetric band matrices (lower storage), in one
     pass per diagonal; each inner loop writes y at a single offset, so it vectorises."""
@@ -220,7 +223,7 @@ def dropper_correction(uL, drop_c, drop_m, T0, e0, kj, eb, Fb, ks, seg0, Z, z_lo
     return it_used
 
 
-@njit(cache=True, fastmath=True)  # inputs are checked finite before the call
+@njit(cache=True)
 def advance(n_steps, a, u, v, acc, M_band, KwB_band, c_diag, alpha, chol_R, chol_C, chol_invd,
             xn, dw, dt_, x_contact, dx_step, forces,
             drop_c, drop_m, T0, e0, kj, eb, Fb, ks, seg0, Z, z_lo, z_hi, G, seg, max_it,
