@@ -24,7 +24,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 
 from ..line import GRAVITY, Line, LineError
 from .droppers import DropperLaw
@@ -175,6 +174,24 @@ class Statics:
     messenger_support_force: np.ndarray  # N, upward static force on the messenger at each support
 
 
+def spd_solve(A: sp.spmatrix, b: np.ndarray) -> np.ndarray:
+    """Solve A x = b for a symmetric positive definite band matrix with the FE kernels' banded
+    Cholesky (plain double arithmetic, the same bits on every CPU and BLAS)."""
+    from .kernels_loader import kernels
+
+    k = kernels()
+    A = A.tocoo()
+    low = A.row >= A.col
+    ab = np.zeros((int(np.max(A.row[low] - A.col[low], initial=0)) + 1, A.shape[0]))
+    np.add.at(ab, (A.row[low] - A.col[low], A.col[low]), A.data[low])
+    bad = k.band_cholesky(ab)
+    if bad >= 0:
+        raise LineError(f"the static stiffness matrix is not positive definite (pivot {bad}): a wire is not held")
+    x = np.array(b, dtype=float)
+    k.band_cho_solve(ab, x)
+    return x
+
+
 def _prescribed_solve(K: sp.csc_matrix, f: np.ndarray, fixed: np.ndarray, values: np.ndarray):
     """Solve K u = f + r with u[fixed] = values and reactions r only on the fixed dofs."""
     n = K.shape[0]
@@ -184,7 +201,7 @@ def _prescribed_solve(K: sp.csc_matrix, f: np.ndarray, fixed: np.ndarray, values
     u = np.zeros(n)
     u[fixed] = values
     rhs = f[fr] - K[fr][:, fixed] @ values
-    u[fr] = spla.spsolve(K[fr][:, fr].tocsc(), rhs)
+    u[fr] = spd_solve(K[fr][:, fr], rhs)
     reaction = K @ u - f
     return u, reaction[fixed]
 
@@ -271,7 +288,7 @@ def _installed_statics(line: Line, mesh: Mesh, Kc, fc, Km, fm, uc, um, length, l
         kt = np.where(seg >= 0, law.tangent(np.maximum(seg, 0)), 0.0)
         r = K @ u - f - B @ law.force(e)
         J = (K + B @ sp.diags(kt) @ B.T).tocsr()
-        u[free] -= spla.spsolve(J[free][:, free].tocsc(), r[free])
+        u[free] -= spd_solve(J[free][:, free], r[free])
     else:
         raise LineError(f"line {line.name!r}: the static equilibrium with the dropper length errors "
                         f"(dropper_height_error_std = {line.dropper_height_error_std} m) did not converge")

@@ -29,8 +29,33 @@ TINY = 1e-100  # below this a state value is flushed to zero (subnormal guard)
 
 
 @njit(cache=True)
+def band_cholesky(ab):
+    """Lower banded Cholesky factor of the symmetric matrix in LAPACK lower band storage
+    (ab[i, j] = A[j + i, j]), in place, as scipy.linalg.cholesky_banded(ab, lower=True) but in plain
+    double arithmetic in a fixed order (LAPACK's result depends on the BLAS kernels of the CPU).
+    Returns -1, or the first column whose pivot is not positive (the matrix is not positive definite)."""
+    u1, n = ab.shape
+    for j in range(n):
+        d = ab[0, j]
+        for k in range(max(0, j - u1 + 1), j):
+            d -= ab[j - k, k] * ab[j - k, k]
+        if not d > 0.0:
+            return j
+        ljj = np.sqrt(d)
+        ab[0, j] = ljj
+        for i in range(1, u1):
+            if j + i >= n:
+                break
+            s = ab[i, j]
+            for k in range(max(0, j + i - u1 + 1), j):
+                s -= ab[j + i - k, k] * ab[j - k, k]
+            ab[i, j] = s / ljj
+    return -1
+
+
+@njit(cache=True)
 def band_cho_solve(L, b):
-    """Solve (L L^T) x = b in place; L lower banded Cholesky factor (scipy.linalg.cholesky_banded, lower=True).
+    """Solve (L L^T) x = b in place; L lower banded Cholesky factor (band_cholesky).
     Reference version for any bandwidth (used at assembly); the step uses band5_solve."""
     u1, n = L.shape
     for j in range(n):
