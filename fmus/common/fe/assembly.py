@@ -24,6 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
+import scipy.sparse.linalg as spla
 
 from ..line import GRAVITY, Line, LineError
 from .droppers import DropperLaw
@@ -174,15 +175,24 @@ class Statics:
     messenger_support_force: np.ndarray  # N, upward static force on the messenger at each support
 
 
+# the widest band spd_solve factors itself: a line's mesh has a half-bandwidth of a few dofs; a
+# route's wire network (sections, stitch wires) couples dofs far apart and goes to SuperLU
+MAX_OWN_BAND = 64
+
+
 def spd_solve(A: sp.spmatrix, b: np.ndarray) -> np.ndarray:
     """Solve A x = b for a symmetric positive definite band matrix with the FE kernels' banded
-    Cholesky (plain double arithmetic, the same bits on every CPU and BLAS)."""
+    Cholesky (plain double arithmetic, the same bits on every CPU and BLAS); a wider band than
+    MAX_OWN_BAND with SuperLU (whose last bits depend on the BLAS kernels the CPU selects)."""
     from .kernels_loader import kernels
 
-    k = kernels()
     A = A.tocoo()
     low = A.row >= A.col
-    ab = np.zeros((int(np.max(A.row[low] - A.col[low], initial=0)) + 1, A.shape[0]))
+    band = int(np.max(A.row[low] - A.col[low], initial=0))
+    if band > MAX_OWN_BAND:
+        return spla.spsolve(A.tocsc(), b)
+    k = kernels()
+    ab = np.zeros((band + 1, A.shape[0]))
     np.add.at(ab, (A.row[low] - A.col[low], A.col[low]), A.data[low])
     bad = k.band_cholesky(ab)
     if bad >= 0:
