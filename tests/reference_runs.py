@@ -2,8 +2,9 @@
 and what a run is compared by.
 
 A run is reproduced on another machine only up to its last bits: numba compiles for the host CPU
-(a fresh and a cached compile may differ), the FE kernels use fastmath, BLAS/LAPACK pick kernels
-by CPU. Every such difference is a round-off perturbation, so the reference carries, with the
+(the FE kernels and the FE static solve use plain double arithmetic, which gave the same bits for a
+fresh and a cached compile, NUMBA_CPU_NAME=generic and three OpenBLAS core types on one machine),
+and BLAS/LAPACK pick their kernels by CPU in the modal assembly and the eigensolvers. Every such difference is a round-off perturbation, so the reference carries, with the
 record, the spread of the same run perturbed at round-off level (orchestrator.run.perturbed:
 SPREAD_REPEATS repeats, 1 to 4 ulps in the start position and the speed): the tolerance of each
 column and statistic is the largest deviation of a repeat from the nominal run, measured when the
