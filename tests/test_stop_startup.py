@@ -19,6 +19,10 @@ from fmus import build
 from orchestrator import results
 
 
+X_END = 114.0 + 200 * 57.0  # m: 200 spans of c270 at 300 km/h, 273,600 steps
+N_STEPS = round((X_END - 114.0) / (300.0 / 3.6) / 0.5e-3)
+
+
 @pytest.fixture(scope="module")
 def scenario(tmp_path_factory):
     d = tmp_path_factory.mktemp("stop")
@@ -37,8 +41,8 @@ fmu = "{fmus['pantograph_lumped']}"
 [run]
 speed_kmh = 300.0
 x_start_m = 114.0
-x_end_m = 684.0
-""")  # 13,680 steps: a lost signal lets the run complete
+x_end_m = {X_END}
+""")  # the modal window runs past the section: long enough that a lost signal lets it run on for seconds
     return toml
 
 
@@ -82,7 +86,7 @@ def test_sigint_during_start_up_stops_the_run_before_it_steps(scenario, tmp_path
     meta = results.read_meta(out)
     assert meta["status"] == "interrupted" and "SIGINT (Ctrl-C)" in meta["reason"], meta  # never "running"
     steps = meta["stopped_at"]["step"]
-    assert steps < 13680 and len(results.read(out)) == meta["rows"] == steps + 1
+    assert steps < N_STEPS and len(results.read(out)) == meta["rows"] == steps + 1
     if steps == 0:  # received before stepping: the run says so, in run.json and in one line on stderr
         assert "received while the FMUs started, before step 0" in meta["reason"]
         assert sum("run interrupted: interrupted by SIGINT (Ctrl-C), received while the FMUs started" in line
