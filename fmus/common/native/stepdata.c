@@ -168,6 +168,16 @@ const SdArray *CFG_PREFIX(sd_get)(const StepData *sd, const char *name, char dty
     return NULL;
 }
 
+const void *CFG_PREFIX(sd_data)(const StepData *sd, const char *name, char dtype, int ndim, int64_t n0, int64_t n1,
+                                char *err, size_t errlen) {
+    int64_t want[2];
+    const SdArray *a;
+    want[0] = n0;
+    want[1] = n1;
+    a = CFG_PREFIX(sd_get)(sd, name, dtype, ndim, want, err, errlen);
+    return a ? a->data : NULL;
+}
+
 int CFG_PREFIX(sd_real)(const StepData *sd, const char *name, double *out, char *err, size_t errlen) {
     const SdArray *a = CFG_PREFIX(sd_get)(sd, name, 'f', 0, NULL, err, errlen);
     if (!a) return -1;

@@ -49,6 +49,9 @@ int CFG_PREFIX(sd_load)(StepData *sd, const char *path, SdAlloc alloc, void *env
 const SdArray *CFG_PREFIX(sd_get)(const StepData *sd, const char *name, char dtype, int ndim, const int64_t *want,
                                   char *err, size_t errlen);
 /* Scalars and NUL-terminated text: 0, or -1 and err. */
+/* the data of array `name` of dtype ('f' double, 'i' int64) and shape (n0) or (n0, n1) by ndim 1 or 2 */
+const void *CFG_PREFIX(sd_data)(const StepData *sd, const char *name, char dtype, int ndim, int64_t n0, int64_t n1,
+                                char *err, size_t errlen);
 int CFG_PREFIX(sd_real)(const StepData *sd, const char *name, double *out, char *err, size_t errlen);
 int CFG_PREFIX(sd_count)(const StepData *sd, const char *name, long lo, long hi, int *out, char *err, size_t errlen);
 const char *CFG_PREFIX(sd_text)(const StepData *sd, const char *name, char *err, size_t errlen);

@@ -26,15 +26,7 @@ static const char *CONFIG_TAGS[4] = {"c0:", "c1:", "c2:", "c3:"};
 
 static size_t round8(size_t n) { return (n + 7u) / 8u * 8u; }
 
-static const void *sd_array(const StepData *sd, const char *name, char dtype, int ndim, int64_t n0, int64_t n1,
-                            char *err, size_t errlen) {
-    int64_t want[2];
-    const SdArray *a;
-    want[0] = n0;
-    want[1] = n1;
-    a = CFG_PREFIX(sd_get)(sd, name, dtype, ndim, want, err, errlen);
-    return a ? a->data : NULL;
-}
+#define sd_array CFG_PREFIX(sd_data)
 
 static int sd_int(const StepData *sd, const char *name, long lo, long hi, int64_t *out, char *err, size_t errlen) {
     int v;

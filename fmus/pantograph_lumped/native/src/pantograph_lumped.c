@@ -8,15 +8,8 @@
 
 #define SD_REAL(name, out) CFG_PREFIX(sd_real)(sd, name, out, err, errlen)
 
-static const double *sd_array(const StepData *sd, const char *name, int ndim, int64_t n0, int64_t n1, char *err,
-                              size_t errlen) {
-    int64_t want[2];
-    const SdArray *a;
-    want[0] = n0;
-    want[1] = n1;
-    a = CFG_PREFIX(sd_get)(sd, name, 'f', ndim, want, err, errlen);
-    return a ? (const double *)a->data : NULL;
-}
+#define sd_array(sd, name, ndim, n0, n1, err, errlen) \
+    ((const double *)CFG_PREFIX(sd_data)(sd, name, 'f', ndim, n0, n1, err, errlen))
 
 static int copy_per_strip(const StepData *sd, const char *name, double *out, char *err, size_t errlen) {
     const double *a = sd_array(sd, name, 1, PL_MAX_STRIPS, 0, err, errlen);
