@@ -260,3 +260,23 @@ def test_doubles_are_valid_fmus():
     for name in SOURCES:
         problems = validate_fmu(str(build(name)))
         assert problems == [], (name, problems)
+
+
+def long_scenario(tmp_path) -> Path:
+    """A scenario of the doubles of 60 s (120,000 steps, 833 m on c270): long enough that a signal or
+    a full disk arrives while it steps."""
+    toml = tmp_path / "long.toml"
+    toml.write_text(f"""
+name = "long"
+[catenary]
+model = "modal"
+fmu = "{build('spring_wire')}"
+[[pantograph]]
+preset = "test"
+fmu = "{build('spring_pantograph')}"
+[run]
+speed_kmh = 50.0
+x_start_m = 100.0
+duration_s = 60.0
+""")
+    return toml

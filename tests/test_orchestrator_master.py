@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from orchestrator import coupling, master, results, scenario, session, stats
-from test_orchestrator_doubles import build
+from test_orchestrator_doubles import build, long_scenario
 
 F0 = 120.0  # the spring pantograph's uplift (N)
 
@@ -245,20 +245,7 @@ def test_nan_half_way_stops_and_keeps_results(tmp_path):
 
 
 def _long_run(tmp_path, out, *extra):
-    toml = tmp_path / "long.toml"
-    toml.write_text(f"""
-name = "long"
-[catenary]
-model = "modal"
-fmu = "{build('spring_wire')}"
-[[pantograph]]
-preset = "test"
-fmu = "{build('spring_pantograph')}"
-[run]
-speed_kmh = 50.0
-x_start_m = 100.0
-duration_s = 60.0
-""")  # 833 m: the run stays on the line (c270, 20 spans of 57 m)
+    toml = long_scenario(tmp_path)
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     return subprocess.Popen([sys.executable, "-m", "orchestrator.cli", "run", str(toml), "--out", str(out),
                              "--no-plots", *extra], stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env, text=True)

@@ -14,27 +14,13 @@ from pathlib import Path
 import pytest
 
 from orchestrator import results
-from test_orchestrator_doubles import build
+from test_orchestrator_doubles import long_scenario
 
 sys.path.insert(0, str(Path(__file__).parent))
 
 
 def _scenario(tmp_path) -> Path:
-    toml = tmp_path / "long.toml"
-    toml.write_text(f"""
-name = "long"
-[catenary]
-model = "modal"
-fmu = "{build('spring_wire')}"
-[[pantograph]]
-preset = "test"
-fmu = "{build('spring_pantograph')}"
-[run]
-speed_kmh = 50.0
-x_start_m = 100.0
-duration_s = 60.0
-""")  # 120,000 steps: megabytes of record, far more than the space given
-    return toml
+    return long_scenario(tmp_path)  # 120,000 steps: megabytes of record, far more than the space given
 
 
 def _left(out: Path) -> set[str]:
