@@ -10,10 +10,10 @@ with `signals` empty, steps without reading (for timing).
 
 `simulate()` runs the standalone `ecos` command-line binary that the ecospy wheel ships instead: a
 process without Python, which loads the FMUs itself (an SSP of Python-free FMUs only: `export-ssp
---native`). Its CSV prints every real with 6 decimals (std::to_string); `probe()` adds connections
-that scale chosen outputs by PROBE_SCALE (a power of two: exact in binary) into unused inputs, whose
-CSV columns then hold those outputs to 5e-7 / PROBE_SCALE of their unit. The scale is bounded by
-the input's own range: a native catenary refuses a contact force beyond ports.MAX_CONTACT_FORCE.
+--native`). Its CSV prints every real with 6 decimals (std::to_string; its CSV config selects
+variables and a decimation, not digits) and every integer exactly; `with_components()` adds
+components and connections to an SSP, so that a measuring FMU of the caller's (one that outputs a
+difference to a reference, scaled up) reads a value there to more digits than the CSV prints.
 """
 
 from __future__ import annotations
@@ -55,12 +55,6 @@ def environment() -> dict:
     return env
 
 
-# the probes' factor: a power of two, so scaling and unscaling are exact; 8 x a contact force below
-# 625 N stays inside the 5 kN a native catenary accepts on its contact inputs
-PROBE_SCALE = 2.0**3
-PROBE_RESOLUTION = 5e-7 / PROBE_SCALE  # the CSV's half last digit, in the probed output's unit
-
-
 def standalone_binary(folder: Path) -> Path:
     """An executable copy, in `folder`, of the `ecos` binary of the ecospy wheel (the wheel does not
     keep its executable bit). Found without importing ecospy, whose import needs oneTBB loaded."""
@@ -99,7 +93,7 @@ def simulate(exe: Path, ssp_path: Path, step_s: float, n_steps: int, parameter_s
 
 
 def read_csv(path: Path) -> dict[str, np.ndarray]:
-    """The real columns of an Ecos CSV, by `instance::variable` (and `time`)."""
+    """The real and integer columns of an Ecos CSV, by `instance::variable` (and `time`)."""
     with open(path, newline="") as f:
         rows = list(csv.reader(f, skipinitialspace=True))
     head, body = rows[0], rows[1:]
@@ -107,26 +101,35 @@ def read_csv(path: Path) -> dict[str, np.ndarray]:
     for i, h in enumerate(head):
         if h.endswith("[REAL]"):
             out[h[:-len("[REAL]")]] = np.array([float(r[i]) for r in body])
+        elif h.endswith("[INT]"):
+            out[h[:-len("[INT]")]] = np.array([int(r[i]) for r in body])
     return out
 
 
-def probe(ssp_path: Path, out: Path, probes: list[tuple[str, str, str, str]]) -> Path:
-    """A copy of an SSP from orchestrator.ssp with, per (element, output, element, unused input), a
-    connection that carries the output times PROBE_SCALE into that input."""
+def with_components(ssp_path: Path, out: Path, components: list[tuple[str, Path]],
+                    connections: list[tuple[str, str, str, str]]) -> Path:
+    """A copy of an SSP from orchestrator.ssp with more components (instance name, FMU file: its
+    inputs and outputs as connectors, no parameter set) and more plain connections (start element,
+    output, end element, input)."""
     import zipfile
+    from fmpy import read_model_description
     with zipfile.ZipFile(ssp_path) as z:
         files = {n: z.read(n) for n in z.namelist()}
     ssd = files["SystemStructure.ssd"].decode()
-    for a, ac, b, bc in probes:
-        head = re.search(rf'<ssd:Component name="{re.escape(b)}"[^>]*>\s*<ssd:Connectors>', ssd)
-        if head is None:
-            raise EcosError(f"probe: no component {b!r} in {ssp_path}")
-        ssd = (ssd[:head.end()] + f'\n          <ssd:Connector name="{bc}" kind="input"><ssc:Real/></ssd:Connector>'
-               + ssd[head.end():])
-        ssd = ssd.replace("    </ssd:Connections>",
-                          f'      <ssd:Connection startElement="{a}" startConnector="{ac}" endElement="{b}" '
-                          f'endConnector="{bc}"><ssc:LinearTransformation factor="{PROBE_SCALE!r}" offset="0.0"/>'
-                          "</ssd:Connection>\n    </ssd:Connections>")
+    elements = []
+    for name, fmu in components:
+        md = read_model_description(str(fmu))
+        resource = f"resources/{name}_{Path(fmu).name}"
+        files[resource] = Path(fmu).read_bytes()
+        conns = "".join(f'\n          <ssd:Connector name="{v.name}" kind="{v.causality}"><ssc:{v.type}/></ssd:Connector>'
+                        for v in md.modelVariables if v.causality in ("input", "output"))
+        elements.append(f'      <ssd:Component name="{name}" type="application/x-fmu-sharedlibrary" '
+                        f'source="{resource}">\n        <ssd:Connectors>{conns}\n        </ssd:Connectors>\n'
+                        "      </ssd:Component>\n")
+    ssd = ssd.replace("    </ssd:Elements>", "".join(elements) + "    </ssd:Elements>", 1)
+    ssd = ssd.replace("    </ssd:Connections>", "".join(
+        f'      <ssd:Connection startElement="{a}" startConnector="{ac}" endElement="{b}" endConnector="{bc}"/>\n'
+        for a, ac, b, bc in connections) + "    </ssd:Connections>", 1)
     files["SystemStructure.ssd"] = ssd.encode()
     with zipfile.ZipFile(out, "w", zipfile.ZIP_DEFLATED) as z:
         for n, data in files.items():
