@@ -52,8 +52,8 @@ from pathlib import Path
 import numpy as np
 
 from . import stats
-from .hil_coupling import (RIG_FMU, HilError, Record, catenary_alone, check_rig, check_sample_rate, couple,
-                           pantograph_on_rig)
+from .hil_coupling import (RIG_FMU, HilError, Record, catenary_alone, check_pantograph, check_rig, check_sample_rate,
+                           couple, pantograph_on_rig)
 from .scenario import Scenario, ScenarioError, check, check_out, load
 
 CASES = ("ideal", "uncompensated", "compensated")
@@ -218,6 +218,7 @@ def study(sc: Scenario, fmus: dict[str, Path], rig: dict | None = None, extra: d
         raise HilError(f"rig parameter(s) {bad} are set by the case (uncompensated / compensated); remove them")
     check_rig(fmus, rig)
     check_sample_rate(sc, rig)
+    check_pantograph(sc, fmus)
     cases = {"uncompensated": {c: False for c in COMPENSATION}, "compensated": {c: True for c in COMPENSATION}}
     if each:
         cases.update({f"{c.replace('_', ' ')} alone": {d: d == c for d in COMPENSATION} for c in COMPENSATION})
@@ -283,6 +284,7 @@ def open_loop(sc: Scenario, fmus: dict[str, Path], rig: dict | None, iterations:
     wire is played again. Each iteration's Table 4 row (% to the ideal coupling)."""
     if int(sc.pantographs[0].n_strips) != 1:
         raise HilError("--open-loop plays one recorded wire: give the pantograph one strip")
+    check_pantograph(sc, fmus)
     first = couple(sc, fmus, None)
     # the numerical run's wire, as the catenary reported it after each step
     force = first.force_catenary

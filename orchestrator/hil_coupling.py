@@ -155,11 +155,22 @@ def with_rig(sc: Scenario, fmus: dict[str, Path], rig: dict) -> tuple[Plan, dict
     """The plan and FMU files of master.run for `sc` with the rig (parameters `rig`) between the
     catenary and pantograph 1; `fmus` holds the rig FMU under its FMU name."""
     check_sample_rate(sc, rig)
-    pan_md = read_model_description(str(_pantograph_path(sc, fmus)))
     if "start_force" not in rig:
         rig = {**rig, "start_force": rest_force(sc, fmus)}
-    plan = rig_plan(sc, rig, {v.name for v in pan_md.modelVariables if v.causality == "input"})
+    plan = rig_plan(sc, rig, {n for n, v in _pantograph_vars(sc, fmus).items() if v.causality == "input"})
     return plan, {**fmus, RIG: Path(fmus[RIG_FMU])}
+
+
+def _pantograph_vars(sc: Scenario, fmus: dict[str, Path]) -> dict:
+    """Pantograph 1's variables by the master's names: ours where a port map binds them."""
+    path, role = _pantograph_path(sc, fmus), schema.role("pantograph", 1)
+    try:
+        binding = master.port_bindings({role: path}, sc, []).get(role)
+    except master.MasterError as e:
+        raise HilError(str(e)) from None
+    if binding is not None:
+        return binding.vars
+    return {v.name: v for v in read_model_description(str(path)).modelVariables}
 
 
 def _pantograph_path(sc: Scenario, fmus: dict[str, Path]) -> Path:
@@ -226,6 +237,30 @@ def couple(sc: Scenario, fmus: dict[str, Path], rig: dict | None = None, out: Pa
 
 
 # --- the open loop's halves ---------------------------------------------------------------------
+def _open(session: Session, sc: Scenario, role: str, path: Path, params: dict):
+    """Open `role`'s FMU as the master does: another tool's FMU (a port map, FMI 3.0) through its
+    binding, by our port names in SI units, with the master's parameters it has a port for."""
+    try:
+        binding = master.port_bindings({role: path}, sc, []).get(role)
+    except master.MasterError as e:
+        raise HilError(str(e)) from None
+    inst = session.open(role, path, binding)
+    if binding is not None:
+        params = master.bound_parameters(inst, params, sc, None)
+    return inst, params
+
+
+def check_pantograph(sc: Scenario, fmus: dict[str, Path]) -> None:
+    """The study reads the contact point displacement as pantograph 1's strip 1 height: a pantograph
+    FMU of another tool must give it (mapped or by our name). HilError naming the port otherwise."""
+    name = ports.strip(1, "z")
+    if name not in _pantograph_vars(sc, fmus):
+        path = _pantograph_path(sc, fmus)
+        raise HilError(f"[[pantograph]] 1 fmu = {str(path)!r}: the HIL study reads the contact point displacement from "
+                       f"our port {name!r}, which {path.name} does not give; map it in [pantograph.ports] "
+                       f"(\"{name}\" = \"<their head height>\")")
+
+
 def _start(inst, params: dict, inputs: dict, h: float, n_steps: int) -> None:
     try:
         inst.instantiate()
@@ -250,21 +285,22 @@ def catenary_alone(sc: Scenario, fmus: dict[str, Path], force: np.ndarray):
     point position and x_train."""
     h, n_steps, v = sc.step_s, sc.n_steps, sc.speed
     with Session() as session:
-        cat = session.open("catenary", Path(sc.catenary_fmu) if sc.catenary_fmu else fmus[sc.catenary_fmu_name])
-        _start(cat, sc.catenary_fmu_parameters(), {"speed": v, ports.contact(1, "force"): 0.0}, h, n_steps)
-        vr = cat.vars
-        vr_zv = [vr[ports.contact(1, "z")].valueReference, vr[ports.contact(1, "vz")].valueReference]
-        vr_x = [vr[ports.contact(1, "x")].valueReference, vr["x_train"].valueReference]
-        vr_f = [vr[ports.contact(1, "force")].valueReference]
+        path = Path(sc.catenary_fmu) if sc.catenary_fmu else Path(fmus[sc.catenary_fmu_name])
+        cat, params = _open(session, sc, "catenary", path, sc.catenary_fmu_parameters())
+        inputs = {"speed": v, ports.contact(1, "force"): 0.0}
+        _start(cat, params, {k: val for k, val in inputs.items() if k in cat.vars}, h, n_steps)
+        b_zv = cat.block([ports.contact(1, "z"), ports.contact(1, "vz")])
+        b_x = cat.block([ports.contact(1, "x"), "x_train"])
+        b_f = cat.block([ports.contact(1, "force")])
         z, vz, x, xt = (np.empty(n_steps + 1) for _ in range(4))
         try:
-            z[0], vz[0] = cat.fmu.getReal(vr_zv)
-            x[0], xt[0] = cat.fmu.getReal(vr_x)
+            z[0], vz[0] = b_zv.get()
+            x[0], xt[0] = b_x.get()
             for k in range(n_steps):
-                cat.fmu.setReal(vr_f, [float(force[k])])
+                b_f.set([float(force[k])])
                 cat.do_step(k * h, h)
-                z[k + 1], vz[k + 1] = cat.fmu.getReal(vr_zv)
-                x[k + 1], xt[k + 1] = cat.fmu.getReal(vr_x)
+                z[k + 1], vz[k + 1] = b_zv.get()
+                x[k + 1], xt[k + 1] = b_x.get()
         except FMICallException as e:
             raise _failed(cat, e) from None
     return z, vz, x, xt
@@ -283,7 +319,8 @@ def pantograph_on_rig(sc: Scenario, fmus: dict[str, Path], z: np.ndarray, vz: np
     if rig is not None and "start_force" not in rig:
         rig = {**rig, "start_force": rest_force(sc, fmus)}
     with Session() as session:
-        pan = session.open("pantograph", _pantograph_path(sc, fmus))
+        pan, params = _open(session, sc, schema.role("pantograph", 1), _pantograph_path(sc, fmus),
+                            {"extrapolate_wire": False, **sc.pantograph_fmu_parameters(1), "n_strips": 1})
         r = session.open(RIG, Path(fmus[RIG_FMU])) if rig is not None else None
         current = pan
         try:
@@ -298,19 +335,20 @@ def pantograph_on_rig(sc: Scenario, fmus: dict[str, Path], z: np.ndarray, vz: np
                 r_zv, r_y = vrs(r, [ports.contact(1, "z"), ports.contact(1, "vz")]), vrs(r, [ports.contact(1, "y")])
                 wire0 = r.fmu.getReal(r_zv)
             current = pan
-            _start(pan, {"extrapolate_wire": False, **sc.pantograph_fmu_parameters(1), "n_strips": 1},
-                   {"speed": v, ports.strip(1, "z_wire"): wire0[0], ports.strip(1, "vz_wire"): wire0[1]}, h, n_steps)
-            p_zv = vrs(pan, [ports.strip(1, "z_wire"), ports.strip(1, "vz_wire")])
-            p_f, p_z = vrs(pan, [ports.strip(1, "force")]), vrs(pan, [ports.strip(1, "z")])
-            p_y = vrs(pan, [ports.strip(1, "y_wire")]) if ports.strip(1, "y_wire") in pan.vars else None
+            inputs = {"speed": v, ports.strip(1, "z_wire"): wire0[0], ports.strip(1, "vz_wire"): wire0[1]}
+            _start(pan, params, {k: val for k, val in inputs.items() if k in pan.vars}, h, n_steps)
+            # by our port names in SI units: a port map's conversions are the blocks'
+            p_zv = pan.block([ports.strip(1, "z_wire"), ports.strip(1, "vz_wire")])
+            p_f, p_z = pan.block([ports.strip(1, "force")]), pan.block([ports.strip(1, "z")])
+            p_y = pan.block([ports.strip(1, "y_wire")]) if ports.strip(1, "y_wire") in pan.vars else None
             f_cat, f_pan, zc = (np.empty(n_steps + 1) for _ in range(3))
-            fp = pan.fmu.getReal(p_f)
+            fp = list(p_f.get())
             if r is not None:
                 r.fmu.setReal(r_fc, fp)
                 f_cat[0] = r.fmu.getReal(r_f)[0]
             else:
                 f_cat[0] = fp[0]
-            f_pan[0], zc[0] = fp[0], pan.fmu.getReal(p_z)[0]
+            f_pan[0], zc[0] = fp[0], p_z.get()[0]
             for k in range(n_steps):
                 wire = [z[k + 1], vz[k + 1]]
                 if r is not None:
@@ -320,13 +358,13 @@ def pantograph_on_rig(sc: Scenario, fmus: dict[str, Path], z: np.ndarray, vz: np
                     r.do_step(k * h, h)
                     wire = r.fmu.getReal(r_zv)
                     if p_y is not None:
-                        pan.fmu.setReal(p_y, r.fmu.getReal(r_y))
+                        p_y.set(r.fmu.getReal(r_y))
                 current = pan
-                pan.fmu.setReal(p_zv, wire)
+                p_zv.set(wire)
                 pan.do_step(k * h, h)
-                fp = pan.fmu.getReal(p_f)
+                fp = list(p_f.get())
                 f_cat[k + 1] = r.fmu.getReal(r_f)[0] if r is not None else fp[0]
-                f_pan[k + 1], zc[k + 1] = fp[0], pan.fmu.getReal(p_z)[0]
+                f_pan[k + 1], zc[k + 1] = fp[0], p_z.get()[0]
         except FMICallException as e:
             raise _failed(current, e) from None
     return f_cat, f_pan, zc

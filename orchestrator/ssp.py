@@ -101,6 +101,20 @@ def native_scenario(sc: Scenario, out: Path | None = None) -> Scenario:
     return s
 
 
+def check_exportable(sc: Scenario) -> None:
+    """ScenarioError (one line) for an FMU behind a port map: the SSP connects and parameterises
+    every FMU by our port names in SI units, which such an FMU does not have."""
+    maps = [("[catenary]", sc.catenary_fmu, "[catenary.ports]")] if sc.catenary_ports else []
+    maps += [(f"[[pantograph]] {p}", pan.fmu, "[pantograph.ports]") for p, pan in enumerate(sc.pantographs, 1)
+             if pan.ports]
+    if maps:
+        where, fmu, table = maps[0]
+        raise ScenarioError(f"{where} fmu = {fmu!r} with a port map ({table}): export-ssp writes the master's "
+                            "connections and parameters by our port names in SI units, not through a port map; run "
+                            "the scenario with `catenary-hil run` or `hil` (the master applies the map), or give an "
+                            "FMU with our port names and units")
+
+
 def _components(sc: Scenario, fmus: dict[str, Path]) -> list[dict]:
     """(name, fmu path, parameter values, connectors) per instance, in the master's order."""
     cat = Path(sc.catenary_fmu) if sc.catenary_fmu else Path(fmus[sc.catenary_fmu_name])
@@ -212,6 +226,7 @@ def export(sc: Scenario, fmus: dict[str, Path], path: str | Path, initial_inputs
     """Write the scenario's coupled system as an .ssp file; returns its path. With initial_inputs,
     the FMUs are initialised once by the master to write the coupled inputs' start values."""
     check(sc)
+    check_exportable(sc)
     initial = None
     if initial_inputs:
         from .master import initial_values
@@ -232,6 +247,7 @@ def main(args) -> int:
     try:
         sc = load(args.scenario).with_changes(catenary=args.catenary)
         check(sc)
+        check_exportable(sc)
         if getattr(args, "native", False):
             sc = native_scenario(sc)
     except ScenarioError as e:

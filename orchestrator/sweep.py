@@ -380,14 +380,28 @@ def check_parameters(study: Study, runs: list[Run], fmus: list[dict[str, str]]) 
 
 # --- the job ---------------------------------------------------------------------------------
 
-def scenario_job(scenario: dict, source: str, fmus: dict, folder: str) -> dict:
-    """One run of the study (in a worker): run the scenario into `folder`, return its stats.json."""
+def own_fmus(sc) -> dict[str, str]:
+    """The user's own FMU files a scenario names (`fmu = PATH`, with a port map or without), by role,
+    as absolute paths: a worker in another folder finds them."""
+    files = {"catenary": sc.catenary_fmu} if sc.catenary_fmu else {}
+    files.update({f"pantograph{p}": pan.fmu for p, pan in enumerate(sc.pantographs, 1) if pan.fmu})
+    return {role: str(Path(f).resolve()) for role, f in files.items()}
+
+
+def scenario_job(scenario: dict, source: str, fmus: dict, folder: str, files: dict | None = None) -> dict:
+    """One run of the study (in a worker): run the scenario into `folder`, return its stats.json.
+    `files`: own_fmus() of the scenario, where the master finds them."""
     import warnings
 
     from .run import run_scenario
     from .scenario import from_dict
 
     sc = from_dict(scenario, source)
+    for role, path in (files or {}).items():
+        if role == "catenary":
+            sc.catenary_fmu = path
+        else:
+            sc.pantographs[int(role.removeprefix("pantograph")) - 1].fmu = path
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # dropped parameters are recorded in run.json
         res = run_scenario(sc, folder, plots=False, progress=False, overwrite=True, loop="fast",
@@ -404,12 +418,15 @@ def jobs_for(study: Study, runs: list[Run], fmus: list[dict[str, str]], out: Pat
     jobs = []
     for r, f in zip(runs, fmus):
         key = {"fmus": {k: digests.setdefault(v, executor.file_digest(v)) for k, v in sorted(f.items())}}
+        own = own_fmus(r.scenario)
+        if own:  # the user's own FMU files: their content too
+            key["own_fmus"] = {k: digests.setdefault(v, executor.file_digest(v)) for k, v in sorted(own.items())}
         label = f"run {r.index}"
         key["name"] = r.scenario.name  # the one thing the base's location gives the scenario
         # where the FMU files and the base file lie is no input: their content is (key, scenario)
         jobs.append(executor.make_job(scenario_job, {"scenario": r.scenario_dict, "source": str(study.base),
-                                                     "fmus": f}, label, out / "runs", key=key,
-                                      unkeyed=("fmus", "source")))
+                                                     "fmus": f, "files": own}, label, out / "runs", key=key,
+                                      unkeyed=("fmus", "source", "files")))
     return jobs
 
 
