@@ -293,3 +293,137 @@ def test_variability_and_fmi3_types_are_checked(tmp_path):
         "Float32",
         "[[pantograph]] 1 port 'strip[1].force' = 'Fc': variability: their Fc is constant; our output "
         "strip[1].force needs continuous or discrete"]
+
+
+# --- the commands around the master: hil (and its open loop), sweep, export-ssp ---------------
+
+def _close_rows(a: list[dict], b: list[dict]) -> None:
+    """Two tables of hil rows from the same physics: each value to the round-off of the statistics
+    (relative STATS_RTOL). A percentage 100 (x / x_ref - 1) or 100 x / x_ref carries the relative
+    round-off of both x and x_ref: 2 STATS_RTOL of the ratio, in percentage points; the energy's
+    differences of works (generated, mismatch) the round-off of the gross work they are taken from."""
+    def close(x, y, key, where, gross=None):
+        if isinstance(x, dict):
+            for k, v in x.items():
+                close(v, y[k], k, where, x.get("gross_J"))
+        elif isinstance(x, bool) or not isinstance(x, float):
+            assert x == y, (where, key)
+        elif key.startswith("pct_") or key.endswith("_pct"):
+            assert x == pytest.approx(y, rel=0, abs=200 * STATS_RTOL * (1 + abs(x) / 100) + 1e-9), (where, key)
+        elif gross is not None:
+            assert x == pytest.approx(y, rel=0, abs=STATS_RTOL * gross), (where, key)
+        else:
+            assert x == pytest.approx(y, rel=STATS_RTOL, abs=1e-9), (where, key)
+
+    assert [r["case"] for r in a] == [r["case"] for r in b]
+    for ra, rb in zip(a, b):
+        assert set(ra) == set(rb), ra["case"]
+        close(ra, rb, "", ra["case"])
+
+
+def test_the_hil_study_and_its_open_loop_give_ours_with_their_pantograph(fmus, theirs):
+    """`hil` and `hil --open-loop`: the three cases and an open-loop iteration through the rig on their
+    pantograph (kN, mm from the rail, downward wire velocity) are our pantograph's to round-off."""
+    from fmus import build
+    from orchestrator import hil
+    from orchestrator.run import fmu_dir
+
+    all_fmus = {**fmus, **build.ensure(["hil_rig"], fmu_dir())}
+    comp = {"ramp_time": 0.0, **{c: True for c in hil.COMPENSATION}}
+    got = {}
+    for who, sc in (("ours", _scenario(seconds=0.5)), ("theirs", _scenario(seconds=0.5, pantograph=theirs, ports=MAP))):
+        res = hil.study(sc, all_fmus, rig={})
+        got[who] = (res, hil.open_loop(sc, all_fmus, comp, 1, res["rows"][0]))
+    (ours, ours_open), (mapped, mapped_open) = got["ours"], got["theirs"]
+    assert [r["status"] for r in mapped["rows"]] == ["completed"] * 3
+    assert mapped["rows"][1]["pct_0_2"] > 100.0  # the uncompensated rig moves the 0-2 Hz band: a live rig
+    _close_rows(ours["rows"], mapped["rows"])
+    assert "stopped" not in mapped_open[0]
+    _close_rows(ours_open, mapped_open)
+
+
+def test_hil_says_in_one_line_when_their_pantograph_gives_no_contact_point_height(tmp_path, theirs):
+    ports = {k: v for k, v in MAP.items() if k != "strip[1].z"}
+    path = tmp_path / "no_z.toml"
+    path.write_text(_toml(_scenario(seconds=0.5, pantograph=theirs, ports=ports).to_dict()))
+    res = subprocess.run([sys.executable, "-m", "orchestrator.cli", "hil", str(path), "--out", str(tmp_path / "o")],
+                         capture_output=True, text=True)
+    lines = res.stderr.strip().splitlines()
+    assert res.returncode == 2 and len(lines) == 1 and "Traceback" not in res.stderr, res.stderr
+    assert lines[0].startswith("error: [[pantograph]] 1 fmu = ") and "'strip[1].z'" in lines[0]
+    assert "map it in [pantograph.ports]" in lines[0]
+
+
+def _study(tmp_path: Path, name: str, sc) -> Path:
+    """A sweep over two speeds from scenario `sc` written beside it, its FMU path relative to the
+    study's folder (the sweep runs from there)."""
+    d = sc.to_dict()
+    d["run"].pop("duration_s", None)
+    d["run"]["x_end_m"] = 165.0  # inside the run at either speed
+    d["analysis"] = {"x_from_m": 120.0, "x_to_m": 160.0}
+    for pan in d["pantograph"]:
+        if "fmu" in pan:
+            pan["fmu"] = Path(pan["fmu"]).name
+    (tmp_path / f"{name}.toml").write_text(_toml(d))
+    study = tmp_path / f"{name}-study.toml"
+    study.write_text(f'name = "{name}"\nbase = "{name}.toml"\n[grid]\n"run.speed_kmh" = [250.0, 300.0]\n')
+    return study
+
+
+def test_a_sweep_of_their_pantograph_gives_ours(tmp_path, theirs, monkeypatch):
+    """`sweep`: the FMU file and its map reach the Dask job (the map in the scenario, the file by its
+    absolute path, its content in the job's key); every run's statistics are our pantograph's."""
+    import shutil
+
+    shutil.copyfile(theirs, tmp_path / theirs.name)
+    monkeypatch.chdir(tmp_path)
+    tables = {}
+    for name, sc in (("ours", _scenario()), ("theirs", _scenario(pantograph=tmp_path / theirs.name, ports=MAP))):
+        study = sweep.load(_study(tmp_path, name, sc))
+        sweep.run_study(study, tmp_path / f"out-{name}", workers=1)
+        tables[name] = sweep.read_table(tmp_path / f"out-{name}")
+    ours, mapped = tables["ours"], tables["theirs"]
+    assert [r["status"] for r in mapped] == ["completed", "completed"], [r.get("reason") for r in mapped]
+    assert mapped[1]["pantograph1.std_N"] > mapped[0]["pantograph1.std_N"]  # the force spreads with speed
+    for a, b in zip(ours, mapped):
+        assert a["run.speed_kmh"] == b["run.speed_kmh"]
+        for col, value in a.items():
+            if col.startswith("pantograph1.") or col == "uplift_at_support_max_mm":
+                assert value == pytest.approx(b[col], rel=STATS_RTOL, abs=1e-9), col
+
+
+def test_the_sweep_jobs_key_holds_their_fmus_content_not_its_place(tmp_path, theirs, monkeypatch):
+    import shutil
+    import zipfile
+
+    built = []
+
+    def digests(folder: Path) -> list[str]:
+        monkeypatch.chdir(folder)  # the study's relative fmu = "their_pantograph_kn.fmu" is found here
+        study = sweep.load(_study(folder, "k", _scenario(pantograph=folder / theirs.name, ports=MAP)))
+        runs = sweep.plan(study)
+        built[:] = built or sweep.build_fmus(runs)  # our FMUs: the same files for both
+        jobs = sweep.jobs_for(study, runs, built, tmp_path / "o")
+        assert all(j.kwargs["files"] == {"pantograph1": str((folder / theirs.name).resolve())} for j in jobs)
+        return [j.digest for j in jobs]
+
+    a, b = tmp_path / "a", tmp_path / "b"
+    for d in (a, b):
+        d.mkdir()
+        shutil.copyfile(theirs, d / theirs.name)
+    assert digests(a) == digests(b)  # the same file elsewhere: the same runs
+    with zipfile.ZipFile(b / theirs.name, "a") as z:  # another build of their FMU
+        z.comment = b"rebuilt"
+    assert set(digests(a)).isdisjoint(digests(b))
+
+
+def test_export_ssp_refuses_a_port_map_in_one_line(tmp_path, theirs):
+    path = tmp_path / "mapped.toml"
+    path.write_text(_toml(_scenario(pantograph=theirs, ports=MAP).to_dict()))
+    for native in ([], ["--native"]):
+        res = subprocess.run([sys.executable, "-m", "orchestrator.cli", "export-ssp", str(path), *native,
+                              "--out", str(tmp_path / "x.ssp")], capture_output=True, text=True)
+        lines = res.stderr.strip().splitlines()
+        assert res.returncode == 2 and len(lines) == 1 and "Traceback" not in res.stderr, res.stderr
+        assert lines[0].startswith("error: [[pantograph]] 1 fmu = ") and "port map ([pantograph.ports])" in lines[0]
+    assert not (tmp_path / "x.ssp").exists()
