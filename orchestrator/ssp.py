@@ -19,6 +19,13 @@ built for its preset and parameters (fmus.build, constants of that build), so an
 loads libpython (the standalone `ecos` binary) runs it; the master's run of that same scenario is its
 reference.
 
+An FMU of another tool behind a port map (orchestrator.portmap: `[pantograph.ports]`,
+`[catenary.ports]`) is written as the master binds it: its connectors and parameters by their own
+names, the parameters in their units, the master's settings it has no port for left out (said as a
+note), and each connection whose two ends differ in unit, offset or sign given as an SSP
+LinearTransformation (end = factor * start + offset, from the units of their model description and
+the map's sign and offset). An FMI 3.0 FMU is refused: SSP 1.0 components are FMI 1.0 and 2.0 FMUs.
+
 Every component's parameter set has the same name, PARAMETER_SET. SSP 1.0 applies every
 ParameterBinding of a component; engines differ in what they do with the set's name, and one name
 for all makes them agree: libcosim applies each component's first set by default and also groups
@@ -102,17 +109,29 @@ def native_scenario(sc: Scenario, out: Path | None = None) -> Scenario:
 
 
 def check_exportable(sc: Scenario) -> None:
-    """ScenarioError (one line) for an FMU behind a port map: the SSP connects and parameterises
-    every FMU by our port names in SI units, which such an FMU does not have."""
-    maps = [("[catenary]", sc.catenary_fmu, "[catenary.ports]")] if sc.catenary_ports else []
-    maps += [(f"[[pantograph]] {p}", pan.fmu, "[pantograph.ports]") for p, pan in enumerate(sc.pantographs, 1)
-             if pan.ports]
-    if maps:
-        where, fmu, table = maps[0]
-        raise ScenarioError(f"{where} fmu = {fmu!r} with a port map ({table}): export-ssp writes the master's "
-                            "connections and parameters by our port names in SI units, not through a port map; run "
-                            "the scenario with `catenary-hil run` or `hil` (the master applies the map), or give an "
-                            "FMU with our port names and units")
+    """ScenarioError (one line) for an FMU an SSP 1.0 cannot hold: one of FMI 3.0 (SSP 1.0 components
+    are FMI 1.0 and 2.0 FMUs)."""
+    files = [("[catenary]", sc.catenary_fmu)] + [(f"[[pantograph]] {p}", pan.fmu)
+                                                  for p, pan in enumerate(sc.pantographs, 1)]
+    for where, fmu in files:
+        if fmu and read_model_description(str(fmu)).fmiVersion.startswith("3"):
+            raise ScenarioError(f"{where} fmu = {fmu!r} is an FMI 3.0 FMU: export-ssp writes SSP 1.0, whose "
+                                "components are FMI 1.0 and 2.0 FMUs; run the scenario with `catenary-hil run`, or "
+                                "give the FMI 2.0 build of that FMU")
+
+
+def _bindings(sc: Scenario, comps: list[dict]) -> dict:
+    """{component: portmap.Binding} of the FMUs behind a port map, as the master binds them."""
+    from .master import port_bindings
+    return port_bindings({c["name"]: c["fmu"] for c in comps}, sc, [])
+
+
+def _transformation(a, b) -> tuple[float, float]:
+    """(factor, offset) from their output `a` to their input `b` (portmap.PortVar, or a plain variable:
+    no conversion): ours = scale_a * theirs_a + shift_a, theirs_b = (ours - shift_b) / scale_b."""
+    sa, ha = getattr(a, "scale", 1.0), getattr(a, "shift", 0.0)
+    sb, hb = getattr(b, "scale", 1.0), getattr(b, "shift", 0.0)
+    return sa / sb, (ha - hb) / sb
 
 
 def _components(sc: Scenario, fmus: dict[str, Path]) -> list[dict]:
@@ -175,6 +194,15 @@ def system_structure(sc: Scenario, fmus: dict[str, Path], initial: dict | None =
                 comp = next(c for c in comps if c["name"] == b)
                 comp["params"][bc] = initial[f"{a}.{ac}"]
     left_out = []
+    bindings = _bindings(sc, comps)
+    variables = {}  # component -> {our name: variable}; a bound FMU's by our port names (their_name theirs)
+    for c in comps:
+        b = bindings.get(c["name"])
+        variables[c["name"]] = dict(b.vars) if b else {v.name: v for v in read_model_description(str(c["fmu"])).modelVariables}
+
+    def theirs(comp: str, name: str) -> str:
+        return getattr(variables[comp][name], "their_name", name)
+
     resources = resource_names(comps)
     lines = ['<?xml version="1.0" encoding="UTF-8"?>',
              f'<ssd:SystemStructureDescription xmlns:ssd="{SSD}" xmlns:ssc="{SSC}" xmlns:ssv="{SSV}" '
@@ -184,8 +212,9 @@ def system_structure(sc: Scenario, fmus: dict[str, Path], initial: dict | None =
              "    <ssd:Elements>"]
     for c in comps:
         md = read_model_description(str(c["fmu"]))
-        vars_ = {v.name: v for v in md.modelVariables}
+        vars_ = variables[c["name"]]
         used = {conn[1] for conn in conns if conn[0] == c["name"]} | {conn[3] for conn in conns if conn[2] == c["name"]}
+        used = {theirs(c["name"], n) for n in used}
         lines.append(f'      <ssd:Component name="{c["name"]}" type="application/x-fmu-sharedlibrary" '
                      f'source="resources/{resources[c["fmu"]]}">')
         lines.append("        <ssd:Connectors>")
@@ -198,19 +227,34 @@ def system_structure(sc: Scenario, fmus: dict[str, Path], initial: dict | None =
                   "            <ssd:ParameterValues>",
                   f'              <ssv:ParameterSet version="1.0" name="{PARAMETER_SET}">',
                   "                <ssv:Parameters>"]
-        settable = settable_parameters(vars_, c["name"], c["fmu"].name, c["params"])
-        left_out += [f'{c["name"]}.{name}' for name in c["params"] if name not in settable]
+        params = c["params"]
+        if c["name"] in bindings:  # the master's settings their FMU has a port for, in their units
+            from types import SimpleNamespace
+            from .master import bound_parameters
+            c["notes"] = []
+            params = bound_parameters(SimpleNamespace(role=c["name"], vars=vars_, path=Path(c["fmu"])), params, sc,
+                                      c["notes"])
+        settable = settable_parameters(vars_, c["name"], c["fmu"].name, params)
+        left_out += [f'{c["name"]}.{name}' for name in params if name not in settable]
         for name, value in settable.items():
             v = vars_[name]
-            lines.append(f"                  <ssv:Parameter name={quoteattr(name)}>{_type_xml(v, value)}</ssv:Parameter>")
+            if getattr(v, "converted", False):
+                value = (float(value) - v.shift) / v.scale
+            lines.append(f"                  <ssv:Parameter name={quoteattr(theirs(c['name'], name))}>"
+                         f"{_type_xml(v, value)}</ssv:Parameter>")
         lines += ["                </ssv:Parameters>", "              </ssv:ParameterSet>",
                   "            </ssd:ParameterValues>", "          </ssd:ParameterBinding>",
                   "        </ssd:ParameterBindings>", "      </ssd:Component>"]
     lines.append("    </ssd:Elements>")
     lines.append("    <ssd:Connections>")
     for a, ac, b, bc in conns:
-        lines.append(f'      <ssd:Connection startElement="{a}" startConnector={quoteattr(ac)} '
-                     f'endElement="{b}" endConnector={quoteattr(bc)}/>')
+        factor, offset = _transformation(variables[a][ac], variables[b][bc])
+        head = (f'      <ssd:Connection startElement="{a}" startConnector={quoteattr(theirs(a, ac))} '
+                f'endElement="{b}" endConnector={quoteattr(theirs(b, bc))}')
+        if factor == 1.0 and offset == 0.0:
+            lines.append(head + "/>")
+        else:  # their units, offsets or signs: end = factor * start + offset
+            lines.append(head + f'><ssc:LinearTransformation factor="{factor!r}" offset="{offset!r}"/></ssd:Connection>')
     lines.append("    </ssd:Connections>")
     lines.append("  </ssd:System>")
     lines.append(f'  <ssd:DefaultExperiment startTime="0.0" stopTime="{sc.n_steps * sc.step_s!r}">')
@@ -255,11 +299,14 @@ def main(args) -> int:
         return 2
     out = Path(args.out) if args.out else Path("out") / f"{sc.name}.ssp"
     fmus = ensure_fmus(sc)
-    _, _, left_out = system_structure(sc, fmus)
+    _, comps, left_out = system_structure(sc, fmus)
     path = export(sc, fmus, out)
     if left_out:
         print(f"note: constants of their FMU's build, left out of the parameter sets: {', '.join(left_out)}",
               file=sys.stderr)
+    for c in comps:
+        for n in c.get("notes", []):
+            print(f"note: {n}", file=sys.stderr)
     print(f"wrote {path} ({len(connections(sc))} connections, {1 + len(sc.pantographs)} components, "
           f"step {sc.step_s} s, stop time {sc.n_steps * sc.step_s:g} s; every component's parameters in the set "
           f"{PARAMETER_SET!r}, which Ecos applies with init(parameter_set={PARAMETER_SET!r}))")

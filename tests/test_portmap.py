@@ -5,11 +5,13 @@ its port table, behind a port map, against our own FMUs.
   scaled in kN, mm, mm/s and km/h, with its height from the rail and its wire velocity downward
   positive, wraps our lumped model; behind the map it gives our pantograph's contact force and
   statistics to round-off, through the master, a study's record (`sweep`'s job) and the HIL rig's
-  coupling. A hand-written C FMI 3.0 pantograph in kN and mm gives the same one-mass model's force
+  coupling, and through the commands around them: the `hil` study and its open loop, a `sweep` on
+  Dask, and `export-ssp` (their names and units in the SSP, which Ecos runs). A hand-written C FMI 3.0 pantograph in kN and mm gives the same one-mass model's force
   behind our ports. An FMI 3.0 catenary (the native build, its variables renamed) gives the FMI
   2.0 build's numbers bit for bit, in the full record and a study's.
 - Conversion: the units of their model description give the scale of each port (closed form).
-- Refusals: every bad map is one `error:` line naming our port and the rule, before any FMU loads.
+- Refusals: every bad map is one `error:` line naming our port and the rule, before any FMU loads;
+  so are a `hil` study without the contact point height and an FMI 3.0 FMU in `export-ssp`.
 """
 
 from __future__ import annotations
@@ -417,13 +419,44 @@ def test_the_sweep_jobs_key_holds_their_fmus_content_not_its_place(tmp_path, the
     assert set(digests(a)).isdisjoint(digests(b))
 
 
-def test_export_ssp_refuses_a_port_map_in_one_line(tmp_path, theirs):
-    path = tmp_path / "mapped.toml"
-    path.write_text(_toml(_scenario(pantograph=theirs, ports=MAP).to_dict()))
-    for native in ([], ["--native"]):
-        res = subprocess.run([sys.executable, "-m", "orchestrator.cli", "export-ssp", str(path), *native,
-                              "--out", str(tmp_path / "x.ssp")], capture_output=True, text=True)
-        lines = res.stderr.strip().splitlines()
-        assert res.returncode == 2 and len(lines) == 1 and "Traceback" not in res.stderr, res.stderr
-        assert lines[0].startswith("error: [[pantograph]] 1 fmu = ") and "port map ([pantograph.ports])" in lines[0]
+def test_export_ssp_writes_their_names_and_units_and_ecos_runs_it_as_our_master(tmp_path, fmus, theirs):
+    """`export-ssp` of their mapped pantograph: its connectors and parameters by their names, in their
+    units, the unit conversions as LinearTransformations (end = factor * start + offset) from the
+    model description's units; Ecos runs that SSP (Jacobi) with our pantograph's contact force to
+    round-off."""
+    import re
+    import zipfile
+
+    from orchestrator import ecos, ssp
+
+    sc = _scenario("jacobi", seconds=0.5, pantograph=theirs, ports=MAP)
+    path = ssp.export(sc, fmus, tmp_path / "mapped.ssp")
+    ssd = zipfile.ZipFile(path).read("SystemStructure.ssd").decode()
+    conns = {m[1]: (float(m[2]), float(m[3])) for m in re.finditer(
+        r'endConnector="([^"]+)"><ssc:LinearTransformation factor="([^"]+)" offset="([^"]+)"', ssd)}
+    # N <- kN; mm from the rail <- m from the nominal wire; mm/s downward <- m/s upward
+    assert conns == {"contact[1].force": (1000.0, 0.0), "wire_height": (1000.0, NOMINAL_MM),
+                     "wire_sink_rate": (-1000.0, 0.0)}
+    assert '<ssv:Parameter name="v_train"><ssv:Real value="299.99999999999' in ssd  # 300 km/h in their km/h
+    try:
+        got = ecos.run(path, sc.step_s, sc.n_steps, ["catenary::contact[1].force"], ssp.PARAMETER_SET)
+    except ecos.EcosError as e:
+        pytest.skip(str(e))
+    ours = _scenario("jacobi", seconds=0.5)
+    assert master.run(ours, fmus, out=tmp_path / "ours", progress=False).ok
+    F = results.read(tmp_path / "ours")["pantograph1.strip[1].force"]
+    assert np.max(np.abs(got["values"][:, 0] - F[1:])) <= FORCE_ATOL
+    assert abs(got["initial"][0] - F[0]) <= FORCE_ATOL and np.ptp(F) > 100.0
+
+
+def test_export_ssp_refuses_an_fmi3_fmu_in_one_line(tmp_path):
+    fmu = their_pantograph_fmi3(tmp_path)
+    path = tmp_path / "fmi3.toml"
+    ports = {"strip[1].force": "Fc", "strip[1].z_wire": "zWire", "strip[1].vz_wire": "vWire", "strip[1].z": "zHead"}
+    path.write_text(_toml(_scenario(pantograph=fmu, ports=ports).to_dict()))
+    res = subprocess.run([sys.executable, "-m", "orchestrator.cli", "export-ssp", str(path),
+                          "--out", str(tmp_path / "x.ssp")], capture_output=True, text=True)
+    lines = res.stderr.strip().splitlines()
+    assert res.returncode == 2 and len(lines) == 1 and "Traceback" not in res.stderr, res.stderr
+    assert lines[0].startswith("error: [[pantograph]] 1 fmu = ") and "is an FMI 3.0 FMU" in lines[0]
     assert not (tmp_path / "x.ssp").exists()
