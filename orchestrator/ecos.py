@@ -121,8 +121,9 @@ def with_components(ssp_path: Path, out: Path, components: list[tuple[str, Path]
         md = read_model_description(str(fmu))
         resource = f"resources/{name}_{Path(fmu).name}"
         files[resource] = Path(fmu).read_bytes()
-        conns = "".join(f'\n          <ssd:Connector name="{v.name}" kind="{v.causality}"><ssc:{v.type}/></ssd:Connector>'
-                        for v in md.modelVariables if v.causality in ("input", "output"))
+        conns = "".join(f'\n          <ssd:Connector name="{v.name}" kind="{v.causality}">'
+                        f"<ssc:{v.type}/></ssd:Connector>" for v in md.modelVariables
+                        if v.causality in ("input", "output"))
         elements.append(f'      <ssd:Component name="{name}" type="application/x-fmu-sharedlibrary" '
                         f'source="{resource}">\n        <ssd:Connectors>{conns}\n        </ssd:Connectors>\n'
                         "      </ssd:Component>\n")

@@ -198,7 +198,8 @@ def system_structure(sc: Scenario, fmus: dict[str, Path], initial: dict | None =
     variables = {}  # component -> {our name: variable}; a bound FMU's by our port names (their_name theirs)
     for c in comps:
         b = bindings.get(c["name"])
-        variables[c["name"]] = dict(b.vars) if b else {v.name: v for v in read_model_description(str(c["fmu"])).modelVariables}
+        variables[c["name"]] = (dict(b.vars) if b else
+                                {v.name: v for v in read_model_description(str(c["fmu"])).modelVariables})
 
     def theirs(comp: str, name: str) -> str:
         return getattr(variables[comp][name], "their_name", name)
@@ -254,7 +255,8 @@ def system_structure(sc: Scenario, fmus: dict[str, Path], initial: dict | None =
         if factor == 1.0 and offset == 0.0:
             lines.append(head + "/>")
         else:  # their units, offsets or signs: end = factor * start + offset
-            lines.append(head + f'><ssc:LinearTransformation factor="{factor!r}" offset="{offset!r}"/></ssd:Connection>')
+            lines.append(head + f'><ssc:LinearTransformation factor="{factor!r}" offset="{offset!r}"/>'
+                         "</ssd:Connection>")
     lines.append("    </ssd:Connections>")
     lines.append("  </ssd:System>")
     lines.append(f'  <ssd:DefaultExperiment startTime="0.0" stopTime="{sc.n_steps * sc.step_s!r}">')

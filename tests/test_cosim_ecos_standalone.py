@@ -107,7 +107,6 @@ def _simulate(system, path):
 
 
 def test_the_native_ssp_holds_python_free_fmus_only(system):
-    import zipfile
     with zipfile.ZipFile(system["ssp"]) as z:
         fmus = sorted(n for n in z.namelist() if n.endswith(".fmu"))
     assert fmus == ["resources/catenary_modal_native.fmu", "resources/pantograph_lumped_native.fmu"]

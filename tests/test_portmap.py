@@ -6,9 +6,10 @@ its port table, behind a port map, against our own FMUs.
   positive, wraps our lumped model; behind the map it gives our pantograph's contact force and
   statistics to round-off, through the master, a study's record (`sweep`'s job) and the HIL rig's
   coupling, and through the commands around them: the `hil` study and its open loop, a `sweep` on
-  Dask, and `export-ssp` (their names and units in the SSP, which Ecos runs). A hand-written C FMI 3.0 pantograph in kN and mm gives the same one-mass model's force
-  behind our ports. An FMI 3.0 catenary (the native build, its variables renamed) gives the FMI
-  2.0 build's numbers bit for bit, in the full record and a study's.
+  Dask, and `export-ssp` (their names and units in the SSP, which Ecos runs). A hand-written C FMI
+  3.0 pantograph in kN and mm gives the same one-mass model's force behind our ports. An FMI 3.0
+  catenary (the native build, its variables renamed) gives the FMI 2.0 build's numbers bit for
+  bit, in the full record and a study's.
 - Conversion: the units of their model description give the scale of each port (closed form).
 - Refusals: every bad map is one `error:` line naming our port and the rule, before any FMU loads;
   so are a `hil` study without the contact point height and an FMI 3.0 FMU in `export-ssp`.

@@ -25,7 +25,8 @@ typedef struct {
 } Probe;
 
 static void say(Probe *p, fmi2Status status, const char *text) {
-    if (p->cb && p->cb->logger) p->cb->logger(p->cb->componentEnvironment, p->name, status, "logStatusError", "%s", text);
+    if (p->cb && p->cb->logger)
+        p->cb->logger(p->cb->componentEnvironment, p->name, status, "logStatusError", "%s", text);
 }
 
 /* file:///a/b, file:/a/b or a plain path, with %XX escapes decoded */
