@@ -423,8 +423,8 @@ def test_the_sweep_jobs_key_holds_their_fmus_content_not_its_place(tmp_path, the
 def test_export_ssp_writes_their_names_and_units_and_ecos_runs_it_as_our_master(tmp_path, fmus, theirs):
     """`export-ssp` of their mapped pantograph: its connectors and parameters by their names, in their
     units, the unit conversions as LinearTransformations (end = factor * start + offset) from the
-    model description's units; Ecos runs that SSP (Jacobi) with our pantograph's contact force to
-    round-off."""
+    model description's units; Ecos and libcosim run that SSP (Jacobi) with our pantograph's contact
+    force to round-off."""
     import re
     import zipfile
 
@@ -448,6 +448,22 @@ def test_export_ssp_writes_their_names_and_units_and_ecos_runs_it_as_our_master(
     F = results.read(tmp_path / "ours")["pantograph1.strip[1].force"]
     assert np.max(np.abs(got["values"][:, 0] - F[1:])) <= FORCE_ATOL
     assert abs(got["initial"][0] - F[0]) <= FORCE_ATOL and np.ptp(F) > 100.0
+    # libcosim: their force in kN after every step, as its observer reads it
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimObserver import CosimObserver
+
+    log_output_level(CosimLogLevel.WARNING)
+    ex = CosimExecution.from_ssp_file(str(path), step_size=int(round(sc.step_s * 1e9)))
+    pan = ex.slave_index_from_instance_name("pantograph1")
+    vr = {v.name.decode(): v.reference for v in ex.slave_variables(pan)}["F_contact"]
+    obs = CosimObserver.create_last_value()
+    ex.add_observer(obs)
+    kn = np.empty(sc.n_steps)
+    for n in range(sc.n_steps):
+        assert ex.step(), f"libcosim step {n} failed"
+        kn[n] = obs.last_real_values(pan, [vr])[0]
+    assert np.max(np.abs(1000.0 * kn - F[1:])) <= FORCE_ATOL
 
 
 def test_export_ssp_refuses_an_fmi3_fmu_in_one_line(tmp_path):
