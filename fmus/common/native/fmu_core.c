@@ -501,15 +501,15 @@ int CFG_PREFIX(core_do_step)(Instance *c, const char *fn, double t0, double h) {
     double step, n_real, t;
     int rc;
     if (!CFG_PREFIX(core_allowed)(c, F_DO_STEP, fn)) return CORE_ERROR;
-    step = c->v.r.CFG_STEP;
+    step = CFG_STEP_VALUE(&c->v);
     /* same rule as fmus.common.fmi.step_count: an integer multiple of `step` to 1e-6 of a step */
     if (!(isfinite(h) && h > 0)) FAIL(c, "%s: communicationStepSize = %g s must be a finite positive number", fn, h);
     n_real = floor(h / step + 0.5);
     if (n_real < 1 || n_real > MAX_SUBSTEPS || !(fabs(h - n_real * step) <= 1e-6 * step))
         FAIL(c,
-             "%s: communicationStepSize = %.16g s is not an integer multiple (1..%g) of the internal step `step` = %g s "
-             "(set `step` to a divisor of the communication step)",
-             fn, h, MAX_SUBSTEPS, step);
+             "%s: communicationStepSize = %.16g s is not an integer multiple (1..%g) of the internal step %s = %g s "
+             "(%s)",
+             fn, h, MAX_SUBSTEPS, CFG_STEP_NAME, step, CFG_STEP_HINT);
     t = c->time;
     if (!(fabs(t0 - t) <= 1e-9 * (fabs(t) > 1.0 ? fabs(t) : 1.0)))
         FAIL(c,
@@ -629,9 +629,9 @@ static int state_check(Instance *c, const char *fn, const StateHead *h, size_t s
         if (var->causality != FMU_OUTPUT && out_of_range(c, i, x))
             REFUSE("%s: the FMU state's %s = %.10g: the %s %s", fn, var->name, x, causality_word(var), c->err);
     }
-    if (v.r.CFG_STEP != c->v.r.CFG_STEP)
-        REFUSE("%s: the FMU state's internal step %g s differs from this instance's %g s", fn, v.r.CFG_STEP,
-               c->v.r.CFG_STEP);
+    if (CFG_STEP_VALUE(&v) != CFG_STEP_VALUE(&c->v))
+        REFUSE("%s: the FMU state's internal step %g s differs from this instance's %g s", fn, CFG_STEP_VALUE(&v),
+               CFG_STEP_VALUE(&c->v));
     n = (size_t)h->n_model;
     for (j = 0; j < n; j++) {
         double x;

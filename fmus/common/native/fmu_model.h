@@ -7,7 +7,9 @@
  *   CFG_N_VARS, CFG_VARS[] the variable table, value reference = row index
  *   CfgReal, CfgInteger,   one field per non-constant variable, named after the port
  *   CfgBoolean             (contact[k].force -> double contact_force[MAX]);
- *   CFG_STEP               the field of CfgReal holding the internal step (a fixed parameter)
+ *   CFG_STEP               the field of CfgReal holding the internal step (a fixed parameter), or
+ *   CFG_FIXED_STEP         the internal step a build fixes (a model whose step is no parameter)
+ *   CFG_STEP_VALUE(v)      the internal step of values v, either way
  *   CFG_MODEL_IDENTIFIER, CFG_STEPDATA_FILE, CFG_EMBEDDED, CFG_REBUILD_HINT
  *
  * The layer owns the values of the variables (FmuValues: start values, range checks, get/set by
@@ -32,6 +34,12 @@ typedef struct {
     CfgBoolean b;
 } FmuValues;
 
+#ifdef CFG_FIXED_STEP
+#define CFG_STEP_VALUE(v) ((void)(v), CFG_FIXED_STEP)
+#else
+#define CFG_STEP_VALUE(v) ((v)->r.CFG_STEP)
+#endif
+
 /* Bytes of model storage for these step data (0 and a message in err if they are unusable). */
 size_t CFG_PREFIX(model_bytes)(const StepData *sd, char *err, size_t errlen);
 
@@ -42,7 +50,7 @@ int CFG_PREFIX(model_bind)(void *mem, const StepData *sd, char *err, size_t errl
  * express), put the model in its initial state and compute the outputs into v. 0, or -1 and err. */
 int CFG_PREFIX(model_start)(void *model, FmuValues *v, char *err, size_t errlen);
 
-/* Advance n_sub internal steps of v->r.CFG_STEP with the inputs in v, then update the outputs
+/* Advance n_sub internal steps of CFG_STEP_VALUE(v) with the inputs in v, then update the outputs
  * in v. Step path: 0, or an error code for model_explain(); no allocation, file or text. */
 int CFG_PREFIX(model_advance)(void *model, FmuValues *v, long n_sub);
 

@@ -26,19 +26,17 @@ import numpy as np
 
 from ...common.native import codegen
 from ...common.native.codegen import PLATFORMS, NativeBuildError
+from ...common.native.spec import NativeSpec, port_ranges
 from ...common.ports import MAX_STRIPS, MIN_STEP, Port
 from ..parameters import DEFAULT_PRESET, PRESETS, PantographParameterError, PantographParameters, preset as make_preset
 
 HERE = Path(__file__).resolve().parent
-SRC_DIR = HERE / "src"
-MODEL_SOURCES = ("pantograph_lumped.c", "pantograph_lumped_step.c")
-MODEL_HEADERS = ("pantograph_lumped.h",)
-MODEL_IDENTIFIER = "pantograph_lumped_native"
-STEPDATA_FILE = "pantograph_lumped.bin"
-PREFIX = "panlum_"
-REBUILD_HINT = "catenary-hil build --only pantograph_lumped_native --set"
-RUNTIME = ("n_strips", "step", "extrapolate_wire")
-EXPERIMENT = {"startTime": 0.0, "stopTime": 2.0, "stepSize": 0.5e-3}  # the pythonfmu FMU's default experiment
+SPEC = NativeSpec(identifier="pantograph_lumped_native", folder=HERE,
+                  sources=("pantograph_lumped.c", "pantograph_lumped_step.c", "pantograph_lumped.h"),
+                  stepdata_file="pantograph_lumped.bin", prefix="panlum_", runtime=("n_strips", "step", "extrapolate_wire"),
+                  experiment={"startTime": 0.0, "stopTime": 2.0, "stepSize": 0.5e-3})  # the pythonfmu FMU's experiment
+MODEL_IDENTIFIER = SPEC.identifier
+RUNTIME = SPEC.runtime
 
 
 def pantograph_ports() -> list[Port]:
@@ -127,12 +125,7 @@ def step_data(p: PantographParameters) -> dict:
 
 def limits(p: PantographParameters, arrays: dict, port_list: list[Port]) -> dict:
     """{port: (min, max, rule)}: the ports' declared ranges, n_strips, and the step's stability bound."""
-    out = {}
-    for port in port_list:
-        if port.name not in ("step",) and (port.min is not None or port.max is not None):
-            lo = -codegen.UNBOUNDED if port.min is None else float(port.min)
-            hi = codegen.UNBOUNDED if port.max is None else float(port.max)
-            out[port.name] = (lo, hi, port.description)
+    out = port_ranges(port_list, skip=("step",))
     bounds = arrays["step_bound"]
     kind = "hardware-like model" if p.hardware is not None else "semi-implicit Euler"
     per = ", ".join(f"{b:.4g} s with {ns} strip(s) in contact" for ns, b in enumerate(bounds, 1))
@@ -147,28 +140,17 @@ def model(preset: str | None = None, overrides: dict | None = None) -> codegen.N
     port_list = pantograph_ports()
     p = parameters(preset, overrides, port_list)
     arrays = step_data(p)
-    constants, starts = {}, {}
-    for port in port_list:
-        if port.causality == "parameter" and port.name not in RUNTIME:
-            constants[port.name] = fixed_value(p, port)
-        elif port.name == "n_strips":
-            starts[port.name] = int(p.n_strips)
-        elif port.name == "step":
-            starts[port.name] = float(p.step)
-        elif port.name in (overrides or {}):
-            starts[port.name] = overrides[port.name]
-        else:
-            starts[port.name] = port.start
+    over = overrides or {}
+    runtime = {"n_strips": int(p.n_strips), "step": float(p.step)}
+    constants, starts = SPEC.split(port_list, lambda port: fixed_value(p, port),
+                                   lambda port: runtime.get(port.name, over.get(port.name, port.start)))
     # the preset by its name; the default preset's build also by "" (the pythonfmu FMU reads "" as it)
     accept = {"preset": ([p.name] + ([""] if p.name == DEFAULT_PRESET else []), False)}
     kind = "hardware-like (friction, backlash, bump stops, rolling strips, pneumatic uplift)" if p.hardware else "lumped"
     description = (f"Lumped-mass pantograph, native C build: preset {p.name} ({p.n_bodies} bodies, {kind}), static and "
                    f"aerodynamic uplift, a penalty contact spring per collector strip")
-    return codegen.NativeModel(
-        identifier=MODEL_IDENTIFIER, description=description, ports=port_list, constants=constants, starts=starts,
-        arrays=arrays, sources=tuple(SRC_DIR / f for f in MODEL_SOURCES + MODEL_HEADERS), prefix=PREFIX,
-        stepdata_file=STEPDATA_FILE, experiment=EXPERIMENT, rebuild_hint=REBUILD_HINT, accept=accept,
-        limits=limits(p, arrays, port_list))
+    return SPEC.model(description=description, ports=port_list, constants=constants, starts=starts, arrays=arrays,
+                      accept=accept, limits=limits(p, arrays, port_list))
 
 
 def build(out_dir, preset: str | None = None, overrides: dict | None = None, *, platforms=tuple(PLATFORMS),
@@ -176,11 +158,8 @@ def build(out_dir, preset: str | None = None, overrides: dict | None = None, *, 
           fmi_version: int = 2) -> Path:
     """Build `<out_dir>/pantograph_lumped_native.fmu` (FMI 3.0: `pantograph_lumped_native_fmi3.fmu`)
     for `preset` and `overrides` {parameter port name: value}; returns its path."""
-    if fmu_name is None:
-        fmu_name = MODEL_IDENTIFIER if fmi_version == 2 else f"{MODEL_IDENTIFIER}_fmi3"
-    return codegen.build(model(preset, overrides), out_dir, fmu_name=fmu_name, platforms=platforms,
-                         use_system_compiler=use_system_compiler, embedded=embedded, readme=HERE / "README.md",
-                         fmi_version=fmi_version)
+    return SPEC.build(model(preset, overrides), out_dir, platforms=platforms, use_system_compiler=use_system_compiler,
+                      fmu_name=fmu_name, embedded=embedded, fmi_version=fmi_version)
 
 
 __all__ = ["PRESETS", "build", "model", "parameters"]
