@@ -126,11 +126,17 @@ def _pantograph_native_options(sc, p: int | None = 1) -> dict:
     return {"preset": pan.preset, "overrides": dict(pan.parameters)}
 
 
+def _rig_native_options(sc, rig: dict | None = None) -> dict:
+    """The rig's parameters as the run sets them (orchestrator.hil_coupling.rig_settings): the
+    native rig's build fixes every one but n_strips."""
+    return {"overrides": dict(rig or {})}
+
+
 @dataclass(frozen=True)
 class Model:
     """One FMU of catenary-hil and what a scenario needs to know of it (see the module docstring)."""
 
-    word: str | None  # the scenario's word for it; None: no scenario names it (the rig is inserted)
+    word: str | None  # the scenario's word for it ([rig] model for a rig); None: no scenario names it
     fmu: str  # FMU name: the .fmu file name and the key of fmus.build.REGISTRY
     role: str  # catenary | pantograph | rig
     builder: PythonFmu | NativeFmu
@@ -138,7 +144,8 @@ class Model:
     periodic: bool = False  # its line repeats span by span: a run may go past the tension section
     preset: bool = False  # takes the scenario's [catenary] preset (a pantograph's preset always)
     native: str | None = None  # the word of its native (Python-free) counterpart; a native model: itself
-    options: Callable | None = None  # (scenario, pantograph p) -> its build options; None: it takes none
+    # (scenario, pantograph p; for the rig: its parameter table) -> its build options; None: it takes none
+    options: Callable | None = None
     cli_options: bool = False  # a full `catenary-hil build` gives it --preset/--set
 
     @property
@@ -174,7 +181,12 @@ MODELS: tuple[Model, ...] = (
           NativeFmu("fmus.pantograph_lumped.native.build", sources=("pantograph_lumped",)),
           "the lumped-mass pantograph in C (Python-free)", preset=True, native="native",
           options=_pantograph_native_options),
-    Model(None, "hil_rig", "rig", PythonFmu("hil_rig", "HilRigFmu"), "virtual HIL rig (pythonfmu)"),
+    # `[rig] model = ...` picks one; the run inserts it between the catenary and pantograph 1
+    Model("python", "hil_rig", "rig", PythonFmu("hil_rig", "HilRigFmu", exclude=("native",)),
+          "virtual HIL rig (pythonfmu)", native="native"),
+    # the build fixes every rig parameter but n_strips (built per [rig] table, cached by its options)
+    Model("native", "hil_rig_native", "rig", NativeFmu("fmus.hil_rig.native.build", sources=("hil_rig",)),
+          "the virtual HIL rig in C (Python-free)", native="native", options=_rig_native_options),
 )
 
 
@@ -208,12 +220,7 @@ def fmu_name(role: str, word: str) -> str:
     return model(role, word).fmu
 
 
-def one(role: str) -> Model:
-    """The one model of a role that has a single one (the rig)."""
-    (m,) = models(role)
-    return m
-
-
 # the model a scenario takes when it names none
 DEFAULT_CATENARY = "modal"
 DEFAULT_PANTOGRAPH = "lumped"
+DEFAULT_RIG = "python"

@@ -52,8 +52,8 @@ from pathlib import Path
 import numpy as np
 
 from . import stats
-from .hil_coupling import (RIG_FMU, HilError, Record, catenary_alone, check_rig, check_sample_rate, couple,
-                           pantograph_on_rig)
+from .hil_coupling import (HilError, Record, catenary_alone, check_rig, check_sample_rate, couple,
+                           pantograph_on_rig, rig_model)
 from .scenario import Scenario, ScenarioError, check, check_out, load
 
 CASES = ("ideal", "uncompensated", "compensated")
@@ -216,7 +216,7 @@ def study(sc: Scenario, fmus: dict[str, Path], rig: dict | None = None, extra: d
     bad = sorted(set(rig) & set(COMPENSATION))
     if bad:
         raise HilError(f"rig parameter(s) {bad} are set by the case (uncompensated / compensated); remove them")
-    check_rig(fmus, rig)
+    check_rig(sc, fmus, rig)
     check_sample_rate(sc, rig)
     cases = {"uncompensated": {c: False for c in COMPENSATION}, "compensated": {c: True for c in COMPENSATION}}
     if each:
@@ -335,7 +335,7 @@ def ensure_fmus(sc: Scenario) -> dict[str, Path]:
     from .run import ensure_fmus as ensure_run, fmu_dir
     from fmus import build
     paths = ensure_run(sc)
-    paths.update({k: Path(p) for k, p in build.ensure([RIG_FMU], fmu_dir()).items()})
+    paths.update({k: Path(p) for k, p in build.ensure([rig_model(sc).fmu], fmu_dir()).items()})
     return paths
 
 

@@ -34,7 +34,6 @@ from .scenario import Scenario, ScenarioError
 from .session import Session
 
 RIG = "rig"
-RIG_FMU = registry.one("rig").fmu  # the rig's FMU name (fmus/registry.py)
 IDENTIFIED = ("frequency", "damping", "delay")  # the rig FMU's identified.* outputs
 RUNAWAY = "the loop runs away"  # how the rig's stability observer begins its reason
 
@@ -91,6 +90,26 @@ def rig_routes(ks: list[int], pantograph: str = "pantograph", rig: str = RIG):
              if (src, dst) == ("catenary", "rig") and out == "x_train"]
     added += [(rig, out, pantograph, inp) for inp, out in rig_to_pan.items() if inp.endswith(".y_wire")]
     return routes, added
+
+
+def rig_model(sc: Scenario) -> registry.Model:
+    """The rig model the scenario picks (`[rig] model`, a rig word of fmus/registry.py)."""
+    return registry.model("rig", sc.rig_model)
+
+
+def rig_fmu(sc: Scenario, fmus: dict[str, Path], rig: dict) -> Path:
+    """The rig FMU that runs `sc` with parameters `rig`: the pythonfmu rig as built (`fmus`, by its
+    FMU name); a native rig built for the parameters its build fixes (rig_settings; cached by them,
+    fmus.build.ensure). A native build that refuses a parameter is a ScenarioError naming it."""
+    m = rig_model(sc)
+    if not m.is_native:
+        return Path(fmus[m.fmu])
+    from fmus import build
+    from .run import fmu_dir
+    try:
+        return build.ensure([m.fmu], fmu_dir(), m.build_options(sc, rig_settings(sc, rig)))[m.fmu]
+    except build.BuildError as e:
+        raise ScenarioError(f"[rig] model = {m.word!r}: cannot build {m.fmu}: {e}") from None
 
 
 def rig_settings(sc: Scenario, rig: dict) -> dict:
@@ -159,7 +178,7 @@ def with_rig(sc: Scenario, fmus: dict[str, Path], rig: dict) -> tuple[Plan, dict
     if "start_force" not in rig:
         rig = {**rig, "start_force": rest_force(sc, fmus)}
     plan = rig_plan(sc, rig, {v.name for v in pan_md.modelVariables if v.causality == "input"})
-    return plan, {**fmus, RIG: Path(fmus[RIG_FMU])}
+    return plan, {**fmus, RIG: rig_fmu(sc, fmus, rig)}
 
 
 def _pantograph_path(sc: Scenario, fmus: dict[str, Path]) -> Path:
@@ -167,10 +186,12 @@ def _pantograph_path(sc: Scenario, fmus: dict[str, Path]) -> Path:
     return Path(p.fmu) if p.fmu else Path(fmus[sc.pantograph_fmu_key(1)])
 
 
-def check_rig(fmus: dict[str, Path], rig: dict) -> None:
-    """Refuse rig parameters the hil_rig FMU does not declare, before any run starts."""
-    md = read_model_description(str(fmus[RIG_FMU]))
-    known = {v.name for v in md.modelVariables if v.causality == "parameter"}
+def check_rig(sc: Scenario, fmus: dict[str, Path], rig: dict) -> None:
+    """Refuse rig parameters the scenario's rig FMU (its default build, in `fmus`) does not declare,
+    before any run starts; a native build declares those it fixes as constants."""
+    md = read_model_description(str(fmus[rig_model(sc).fmu]))
+    known = {v.name for v in md.modelVariables
+             if v.causality == "parameter" or (v.causality == "local" and v.variability == "constant")}
     unknown = sorted(set(rig) - known)
     if unknown:
         raise HilError(f"[rig] {', '.join(unknown)}: not a parameter of the hil_rig FMU; known: "
@@ -284,7 +305,7 @@ def pantograph_on_rig(sc: Scenario, fmus: dict[str, Path], z: np.ndarray, vz: np
         rig = {**rig, "start_force": rest_force(sc, fmus)}
     with Session() as session:
         pan = session.open("pantograph", _pantograph_path(sc, fmus))
-        r = session.open(RIG, Path(fmus[RIG_FMU])) if rig is not None else None
+        r = session.open(RIG, rig_fmu(sc, fmus, rig)) if rig is not None else None
         current = pan
         try:
             wire0 = [z[0], vz[0]]

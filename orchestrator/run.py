@@ -108,9 +108,9 @@ def run_scenario(scenario: Scenario, out: str | Path, realtime: bool = False, pl
     check(scenario)
     fmus = ensure_fmus(scenario) if fmus is None else fmus
     if scenario.rig is not None and master_kw.get("plan") is None:  # [rig]: the HIL rig inserted by the plan
-        from fmus import build, registry
-        from .hil_coupling import with_rig
-        rig = registry.one("rig").fmu
+        from fmus import build
+        from .hil_coupling import rig_model, with_rig
+        rig = rig_model(scenario).fmu
         if rig not in fmus:
             fmus = {**fmus, **build.ensure([rig], fmu_dir())}
         plan, fmus = with_rig(scenario, fmus, scenario.rig)

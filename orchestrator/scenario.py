@@ -49,6 +49,8 @@ m/s inside the code; keys carry their unit where it is not SI):
     plots = true
 
     [rig]                        # optional: the HIL rig between the catenary and pantograph 1
+    model = "python"             #  a rig word of fmus/registry.py: python (pythonfmu) | native (C, built
+                                 #  for the parameters below)
     actuator_frequency = 80.0    #  (`catenary-hil hil`); any parameter of the hil_rig FMU by its
     transport_delay = 0.0005     #  FMI name (fmus/hil_rig/README.md)
 
@@ -138,6 +140,7 @@ class Scenario:
     plots: bool = True
     filter_order: int = FILTER_ORDER
     rig: dict | None = None  # [rig]: parameters of the hil_rig FMU (None: no rig table)
+    rig_model: str = registry.DEFAULT_RIG  # [rig] model: the rig's word in fmus/registry.py
     source: str = ""  # file it came from
 
     # --- derived ---------------------------------------------------------------------------
@@ -283,7 +286,7 @@ class Scenario:
         if self.line_table is not None:
             d["line"] = self.base_line().to_table()
         if self.rig is not None:
-            d["rig"] = dict(self.rig)
+            d["rig"] = {**({"model": self.rig_model} if self.rig_model != registry.DEFAULT_RIG else {}), **self.rig}
         return d
 
     def with_changes(self, catenary: str | None = None, speed_kmh: float | None = None,
@@ -465,7 +468,11 @@ def from_dict(d: dict, source: str = "") -> Scenario:
     if "rig" in d:
         if not isinstance(d["rig"], dict):
             raise ScenarioError(f"{where}: [rig] must be a table of hil_rig parameters, not {d['rig']!r}")
-        s.rig = _parameters(d, "rig", where, "")
+        table = dict(d["rig"])
+        s.rig_model = table.pop("model", registry.DEFAULT_RIG)
+        if s.rig_model not in registry.words("rig"):
+            raise ScenarioError(f"{where}: [rig] model = {s.rig_model!r}: one of {', '.join(registry.words('rig'))}")
+        s.rig = _parameters({"rig": table}, "rig", where, "")
     return s
 
 

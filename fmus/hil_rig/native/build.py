@@ -37,6 +37,7 @@ SPEC = NativeSpec(identifier="hil_rig_native", folder=HERE, sources=("hil_rig.c"
                   stepdata_file="hil_rig.bin", prefix="hilrig_", runtime=("n_strips",),
                   experiment={"startTime": 0.0, "stopTime": 1.0, "stepSize": 0.5e-3})  # the pythonfmu FMU's experiment
 MODEL_IDENTIFIER = SPEC.identifier
+MODEL_SOURCES = tuple(f for f in SPEC.sources if f.endswith(".c"))
 IDENTIFIED = ("frequency", "frequency_std", "damping", "damping_std", "delay", "delay_std")
 
 

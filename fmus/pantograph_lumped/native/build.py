@@ -36,6 +36,7 @@ SPEC = NativeSpec(identifier="pantograph_lumped_native", folder=HERE,
                   stepdata_file="pantograph_lumped.bin", prefix="panlum_", runtime=("n_strips", "step", "extrapolate_wire"),
                   experiment={"startTime": 0.0, "stopTime": 2.0, "stepSize": 0.5e-3})  # the pythonfmu FMU's experiment
 MODEL_IDENTIFIER = SPEC.identifier
+MODEL_SOURCES = tuple(f for f in SPEC.sources if f.endswith(".c"))
 RUNTIME = SPEC.runtime
 
 

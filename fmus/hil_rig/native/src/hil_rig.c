@@ -171,7 +171,7 @@ void CFG_PREFIX(model_explain)(const void *model, const FmuValues *v, int code, 
 
 #define N_BLOCKS 21
 #define SCALARS 20
-#define BLOCK_DOUBLES (23 * RG_MAX_STRIPS) /* 19 per-strip arrays and the roll-off's 2 x 2 per strip */
+#define BLOCK_DOUBLES (24 * RG_MAX_STRIPS) /* 20 per-strip arrays (with saturated) and the roll-off's 2 x 2 per strip */
 
 static size_t tail_doubles(const RigData *d) { return line_doubles(d) + (size_t)d->delay_samples * RG_MAX_STRIPS; }
 
