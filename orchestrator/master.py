@@ -178,6 +178,8 @@ def _same(var, value) -> bool:
         return False
     if var.type == "String":
         return str(var.start) == str(value)
+    if var.type == "Boolean":  # fmpy keeps a Boolean start as its XML text
+        return isinstance(value, bool) and (str(var.start).lower() in ("true", "1")) == value
     try:
         return math.isclose(float(var.start), float(value), rel_tol=1e-12, abs_tol=0.0)
     except (TypeError, ValueError):

@@ -27,6 +27,7 @@ from fmus.common.native.codegen import NativeBuildError
 from fmus.hil_rig.fmu import HilRigFmu
 from fmus.hil_rig.native import build as rb
 from orchestrator import cli, hil, scenario
+from orchestrator.hil_coupling import RUNAWAY
 
 from fmu_instance import Instance
 
@@ -132,7 +133,7 @@ def test_the_stability_observer_stops_a_running_away_loop_the_same_way(fmus):
     py, c = both(fmus, {"actuator_frequency": 40.0, "transport_delay": 0.001, "ramp_time": 0.0}, spans=1.75)
     assert py.status == c.status == "error" and not py.stable and not c.stable
     why = [r.reason[r.reason.index("rig safety stop"):] for r in (py, c)]
-    assert why[0] == why[1] and hil.hil_coupling.RUNAWAY in why[0], why
+    assert why[0] == why[1] and RUNAWAY in why[0], why
     assert np.array_equal(c.time, py.time) and np.array_equal(c.energy_virtual, py.energy_virtual)
 
 

@@ -67,7 +67,7 @@ typedef struct {
     double gen, gross, fsum, f2sum;
     long obs_i, nloss, nsat, nw;
     int reason;           /* 0, or the run-away the observer found (OBS_*) */
-    double reason_val[3]; /* the numbers of its message */
+    double reason_val[3]; /* the numbers of its message: a ratio or share, generated J, gross J */
     /* a safety stop: which watch, which actuator, its value */
     int stop_strip;
     double stop_value;

@@ -132,7 +132,7 @@ static void verdict(Model *m) {
             m->reason = loss ? OBS_LOSS : OBS_VALVE;
             m->reason_val[0] = (loss ? mean_loss : mean_sat) / lw;
             m->reason_val[1] = sum_gen;
-            m->reason_val[2] = sum_gen / (sum_gross > 1e-30 ? sum_gross : 1e-30);
+            m->reason_val[2] = sum_gross;
         }
     }
 }
