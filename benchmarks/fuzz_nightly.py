@@ -4,8 +4,8 @@ hangs counted (tests/fmi_fuzz_driver.py; tests/test_fmi_fuzz.py runs a CI-size s
     python benchmarks/fuzz_nightly.py [--sequences 300] [--calls 60] [--seed 2026] [--batch 25]
                                       [--out build/fuzz-nightly] [--only NAME ...]
 
-Targets: every pythonfmu FMU (FMI 2.0 sequences and instantiate's arguments) and the native
-catenaries as FMI 2.0, FMI 3.0 and embedded builds (sequences and instantiate's arguments). The
+Targets: every pythonfmu FMU (FMI 2.0 sequences and instantiate's arguments) and every native model
+of the registry as FMI 2.0, FMI 3.0 and embedded builds (sequences and instantiate's arguments). The
 sequences run in batches of --batch, each sequence on a fresh instance, each batch in its own
 process; a batch that crashes or hangs is counted against the sequence it ended in and the rest
 of the batch runs on in a new process. Prints one line per target
@@ -28,16 +28,16 @@ sys.path.insert(0, str(ROOT))
 DRIVER = ROOT / "tests" / "fmi_fuzz_driver.py"
 TIMEOUT = 90.0  # s per sequence: a hang, not a slow machine
 
-from fmus import build  # noqa: E402
+from fmus import build, registry  # noqa: E402
 
-NATIVE_BUILDS = {  # target: (registry name, build options, driver flags)
-    "catenary_modal_native": ("catenary_modal_native", {}, []),
-    "catenary_modal_native fmi3": ("catenary_modal_native", {"fmi_version": 3, "platforms": ["linux64"]}, ["--fmi3"]),
-    "catenary_modal_native embedded": ("catenary_modal_native", {"embedded": True, "platforms": ["linux64"]}, []),
-    "catenary_fe_window_native": ("catenary_fe_window_native", {}, []),
-    "catenary_fe_window_native fmi3": ("catenary_fe_window_native", {"fmi_version": 3, "platforms": ["linux64"]},
-                                       ["--fmi3"]),
-}
+# target: (registry name, build options, driver flags): every native model of the registry, its
+# default build, its FMI 3.0 build and its embedded build
+NATIVE_BUILDS = {}
+for _m in registry.MODELS:
+    if _m.is_native:
+        NATIVE_BUILDS[_m.fmu] = (_m.fmu, {}, [])
+        NATIVE_BUILDS[f"{_m.fmu} fmi3"] = (_m.fmu, {"fmi_version": 3, "platforms": ["linux64"]}, ["--fmi3"])
+        NATIVE_BUILDS[f"{_m.fmu} embedded"] = (_m.fmu, {"embedded": True, "platforms": ["linux64"]}, [])
 
 
 def run_batch(folder: str, first: int, count: int, calls: int, flags: list[str]) -> list[dict]:

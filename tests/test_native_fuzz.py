@@ -159,7 +159,13 @@ def native_pantograph(tmp_path_factory):
     return native(tmp_path_factory, "3mass-hw")
 
 
-FMUS = {"catenary_modal_native": native_fmu, "pantograph_lumped_native": native_pantograph}
+def native_rig(tmp_path_factory):
+    from test_native_rig import native_rig as build
+    return build(tmp_path_factory)
+
+
+FMUS = {"catenary_modal_native": native_fmu, "pantograph_lumped_native": native_pantograph,
+        "hil_rig_native": native_rig}
 
 
 @pytest.fixture(scope="module", params=sorted(FMUS))
