@@ -29,21 +29,27 @@ import numpy as np
 from ...common.line import LineError, presets as line_presets
 from ...common.native import codegen
 from ...common.native.codegen import PLATFORMS, NativeBuildError
+from ...common.native.spec import NativeSpec
 from ...common.ports import LINE_OVERRIDES, MAX_CONTACTS, Port, catenary_ports
 from ..assembly import WindowAssemblyError, assemble_window
 from ..model import TRAILING_MARGIN_SPANS
 from ..parameters import WindowParameterError, preset as window_preset
 
 HERE = Path(__file__).resolve().parent
+SPEC = NativeSpec(identifier="catenary_fe_window_native", folder=HERE, sources=("fewin.c", "fewin_model.c", "fewin.h"),
+                  stepdata_file="catenary_fe_window.bin", prefix="catfew_",
+                  runtime=("n_contacts", "x_start", "step") + tuple(f"contact[{k}].offset"
+                                                                    for k in range(1, MAX_CONTACTS + 1)),
+                  experiment={"startTime": 0.0, "stopTime": 5.0, "stepSize": 0.5e-3})  # the pythonfmu FMU's experiment
 SRC_DIR = HERE / "src"
-MODEL_SOURCES = ("fewin.c", "fewin_model.c")
-MODEL_HEADERS = ("fewin.h",)
-MODEL_IDENTIFIER = "catenary_fe_window_native"
-STEPDATA_FILE = "catenary_fe_window.bin"
-PREFIX = "catfew_"
-REBUILD_HINT = "catenary-hil build --only catenary_fe_window_native --set"
-RUNTIME = ("n_contacts", "x_start", "step") + tuple(f"contact[{k}].offset" for k in range(1, MAX_CONTACTS + 1))
-EXPERIMENT = {"startTime": 0.0, "stopTime": 5.0, "stepSize": 0.5e-3}  # the pythonfmu FMU's default experiment
+MODEL_SOURCES = tuple(f for f in SPEC.sources if f.endswith(".c"))
+MODEL_HEADERS = tuple(f for f in SPEC.sources if f.endswith(".h"))
+MODEL_IDENTIFIER = SPEC.identifier
+STEPDATA_FILE = SPEC.stepdata_file
+PREFIX = SPEC.prefix
+REBUILD_HINT = SPEC.rebuild_hint
+RUNTIME = SPEC.runtime
+EXPERIMENT = SPEC.experiment
 POSITION_MAX = 1e7  # m
 # the banded products vectorise at -O3 (0.11 -> 0.075 ms per step, native/README.md)
 EXTRA_CFLAGS = ("-O3",)
@@ -186,24 +192,13 @@ def model(preset: str | None = None, overrides: dict | None = None) -> codegen.N
     port_list = window_ports()
     line, fe, window, value = parameters(overrides, port_list)
     arrays, limits = step_data(line, fe, window)
-    constants, starts = {}, {}
-    for port in port_list:
-        if port.causality == "parameter" and port.name not in RUNTIME:
-            constants[port.name] = fixed_value(port.name, line, fe, window)
-        elif port.name == "step":
-            starts[port.name] = float(fe.step)
-        elif port.name in RUNTIME:
-            starts[port.name] = value[port.name]
-        else:
-            starts[port.name] = port.start
+    constants, starts = SPEC.split(port_list, lambda port: fixed_value(port.name, line, fe, window),
+                                   lambda port: float(fe.step) if port.name == "step" else value[port.name])
     description = (f"FE moving-window catenary, native C build: line {line.name} ({line.n_spans}-span section), window "
                    f"of {window.window_spans} spans ({window.spans_ahead} ahead), elements <= {fe.element_length:g} m, "
                    f"{int(arrays['n'])} dofs, step {fe.step:g} s")
-    return codegen.NativeModel(
-        identifier=MODEL_IDENTIFIER, description=description, ports=port_list, constants=constants, starts=starts,
-        arrays=arrays, sources=tuple(SRC_DIR / f for f in MODEL_SOURCES + MODEL_HEADERS), prefix=PREFIX,
-        stepdata_file=STEPDATA_FILE, experiment=EXPERIMENT, rebuild_hint=REBUILD_HINT, limits=limits,
-        cflags=EXTRA_CFLAGS)
+    return SPEC.model(description=description, ports=port_list, constants=constants, starts=starts, arrays=arrays,
+                      limits=limits, cflags=EXTRA_CFLAGS)
 
 
 def build(out_dir, preset: str | None = None, overrides: dict | None = None, *, platforms=tuple(PLATFORMS),
@@ -211,8 +206,5 @@ def build(out_dir, preset: str | None = None, overrides: dict | None = None, *, 
           fmi_version: int = 2) -> Path:
     """Build `<out_dir>/catenary_fe_window_native.fmu` (FMI 3.0: `catenary_fe_window_native_fmi3.fmu`) for
     line `preset` (default the port's, c270) and `overrides` {parameter port name: value}; returns its path."""
-    if fmu_name is None:
-        fmu_name = MODEL_IDENTIFIER if fmi_version == 2 else f"{MODEL_IDENTIFIER}_fmi3"
-    return codegen.build(model(preset, overrides), out_dir, fmu_name=fmu_name, platforms=platforms,
-                         use_system_compiler=use_system_compiler, embedded=embedded, readme=HERE / "README.md",
-                         fmi_version=fmi_version)
+    return SPEC.build(model(preset, overrides), out_dir, platforms=platforms, use_system_compiler=use_system_compiler,
+                      fmu_name=fmu_name, embedded=embedded, fmi_version=fmi_version)

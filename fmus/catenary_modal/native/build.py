@@ -39,22 +39,29 @@ from ...common.line import Line, LineError, preset as line_preset, presets as li
 from ...common.native import codegen
 from ...common.native.codegen import (CFLAGS, FMI_HEADERS, LAYER_HEADERS, LAYER_SOURCES, PLATFORMS,  # noqa: F401
                                       NativeBuildError, fmi_headers_dir, system_compiler, zig_command)
+from ...common.native.spec import NativeSpec
 from ...common.ports import LINE_OVERRIDES, MAX_CONTACTS, Port
 from ..assembly import absorbing_layers, assemble, stability_bound
 from ..parameters import ALIASES, DEFAULT_PRESET, ModalParameterError, ModalParameters, modal_catenary_ports
 
 HERE = Path(__file__).resolve().parent
+SPEC = NativeSpec(identifier="catenary_modal_native", folder=HERE,
+                  sources=("catenary_modal.c", "catenary_modal_step.c", "catenary_modal.h"),
+                  stepdata_file="catenary_modal.bin", prefix="catmod_",
+                  runtime=("n_contacts", "x_start", "step") + tuple(f"contact[{k}].offset"
+                                                                    for k in range(1, MAX_CONTACTS + 1)),
+                  experiment={"startTime": 0.0, "stopTime": 3.0, "stepSize": 0.5e-3})  # the pythonfmu FMU's experiment
 SRC_DIR = HERE / "src"
-MODEL_SOURCES = ("catenary_modal.c", "catenary_modal_step.c")
-MODEL_HEADERS = ("catenary_modal.h",)
+MODEL_SOURCES = tuple(f for f in SPEC.sources if f.endswith(".c"))
+MODEL_HEADERS = tuple(f for f in SPEC.sources if f.endswith(".h"))
 C_SOURCES = LAYER_SOURCES + MODEL_SOURCES
 C_HEADERS = LAYER_HEADERS + MODEL_HEADERS
-MODEL_IDENTIFIER = "catenary_modal_native"
-STEPDATA_FILE = "catenary_modal.bin"
-PREFIX = "catmod_"
-REBUILD_HINT = "catenary-hil build --only catenary_modal_native --set"
-RUNTIME = ("n_contacts", "x_start", "step") + tuple(f"contact[{k}].offset" for k in range(1, MAX_CONTACTS + 1))
-EXPERIMENT = {"startTime": 0.0, "stopTime": 3.0, "stepSize": 0.5e-3}  # the pythonfmu FMU's default experiment
+MODEL_IDENTIFIER = SPEC.identifier
+STEPDATA_FILE = SPEC.stepdata_file
+PREFIX = SPEC.prefix
+REBUILD_HINT = SPEC.rebuild_hint
+RUNTIME = SPEC.runtime
+EXPERIMENT = SPEC.experiment
 STEP_MIN = 1e-6  # s: one 0.5 ms communication step (the paper's 2 kHz) takes at most 500 internal steps
 POSITION_MAX = 1e7  # m: 10 000 km of line; positions keep a resolution of 2 nm (1 ulp)
 PORTED_SHIFTS = ("tum", "tms")  # what the C step implements: the paper's shift forward of one window
@@ -212,22 +219,14 @@ def model(preset: str | None = None, overrides: dict | None = None, line: Line |
     port_list = modal_catenary_ports()
     p = parameters(preset, overrides, port_list, line=line)
     arrays, limits = step_data(p)
-    constants, starts, accept = {}, {}, {}
-    for port in port_list:
-        if port.causality == "parameter" and port.name not in RUNTIME:
-            constants[port.name] = fixed_value(p, port.name)
-            if port.type == "String":
-                accept[port.name] = accepted_spellings(port.name, str(constants[port.name]))
-        elif port.name in RUNTIME:
-            starts[port.name] = runtime_start(p, port.name)
-        else:
-            starts[port.name] = port.start
+    constants, starts = SPEC.split(port_list, lambda port: fixed_value(p, port.name),
+                                   lambda port: runtime_start(p, port.name))
+    accept = {name: accepted_spellings(name, str(value)) for name, value in constants.items()
+              if next(port for port in port_list if port.name == name).type == "String"}
     description = (f"Real-time modal catenary (Facchinetti et al. 2013, sec. 3.2), native C build: {p.name} on line "
                    f"{p.line.name}, Nc = {p.n_modes_contact}, Nm = {p.n_modes_messenger}, {p.n_spans} spans")
-    return codegen.NativeModel(
-        identifier=MODEL_IDENTIFIER, description=description, ports=port_list, constants=constants, starts=starts,
-        arrays=arrays, sources=tuple(SRC_DIR / f for f in MODEL_SOURCES + MODEL_HEADERS), prefix=PREFIX,
-        stepdata_file=STEPDATA_FILE, experiment=EXPERIMENT, rebuild_hint=REBUILD_HINT, accept=accept, limits=limits)
+    return SPEC.model(description=description, ports=port_list, constants=constants, starts=starts, arrays=arrays,
+                      accept=accept, limits=limits)
 
 
 def build(out_dir, preset: str | None = None, overrides: dict | None = None, *, line: Line | None = None,
@@ -236,8 +235,6 @@ def build(out_dir, preset: str | None = None, overrides: dict | None = None, *, 
     """Build `<out_dir>/catenary_modal_native.fmu` (FMI 3.0: `catenary_modal_native_fmi3.fmu`) for
     modal `preset`, `line` and `overrides` {parameter port name: value}; returns its path (see the
     module docstring)."""
-    if fmu_name is None:
-        fmu_name = MODEL_IDENTIFIER if fmi_version == 2 else f"{MODEL_IDENTIFIER}_fmi3"
-    return codegen.build(model(preset, overrides, line), out_dir, fmu_name=fmu_name, platforms=platforms,
-                         use_system_compiler=use_system_compiler, embedded=embedded, readme=HERE / "README.md",
-                         fmi_version=fmi_version)
+    return SPEC.build(model(preset, overrides, line), out_dir, platforms=platforms,
+                      use_system_compiler=use_system_compiler, fmu_name=fmu_name, embedded=embedded,
+                      fmi_version=fmi_version)
