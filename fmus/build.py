@@ -200,6 +200,9 @@ def _parse_overrides(items) -> dict:
         if "=" not in item:
             raise BuildError(f"--set {item!r}: expected NAME=VALUE")
         k, v = item.split("=", 1)
+        if v.strip().lower() in ("true", "false"):  # a Boolean parameter, as TOML writes it
+            out[k.strip()] = v.strip().lower() == "true"
+            continue
         try:
             out[k.strip()] = int(v) if v.strip().lstrip("+-").isdigit() else float(v)
         except ValueError:

@@ -232,3 +232,30 @@ def test_the_linux64_binary_needs_no_python_and_glibc_2_17_at_most(tmp_path_fact
     from test_native_binaries import glibc_versions
     versions = glibc_versions(so)
     assert versions and max(versions) <= (2, 17), sorted(versions)
+
+
+def test_cross_platform_build_and_the_sources_compile_alone(tmp_path):
+    """The one cross-platform build of the rig: linux64 (zig, glibc 2.17), win64 and darwin64
+    binaries; the sources/ compile alone with strict warnings into a binary that gives the shipped
+    numbers."""
+    import subprocess
+
+    from fmus.common.native.codegen import PLATFORMS
+    if rb.codegen.zig_command() is None:
+        pytest.skip("the ziglang package is not installed")
+    fmu = rb.build(tmp_path / "all", overrides=COMPENSATED, platforms=tuple(PLATFORMS))
+    d = unzip(fmu, tmp_path / "u")
+    suffix = {"linux64": ".so", "win64": ".dll", "darwin64": ".dylib"}
+    for plat in PLATFORMS:
+        assert (d / "binaries" / plat / f"hil_rig_native{suffix[plat]}").stat().st_size > 1000, plat
+    src = d / "sources"
+    cc = rb.codegen.system_compiler()
+    cmd = [cc] if cc else rb.codegen.zig_command() + ["-target", "x86_64-linux-gnu"]
+    lib = d / "binaries" / "linux64" / "hil_rig_native.so"
+    files = [str(src / f) for f in rb.codegen.LAYER_SOURCES + rb.MODEL_SOURCES]
+    proc = subprocess.run(cmd + rb.codegen.CFLAGS + ["-fPIC", "-fvisibility=hidden", f"-I{src}"] + files +
+                          ["-o", str(lib), "-lm"], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    a, b = drive(fmu), drive(d)
+    for name in a.dtype.names:
+        assert np.array_equal(a[name], b[name]), name
