@@ -13,7 +13,8 @@ against (a)) in `hil.json` and `hil_spectra.png`.
 
 The rig's parameters come from the scenario's [rig] table, then from RIG.toml (a [rig] table or
 top-level keys), by the hil_rig FMU's parameter names; `predictor`, `inverse` and
-`inertia_compensation` are set by the case. `ramp_time` is 0 unless given: the ideal coupling
+`inertia_compensation` are set by the case. `[rig] model = "native"` runs the C rig
+(fmus/hil_rig/native), built for each case's parameters. `ramp_time` is 0 unless given: the ideal coupling
 loads the catenary at once, and the lightly damped catenary remembers its start in the 0-2 Hz band
 for the whole run, so a ramped rig would differ from (a) by its start, not by its dynamics. The
 contact force is the pantograph's (what the line test measures on the pantograph), the contact
@@ -51,6 +52,7 @@ from pathlib import Path
 
 import numpy as np
 
+from fmus import registry
 from . import stats
 from .hil_coupling import (HilError, Record, catenary_alone, check_rig, check_sample_rate, couple,
                            pantograph_on_rig, rig_model)
@@ -304,7 +306,8 @@ def open_loop(sc: Scenario, fmus: dict[str, Path], rig: dict | None, iterations:
     return rows
 
 def rig_table(sc: Scenario, rig_file: str | None) -> dict:
-    """The scenario's [rig] table updated by RIG.toml's ([rig] table or top-level keys)."""
+    """The scenario's [rig] table updated by RIG.toml's ([rig] table or top-level keys); a `model`
+    there picks the rig model (sc.rig_model, a rig word of fmus/registry.py)."""
     rig = dict(sc.rig or {})
     if rig_file:
         where = f"--rig {rig_file}"
@@ -324,6 +327,12 @@ def rig_table(sc: Scenario, rig_file: str | None) -> dict:
         if not isinstance(table, dict):
             raise ScenarioError(f"{where}: rig = {table!r} must be a table of rig parameters ([rig] with "
                                 f"name = value lines)")
+        table = dict(table)
+        if "model" in table:
+            model = table.pop("model")
+            if model not in registry.words("rig"):
+                raise ScenarioError(f"{where}: rig.model = {model!r}: one of {', '.join(registry.words('rig'))}")
+            sc.rig_model = model
         for k, v in table.items():
             if isinstance(v, dict | list):
                 raise ScenarioError(f"{where}: rig.{k} = {v!r} must be one number or true / false")

@@ -7,6 +7,8 @@ catenary-pantograph links by `rig_plan` (Plan.insert with `rig_routes`, derived 
 fmus.common.ports.rig_connections(), plus the two links the rig adds: x_train in, the lateral
 contact position out). The master steps catenary, rig, pantograph Gauss-Seidel and knows nothing
 of the rig but its ports. The record is read back from the run's results (`Record`).
+The rig FMU is the scenario's `[rig] model` (fmus/registry.py): the pythonfmu rig, or the native
+rig built for the rig parameters of the run (`rig_fmu`; one build per distinct table, cached).
 `catenary_alone` and `pantograph_on_rig` are the open loop's halves (a recorded force played to
 the catenary, a recorded wire to the pantograph on the rig), through the master's FMU sessions.
 orchestrator/hil.py is the study.

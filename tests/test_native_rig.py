@@ -98,6 +98,15 @@ def test_the_scenario_picks_the_rig_by_its_registry_word():
         _sc("c")
 
 
+def test_a_rig_file_may_pick_the_rig_model(tmp_path):
+    sc, f = _sc("python", shoe_mass=2.0), tmp_path / "rig.toml"
+    f.write_text('[rig]\nmodel = "native"\ntransport_delay = 0.001\n')
+    assert hil.rig_table(sc, str(f)) == {"shoe_mass": 2.0, "transport_delay": 0.001} and sc.rig_model == "native"
+    f.write_text('model = "fortran"\n')
+    with pytest.raises(scenario.ScenarioError, match=r"rig.model = 'fortran': one of python, native"):
+        hil.rig_table(sc, str(f))
+
+
 # --- parity in the coupled run -------------------------------------------------------------------
 
 @pytest.mark.parametrize("rig, n_strips", [({"ramp_time": 0.0}, 1), ({"ramp_time": 0.0, **COMPENSATED}, 1),
