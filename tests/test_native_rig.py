@@ -188,18 +188,27 @@ def test_a_bad_native_rig_parameter_is_one_error_line_of_hil(tmp_path, capsys):
 
 # --- builds, state, without Python ---------------------------------------------------------------
 
-def drive(fmu, seconds: float = 0.3) -> np.ndarray:
-    """The rig alone under a moving wire and a pulsing contact force, compensated."""
-    t = np.arange(0.0, seconds + H / 2, H)
+def drive(fmu, seconds: float = 0.3, step: float = H) -> np.ndarray:
+    """The rig alone under a moving wire and a pulsing contact force, communication step `step`."""
+    t = np.arange(0.0, seconds + step / 2, step)
     u = np.zeros(len(t), dtype=[("time", float), ("x_train", float), ("strip[1].z_wire", float),
                                 ("strip[1].vz_wire", float), ("contact[1].force", float)])
     u["time"], u["x_train"] = t, 60.0 + 83.0 * t  # up the slider from -A towards +A at 114 m
     u["strip[1].z_wire"] = 0.02 * np.sin(2 * np.pi * 2.6 * t) + 0.003 * np.sin(2 * np.pi * 17.0 * t)
     u["strip[1].vz_wire"] = 0.02 * 2 * np.pi * 2.6 * np.cos(2 * np.pi * 2.6 * t)
     u["contact[1].force"] = 150.0 + 60.0 * np.sin(2 * np.pi * 9.0 * t)
-    return fmpy.simulate_fmu(str(fmu), stop_time=seconds, step_size=H, output_interval=H, input=u,
+    return fmpy.simulate_fmu(str(fmu), stop_time=seconds, step_size=step, output_interval=step, input=u,
                              output=["strip[1].force", "contact[1].z", "contact[1].vz", "contact[1].y",
                                      "interface[1].energy_real"])
+
+
+def test_a_step_of_several_samples_holds_the_inputs_as_the_pythonfmu_rig_does(tmp_path_factory, fmus):
+    """A 2 ms communication step is 4 rig samples: the wire extrapolated by its rate, the slider
+    moved by the speed, within the step; the ramp-in running (the default rig)."""
+    a, b = drive(fmus["hil_rig"], step=4 * H), drive(native_rig(tmp_path_factory), step=4 * H)
+    for name in a.dtype.names:
+        assert np.array_equal(a[name], b[name]), name
+    assert np.ptp(a["contact[1].y"]) > 0.1 and np.ptp(a["contact[1].z"]) > 0.01
 
 
 @pytest.mark.parametrize("kw", [{"fmi_version": 3}, {"embedded": True}], ids=["fmi3", "embedded"])

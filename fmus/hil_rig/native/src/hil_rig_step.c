@@ -244,7 +244,7 @@ int CFG_PREFIX(rg_advance)(Model *m, long n, const double *z_wire, const double 
     int s, rc;
     for (j = 0; j < n; j++) {
         for (s = 0; s < m->ns; s++) zw[s] = j ? z_wire[s] + vz_wire[s] * ((double)j * m->d.T) : z_wire[s];
-        rc = sample(m, zw, vz_wire, f_contact, x_train + speed * ((double)(j + 1) * m->d.T));
+        rc = sample(m, zw, vz_wire, f_contact, x_train + speed * (double)(j + 1) * m->d.T);
         if (rc) return rc;
     }
     return 0;
