@@ -47,7 +47,8 @@ def drive(folder: str, params: dict, n_steps: int) -> np.ndarray:
     s.exitInitializationMode()
     ins = [vr[n].valueReference for n in ("x_train", "strip[1].z_wire", "strip[1].vz_wire", "contact[1].force")]
     t = np.arange(n_steps) * H
-    u = np.stack([100.0 + 83.0 * t, 0.02 * np.sin(2 * np.pi * 2.6 * t), 0.02 * 2 * np.pi * 2.6 * np.cos(2 * np.pi * 2.6 * t),
+    w = 2 * np.pi * 2.6
+    u = np.stack([100.0 + 83.0 * t, 0.02 * np.sin(w * t), 0.02 * w * np.cos(w * t),
                   120.0 + 50.0 * np.sin(2 * np.pi * 9.0 * t)], axis=1)
     dt = np.empty(n_steps)
     for k in range(n_steps):

@@ -33,7 +33,8 @@ from ..parameters import DEFAULT_PRESET, PRESETS, PantographParameterError, Pant
 HERE = Path(__file__).resolve().parent
 SPEC = NativeSpec(identifier="pantograph_lumped_native", folder=HERE,
                   sources=("pantograph_lumped.c", "pantograph_lumped_step.c", "pantograph_lumped.h"),
-                  stepdata_file="pantograph_lumped.bin", prefix="panlum_", runtime=("n_strips", "step", "extrapolate_wire"),
+                  stepdata_file="pantograph_lumped.bin", prefix="panlum_",
+                  runtime=("n_strips", "step", "extrapolate_wire"),
                   experiment={"startTime": 0.0, "stopTime": 2.0, "stepSize": 0.5e-3})  # the pythonfmu FMU's experiment
 MODEL_IDENTIFIER = SPEC.identifier
 MODEL_SOURCES = tuple(f for f in SPEC.sources if f.endswith(".c"))
