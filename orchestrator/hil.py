@@ -13,7 +13,8 @@ against (a)) in `hil.json` and `hil_spectra.png`.
 
 The rig's parameters come from the scenario's [rig] table, then from RIG.toml (a [rig] table or
 top-level keys), by the hil_rig FMU's parameter names; `predictor`, `inverse` and
-`inertia_compensation` are set by the case. `ramp_time` is 0 unless given: the ideal coupling
+`inertia_compensation` are set by the case. `[rig] model = "native"` runs the C rig
+(fmus/hil_rig/native), built for each case's parameters. `ramp_time` is 0 unless given: the ideal coupling
 loads the catenary at once, and the lightly damped catenary remembers its start in the 0-2 Hz band
 for the whole run, so a ramped rig would differ from (a) by its start, not by its dynamics. The
 contact force is the pantograph's (what the line test measures on the pantograph), the contact
@@ -51,9 +52,10 @@ from pathlib import Path
 
 import numpy as np
 
+from fmus import registry
 from . import stats
-from .hil_coupling import (RIG_FMU, HilError, Record, catenary_alone, check_pantograph, check_rig, check_sample_rate,
-                           couple, pantograph_on_rig)
+from .hil_coupling import (HilError, Record, catenary_alone, check_pantograph, check_rig, check_sample_rate, couple,
+                           pantograph_on_rig, rig_model)
 from .scenario import Scenario, ScenarioError, check, check_out, load
 
 CASES = ("ideal", "uncompensated", "compensated")
@@ -216,7 +218,7 @@ def study(sc: Scenario, fmus: dict[str, Path], rig: dict | None = None, extra: d
     bad = sorted(set(rig) & set(COMPENSATION))
     if bad:
         raise HilError(f"rig parameter(s) {bad} are set by the case (uncompensated / compensated); remove them")
-    check_rig(fmus, rig)
+    check_rig(sc, fmus, rig)
     check_sample_rate(sc, rig)
     check_pantograph(sc, fmus)
     cases = {"uncompensated": {c: False for c in COMPENSATION}, "compensated": {c: True for c in COMPENSATION}}
@@ -306,7 +308,8 @@ def open_loop(sc: Scenario, fmus: dict[str, Path], rig: dict | None, iterations:
     return rows
 
 def rig_table(sc: Scenario, rig_file: str | None) -> dict:
-    """The scenario's [rig] table updated by RIG.toml's ([rig] table or top-level keys)."""
+    """The scenario's [rig] table updated by RIG.toml's ([rig] table or top-level keys); a `model`
+    there picks the rig model (sc.rig_model, a rig word of fmus/registry.py)."""
     rig = dict(sc.rig or {})
     if rig_file:
         where = f"--rig {rig_file}"
@@ -326,6 +329,12 @@ def rig_table(sc: Scenario, rig_file: str | None) -> dict:
         if not isinstance(table, dict):
             raise ScenarioError(f"{where}: rig = {table!r} must be a table of rig parameters ([rig] with "
                                 f"name = value lines)")
+        table = dict(table)
+        if "model" in table:
+            model = table.pop("model")
+            if model not in registry.words("rig"):
+                raise ScenarioError(f"{where}: rig.model = {model!r}: one of {', '.join(registry.words('rig'))}")
+            sc.rig_model = model
         for k, v in table.items():
             if isinstance(v, dict | list):
                 raise ScenarioError(f"{where}: rig.{k} = {v!r} must be one number or true / false")
@@ -337,7 +346,7 @@ def ensure_fmus(sc: Scenario) -> dict[str, Path]:
     from .run import ensure_fmus as ensure_run, fmu_dir
     from fmus import build
     paths = ensure_run(sc)
-    paths.update({k: Path(p) for k, p in build.ensure([RIG_FMU], fmu_dir()).items()})
+    paths.update({k: Path(p) for k, p in build.ensure([rig_model(sc).fmu], fmu_dir()).items()})
     return paths
 
 
