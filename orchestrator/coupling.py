@@ -10,7 +10,11 @@ The catenary-hil system (`plan_for`):
     catenary      contact[k].force          <- pantograph p  strip[s].force
     pantograph p  strip[s].z_wire, vz_wire  <- catenary      contact[k].z, contact[k].vz
 
-with k counting pantograph 1's strips first, then pantograph 2's (Scenario.contacts()).
+with k counting pantograph 1's strips first, then pantograph 2's (Scenario.contacts()). On a route
+with overlaps (`second_wire`) each such pair also carries the second contact wire:
+
+    catenary      contact[k].force2         <- pantograph p  strip[s].force2
+    pantograph p  strip[s].z_wire2, vz_wire2 <- catenary     contact[k].z2, contact[k].vz2
 
 Schemes (fixed communication step h):
 
@@ -99,6 +103,48 @@ def plan_for(contacts: list[tuple[int, int, float]], speed: float) -> Plan:
             links.append(Link(schema.CATENARY, ports.contact(k, f), schema.role("pantograph", p), ports.strip(s, w)))
     return Plan(order=("catenary", *pans), links=tuple(links),
                 constants={role: {"speed": speed} for role in ("catenary", *pans)})
+
+
+class SecondWireMissing(ValueError):
+    """An FMU of the chain lacks a second-wire port a route with overlaps needs (`role`, `port`)."""
+
+    def __init__(self, role: str, port: str):
+        super().__init__(f"{role} does not declare {port}")
+        self.role, self.port = role, port
+
+
+def _index_of(name: str) -> int:
+    return int(name[name.index("[") + 1:name.index("]")])
+
+
+def second_wire(plan: Plan, declared: dict[str, set], two_wires: bool) -> Plan:
+    """The plan with the second-wire links (ports.WIRE2_LINKS) beside every wire-1 link
+    X.contact[k].z -> Y.strip[s].z_wire (catenary to pantograph, or through an inserted rig), when the
+    run meets two contact wires somewhere (`two_wires`: a route with overlaps). On a single line the
+    second wire is never in reach: its ports stay at their start (out of reach), unlinked. `declared`:
+    {role: its port names}. An FMU of the chain without one of the ports raises SecondWireMissing."""
+    if not two_wires:
+        return plan
+    extra = []
+    for lk in plan.links:
+        if not (lk.output.startswith("contact[") and lk.output.endswith("].z") and lk.input.endswith("].z_wire")):
+            continue
+        k, s = _index_of(lk.output), _index_of(lk.input)
+        for cat_field, pan_field, direction in ports.WIRE2_LINKS:
+            a, b = ports.contact(k, cat_field), ports.strip(s, pan_field)
+            for role, port in ((lk.source, a), (lk.target, b)):
+                if port not in declared.get(role, set()):
+                    raise SecondWireMissing(role, port)
+            extra.append(Link(lk.source, a, lk.target, b) if direction == "to_pantograph"
+                         else Link(lk.target, b, lk.source, a))
+    return replace(plan, links=plan.links + tuple(extra))
+
+
+def wire2_ports() -> set[str]:
+    """Every optional second-wire port name, of either side (ports.WIRE2_LINKS)."""
+    return {f(i, field) for i in range(1, max(ports.MAX_CONTACTS, ports.MAX_STRIPS) + 1)
+            for cat_field, pan_field, _ in ports.WIRE2_LINKS
+            for f, field in ((ports.contact, cat_field), (ports.strip, pan_field))}
 
 
 class NonFinite(ArithmeticError):

@@ -46,8 +46,9 @@ from fmpy.fmi1 import FMICallException
 from fmus.common import ports
 from . import portmap, results as results_mod, schema
 from .clock import NoClock, Progress, RealTimeClock
-from .coupling import Exchange, NonFinite, Plan, plan_for, start as start_exchange
-from .recorder import Recorder
+from .coupling import (Exchange, NonFinite, Plan, SecondWireMissing, plan_for, second_wire, start as start_exchange,
+                       wire2_ports)
+from .recorder import Recorder, recorded_ports
 from .scenario import Scenario, check
 from .session import Instance, Session, SessionError, describe, status_name
 from .stepper import Stepper, kernels
@@ -407,6 +408,7 @@ class _System:
         params = _parameters(sc)
         given = {r: {**params.get(r, {}), **plan.constants.get(r, {})} for r in plan.order}
         insts = _open(session, {r: paths[r] for r in plan.order}, given, sc, notes)
+        plan = second_wire_plan(sc, plan, {r: set(i.vars) for r, i in insts.items()})
         # a bound FMU gets only the master's settings it has a port for (bound_parameters)
         params = {r: {k: v for k, v in p.items() if insts[r].binding is None or k in given[r]}
                   for r, p in params.items()}
@@ -420,7 +422,16 @@ class _System:
         only = None
         if record == "statistics":
             only = schema.columns_for_statistics({"contacts": [{"k": k, "pantograph": p, "strip": s} for k, (p, s, _)
-                                                               in enumerate(sc.contacts(), 1)]})
+                                                               in enumerate(sc.contacts(), 1)],
+                                                  "second_wire": has_second_wire(plan), "scenario": sc.to_dict(),
+                                                  "route": sc.route_obj() is not None})
+        else:  # the second wire's ports are recorded where they are linked (on a route with overlaps)
+            linked = {(lk.source, lk.output) for lk in plan.links} | {(lk.target, lk.input) for lk in plan.links}
+            opt = wire2_ports()
+            cols = [schema.column(i.role, n) for i in exchange.instances
+                    for n in recorded_ports(i, len(sc.contacts()), n_strips.get(i.role, 0))
+                    if n not in opt or (i.role, n) in linked]
+            only = cols if any(n in opt for i in exchange.instances for n in i.vars) else None
         recorder = Recorder(exchange.instances, len(sc.contacts()), n_strips, only)
         return cls(sc, exchange, recorder, Stepper(exchange, sc.coupling, recorder, reads))
 
@@ -432,7 +443,37 @@ class _System:
                 "coupling": sc.coupling, "step_s": sc.step_s, "n_steps": sc.n_steps, "speed_m_s": sc.speed,
                 "contacts": [{"k": k, "pantograph": p, "strip": st, "offset_m": off}
                              for k, (p, st, off) in enumerate(sc.contacts(), 1)],
-                "links": [vars(lk) for lk in self.exchange.plan.links], "notes": notes}
+                "links": [vars(lk) for lk in self.exchange.plan.links], "notes": notes,
+                **_route_meta(sc, self.exchange.plan)}
+
+
+def has_second_wire(plan: Plan) -> bool:
+    """Whether the plan carries the second contact wire (coupling.second_wire linked it)."""
+    return any(lk.output in wire2_ports() for lk in plan.links)
+
+
+def _route_meta(sc: Scenario, plan: Plan) -> dict:
+    """run.json's `route` (schema.route_layout) on a route and `second_wire` when it is linked."""
+    route = sc.route_obj()
+    out = {"route": schema.route_layout(route)} if route is not None else {}
+    return {**out, "second_wire": True} if has_second_wire(plan) else out
+
+
+def second_wire_plan(sc: Scenario, plan: Plan, declared: dict[str, set]) -> Plan:
+    """The plan with the second contact wire linked (coupling.second_wire) when the scenario's route
+    has overlaps; MasterError naming the FMU and the port when one of the chain lacks it (a
+    third-party single-wire pantograph, the HIL rig): its strip would pass through the second wire."""
+    route = sc.route_obj()
+    overlaps = route.overlaps() if route is not None else []
+    try:
+        return second_wire(plan, declared, bool(overlaps))
+    except SecondWireMissing as e:
+        _, a, b = overlaps[0]
+        raise MasterError(f"{e.role} does not declare port {e.port}: route {route.name!r} has {len(overlaps)} "
+                          f"overlap(s) (the first {a:g} - {b:g} m) where a strip touches two contact wires, each "
+                          f"with its own contact (fmus/common/ports.py: contact[k].z2/vz2/force2, "
+                          f"strip[s].z_wire2/vz_wire2/force2); run it on a line or a route without overlaps, or "
+                          f"with an FMU that declares them", role=e.role) from None
 
 
 @dataclass

@@ -14,6 +14,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from fmus.common import ports  # noqa: E402
+
 from . import results, schema, stats  # noqa: E402
 
 
@@ -21,13 +23,13 @@ def _fs(data):
     return 1.0 / float(np.median(np.diff(data[schema.TIME])))
 
 
-SUPPORT = "catenary.x_support"  # the catenary's output: position of the support nearest the contact
+SUPPORT = schema.SUPPORT  # the catenary's output: position of the support nearest the contact
 
 
 def _read(folder: Path):
     meta = results.read_meta(folder)
     names = schema.columns_for_statistics(meta)
-    if SUPPORT in {c["name"] for c in meta.get("columns", [])}:
+    if SUPPORT in {c["name"] for c in meta.get("columns", [])} and SUPPORT not in names:
         names = [*names, SUPPORT]
     return results.read(folder, names), meta
 
@@ -56,6 +58,24 @@ def _mean_and_3_sigma(ax, sig, fs: float, meta) -> None:
 def _shade(ax, meta):
     a, b = schema.section(meta)
     ax.axvspan(a, b, color="0.92", zorder=0, label="analysis section")
+    _route(ax, meta)
+
+
+def _route(ax, meta) -> None:
+    """On a route (run.json `route`): the overlaps shaded, every section's first and last support
+    as a dashed line, and each section's name at its middle."""
+    route = meta.get("route")
+    if not route:
+        return
+    for i, ov in enumerate(route["overlaps"]):
+        ax.axvspan(ov["x_from_m"], ov["x_to_m"], color="C1", alpha=0.15, zorder=0,
+                   label="overlap" if i == 0 else None)
+    ends = sorted({x for sec in route["sections"] for x in (sec["x_from_m"], sec["x_to_m"])})
+    for i, x in enumerate(ends):
+        ax.axvline(x, color="C1", lw=0.9, ls="--", zorder=1, label="section end" if i == 0 else None)
+    for sec in route["sections"]:
+        ax.text(0.5 * (sec["x_from_m"] + sec["x_to_m"]), 1.0, sec["name"], transform=ax.get_xaxis_transform(),
+                ha="center", va="top", fontsize=8, color="C1")
 
 
 def plot_run(folder: str | Path, data: np.ndarray | None = None, meta: dict | None = None) -> list[Path]:
@@ -74,6 +94,9 @@ def plot_run(folder: str | Path, data: np.ndarray | None = None, meta: dict | No
         ax.plot(sig.x, sig.force, lw=0.4, color="0.6", label="raw")
         ax.plot(sig.x, stats.lowpass(sig.force, _fs(data)), lw=1.0, color="C0",
                 label=f"low-pass {stats.LOWPASS_HZ:g} Hz")
+        if sig.force2 is not None:  # on a route: each wire's force (wire 1 the lower at the contact point)
+            ax.plot(sig.x, sig.force1, lw=0.5, color="C2", label="wire 1 (raw)")
+            ax.plot(sig.x, sig.force2, lw=0.5, color="C4", label="wire 2 (raw)")
         _supports(ax, data, (float(np.min(sig.x)), float(np.max(sig.x))))
         _mean_and_3_sigma(ax, sig, _fs(data), meta)
         ax.set_ylabel(f"contact force, pantograph {p} (N)")
@@ -88,7 +111,11 @@ def plot_run(folder: str | Path, data: np.ndarray | None = None, meta: dict | No
     for ax, p in zip(axes[:, 0], pans):
         sig = schema.pantograph_signals(data, meta, p)
         _shade(ax, meta)
-        ax.plot(sig.x, 1000 * sig.z, lw=0.8)
+        ax.plot(sig.x, 1000 * sig.z, lw=0.8, label="wire 1" if sig.wires is not None else None)
+        if sig.wires is not None:
+            z2 = np.where(sig.wires["z2"] < ports.MAX_WIRE_HEIGHT, sig.wires["z2"], np.nan)  # none in reach: a gap
+            ax.plot(sig.x, 1000 * z2, lw=0.8, label="wire 2")
+            ax.legend(loc="lower right", bbox_to_anchor=(1.0, 1.0), fontsize=7, ncol=6, frameon=False)
         _supports(ax, data, (float(np.min(sig.x)), float(np.max(sig.x))))
         ax.set_ylabel(f"wire height at pantograph {p} (mm)")
         ax.grid(alpha=0.3)

@@ -43,6 +43,10 @@ m/s inside the code; keys carry their unit where it is not SI):
     x_from_m = 228.0             #  contact point 1 inside it)
     x_to_m = 570.0
     filter_order = 8             # Butterworth order of the low-pass (default orchestrator.stats.FILTER_ORDER)
+    [[analysis.window]]          # optional, any number: the statistics again over a part of the run
+    name = "overlap-AB"          #  (stats.json `windows` of each pantograph; its contact point 1 inside)
+    x_from_m = 540.0
+    x_to_m = 720.0
 
     [outputs]
     every = 1                    # record every n-th communication step
@@ -137,6 +141,7 @@ class Scenario:
     record_every: int = 1
     plots: bool = True
     filter_order: int = FILTER_ORDER
+    analysis_windows: tuple = ()  # ((name, x_from_m, x_to_m), ...) of [[analysis.window]]
     rig: dict | None = None  # [rig]: parameters of the hil_rig FMU (None: no rig table)
     source: str = ""  # file it came from
 
@@ -206,6 +211,24 @@ class Scenario:
         if self.line_table is not None:
             return line_from_table(self.line_table, f"{self.source or 'scenario'} [line]", self.base_dir)
         return load_line(self.line, self.base_dir)
+
+    def route_obj(self):
+        """The route the scenario runs on where it names one in place of a line (a route preset or a
+        route file: fmus/common/route.py), else None (a single tension section)."""
+        from fmus.common import route as route_mod
+
+        if self.line_table is not None or not isinstance(self.line, str):
+            return None
+        if self.line in route_mod.presets():
+            return route_mod.load(self.line)
+        path = Path(self.line)
+        if not path.is_absolute() and self.base_dir is not None:
+            path = self.base_dir / path
+        try:
+            is_route = path.is_file() and "route" in tomllib.loads(path.read_text(encoding="utf-8"))
+        except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+            return None  # not a route file: the line's own reading names what is wrong
+        return route_mod.load(path) if is_route else None
 
     def line_obj(self) -> Line:
         """The line with the scenario's overrides of its scalars (fmus.common.line)."""
@@ -278,7 +301,9 @@ class Scenario:
              "run": {"speed_kmh": self.speed_kmh, "x_start_m": self.x_start_m, "step_s": self.step_s,
                      "coupling": self.coupling, **({"start": self.start} if self.start != "rest" else {}),
                      **({"duration_s": self.duration_s} if self.duration_s is not None else {"x_end_m": self.x_end_m})},
-             "analysis": {**dict(zip(("x_from_m", "x_to_m"), self.analysis())), "filter_order": self.filter_order},
+             "analysis": {**dict(zip(("x_from_m", "x_to_m"), self.analysis())), "filter_order": self.filter_order,
+                          **({"window": [{"name": n, "x_from_m": a, "x_to_m": b} for n, a, b in self.analysis_windows]}
+                             if self.analysis_windows else {})},
              "outputs": {"every": self.record_every, "plots": self.plots}}
         if self.line_table is not None:
             d["line"] = self.base_line().to_table()
@@ -314,7 +339,8 @@ _KEYS = {
     "catenary": {"model", "line", "preset", "parameters", "fmu", "ports"},
     "pantograph": {"model", "preset", "n_strips", "strip_spacing_m", "position_m", "parameters", "fmu", "ports"},
     "run": {"speed_kmh", "x_start_m", "x_end_m", "duration_s", "step_s", "coupling", "start"},
-    "analysis": {"x_from_m", "x_to_m", "filter_order"},
+    "analysis": {"x_from_m", "x_to_m", "filter_order", "window"},
+    "analysis.window": {"name", "x_from_m", "x_to_m"},
     "outputs": {"every", "plots"},
 }
 _MISSING = object()
@@ -451,6 +477,7 @@ def from_dict(d: dict, source: str = "") -> Scenario:
         analysis_from_m=_get(ana, "x_from_m", "number", where, "analysis", None),
         analysis_to_m=_get(ana, "x_to_m", "number", where, "analysis", None),
         filter_order=_get(ana, "filter_order", "int", where, "analysis", D.filter_order),
+        analysis_windows=_windows(ana, where),
         record_every=_get(out, "every", "int", where, "outputs", D.record_every),
         plots=_get(out, "plots", "bool", where, "outputs", D.plots), source=source)
     try:  # defaults: start START_SPANS spans into the line, end END_SPANS spans in
@@ -467,6 +494,46 @@ def from_dict(d: dict, source: str = "") -> Scenario:
             raise ScenarioError(f"{where}: [rig] must be a table of hil_rig parameters, not {d['rig']!r}")
         s.rig = _parameters(d, "rig", where, "")
     return s
+
+
+def _windows(ana: dict, where: str) -> tuple:
+    """The [[analysis.window]] tables as ((name, x_from_m, x_to_m), ...): each a name (unique) and a
+    section x_from_m < x_to_m."""
+    ws = ana.get("window", [])
+    if isinstance(ws, dict):
+        ws = [ws]
+    if not isinstance(ws, list) or not all(isinstance(w, dict) for w in ws):
+        raise ScenarioError(f"{where}: [analysis] window = {ws!r} must be [[analysis.window]] tables (name, x_from_m, "
+                            f"x_to_m)")
+    out = []
+    for i, w in enumerate(ws, 1):
+        _unknown("analysis.window", w, where)
+        t = f"analysis.window {i}"
+        for key in ("name", "x_from_m", "x_to_m"):
+            if key not in w:
+                raise ScenarioError(f"{where}: [[analysis.window]] {i} has no {key}; a window needs name, x_from_m "
+                                    f"and x_to_m")
+        name = _get(w, "name", "name", where, t, None)
+        a, b = (float(_get(w, k, "number", where, t, None)) for k in ("x_from_m", "x_to_m"))
+        if not (math.isfinite(a) and math.isfinite(b) and a < b):
+            raise ScenarioError(f"{where}: [[analysis.window]] {name!r}: x_from_m = {a:g} must be below x_to_m = "
+                                f"{b:g} (m, both finite)")
+        if name in [n for n, *_ in out]:
+            raise ScenarioError(f"{where}: [[analysis.window]] name = {name!r} is given twice; each window its own "
+                                f"name")
+        out.append((name, a, b))
+    return tuple(out)
+
+
+def _check_windows(s: Scenario, where: str) -> None:
+    """Every analysis window inside the run of every pantograph (as the analysis section)."""
+    for name, a, b in s.analysis_windows:
+        for i, p in enumerate(s.pantographs, 1):
+            lo, hi = s.x_start_m + p.position_m, s.x_end + p.position_m
+            if a < lo - 1e-9 or b > hi + 1e-9:
+                raise ScenarioError(f"{where}: [[analysis.window]] {name!r} {a:.1f} - {b:.1f} m lies outside the run "
+                                    f"of pantograph {i} ({lo:.1f} - {hi:.1f} m); move the window inside or change "
+                                    f"x_start_m/x_end_m")
 
 
 def shipped() -> dict[str, Path]:
@@ -526,6 +593,7 @@ def check(s: Scenario) -> list[str]:
     _check_pantographs(s, where)
     notes += _check_port_maps(s, where)
     _check_on_line(s, line, where)
+    _check_windows(s, where)
     return notes
 
 

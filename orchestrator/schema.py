@@ -23,6 +23,7 @@ from fmus.common import ports
 TIME, X_TRAIN = "time", "x_train"
 CATENARY = "catenary"
 UPLIFT = "catenary.uplift_support"
+SUPPORT = "catenary.x_support"
 
 
 def role(kind: str, p: int | None = None) -> str:
@@ -56,23 +57,48 @@ def section(meta: dict) -> tuple[float, float]:
 
 
 def pantograph_columns(meta: dict, p: int) -> dict:
-    """The columns of pantograph p's signals: 'force' (its strips', summed), 'x' and 'z' (the
-    contact point of its first strip)."""
+    """The columns of pantograph p's signals: 'force' (its strips' force on wire 1, summed), 'x' and
+    'z' (the contact point of its first strip); with the second wire linked (run.json
+    `second_wire`) also 'force2' (its strips' force on wire 2) and 'z2', 'vz', 'vz2' (the wires at its
+    first strip's contact point)."""
     cs = [c for c in meta["contacts"] if c["pantograph"] == p]
     if not cs:
         raise KeyError(f"the run has no pantograph {p}; it has {pantographs(meta)}")
     k = cs[0]["k"]
-    return {"force": [force_column(p, c["strip"]) for c in cs], "x": contact_column(k, "x"),
-            "z": contact_column(k, "z")}
+    out = {"force": [force_column(p, c["strip"]) for c in cs], "x": contact_column(k, "x"),
+           "z": contact_column(k, "z")}
+    if meta.get("second_wire"):
+        out.update(force2=[column("pantograph", ports.strip(c["strip"], "force2"), p) for c in cs],
+                   z2=contact_column(k, "z2"), vz=contact_column(k, "vz"), vz2=contact_column(k, "vz2"))
+    return out
+
+
+def wire_columns(c: dict) -> list[str]:
+    """The second wire's columns of pantograph_columns (none without the second wire)."""
+    return c.get("force2", []) + [c[n] for n in ("z2", "vz", "vz2") if n in c]
 
 
 def columns_for_statistics(meta: dict) -> list[str]:
     """Every column the statistics of a run read."""
     names = [TIME, X_TRAIN, UPLIFT]
+    if meta.get("second_wire") or meta.get("route") or windows(meta):
+        names.append(SUPPORT)
     for p in pantographs(meta):
         c = pantograph_columns(meta, p)
-        names += c["force"] + [c["x"], c["z"]]
+        names += c["force"] + [c["x"], c["z"]] + wire_columns(c)
     return list(dict.fromkeys(names))
+
+
+def route_layout(route) -> dict:
+    """run.json's `route`: what the statistics and plots need of a route (fmus/common/route.Route):
+    every section's extent, supports and contact-wire height offsets, and every overlap."""
+    secs = route.sections
+    return {"name": route.name,
+            "sections": [{"name": s.name, "x_from_m": s.start, "x_to_m": s.end,
+                          "supports_m": [float(x) for x in s.support_x],
+                          "height_offset_m": [float(h) for h in s.height_offset]} for s in secs],
+            "overlaps": [{"outgoing": secs[k].name, "incoming": secs[k + 1].name, "x_from_m": float(a),
+                          "x_to_m": float(b)} for k, a, b in route.overlaps()]}
 
 
 @dataclass(frozen=True)
@@ -80,18 +106,36 @@ class Signals:
     """One pantograph's signals over the whole record and the mask of its analysis section."""
 
     x: np.ndarray  # position of its first strip's contact point (m)
-    force: np.ndarray  # total contact force of its strips (N)
+    force: np.ndarray  # total contact force of its strips, on both wires (N)
     z: np.ndarray  # contact point height of its first strip (m)
     mask: np.ndarray  # samples whose contact point lies in the analysis section
+    force1: np.ndarray | None = None  # with the second wire: its strips' force on wire 1 (N) ...
+    force2: np.ndarray | None = None  # ... and on wire 2 (N)
+    # with the second wire, at its first strip's contact point: the wires' heights z, z2 and
+    # velocities vz, vz2, and that strip's force on each, f1, f2
+    wires: dict | None = None
 
 
 def pantograph_signals(data, meta: dict, p: int) -> Signals:
     """Pantograph p's signals (`data`: a structured array or a {column: array} table)."""
     c = pantograph_columns(meta, p)
-    force = sum(np.asarray(data[f], dtype=float) for f in c["force"])
+    force1 = sum(np.asarray(data[f], dtype=float) for f in c["force"])
     x = np.asarray(data[c["x"]], dtype=float)
+    z = np.asarray(data[c["z"]], dtype=float)
     a, b = section(meta)
-    return Signals(x=x, force=force, z=np.asarray(data[c["z"]], dtype=float), mask=(x >= a) & (x <= b))
+    mask = (x >= a) & (x <= b)
+    if "force2" not in c:
+        return Signals(x=x, force=force1, z=z, mask=mask)
+    force2 = sum(np.asarray(data[f], dtype=float) for f in c["force2"])
+    wires = {"z": z, **{n: np.asarray(data[c[n]], dtype=float) for n in ("z2", "vz", "vz2")},
+             "f1": np.asarray(data[c["force"][0]], dtype=float), "f2": np.asarray(data[c["force2"][0]], dtype=float)}
+    return Signals(x=x, force=force1 + force2, z=z, mask=mask, force1=force1, force2=force2, wires=wires)
+
+
+def windows(meta: dict) -> list[tuple[str, float, float]]:
+    """(name, x_from_m, x_to_m) of every analysis window of the run ([[analysis.window]])."""
+    return [(w["name"], float(w["x_from_m"]), float(w["x_to_m"]))
+            for w in meta.get("scenario", {}).get("analysis", {}).get("window", [])]
 
 
 def is_active(port: str, n_contacts: int, n_strips: int) -> bool:

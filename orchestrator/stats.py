@@ -17,6 +17,16 @@ reference paper's section 4.2 and Table 3):
 The signals are sampled in time (the master's communication step), the bands are in Hz: every
 function takes the sampling frequency `fs` (Hz). Filters are applied to the whole record and the
 analysis section is cut afterwards, so the filters' start and end transients fall outside it.
+
+Parts of a route. Each `[[analysis.window]]` gets the same statistics over its own section (each
+pantograph's contact point 1 inside it), its `uplift_at_support_max_mm` the largest support uplift
+over every support inside it, ends included (the samples whose `x_support` lies in the window).
+With the second contact wire linked (an overlap: wire 1 the lower of the two wires at the contact
+point, wire 2 the other) the contact force is the total on both wires, loss of contact counts the
+samples where that total is 0, and each section adds the force on each wire (raw, unfiltered: a
+wire's force starts and stops within a span). In each overlap the wires are named by their section
+(`handover`): outgoing and incoming, and the handover is the first position where the incoming
+wire's force exceeds the outgoing one's.
 """
 
 from __future__ import annotations
@@ -267,6 +277,98 @@ def sampling_frequency(t: np.ndarray) -> float:
     return fs
 
 
+# --- parts of a route: windows, the force on each wire, the handover ---------------------------
+
+WIRE_KEYS = ("wire1_mean_N", "wire1_max_N", "wire2_mean_N", "wire2_max_N")
+
+
+def wire_stats(force1: np.ndarray, force2: np.ndarray, mask: np.ndarray) -> dict:
+    """Mean and largest raw force on wire 1 (the lower at the contact point) and wire 2 over mask (N)."""
+    f1, f2 = np.asarray(force1, dtype=float)[mask], np.asarray(force2, dtype=float)[mask]
+    return {"wire1_mean_N": float(np.mean(f1)), "wire1_max_N": float(np.max(f1)),
+            "wire2_mean_N": float(np.mean(f2)), "wire2_max_N": float(np.max(f2))}
+
+
+def window_uplift_mm(uplift_support: np.ndarray, x_support: np.ndarray, x_from: float, x_to: float,
+                     tol: float = 1e-3) -> float:
+    """Largest support uplift (mm) over every support in [x_from, x_to], ends included (within tol m):
+    the catenary's uplift_support over the samples whose x_support lies there."""
+    xs = np.asarray(x_support, dtype=float)
+    sel = (xs >= x_from - tol) & (xs <= x_to + tol)
+    if not sel.any():
+        raise StatsError(f"no support between {x_from:g} and {x_to:g} m was passed in the run")
+    return uplift_max_mm(uplift_support, sel)
+
+
+def outgoing_is_wire1(wires: dict, sel: np.ndarray, outgoing_lower_at_entry: bool, dt: float) -> np.ndarray:
+    """Per sample of sel (in time order), whether wire 1 (the lower) is the outgoing section's wire.
+
+    The two wires of an overlap cross once their heights meet; the catenary's outputs name them
+    lower and other, so the sections are followed through the crossing: at the overlap's entry by
+    the route's design (`outgoing_lower_at_entry`), then at each sample the assignment whose heights
+    are nearer the ones each wire had a sample before moved on by its velocity (vz, vz2)."""
+    idx = np.flatnonzero(sel)
+    z, z2, vz, vz2 = (np.asarray(wires[n], dtype=float)[idx] for n in ("z", "z2", "vz", "vz2"))
+    out = np.empty(idx.size, dtype=bool)
+    if idx.size == 0:
+        return out
+    first = bool(outgoing_lower_at_entry)
+    out[0] = first
+    zo, vo, zi, vi = (z[0], vz[0], z2[0], vz2[0]) if first else (z2[0], vz2[0], z[0], vz[0])
+    for j in range(1, idx.size):
+        po, pi = zo + vo * dt, zi + vi * dt
+        keep = abs(z[j] - po) + abs(z2[j] - pi) <= abs(z2[j] - po) + abs(z[j] - pi)
+        out[j] = keep
+        zo, vo, zi, vi = (z[j], vz[j], z2[j], vz2[j]) if keep else (z2[j], vz2[j], z[j], vz[j])
+    return out
+
+
+def handover(x: np.ndarray, f_out: np.ndarray, f_in: np.ndarray) -> float | None:
+    """First position where the incoming wire's force exceeds the outgoing one's (m, linear between
+    the two samples around it), or None when it never does."""
+    d = np.asarray(f_in, dtype=float) - np.asarray(f_out, dtype=float)
+    above = np.flatnonzero(d > 0)
+    if above.size == 0:
+        return None
+    j = int(above[0])
+    if j == 0:
+        return float(x[0])
+    return float(x[j - 1] + (x[j] - x[j - 1]) * (0.0 - d[j - 1]) / (d[j] - d[j - 1]))
+
+
+def _lower_at(section: dict, x: float) -> float:
+    """A section's contact-wire design height offset at x (linear between its supports)."""
+    return float(np.interp(x, section["supports_m"], section["height_offset_m"]))
+
+
+def overlap_stats(sig: schema.Signals, route: dict, dt: float) -> list[dict]:
+    """Per overlap of the route that the pantograph's first strip passed: the outgoing and incoming
+    sections, the handover position, and the mean and largest raw force of that strip on each."""
+    secs = {s["name"]: s for s in route["sections"]}
+    w, out = sig.wires, []
+    for ov in route["overlaps"]:
+        a, b = ov["x_from_m"], ov["x_to_m"]
+        sel = (sig.x >= a) & (sig.x <= b)
+        if sel.sum() < 2:
+            continue
+        entry = float(sig.x[sel][0])
+        lower = _lower_at(secs[ov["outgoing"]], entry) <= _lower_at(secs[ov["incoming"]], entry)
+        o1 = outgoing_is_wire1(w, sel, lower, dt)
+        f1, f2 = w["f1"][sel], w["f2"][sel]
+        f_out, f_in = np.where(o1, f1, f2), np.where(o1, f2, f1)
+        out.append({**ov, "samples": int(sel.sum()), "handover_m": handover(sig.x[sel], f_out, f_in),
+                    "outgoing_mean_N": float(np.mean(f_out)), "outgoing_max_N": float(np.max(f_out)),
+                    "incoming_mean_N": float(np.mean(f_in)), "incoming_max_N": float(np.max(f_in))})
+    return out
+
+
+def _section_stats(sig: schema.Signals, fs: float, mask: np.ndarray, order: int) -> dict:
+    st = force_stats(sig.force, fs, mask, order).as_dict()
+    if sig.force2 is not None:
+        st.update(wire_stats(sig.force1, sig.force2, mask))
+    return st
+
+
 def analyse(data, meta: dict, order: int = FILTER_ORDER) -> dict:
     """Statistics of a run (data: orchestrator.results.read or read_columns, with at least the
     columns of schema.columns_for_statistics; meta: read_meta): the stats.json content.
@@ -276,17 +378,38 @@ def analyse(data, meta: dict, order: int = FILTER_ORDER) -> dict:
     [x_from_m, x_to_m]. The support uplift is the line's, over pantograph 1's section.
     """
     fs = sampling_frequency(np.asarray(data[schema.TIME]))
-    per = {p: _pantograph(schema.pantograph_signals(data, meta, p), meta, p, fs, order)
+    support = _support(data, meta)
+    per = {p: _pantograph(schema.pantograph_signals(data, meta, p), meta, p, fs, order, data[schema.UPLIFT], support)
            for p in schema.pantographs(meta)}
     return _assemble(per, data[schema.UPLIFT], meta, fs, order)
 
 
-def _pantograph(sig: schema.Signals, meta: dict, p: int, fs: float, order: int) -> dict:
+def _support(data, meta: dict):
+    """The catenary's x_support where the windows need it, else None."""
+    return np.asarray(data[schema.SUPPORT], dtype=float) if schema.windows(meta) else None
+
+
+def _pantograph(sig: schema.Signals, meta: dict, p: int, fs: float, order: int, uplift=None,
+                x_support=None) -> dict:
     if sig.mask.sum() < 2:
         a, b = schema.section(meta)
         raise StatsError(f"pantograph {p} has {int(sig.mask.sum())} samples in the analysis section {a} - {b} m "
                          f"(run stopped with its contact point at x = {float(sig.x[-1]):.1f} m)")
-    return {"stats": force_stats(sig.force, fs, sig.mask, order).as_dict(), "mask": sig.mask}
+    st = _section_stats(sig, fs, sig.mask, order)
+    wins = {}
+    for name, a, b in schema.windows(meta):
+        mask = (sig.x >= a) & (sig.x <= b)
+        if mask.sum() < 2:
+            raise StatsError(f"pantograph {p} has {int(mask.sum())} samples in analysis window {name!r} {a:g} - "
+                             f"{b:g} m (run stopped with its contact point at x = {float(sig.x[-1]):.1f} m)")
+        wins[name] = {**_section_stats(sig, fs, mask, order), "samples": int(mask.sum())}
+        if p == 1:  # the catenary's support uplift follows contact point 1, pantograph 1's first strip
+            wins[name][UPLIFT_KEY] = window_uplift_mm(uplift, x_support, a, b)
+    if wins:
+        st["windows"] = wins
+    if sig.wires is not None and meta.get("route"):
+        st["overlaps"] = overlap_stats(sig, meta["route"], 1.0 / fs)
+    return {"stats": st, "mask": sig.mask}
 
 
 def _assemble(per: dict, uplift, meta: dict, fs: float, order: int) -> dict:
@@ -321,11 +444,13 @@ def of_folder(folder, order: int = FILTER_ORDER, f_min: float = 0.5, f_max: floa
     meta = results.read_meta(folder)
     fs = sampling_frequency(results.read_columns(folder, [schema.TIME])[schema.TIME])
     per, spec = {}, {}
+    uplift = results.read_columns(folder, [schema.UPLIFT])[schema.UPLIFT]
+    support = _support(results.read_columns(folder, [schema.SUPPORT]), meta) if schema.windows(meta) else None
     for p in schema.pantographs(meta):
         c = schema.pantograph_columns(meta, p)
-        sig = schema.pantograph_signals(results.read_columns(folder, c["force"] + [c["x"], c["z"]]), meta, p)
-        per[p] = _pantograph(sig, meta, p, fs, order)
+        sig = schema.pantograph_signals(results.read_columns(folder, c["force"] + [c["x"], c["z"]] +
+                                                             schema.wire_columns(c)), meta, p)
+        per[p] = _pantograph(sig, meta, p, fs, order, uplift, support)
         spec[schema.role("pantograph", p)] = _spectrum(sig, fs, f_min, f_max)
         del sig
-    uplift = results.read_columns(folder, [schema.UPLIFT])[schema.UPLIFT]
     return _assemble(per, uplift, meta, fs, order), spec

@@ -241,6 +241,35 @@ def pantograph_ports() -> list[Port]:
     return ports
 
 
+def pantograph_wire2_ports() -> list[Port]:
+    """The pantograph's second-wire ports (optional; the lumped pantograph declares them after its
+    own parameters, so the value references of the other ports stay): per strip the height and
+    velocity of wire 2 at the strip (the catenary's `contact[k].z2`, `contact[k].vz2`: where two
+    contact wires reach the contact point, wire 1 is the lower, wire 2 the other) and the strip's
+    force on it. The start is wire 2 out of reach (MAX_WIRE_HEIGHT, at rest): a pantograph with
+    them left unlinked is the single-wire pantograph, bit for bit."""
+    ports = []
+    for s in range(1, MAX_STRIPS + 1):
+        ports += [
+            Port(strip(s, "z_wire2"), "input", "Real", "m", MAX_WIRE_HEIGHT, f"height of the second contact wire at "
+                 f"strip {s} relative to the nominal height (the higher of two wires; {MAX_WIRE_HEIGHT:g} m: none in "
+                 f"reach), |z_wire2| <= {MAX_WIRE_HEIGHT:g} m", min=-MAX_WIRE_HEIGHT, max=MAX_WIRE_HEIGHT),
+            Port(strip(s, "vz_wire2"), "input", "Real", "m/s", 0.0, f"vertical velocity of the second contact wire "
+                 f"at strip {s}, |vz_wire2| <= {MAX_WIRE_VELOCITY:g} m/s", min=-MAX_WIRE_VELOCITY, max=MAX_WIRE_VELOCITY),
+        ]
+    ports += [Port(strip(s, "force2"), "output", "Real", "N", 0.0, f"contact force of strip {s} on the second wire, "
+                   f"upward on the wire, >= 0 (strip[{s}].force is the one on the first)", initial="calculated")
+              for s in range(1, MAX_STRIPS + 1)]
+    return ports
+
+
+# The optional second-wire links, as (catenary port field, pantograph port field, direction): a
+# catenary and a pantograph that both declare them are linked by the master; one side without them
+# on a route with overlaps is refused (orchestrator/coupling.py second_wire).
+WIRE2_LINKS = (("z2", "z_wire2", "to_pantograph"), ("vz2", "vz_wire2", "to_pantograph"),
+               ("force2", "force2", "to_catenary"))
+
+
 def rig_ports() -> list[Port]:
     """Coupling ports of the HIL rig FMU (one rig per pantograph), in value-reference order.
 

@@ -26,7 +26,7 @@ from pythonfmu.default_experiment import DefaultExperiment
 
 from ..common import fmu_state
 from ..common.fmi import PortSlave
-from ..common.ports import MAX_SPEED, MAX_STRIPS, MAX_WIRE_HEIGHT, Port, pantograph_ports, strip
+from ..common.ports import MAX_SPEED, MAX_STRIPS, MAX_WIRE_HEIGHT, Port, pantograph_ports, pantograph_wire2_ports, strip
 from .model import HardwarePantograph, LumpedPantograph, pantograph
 from .parameters import DEFAULT_PRESET, HardwareParameters, PantographParameterError, preset, three_mass_hs
 
@@ -78,7 +78,7 @@ HW_OVERRIDES = [p.name for p in HARDWARE_PORTS if p.causality == "parameter"]
 class PantographLumped(PortSlave):
     """Lumped-mass pantograph (2 or 3 bodies), static + aerodynamic uplift, penalty contact per strip."""
 
-    PORTS = pantograph_ports() + PANTOGRAPH_PORTS + HARDWARE_PORTS
+    PORTS = pantograph_ports() + PANTOGRAPH_PORTS + HARDWARE_PORTS + pantograph_wire2_ports()
     description = ("Lumped-mass pantograph (2 or 3 bodies) with static and aerodynamic uplift and a penalty contact "
                    "spring per collector strip; presets en50318 (EN 50318 reference) and 3mass-hs")
     default_experiment = DefaultExperiment(start_time=0.0, stop_time=2.0, step_size=0.5e-3)
@@ -103,12 +103,13 @@ class PantographLumped(PortSlave):
     def setup(self) -> None:
         p = self.parameters()
         z, _ = self._wire(p.n_strips)
-        self.model = m = pantograph(p, z, self.values["speed"])
+        z2, _ = self._wire(p.n_strips, "2")
+        self.model = m = pantograph(p, z, self.values["speed"], z2)
         # the model's arrays (updated in place by its kernels) with the largest magnitude _check_range allows
         f_lo, f_hi, z0 = self._limits()
         H, V = fmu_state.MAX_STATE_HEIGHT, fmu_state.MAX_STATE_VELOCITY
-        bounds = {"x": H, "xf": H, "zs": H, "v": V, "vf": V, "vs": V, "th": 1.0,
-                  "force": p.contact_stiffness * (H + z0 + MAX_WIRE_HEIGHT)}
+        f_max = p.contact_stiffness * (H + z0 + MAX_WIRE_HEIGHT)
+        bounds = {"x": H, "xf": H, "zs": H, "v": V, "vf": V, "vs": V, "th": 1.0, "force": f_max, "force2": f_max}
         if p.hardware is not None:
             bounds["ths"] = V / (0.5 * p.hardware.strip_length)
             bounds["f_pn"] = max(abs(f_lo), abs(f_hi)) + p.hardware.air_stiffness * H
@@ -119,9 +120,11 @@ class PantographLumped(PortSlave):
                       f"{p.uplift(self.values['speed']):.2f} N at {self.values['speed']:.2f} m/s, step {p.step:g} s "
                       f"(stability bound {self.model.step_bound:.3g} s)")
 
-    def _wire(self, n):
+    def _wire(self, n, wire: str = ""):
+        """Height and velocity inputs of wire 1 (`wire` "") or wire 2 ("2") at the first n strips."""
         v = self.values
-        return ([v[strip(s, "z_wire")] for s in range(1, n + 1)], [v[strip(s, "vz_wire")] for s in range(1, n + 1)])
+        return ([v[strip(s, "z_wire" + wire)] for s in range(1, n + 1)],
+                [v[strip(s, "vz_wire" + wire)] for s in range(1, n + 1)])
 
     def _outputs(self) -> None:
         m, v = self.model, self.values
@@ -131,18 +134,20 @@ class PantographLumped(PortSlave):
         for s in range(1, MAX_STRIPS + 1):
             active = s <= m.ns
             v[strip(s, "force")] = float(m.force[s - 1]) if active else 0.0
+            v[strip(s, "force2")] = float(m.force2[s - 1]) if active else 0.0
             v[strip(s, "in_contact")] = bool(m.contact[s - 1]) if active else False
             v[strip(s, "z")] = (m.z_strip(s - 1) if hw else zh) if active else zh
 
     def step(self, t: float, dt: float, n_sub: int) -> None:
         z, vz = self._wire(self.model.ns)
+        z2, vz2 = self._wire(self.model.ns, "2")
         if not self.values["extrapolate_wire"]:
-            vz = [0.0] * len(vz)
+            vz = vz2 = [0.0] * len(vz)
         if isinstance(self.model, HardwarePantograph):
             y = [self.values[strip(s, "y_wire")] for s in range(1, self.model.ns + 1)]
-            self.model.advance(n_sub, z, vz, self.values["speed"], y)
+            self.model.advance(n_sub, z, vz, self.values["speed"], y, z2, vz2)
         else:
-            self.model.advance(n_sub, z, vz, self.values["speed"])
+            self.model.advance(n_sub, z, vz, self.values["speed"], z2, vz2)
         self._outputs()
         m, v = self.model, self.values  # the model's range, as a restored state's: cheap first, then why
         for a, bound2 in self._fast_range:  # sum a^2 <= b^2 holds every |a_i| <= b (a NaN fails it too)
@@ -189,6 +194,9 @@ class PantographLumped(PortSlave):
         # penalty contact: k_contact times a penetration of at most the head's and the wire's whole range
         f_max = p.contact_stiffness * (H + z0 + MAX_WIRE_HEIGHT)
         fmu_state.within("force", state["force"], 0.0, f_max, "k_contact times the largest penetration", prefix)
+        if "force2" in state:
+            fmu_state.within("force2", state["force2"], 0.0, f_max, "k_contact times the largest penetration",
+                             prefix)
         fmu_state.within("output z_head", values["z_head"], -(z0 + H), z0 + H,
                          "the head at rest plus a body's whole travel", prefix)
         for name in [strip(s, "z") for s in range(1, MAX_STRIPS + 1)]:  # a rolling strip adds its roll times y_wire
@@ -211,14 +219,19 @@ class PantographLumped(PortSlave):
         fmu_state.within("f_ref", state["f_ref"], f_lo, f_hi, f"the uplift at a speed of 0..{MAX_SPEED:g} m/s")
         fmu_state.within("z_head0", state["z_head0"], -z0, z0, "the head at rest on a wire within the z_wire range")
         self._check_range(state, r.values, "the state's ")
-        if np.any((contact == 0) & (state["force"] != 0)):
-            raise ValueError(f"the state's forces {state['force'].tolist()} N: a strip out of contact carries none")
+        if np.any((contact == 0) & ((state["force"] != 0) | (state["force2"] != 0))):
+            raise ValueError(f"the state's forces {state['force'].tolist()}, {state['force2'].tolist()} N: a strip out "
+                             f"of contact carries none")
         # the outputs are those of the model state (_outputs)
         v = r.values
         for s in range(1, MAX_STRIPS + 1):
             active = s <= m.ns
             force = float(state["force"][s - 1]) if active else 0.0
+            force2 = float(state["force2"][s - 1]) if active else 0.0
             touch = bool(contact[s - 1]) if active else False
+            if v[strip(s, "force2")] != force2:
+                raise ValueError(f"the state's output {strip(s, 'force2')} = {v[strip(s, 'force2')]!r} differs from "
+                                 f"its model state's {force2!r}")
             if v[strip(s, "force")] != force or v[strip(s, "in_contact")] != touch:
                 raise ValueError(f"the state's outputs {strip(s, 'force')} = {v[strip(s, 'force')]!r}, "
                                  f"{strip(s, 'in_contact')} = {v[strip(s, 'in_contact')]!r} differ from its model "

@@ -10,8 +10,8 @@ from numba import njit
 
 
 @njit(cache=True)
-def advance(x, v, minv, K, C, f_ref, f_low, z_head0, kc, zw, vzw, h, n_steps,
-            force, contact, events, t_off):
+def advance(x, v, minv, K, C, f_ref, f_low, z_head0, kc, zw, vzw, zw2, vzw2, h, n_steps,
+            force, force2, contact, events, t_off):
     """Advance n_steps of h.
 
     x, v: body displacements / velocities from the reference configuration (updated in place).
@@ -19,9 +19,11 @@ def advance(x, v, minv, K, C, f_ref, f_low, z_head0, kc, zw, vzw, h, n_steps,
     on the head in the reference configuration); f_low: uplift now on the lowest body (N).
     z_head0: head height (m, relative to nominal wire height) at x = 0; kc: strip penalty stiffness.
     zw, vzw: wire height and velocity at each strip at the start of the step; within it the wire
-    moves on the straight line zw + vzw * tau.
-    Out: force (N, per strip, at the end), contact (1/0 per strip, at the end), events (count of
-    contact losses per strip), t_off (time out of contact per strip, s).
+    moves on the straight line zw + vzw * tau. zw2, vzw2: the same of the second wire (each wire
+    its own penalty contact; a wire out of reach adds nothing, so the sum is the one-wire sum).
+    Out: force, force2 (N, per strip on wire 1 and 2, at the end), contact (1/0 per strip: touching
+    either wire, at the end), events (count of contact losses per strip), t_off (time out of
+    contact per strip, s).
     """
     n = x.shape[0]
     ns = zw.shape[0]
@@ -31,6 +33,9 @@ def advance(x, v, minv, K, C, f_ref, f_low, z_head0, kc, zw, vzw, h, n_steps,
         fc = 0.0
         for s in range(ns):
             pen = zh - (zw[s] + vzw[s] * tau)
+            if pen > 0.0:
+                fc += kc * pen
+            pen = zh - (zw2[s] + vzw2[s] * tau)
             if pen > 0.0:
                 fc += kc * pen
         for i in range(n):
@@ -48,7 +53,7 @@ def advance(x, v, minv, K, C, f_ref, f_low, z_head0, kc, zw, vzw, h, n_steps,
         zh = z_head0 + x[0]
         tau = (j + 1) * h
         for s in range(ns):
-            touching = zh - (zw[s] + vzw[s] * tau) > 0.0
+            touching = zh - (zw[s] + vzw[s] * tau) > 0.0 or zh - (zw2[s] + vzw2[s] * tau) > 0.0
             if not touching:
                 t_off[s] += h
                 if contact[s] == 1:
@@ -59,13 +64,15 @@ def advance(x, v, minv, K, C, f_ref, f_low, z_head0, kc, zw, vzw, h, n_steps,
     for s in range(ns):
         pen = zh - (zw[s] + vzw[s] * tau)
         force[s] = kc * pen if pen > 0.0 else 0.0
+        pen = zh - (zw2[s] + vzw2[s] * tau)
+        force2[s] = kc * pen if pen > 0.0 else 0.0
 
 
 
 @njit(cache=True)
 def advance_hardware(xf, vf, af, mf, kf, cf, muf, zs, vs, th, ths, ms, js, ke, ce, b, gap, s_bump, k_bump,
-                     f_ref, f_pn, f_target, tau_pn, k_air, v_eps, z_head0, kc, zw, vzw, yw, h, n_steps,
-                     force, contact, events, t_off):
+                     f_ref, f_pn, f_target, tau_pn, k_air, v_eps, z_head0, kc, zw, vzw, zw2, vzw2, yw, h,
+                     n_steps, force, force2, contact, events, t_off):
     """Advance the hardware-like pantograph n_steps of h (semi-implicit Euler); equations in README.md.
 
     Frame: xf, vf (displacements / velocities of the frame bodies, top first, from the reference),
@@ -77,7 +84,8 @@ def advance_hardware(xf, vf, af, mf, kf, cf, muf, zs, vs, th, ths, ms, js, ke, c
     f_ref: static uplift the links and joints are preloaded with (the strips' share f_ref / ns);
     f_pn (array of 1, updated): pneumatic uplift on the lowest body, first order towards f_target
     with time constant tau_pn, and an air spring k_air relaxed by it.
-    Contact of strip s at lateral yw[s]: height z_head0 + zs + th yw, penalty kc, never pulling.
+    Contact of strip s at lateral yw[s]: height z_head0 + zs + th yw, penalty kc, never pulling, on
+    each wire (zw, vzw and zw2, vzw2; both at the lateral yw[s]), force on wire 1 and wire 2 out.
     """
     nf = xf.shape[0]
     ns = zs.shape[0]
@@ -117,8 +125,12 @@ def advance_hardware(xf, vf, af, mf, kf, cf, muf, zs, vs, th, ths, ms, js, ke, c
                     fl += k_bump * (d + s_bump)
                 fz += fl
                 mt += fl * y
-            pen = z_head0 + zs[s] + th[s] * yw[s] - (zw[s] + vzw[s] * tau)
+            zc = z_head0 + zs[s] + th[s] * yw[s]
+            pen = zc - (zw[s] + vzw[s] * tau)
             fc = kc * pen if pen > 0.0 else 0.0
+            pen = zc - (zw2[s] + vzw2[s] * tau)
+            if pen > 0.0:
+                fc += kc * pen
             vs[s] += h * (f_ref / ns - fz - fc) / ms
             ths[s] += h * (-mt - fc * yw[s]) / js
             af[0] += fz
@@ -133,7 +145,8 @@ def advance_hardware(xf, vf, af, mf, kf, cf, muf, zs, vs, th, ths, ms, js, ke, c
         f_pn[0] += h * ((f_target - f_pn[0]) / tau_pn - k_air * vf[nf - 1])
         tau = (j + 1) * h
         for s in range(ns):
-            touching = z_head0 + zs[s] + th[s] * yw[s] - (zw[s] + vzw[s] * tau) > 0.0
+            zc = z_head0 + zs[s] + th[s] * yw[s]
+            touching = zc - (zw[s] + vzw[s] * tau) > 0.0 or zc - (zw2[s] + vzw2[s] * tau) > 0.0
             if not touching:
                 t_off[s] += h
                 if contact[s] == 1:
@@ -141,5 +154,8 @@ def advance_hardware(xf, vf, af, mf, kf, cf, muf, zs, vs, th, ths, ms, js, ke, c
             contact[s] = 1 if touching else 0
     tau = n_steps * h
     for s in range(ns):
-        pen = z_head0 + zs[s] + th[s] * yw[s] - (zw[s] + vzw[s] * tau)
+        zc = z_head0 + zs[s] + th[s] * yw[s]
+        pen = zc - (zw[s] + vzw[s] * tau)
         force[s] = kc * pen if pen > 0.0 else 0.0
+        pen = zc - (zw2[s] + vzw2[s] * tau)
+        force2[s] = kc * pen if pen > 0.0 else 0.0

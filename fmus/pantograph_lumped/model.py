@@ -9,8 +9,10 @@ of the linear chain (assembly.py); the springs carry their static preload there.
 straight line z_wire + vz_wire * tau during them (the importer gives height and velocity at the
 start of a communication step), and the uplift of the current speed.
 
-Contact: strip force k_contact * (z_head - z_wire) when positive, else 0 (never negative).
-A strip that stops touching counts one loss of contact (`loss_events`); the time spent out of
+Contact: strip force k_contact * (z_head - z_wire) when positive, else 0 (never negative), on each
+wire the strip reaches: `force` on wire 1 (`z_wire`), `force2` on wire 2 (`z_wire2`, in an overlap
+the other contact wire; by default MAX_WIRE_HEIGHT, out of reach); the head carries their sum.
+A strip that stops touching both counts one loss of contact (`loss_events`); the time spent out of
 contact is summed (`time_out_of_contact`). Neither is an error.
 The step is refused at construction when it exceeds the stability bound of semi-implicit Euler
 (assembly.stability_bound, every strip in contact), with a message giving the bound.
@@ -23,7 +25,7 @@ import math
 import numpy as np
 
 from ..common.numba_cache import kernels_beside
-from ..common.ports import strip_values
+from ..common.ports import MAX_WIRE_HEIGHT, strip_values
 from . import assembly
 from .parameters import PantographParameterError, PantographParameters
 
@@ -33,7 +35,8 @@ def kernels():
 
 
 def head_height_at_rest(p: PantographParameters, z_wire, force: float) -> tuple[float, np.ndarray]:
-    """Head height where the strips on wires at `z_wire` carry `force` in total, and the active strips.
+    """Head height where the strips on wires at `z_wire` carry `force` in total, and the active strips
+    (a contact per wire: with two wires per strip `z_wire` lists every strip's wire 1, then wire 2).
 
     Strips engage from the lowest wire up: the sum of k (z_head - z_wire_s) over touching strips
     equals `force`. That sum is piecewise linear and increasing in z_head, so with the wires sorted
@@ -48,6 +51,32 @@ def head_height_at_rest(p: PantographParameters, z_wire, force: float) -> tuple[
             mask[active] = True
             return float(z_head), mask
     raise AssertionError("unreachable")
+
+
+def _rest(p: PantographParameters, zw: np.ndarray, zw2: np.ndarray, force: float):
+    """(head height, force on wire 1, force on wire 2, contact flag per strip) at rest on both wires
+    carrying `force` in total."""
+    ns = zw.size
+    z_head0, active = head_height_at_rest(p, np.concatenate([zw, zw2]), force)
+    f1 = np.where(active[:ns], p.contact_stiffness * (z_head0 - zw), 0.0)
+    f2 = np.where(active[ns:], p.contact_stiffness * (z_head0 - zw2), 0.0)
+    return z_head0, f1, f2, (active[:ns] | active[ns:]).astype(np.int8)
+
+
+def _second_wire(zw2: np.ndarray, vzw2: np.ndarray, z_wire2, vz_wire2, ns: int) -> None:
+    """The second wire of this step into zw2, vzw2: given per strip (finite), else out of reach at rest."""
+    if z_wire2 is None:
+        zw2[:] = MAX_WIRE_HEIGHT
+        vzw2[:] = 0.0
+        return
+    if len(z_wire2) != ns or len(vz_wire2) != ns:
+        raise PantographParameterError(f"z_wire2, vz_wire2: {len(z_wire2)}, {len(vz_wire2)} values given for "
+                                       f"{ns} strip(s)")
+    for s in range(ns):
+        a, b = float(z_wire2[s]), float(vz_wire2[s])
+        if not (math.isfinite(a) and math.isfinite(b)):
+            raise PantographParameterError(f"strip {s + 1}: z_wire2 = {a!r} m, vz_wire2 = {b!r} m/s must be finite")
+        zw2[s], vzw2[s] = a, b
 
 
 class _ContactRecord:
@@ -72,7 +101,7 @@ class _ContactRecord:
 class LumpedPantograph(_ContactRecord):
     """A 2- or 3-body lumped pantograph with penalty contact; see the module docstring."""
 
-    def __init__(self, params: PantographParameters, z_wire=None, speed: float = 0.0):
+    def __init__(self, params: PantographParameters, z_wire=None, speed: float = 0.0, z_wire2=None):
         self.params = p = params
         bound = assembly.stability_bound(p)
         if not p.step <= bound:
@@ -87,37 +116,39 @@ class LumpedPantograph(_ContactRecord):
         self.n = p.n_bodies
         self.ns = p.n_strips
         self._zw, self._vzw = np.zeros(self.ns), np.zeros(self.ns)  # wire inputs, reused every step
-        self.reset(np.zeros(self.ns) if z_wire is None else z_wire, speed)
+        self._zw2, self._vzw2 = np.zeros(self.ns), np.zeros(self.ns)
+        self.reset(np.zeros(self.ns) if z_wire is None else z_wire, speed, z_wire2)
 
     # ---- state -------------------------------------------------------------------------------
-    def reset(self, z_wire, speed: float) -> None:
-        """Static equilibrium pressed on wires at `z_wire` (per strip) under the uplift at `speed`."""
+    def reset(self, z_wire, speed: float, z_wire2=None) -> None:
+        """Static equilibrium pressed on wires at `z_wire` and `z_wire2` (per strip; None: no second
+        wire in reach) under the uplift at `speed`."""
         zw = self._strip_array("z_wire", z_wire)
+        zw2 = self._strip_array("z_wire2", np.full(self.ns, MAX_WIRE_HEIGHT) if z_wire2 is None else z_wire2)
         self._check_speed(speed)
         p = self.params
         self.f_ref = p.uplift(speed)
-        self.z_head0, active = head_height_at_rest(p, zw, self.f_ref)
         self.x = np.zeros(self.n)
         self.v = np.zeros(self.n)
-        self.force = np.where(active, p.contact_stiffness * (self.z_head0 - zw), 0.0)
-        self.contact = active.astype(np.int8)
+        self.z_head0, self.force, self.force2, self.contact = _rest(p, zw, zw2, self.f_ref)
         self.events = np.zeros(self.ns, dtype=np.int64)
         self.t_off = np.zeros(self.ns)
         self.time = 0.0
 
     def get_state(self) -> dict:
-        return {"x": self.x.copy(), "v": self.v.copy(), "force": self.force.copy(), "contact": self.contact.copy(),
-                "events": self.events.copy(), "t_off": self.t_off.copy(), "time": self.time,
-                "f_ref": self.f_ref, "z_head0": self.z_head0}
+        return {"x": self.x.copy(), "v": self.v.copy(), "force": self.force.copy(), "force2": self.force2.copy(),
+                "contact": self.contact.copy(), "events": self.events.copy(), "t_off": self.t_off.copy(),
+                "time": self.time, "f_ref": self.f_ref, "z_head0": self.z_head0}
 
     def set_state(self, s: dict) -> None:
-        for name in ("x", "v", "force", "contact", "events", "t_off"):
+        for name in ("x", "v", "force", "force2", "contact", "events", "t_off"):
             getattr(self, name)[:] = s[name]
         self.time, self.f_ref, self.z_head0 = s["time"], s["f_ref"], s["z_head0"]
 
     # ---- stepping ----------------------------------------------------------------------------
-    def advance(self, n_steps: int, z_wire, vz_wire, speed: float) -> None:
-        """Take `n_steps` steps with the wire at z_wire + vz_wire * tau (per strip) and the uplift at `speed`."""
+    def advance(self, n_steps: int, z_wire, vz_wire, speed: float, z_wire2=None, vz_wire2=None) -> None:
+        """Take `n_steps` steps with the wire at z_wire + vz_wire * tau (per strip), the second wire at
+        z_wire2 + vz_wire2 * tau (None: out of reach) and the uplift at `speed`."""
         zw, vzw = self._zw, self._vzw
         if len(z_wire) != self.ns or len(vz_wire) != self.ns:
             raise PantographParameterError(f"z_wire, vz_wire: {len(z_wire)}, {len(vz_wire)} values given for "
@@ -127,11 +158,12 @@ class LumpedPantograph(_ContactRecord):
             if not (math.isfinite(a) and math.isfinite(b)):
                 raise PantographParameterError(f"strip {s + 1}: z_wire = {a!r} m, vz_wire = {b!r} m/s must be finite")
             zw[s], vzw[s] = a, b
+        _second_wire(self._zw2, self._vzw2, z_wire2, vz_wire2, self.ns)
         self._check_speed(speed)
         p = self.params
         kernels().advance(self.x, self.v, self.minv, self.K, self.C, self.f_ref, p.uplift(speed), self.z_head0,
-                          p.contact_stiffness, zw, vzw, p.step, int(n_steps), self.force, self.contact,
-                          self.events, self.t_off)
+                          p.contact_stiffness, zw, vzw, self._zw2, self._vzw2, p.step, int(n_steps), self.force,
+                          self.force2, self.contact, self.events, self.t_off)
         self.time += n_steps * p.step
 
     # ---- outputs -----------------------------------------------------------------------------
@@ -165,7 +197,7 @@ class HardwarePantograph(_ContactRecord):
     and bump stops, and a pneumatic uplift with its own dynamics. Same interface as LumpedPantograph,
     plus the lateral contact positions `y_wire` (m, from the head's centre) in `advance`."""
 
-    def __init__(self, params: PantographParameters, z_wire=None, speed: float = 0.0):
+    def __init__(self, params: PantographParameters, z_wire=None, speed: float = 0.0, z_wire2=None):
         self.params = p = params
         hw = p.hardware
         if hw is None:
@@ -186,8 +218,9 @@ class HardwarePantograph(_ContactRecord):
                 f"the hardware-like model (stiffest link with bump stop and contact, friction regularised over "
                 f"{hw.friction_velocity:g} m/s); use a smaller step or a larger hw.friction_velocity")
         self._zw, self._vzw, self._yw = np.zeros(self.ns), np.zeros(self.ns), np.zeros(self.ns)
+        self._zw2, self._vzw2 = np.zeros(self.ns), np.zeros(self.ns)
         self._af = np.zeros(self.n - 1)
-        self.reset(np.zeros(self.ns) if z_wire is None else z_wire, speed)
+        self.reset(np.zeros(self.ns) if z_wire is None else z_wire, speed, z_wire2)
 
     def _bound(self) -> float:
         """Largest stable step by Gershgorin bounds on the stiffest motion and the friction's damping."""
@@ -206,25 +239,25 @@ class HardwarePantograph(_ContactRecord):
         h_c = 1.0 / max(c_eq) if max(c_eq) > 0 else math.inf
         return 0.9 * min(h_w, h_c)
 
-    def reset(self, z_wire, speed: float) -> None:
+    def reset(self, z_wire, speed: float, z_wire2=None) -> None:
         zw = np.array(z_wire, dtype=float).reshape(-1)
         if zw.size != self.ns or not np.all(np.isfinite(zw)):
             raise PantographParameterError(f"z_wire = {zw.tolist()}: {self.ns} finite value(s) needed")
+        zw2 = strip_values("z_wire2", np.full(self.ns, MAX_WIRE_HEIGHT) if z_wire2 is None else z_wire2, self.ns,
+                           PantographParameterError)
         LumpedPantograph._check_speed(speed)
         p = self.params
         self.f_ref = p.uplift(speed)
-        self.z_head0, active = head_height_at_rest(p, zw, self.f_ref)
         self.xf, self.vf = np.zeros(self.n - 1), np.zeros(self.n - 1)
         self.zs, self.vs = np.zeros(self.ns), np.zeros(self.ns)
         self.th, self.ths = np.zeros(self.ns), np.zeros(self.ns)
         self.f_pn = np.array([self.f_ref])
-        self.force = np.where(active, p.contact_stiffness * (self.z_head0 - zw), 0.0)
-        self.contact = active.astype(np.int8)
+        self.z_head0, self.force, self.force2, self.contact = _rest(p, zw, zw2, self.f_ref)
         self.events = np.zeros(self.ns, dtype=np.int64)
         self.t_off = np.zeros(self.ns)
         self.time = 0.0
 
-    _STATE = ("xf", "vf", "zs", "vs", "th", "ths", "f_pn", "force", "contact", "events", "t_off")
+    _STATE = ("xf", "vf", "zs", "vs", "th", "ths", "f_pn", "force", "force2", "contact", "events", "t_off")
 
     def get_state(self) -> dict:
         return {**{k: getattr(self, k).copy() for k in self._STATE}, "time": self.time, "f_ref": self.f_ref,
@@ -235,7 +268,7 @@ class HardwarePantograph(_ContactRecord):
             getattr(self, k)[:] = s[k]
         self.time, self.f_ref, self.z_head0 = float(s["time"]), float(s["f_ref"]), float(s["z_head0"])
 
-    def advance(self, n_steps: int, z_wire, vz_wire, speed: float, y_wire=None) -> None:
+    def advance(self, n_steps: int, z_wire, vz_wire, speed: float, y_wire=None, z_wire2=None, vz_wire2=None) -> None:
         zw, vzw, yw = self._zw, self._vzw, self._yw
         for s in range(self.ns):
             a, b = float(z_wire[s]), float(vz_wire[s])
@@ -244,14 +277,15 @@ class HardwarePantograph(_ContactRecord):
                 raise PantographParameterError(f"strip {s + 1}: z_wire = {a!r} m, vz_wire = {b!r} m/s, y_wire = "
                                                f"{c!r} m must be finite")
             zw[s], vzw[s], yw[s] = a, b, c
+        _second_wire(self._zw2, self._vzw2, z_wire2, vz_wire2, self.ns)
         LumpedPantograph._check_speed(speed)
         p, hw = self.params, self.params.hardware
         kernels().advance_hardware(
             self.xf, self.vf, self._af, self.mf, self.kf, self.cf, self.muf, self.zs, self.vs, self.th, self.ths,
             self.ms, self.js, self.ke, self.ce, hw.link_half_span, hw.backlash, hw.bump_clearance or math.inf,
             hw.bump_stiffness, self.f_ref, self.f_pn, p.uplift(speed), hw.pneumatic_tau, hw.air_stiffness,
-            hw.friction_velocity, self.z_head0, p.contact_stiffness, zw, vzw, yw, p.step, int(n_steps),
-            self.force, self.contact, self.events, self.t_off)
+            hw.friction_velocity, self.z_head0, p.contact_stiffness, zw, vzw, self._zw2, self._vzw2, yw, p.step,
+            int(n_steps), self.force, self.force2, self.contact, self.events, self.t_off)
         self.time += n_steps * p.step
 
     @property
@@ -268,7 +302,7 @@ class HardwarePantograph(_ContactRecord):
         return np.concatenate([[np.mean(self.zs)], self.xf])
 
 
-def pantograph(params: PantographParameters, z_wire=None, speed: float = 0.0):
+def pantograph(params: PantographParameters, z_wire=None, speed: float = 0.0, z_wire2=None):
     """The model a parameter set describes: HardwarePantograph when it has hardware parameters."""
     cls = HardwarePantograph if params.hardware is not None else LumpedPantograph
-    return cls(params, z_wire, speed)
+    return cls(params, z_wire, speed, z_wire2)

@@ -71,9 +71,9 @@ int CFG_PREFIX(model_bind)(void *mem, const StepData *sd, char *err, size_t errl
 }
 
 /* model.head_height_at_rest: strips engage from the lowest wire up; the head height where the
- * touching strips carry `force`, and which strips touch */
+ * touching contacts carry `force`, and which of the ns wires (every strip's wire 1, then wire 2) touch */
 static double head_height_at_rest(double kc, const double *z_wire, int ns, double force, int *active) {
-    int order[PL_MAX_STRIPS], i, j, n_active;
+    int order[2 * PL_MAX_STRIPS], i, j, n_active;
     double zh = 0.0;
     for (i = 0; i < ns; i++) order[i] = i;
     for (i = 1; i < ns; i++)
@@ -98,7 +98,8 @@ int CFG_PREFIX(model_start)(void *model, FmuValues *v, char *err, size_t errlen)
     const ModelData *d = &m->d;
     const int ns = v->i.n_strips;
     const double speed = v->r.speed;
-    int s, active[PL_MAX_STRIPS];
+    int s, active[2 * PL_MAX_STRIPS];
+    double zw[2 * PL_MAX_STRIPS];
     if (ns < 1 || ns > PL_MAX_STRIPS) {
         snprintf(err, errlen, "n_strips = %d: must be in 1..%d", ns, PL_MAX_STRIPS);
         return -1;
@@ -118,16 +119,22 @@ int CFG_PREFIX(model_start)(void *model, FmuValues *v, char *err, size_t errlen)
     memset(m->ths, 0, sizeof(m->ths));
     memset(m->yw, 0, sizeof(m->yw));
     memset(m->force, 0, sizeof(m->force));
+    memset(m->force2, 0, sizeof(m->force2));
     memset(m->events, 0, sizeof(m->events));
     memset(m->t_off, 0, sizeof(m->t_off));
     memset(m->contact, 0, sizeof(m->contact));
     m->ns = ns;
     m->f_ref = d->static_force + d->aero_coefficient * speed * speed;
     m->f_pn = m->f_ref;
-    m->z_head0 = head_height_at_rest(d->kc, v->r.strip_z_wire, ns, m->f_ref, active);
     for (s = 0; s < ns; s++) {
-        m->force[s] = active[s] ? d->kc * (m->z_head0 - v->r.strip_z_wire[s]) : 0.0;
-        m->contact[s] = active[s];
+        zw[s] = v->r.strip_z_wire[s];
+        zw[ns + s] = v->r.strip_z_wire2[s];
+    }
+    m->z_head0 = head_height_at_rest(d->kc, zw, 2 * ns, m->f_ref, active);
+    for (s = 0; s < ns; s++) {
+        m->force[s] = active[s] ? d->kc * (m->z_head0 - zw[s]) : 0.0;
+        m->force2[s] = active[ns + s] ? d->kc * (m->z_head0 - zw[ns + s]) : 0.0;
+        m->contact[s] = active[s] || active[ns + s];
     }
     CFG_PREFIX(pl_outputs)(m, v);
     return 0;
@@ -144,8 +151,8 @@ void CFG_PREFIX(model_explain)(const void *model, const FmuValues *v, int code, 
         snprintf(err, errlen, "model error %d", code);
 }
 
-/* state: ns, x, v, zs, vs, th, ths, yw, f_pn, f_ref, z_head0, force, contact, events, t_off */
-#define STATE_DOUBLES (1 + 2 * PL_MAX_BODIES + 5 * PL_MAX_STRIPS + 3 + 4 * PL_MAX_STRIPS)
+/* state: ns, x, v, zs, vs, th, ths, yw, f_pn, f_ref, z_head0, force, contact, events, t_off, force2 */
+#define STATE_DOUBLES (1 + 2 * PL_MAX_BODIES + 5 * PL_MAX_STRIPS + 3 + 5 * PL_MAX_STRIPS)
 
 size_t CFG_PREFIX(model_state_doubles)(const void *model) {
     (void)model;
@@ -182,6 +189,7 @@ void CFG_PREFIX(model_state_save)(const void *model, double *out) {
     for (s = 0; s < PL_MAX_STRIPS; s++) out[k++] = m->contact[s];
     PUT(m->events, PL_MAX_STRIPS);
     PUT(m->t_off, PL_MAX_STRIPS);
+    PUT(m->force2, PL_MAX_STRIPS);
 }
 
 int CFG_PREFIX(model_state_check)(const void *model, const FmuValues *v, const double *in, char *err, size_t errlen) {
@@ -215,6 +223,14 @@ int CFG_PREFIX(model_state_check)(const void *model, const FmuValues *v, const d
                      s == 0 ? "pneumatic force" : s == 1 ? "pneumatic reference force" : s == 2 ? "head start height"
                                                                                           : "strip force",
                      x, bound);
+            return -1;
+        }
+    }
+    for (s = 0; s < PL_MAX_STRIPS; s++) {
+        const double f2 = in[base + 3 * PL_MAX_STRIPS + s];
+        if (!(fabs(f2) <= 2.0 * CFG_MAX_CONTACT_FORCE)) {
+            snprintf(err, errlen, "the FMU state's strip %d force on wire 2 = %g is beyond %g: not a state the "
+                     "pantograph can reach", s + 1, f2, 2.0 * CFG_MAX_CONTACT_FORCE);
             return -1;
         }
     }
@@ -255,4 +271,5 @@ void CFG_PREFIX(model_state_load)(void *model, const double *in) {
     for (s = 0; s < PL_MAX_STRIPS; s++) m->contact[s] = in[k++] != 0.0;
     GET(m->events, PL_MAX_STRIPS);
     GET(m->t_off, PL_MAX_STRIPS);
+    GET(m->force2, PL_MAX_STRIPS);
 }

@@ -38,15 +38,18 @@ typedef struct {
     double yw[PL_MAX_STRIPS]; /* lateral wire position of the last step (z_strip) */
     double f_pn, f_ref, z_head0;
     double force[PL_MAX_STRIPS], events[PL_MAX_STRIPS], t_off[PL_MAX_STRIPS];
+    double force2[PL_MAX_STRIPS]; /* on wire 2 (force: on wire 1) */
     int contact[PL_MAX_STRIPS];
     double af[PL_MAX_BODIES];                       /* work */
     double zw[PL_MAX_STRIPS], vzw[PL_MAX_STRIPS]; /* work: the wire of this step */
+    double zw2[PL_MAX_STRIPS], vzw2[PL_MAX_STRIPS]; /* work: the second wire of this step */
 } Model;
 
 /* error codes of model_advance */
 enum { ERR_NOT_FINITE = 1 };
 
-/* Advance n_steps of h with the wire at zw + vzw * tau per strip (kernels.advance / advance_hardware). */
+/* Advance n_steps of h with the wires at zw + vzw * tau and zw2 + vzw2 * tau per strip
+ * (kernels.advance / advance_hardware). */
 void CFG_PREFIX(pl_advance)(Model *m, long n_steps, double h, double f_low);
 void CFG_PREFIX(pl_advance_hardware)(Model *m, long n_steps, double h, double f_target);
 /* The outputs in v from the state (fmu.PantographLumped._outputs). */

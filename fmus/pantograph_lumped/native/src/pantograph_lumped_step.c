@@ -5,11 +5,11 @@
 
 #include <math.h>
 
-/* kernels.advance: the chain with the strips rigid on the head, penalty contact per strip */
+/* kernels.advance: the chain with the strips rigid on the head, penalty contact per strip and wire */
 void CFG_PREFIX(pl_advance)(Model *m, long n_steps, double h, double f_low) {
     const int n = m->d.n, ns = m->ns;
     const double kc = m->d.kc, *K = m->d.K, *C = m->d.C, *minv = m->d.minv;
-    const double *zw = m->zw, *vzw = m->vzw;
+    const double *zw = m->zw, *vzw = m->vzw, *zw2 = m->zw2, *vzw2 = m->vzw2;
     long j;
     int i, k, s;
     double zh, tau, fc;
@@ -19,6 +19,8 @@ void CFG_PREFIX(pl_advance)(Model *m, long n_steps, double h, double f_low) {
         fc = 0.0;
         for (s = 0; s < ns; s++) {
             double pen = zh - (zw[s] + vzw[s] * tau);
+            if (pen > 0.0) fc += kc * pen;
+            pen = zh - (zw2[s] + vzw2[s] * tau);
             if (pen > 0.0) fc += kc * pen;
         }
         for (i = 0; i < n; i++) {
@@ -33,7 +35,7 @@ void CFG_PREFIX(pl_advance)(Model *m, long n_steps, double h, double f_low) {
         zh = m->z_head0 + m->x[0];
         tau = (j + 1) * h;
         for (s = 0; s < ns; s++) {
-            const int touching = zh - (zw[s] + vzw[s] * tau) > 0.0;
+            const int touching = zh - (zw[s] + vzw[s] * tau) > 0.0 || zh - (zw2[s] + vzw2[s] * tau) > 0.0;
             if (!touching) {
                 m->t_off[s] += h;
                 if (m->contact[s] == 1) m->events[s] += 1.0;
@@ -46,6 +48,8 @@ void CFG_PREFIX(pl_advance)(Model *m, long n_steps, double h, double f_low) {
     for (s = 0; s < ns; s++) {
         double pen = zh - (zw[s] + vzw[s] * tau);
         m->force[s] = pen > 0.0 ? kc * pen : 0.0;
+        pen = zh - (zw2[s] + vzw2[s] * tau);
+        m->force2[s] = pen > 0.0 ? kc * pen : 0.0;
     }
 }
 
@@ -56,7 +60,7 @@ void CFG_PREFIX(pl_advance_hardware)(Model *m, long n_steps, double h, double f_
     const int nf = d->n - 1, ns = m->ns;
     const double ms = d->ms[ns - 1], js = d->js[ns - 1], ke = d->ke[ns - 1], ce = d->ce[ns - 1];
     const double kc = d->kc, b = d->b, z0 = m->z_head0;
-    const double *zw = m->zw, *vzw = m->vzw, *yw = m->yw;
+    const double *zw = m->zw, *vzw = m->vzw, *zw2 = m->zw2, *vzw2 = m->vzw2, *yw = m->yw;
     double *xf = m->x, *vf = m->v, *af = m->af;
     long j;
     int i, s, e;
@@ -80,7 +84,7 @@ void CFG_PREFIX(pl_advance_hardware)(Model *m, long n_steps, double h, double f_
         }
         af[nf - 1] += m->f_pn - m->f_ref;
         for (s = 0; s < ns; s++) {
-            double fz = 0.0, mt = 0.0, pen, fc;
+            double fz = 0.0, mt = 0.0, zc, pen, fc;
             for (e = 0; e < 2; e++) {
                 const double y = e == 0 ? b : -b;
                 const double dl = m->zs[s] + m->th[s] * y - xf[0];
@@ -98,8 +102,11 @@ void CFG_PREFIX(pl_advance_hardware)(Model *m, long n_steps, double h, double f_
                 fz += fl;
                 mt += fl * y;
             }
-            pen = z0 + m->zs[s] + m->th[s] * yw[s] - (zw[s] + vzw[s] * tau);
+            zc = z0 + m->zs[s] + m->th[s] * yw[s];
+            pen = zc - (zw[s] + vzw[s] * tau);
             fc = pen > 0.0 ? kc * pen : 0.0;
+            pen = zc - (zw2[s] + vzw2[s] * tau);
+            if (pen > 0.0) fc += kc * pen;
             m->vs[s] += h * (m->f_ref / ns - fz - fc) / ms;
             m->ths[s] += h * (-mt - fc * yw[s]) / js;
             af[0] += fz;
@@ -114,7 +121,8 @@ void CFG_PREFIX(pl_advance_hardware)(Model *m, long n_steps, double h, double f_
         m->f_pn += h * ((f_target - m->f_pn) / d->tau_pn - d->k_air * vf[nf - 1]);
         tau = (j + 1) * h;
         for (s = 0; s < ns; s++) {
-            const int touching = z0 + m->zs[s] + m->th[s] * yw[s] - (zw[s] + vzw[s] * tau) > 0.0;
+            const double zc = z0 + m->zs[s] + m->th[s] * yw[s];
+            const int touching = zc - (zw[s] + vzw[s] * tau) > 0.0 || zc - (zw2[s] + vzw2[s] * tau) > 0.0;
             if (!touching) {
                 m->t_off[s] += h;
                 if (m->contact[s] == 1) m->events[s] += 1.0;
@@ -124,8 +132,10 @@ void CFG_PREFIX(pl_advance_hardware)(Model *m, long n_steps, double h, double f_
     }
     tau = n_steps * h;
     for (s = 0; s < ns; s++) {
-        const double pen = z0 + m->zs[s] + m->th[s] * yw[s] - (zw[s] + vzw[s] * tau);
+        const double zc = z0 + m->zs[s] + m->th[s] * yw[s];
+        const double pen = zc - (zw[s] + vzw[s] * tau), pen2 = zc - (zw2[s] + vzw2[s] * tau);
         m->force[s] = pen > 0.0 ? kc * pen : 0.0;
+        m->force2[s] = pen2 > 0.0 ? kc * pen2 : 0.0;
     }
 }
 
@@ -143,6 +153,7 @@ void CFG_PREFIX(pl_outputs)(const Model *m, FmuValues *v) {
     for (s = 0; s < PL_MAX_STRIPS; s++) {
         const int active = s < m->ns;
         v->r.strip_force[s] = active ? m->force[s] : 0.0;
+        v->r.strip_force2[s] = active ? m->force2[s] : 0.0;
         v->b.strip_in_contact[s] = active ? m->contact[s] : 0;
         v->r.strip_z[s] = active && m->d.hardware ? m->z_head0 + m->zs[s] + m->th[s] * m->yw[s] : zh;
     }
@@ -157,6 +168,8 @@ int CFG_PREFIX(model_advance)(void *model, FmuValues *v, long n_sub) {
     for (s = 0; s < m->ns; s++) {
         m->zw[s] = v->r.strip_z_wire[s];
         m->vzw[s] = v->b.extrapolate_wire ? v->r.strip_vz_wire[s] : 0.0;
+        m->zw2[s] = v->r.strip_z_wire2[s];
+        m->vzw2[s] = v->b.extrapolate_wire ? v->r.strip_vz_wire2[s] : 0.0;
     }
     if (m->d.hardware) {
         for (s = 0; s < m->ns; s++) m->yw[s] = v->r.strip_y_wire[s];
@@ -167,7 +180,8 @@ int CFG_PREFIX(model_advance)(void *model, FmuValues *v, long n_sub) {
     for (i = 0; i < PL_MAX_BODIES; i++)
         if (!isfinite(m->x[i]) || !isfinite(m->v[i])) return ERR_NOT_FINITE;
     for (s = 0; s < m->ns; s++)
-        if (!isfinite(m->zs[s]) || !isfinite(m->th[s]) || !isfinite(m->force[s])) return ERR_NOT_FINITE;
+        if (!isfinite(m->zs[s]) || !isfinite(m->th[s]) || !isfinite(m->force[s]) || !isfinite(m->force2[s]))
+            return ERR_NOT_FINITE;
     if (!isfinite(m->f_pn)) return ERR_NOT_FINITE;
     CFG_PREFIX(pl_outputs)(m, v);
     return 0;
