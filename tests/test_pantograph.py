@@ -139,14 +139,15 @@ def test_free_vibration_frequencies_in_simulation():
 
 def test_stability_bound_and_refusal():
     p = en50318().with_overrides(**{"body[1].damping": 0.0, "body[2].damping": 0.0})
-    w_max = 2 * math.pi * assembly.natural_frequencies(p, 1)[-1]
+    # the stiffest case: the strip on two wires (an overlap), two penalty springs on the head
+    w_max = 2 * math.pi * assembly.natural_frequencies(p, 2)[-1]
     assert assembly.stability_bound(p) == pytest.approx(2.0 / w_max, rel=1e-6)  # undamped: h < 2 / omega
     for name in ("en50318", "3mass-hs"):
         q = preset(name)
         bound = assembly.stability_bound(q)
         assert q.step < bound  # the default 0.5 ms is far inside
-        assert assembly.spectral_radius(q, 0.999 * bound, q.n_strips) <= 1 + 1e-9
-        assert assembly.spectral_radius(q, 1.01 * bound, q.n_strips) > 1
+        assert assembly.spectral_radius(q, 0.999 * bound, 2 * q.n_strips) <= 1 + 1e-9
+        assert assembly.spectral_radius(q, 1.01 * bound, 2 * q.n_strips) > 1
         with pytest.raises(PantographParameterError, match=r"step = .* exceeds the stability bound .* s"):
             LumpedPantograph(q.with_overrides(step=1.01 * bound))
 

@@ -14,7 +14,8 @@ For the linear system its one-step map is z+ = G z with z = (x, v),
     G = [[I + h^2 A, h (I + h B)], [h A, I + h B]],   A = -M^-1 K,  B = -M^-1 C,
 
 and the scheme is stable when the spectral radius of G is <= 1; undamped, that is h < 2 / omega_max.
-`stability_bound` finds the largest stable h with every strip in contact (the stiffest case).
+`stability_bound` finds the largest stable h with every strip in contact with two wires (an
+overlap: each wire its own penalty spring, the stiffest case).
 Kept apart from model.py (the style of every fmus/<model>/): small matrices, but the eigen
 analysis is what the tests compare with the analytic 2-DOF frequencies.
 """
@@ -73,8 +74,8 @@ def spectral_radius(p: PantographParameters, h: float, n_contact: int) -> float:
 
 def stability_bound(p: PantographParameters, n_contact: int | None = None) -> float:
     """Largest step (s) for which semi-implicit Euler is stable (spectral radius <= 1 + 1e-9),
-    with `n_contact` strips in contact (default: all of them, the stiffest case)."""
-    nc = p.n_strips if n_contact is None else n_contact
+    with `n_contact` contacts (default: every strip on two wires, the stiffest case)."""
+    nc = 2 * p.n_strips if n_contact is None else n_contact
     f_max = float(natural_frequencies(p, nc)[-1])
     w_max = 2.0 * np.pi * f_max
     stable = lambda h: spectral_radius(p, h, nc) <= 1.0 + 1e-9  # noqa: E731

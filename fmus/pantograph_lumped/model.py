@@ -15,7 +15,7 @@ the other contact wire; by default MAX_WIRE_HEIGHT, out of reach); the head carr
 A strip that stops touching both counts one loss of contact (`loss_events`); the time spent out of
 contact is summed (`time_out_of_contact`). Neither is an error.
 The step is refused at construction when it exceeds the stability bound of semi-implicit Euler
-(assembly.stability_bound, every strip in contact), with a message giving the bound.
+(assembly.stability_bound, every strip in contact with two wires), with a message giving the bound.
 """
 
 from __future__ import annotations
@@ -105,11 +105,11 @@ class LumpedPantograph(_ContactRecord):
         self.params = p = params
         bound = assembly.stability_bound(p)
         if not p.step <= bound:
-            f_max = assembly.natural_frequencies(p, p.n_strips)[-1]
+            f_max = assembly.natural_frequencies(p, 2 * p.n_strips)[-1]
             raise PantographParameterError(
                 f"pantograph {p.name!r}: step = {p.step!r} s exceeds the stability bound {bound:.4g} s of "
-                f"semi-implicit Euler (highest mode {f_max:.1f} Hz with {p.n_strips} strip(s) in contact, "
-                f"contact_stiffness {p.contact_stiffness:g} N/m); use a smaller step")
+                f"semi-implicit Euler (highest mode {f_max:.1f} Hz with {p.n_strips} strip(s) in contact with two "
+                f"wires each, contact_stiffness {p.contact_stiffness:g} N/m); use a smaller step")
         self.step_bound = bound
         m, self.K, self.C = assembly.matrices(p)
         self.minv = 1.0 / m
@@ -215,7 +215,7 @@ class HardwarePantograph(_ContactRecord):
         if not p.step <= self.step_bound:
             raise PantographParameterError(
                 f"pantograph {p.name!r}: step = {p.step!r} s exceeds the stability bound {self.step_bound:.4g} s of "
-                f"the hardware-like model (stiffest link with bump stop and contact, friction regularised over "
+                f"the hardware-like model (stiffest link with bump stop and contact on two wires, friction regularised over "
                 f"{hw.friction_velocity:g} m/s); use a smaller step or a larger hw.friction_velocity")
         self._zw, self._vzw, self._yw = np.zeros(self.ns), np.zeros(self.ns), np.zeros(self.ns)
         self._zw2, self._vzw2 = np.zeros(self.ns), np.zeros(self.ns)
@@ -225,7 +225,7 @@ class HardwarePantograph(_ContactRecord):
     def _bound(self) -> float:
         """Largest stable step by Gershgorin bounds on the stiffest motion and the friction's damping."""
         p, hw = self.params, self.params.hardware
-        kc, b = p.contact_stiffness, hw.link_half_span
+        kc, b = 2.0 * p.contact_stiffness, hw.link_half_span  # a strip on two wires: two penalty springs
         y = max(b, hw.strip_length / 2)
         w2 = [(2 * (self.ke + hw.bump_stiffness) + kc) / self.ms,
               (2 * (self.ke + hw.bump_stiffness) * b * b + kc * y * y) / self.js]

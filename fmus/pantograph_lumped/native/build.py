@@ -135,7 +135,7 @@ def limits(p: PantographParameters, arrays: dict, port_list: list[Port]) -> dict
             out[port.name] = (lo, hi, port.description)
     bounds = arrays["step_bound"]
     kind = "hardware-like model" if p.hardware is not None else "semi-implicit Euler"
-    per = ", ".join(f"{b:.4g} s with {ns} strip(s) in contact" for ns, b in enumerate(bounds, 1))
+    per = ", ".join(f"{b:.4g} s with {ns} strip(s) on two wires each" for ns, b in enumerate(bounds, 1))
     out["step"] = (MIN_STEP, float(bounds[0]), f"at least {MIN_STEP:g} s and at most the stability bound of the {kind} "
                                                f"for preset {p.name!r} ({per}; checked for n_strips at initialisation)")
     out["n_strips"] = (1, MAX_STRIPS, f"a whole number of active collector strips, 1..{MAX_STRIPS}")

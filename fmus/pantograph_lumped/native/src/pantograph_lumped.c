@@ -106,8 +106,8 @@ int CFG_PREFIX(model_start)(void *model, FmuValues *v, char *err, size_t errlen)
     }
     if (!(v->r.CFG_STEP <= d->bound[ns - 1])) {
         snprintf(err, errlen,
-                 "step = %g s exceeds the stability bound %.4g s of the %s pantograph with %d strip(s) in contact; use a "
-                 "smaller step",
+                 "step = %g s exceeds the stability bound %.4g s of the %s pantograph with %d strip(s) in contact with "
+                 "two wires each; use a smaller step",
                  v->r.CFG_STEP, d->bound[ns - 1], d->hardware ? "hardware-like" : "lumped", ns);
         return -1;
     }
