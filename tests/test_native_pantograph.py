@@ -168,6 +168,38 @@ def test_driven_alone_it_gives_the_pythonfmu_numbers_bit_for_bit(tmp_path_factor
         assert not np.array_equal(a["strip[1].z"], a["z_head"])
 
 
+def two_wire_inputs(n_strips: int, seconds: float = 2.0) -> np.ndarray:
+    """wire_inputs with a second wire above the first at each strip, 0 to 4 mm apart at 0.7 Hz: it
+    comes into reach and leaves (an overlap's crossing, sped up)."""
+    u = wire_inputs(n_strips, seconds)
+    cols = list(u.dtype.descr) + [(f"strip[{s}].{f}", float) for s in range(1, n_strips + 1)
+                                  for f in ("z_wire2", "vz_wire2")]
+    v = np.zeros(len(u), dtype=cols)
+    for name in u.dtype.names:
+        v[name] = u[name]
+    w = 2 * np.pi * 0.7
+    for s in range(1, n_strips + 1):
+        v[f"strip[{s}].z_wire2"] = u[f"strip[{s}].z_wire"] + 0.002 * (1 - np.cos(w * u["time"]))
+        v[f"strip[{s}].vz_wire2"] = u[f"strip[{s}].vz_wire"] + 0.002 * w * np.sin(w * u["time"])
+    return v
+
+
+@pytest.mark.parametrize("name, n_strips", [("en50318", 2), ("3mass-hs", 1), ("3mass-hw", 1)])
+def test_on_two_wires_it_gives_the_pythonfmu_numbers_bit_for_bit(tmp_path_factory, pythonfmu, name, n_strips):
+    out = outputs(n_strips) + [f"strip[{s}].force2" for s in range(1, n_strips + 1)]
+
+    def run(fmu, start):
+        return fmpy.simulate_fmu(str(fmu), stop_time=2.0, step_size=H, output_interval=H,
+                                 input=two_wire_inputs(n_strips), output=out, start_values={"n_strips": n_strips, **start})
+
+    a, b = run(pythonfmu, {"preset": name}), run(native(tmp_path_factory, name), {})
+    for k in out:
+        assert np.array_equal(a[k], b[k]), (name, n_strips, k)
+    # both wires carried force, at times together (the head on two penalty springs)
+    both = (a["strip[1].force"] > 0) & (a["strip[1].force2"] > 0)
+    assert 0 < both.sum() < len(both)
+
+
 def test_the_hardware_parameters_of_a_build_give_the_pythonfmu_numbers(tmp_path_factory, pythonfmu, tmp_path):
     over = {"hw.backlash": 2e-3, "hw.joint_friction[1]": 5.0, "body[1].mass": 8.0, "hw.bump_clearance": 0.0}
     fmu = pb.build(tmp_path, preset="3mass-hw", overrides=over, platforms=("linux64",))
