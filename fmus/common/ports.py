@@ -18,6 +18,9 @@ Conventions (SI, upward positive):
 - The HIL rig (`rig_ports()`) goes between them, one per pantograph: towards the catenary it has a
   pantograph's strip ports, towards the pantograph a catenary's contact ports (contact[s] faces
   strip[s]); `rig_connections()` lists the links as data.
+- A second contact wire (an overlap of a route) has optional ports: the pantograph's
+  `pantograph_wire2_ports()` (`strip[s].z_wire2`, `vz_wire2` in, `strip[s].force2` out) take the
+  catenary's `contact[k].z2`, `vz2` and feed its `contact[k].force2` (`WIRE2_LINKS`).
 """
 
 from __future__ import annotations
