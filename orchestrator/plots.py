@@ -114,7 +114,7 @@ def plot_run(folder: str | Path, data: np.ndarray | None = None, meta: dict | No
         ax.plot(sig.x, 1000 * sig.z, lw=0.8, label="wire 1" if sig.wires is not None else None)
         if sig.wires is not None:
             z2 = np.where(sig.wires["z2"] < ports.MAX_WIRE_HEIGHT, sig.wires["z2"], np.nan)  # none in reach: a gap
-            ax.plot(sig.x, 1000 * z2, lw=0.8, label="wire 2")
+            ax.plot(sig.x, 1000 * z2, lw=0.8, color="C4", label="wire 2")
             ax.legend(loc="lower right", bbox_to_anchor=(1.0, 1.0), fontsize=7, ncol=6, frameon=False)
         _supports(ax, data, (float(np.min(sig.x)), float(np.max(sig.x))))
         ax.set_ylabel(f"wire height at pantograph {p} (mm)")

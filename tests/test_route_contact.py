@@ -221,3 +221,21 @@ x_to_m = 400.0
     bad = tomllib.loads(text.replace('x_to_m = 400.0', 'x_to_m = 100.0'))
     with pytest.raises(ScenarioError, match=r"'far': x_from_m = 200 must be below x_to_m = 100"):
         parse(bad, "crafted.toml")
+
+
+def test_a_results_folder_gives_the_same_statistics_one_pantograph_at_a_time_and_its_plots(tmp_path):
+    """stats.of_folder reads the wire-2 and support columns it needs; the plots of a run on a route
+    draw (the overlaps, the section ends, each wire)."""
+    from orchestrator import plots, results
+
+    data, meta, _ = _crafted()
+    columns = list(data)
+    units = ["s" if c == "time" else "N" if "force" in c else "m/s" if ".vz" in c else "m" for c in columns]
+    meta = {**meta, "scenario": {**meta["scenario"], "name": "crafted"}}
+    writer = results.ResultsWriter(results.Claim(tmp_path), columns, units, meta, export_csv=False)
+    writer.append_columns(np.array([data[c] for c in columns]))
+    writer.finish("completed")
+    st, _ = stats.of_folder(tmp_path)
+    assert st == stats.analyse(data, meta)
+    files = plots.plot_run(tmp_path)
+    assert all(f.is_file() and f.stat().st_size > 0 for f in files)
