@@ -249,12 +249,17 @@ def format_table(stats: dict) -> str:
     for key, label in LABELS.items():
         lines.append("".join([f"{label:<{w}}"] + [with_spread(stats[p][key], half(p, key)).ljust(cw)
                                                   for p in panto]).rstrip())
+    for key in WIRE_KEYS:  # with the second wire
+        if panto and all(key in stats[p] for p in panto):
+            lines.append("".join([f"{WIRE_LABELS[key]:<{w}}"] + [f"{stats[p][key]:>14.2f}".ljust(cw)
+                                                                 for p in panto]).rstrip())
     if UPLIFT_KEY in stats:
         lines.append(f"{'max uplift at support (mm)':<{w}}{with_spread(stats[UPLIFT_KEY], half(None, None))}"
                      .rstrip())
     if sp:
         lines.append(f"+-: half the range over {sp['runs']} runs perturbed at round-off level "
                      f"({sp.get('perturbation', 'the initial state and a parameter in its last bits')})")
+    lines += _parts_table(stats, panto, w)
     if "analysis" in stats:
         a = stats["analysis"]
         lines.append(f"analysis section {a['x_from_m']:.1f} - {a['x_to_m']:.1f} m of pantograph 1, "
@@ -262,6 +267,35 @@ def format_table(stats: dict) -> str:
     if "filter" in stats:
         lines.append(f"filter: {stats['filter']}")
     return "\n".join(lines)
+
+
+WINDOW_ROWS = ("mean_N", "std_N", "max_N", "min_N", "loss_of_contact_pct", "rms_0_2_N", "rms_7_18_N", "rms_0_20_N")
+
+
+def _parts_table(stats: dict, panto: list[str], w: int) -> list[str]:
+    """The lines of the analysis windows (a column per pantograph) and of each overlap's handover."""
+    lines = []
+    names = list(dict.fromkeys(n for p in panto for n in stats[p].get("windows", {})))
+    for name in names:
+        per = [stats[p].get("windows", {}).get(name) for p in panto]
+        lines.append(f"window {name} ({per[0]['samples'] if per[0] else 0} samples of pantograph 1):")
+        keys = [k for k in WINDOW_ROWS + WIRE_KEYS + (UPLIFT_KEY,) if any(d is not None and k in d for d in per)]
+        for key in keys:
+            label = LABELS.get(key) or WIRE_LABELS[key]
+            cells = [f"{d[key]:>14.2f}" if d is not None and key in d else f"{'-':>14}" for d in per]
+            lines.append(f"  {label:<{w - 2}}" + "".join(cells))
+    for p in panto:
+        for ov in stats[p].get("overlaps", []):
+            at = "none" if ov["handover_m"] is None else f"{ov['handover_m']:.2f} m"
+            lines.append(f"{p}: overlap {ov['outgoing']} -> {ov['incoming']} ({ov['x_from_m']:g} - {ov['x_to_m']:g} m): "
+                         f"handover at {at}; mean force on {ov['outgoing']} {ov['outgoing_mean_N']:.1f} N, on "
+                         f"{ov['incoming']} {ov['incoming_mean_N']:.1f} N")
+    return lines
+
+
+WIRE_LABELS = {"wire1_mean_N": "wire 1 mean, raw (N)", "wire1_max_N": "wire 1 max, raw (N)",
+               "wire2_mean_N": "wire 2 mean, raw (N)", "wire2_max_N": "wire 2 max, raw (N)",
+               UPLIFT_KEY: "max uplift at support (mm)"}
 
 
 # --- statistics of a run --------------------------------------------------------------------

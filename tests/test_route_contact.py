@@ -190,6 +190,8 @@ def test_the_handover_is_where_the_incoming_wires_force_first_exceeds_the_outgoi
     assert ov["outgoing_mean_N"] == pytest.approx(np.mean(c["f_a"][mask]), rel=1e-12)
     assert ov["incoming_max_N"] == pytest.approx(np.max(c["f_b"][mask]), rel=1e-12)
     assert ov["samples"] == mask.sum()
+    table = stats.format_table(stats.analyse(data, meta))
+    assert "overlap A -> B (420 - 600 m): handover at 510.00 m" in table and "window overlap (3600 samples" in table
 
 
 def test_the_handover_with_forces_named_lower_and_other_only_would_be_wrong():
