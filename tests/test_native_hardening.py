@@ -216,8 +216,8 @@ PANTOGRAPH = "pantograph_lumped_native"
 def test_a_restored_pantograph_state_must_be_one_the_pantograph_could_reach(tmp_path_factory):
     """The native pantograph's model doubles (n_strips, x[3], v[3], strip z, vz, tilt, tilt rate,
     lateral wire, pneumatic force and reference, head start height, strip forces, contact flags,
-    losses, time out of contact): a forged body or strip position, velocity, force or time out of
-    contact beyond any run is refused, naming it; the state as saved is accepted."""
+    losses, time out of contact, forces on wire 2): a forged body or strip position, velocity, force
+    or time out of contact beyond any run is refused, naming it; the state as saved is accepted."""
     if build.REGISTRY[PANTOGRAPH].missing() is not None:
         pytest.skip("no native pantograph here")
     fmu = build.ensure([PANTOGRAPH], tmp_path_factory.mktemp("fmus"))[PANTOGRAPH]
@@ -240,7 +240,8 @@ def test_a_restored_pantograph_state_must_be_one_the_pantograph_could_reach(tmp_
                  ("strip velocity", 1 + 2 * bodies + n_strips, 1e3, "strip velocity 1"),
                  ("pneumatic force", 1 + 2 * bodies + 5 * n_strips, 1e300, "pneumatic force"),
                  ("strip force", forces, -1e300, "strip force"),
-                 ("time out of contact", forces + 3 * n_strips, 1e300, "out of contact")]
+                 ("time out of contact", forces + 3 * n_strips, 1e300, "out of contact"),
+                 ("force on wire 2", forces + 4 * n_strips, -1e300, "force on wire 2")]
     assert _restore(inst, StateBlock(blob, config).sealed()) == (0, "")  # the control
     for what, index, value, word in forgeries:
         s = StateBlock(blob, config)
