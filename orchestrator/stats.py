@@ -282,7 +282,7 @@ def _parts_table(stats: dict, panto: list[str], w: int) -> list[str]:
         keys = [k for k in WINDOW_ROWS + WIRE_KEYS + (UPLIFT_KEY,) if any(d is not None and k in d for d in per)]
         for key in keys:
             label = LABELS.get(key) or WIRE_LABELS[key]
-            cells = [f"{d[key]:>14.2f}" if d is not None and key in d else f"{'-':>14}" for d in per]
+            cells = [f"{d[key]:>14.2f}" if d is not None and d.get(key) is not None else f"{'-':>14}" for d in per]
             lines.append(f"  {label:<{w - 2}}" + "".join(cells))
     for p in panto:
         for ov in stats[p].get("overlaps", []):
@@ -324,14 +324,13 @@ def wire_stats(force1: np.ndarray, force2: np.ndarray, mask: np.ndarray) -> dict
 
 
 def window_uplift_mm(uplift_support: np.ndarray, x_support: np.ndarray, x_from: float, x_to: float,
-                     tol: float = 1e-3) -> float:
+                     tol: float = 1e-3) -> float | None:
     """Largest support uplift (mm) over every support in [x_from, x_to], ends included (within tol m):
-    the catenary's uplift_support over the samples whose x_support lies there."""
+    the catenary's uplift_support over the samples whose x_support lies there; None for a window
+    with no support inside (shorter than a span)."""
     xs = np.asarray(x_support, dtype=float)
     sel = (xs >= x_from - tol) & (xs <= x_to + tol)
-    if not sel.any():
-        raise StatsError(f"no support between {x_from:g} and {x_to:g} m was passed in the run")
-    return uplift_max_mm(uplift_support, sel)
+    return uplift_max_mm(uplift_support, sel) if sel.any() else None
 
 
 def outgoing_is_wire1(wires: dict, sel: np.ndarray, outgoing_lower_at_entry: bool, dt: float) -> np.ndarray:

@@ -241,3 +241,120 @@ def test_a_results_folder_gives_the_same_statistics_one_pantograph_at_a_time_and
     assert st == stats.analyse(data, meta)
     files = plots.plot_run(tmp_path)
     assert all(f.is_file() and f.stat().st_size > 0 for f in files)
+
+
+# --- through the master: a catenary double with two rigid wires --------------------------------------
+
+TWO_WIRES = '''
+"""Test catenary: two rigid, fixed contact wires, wire 1 at z_level and wire 2 gap above it."""
+from ..common.fmi import PortSlave
+from ..common.ports import MAX_CONTACTS, Port, catenary_ports, contact
+
+WIRE2 = []
+for _k in range(1, MAX_CONTACTS + 1):
+    WIRE2 += [Port(contact(_k, "force2"), "input", "Real", "N", 0.0, "force on wire 2"),
+              Port(contact(_k, "z2"), "output", "Real", "m", 0.0, "height of wire 2", initial="calculated"),
+              Port(contact(_k, "vz2"), "output", "Real", "m/s", 0.0, "velocity of wire 2", initial="calculated")]
+
+
+class TwoWires(PortSlave):
+    PORTS = catenary_ports() + [Port("z_level", "parameter", "Real", "m", 0.0, "height of wire 1"),
+                                Port("gap", "parameter", "Real", "m", 0.001, "wire 2 above wire 1")] + WIRE2
+    description = "two rigid fixed wires (test double with the catenary's second-wire ports)"
+
+    def __init__(self, **kw):
+        super().__init__(**kw)
+        _hold(kw.get("resources"))
+
+    def setup(self):
+        self.x = self.values["x_start"]
+        self._write()
+
+    def _write(self):
+        v = self.values
+        v["x_train"] = self.x
+        for k in range(1, MAX_CONTACTS + 1):
+            v[contact(k, "x")] = self.x + v[contact(k, "offset")]
+            v[contact(k, "z")], v[contact(k, "vz")] = v["z_level"], 0.0
+            v[contact(k, "z2")], v[contact(k, "vz2")] = v["z_level"] + v["gap"], 0.0
+        v["x_support"] = 60.0 * round(self.x / 60.0)
+        v["uplift_support"] = 0.0
+
+    def step(self, t, dt, n_sub):
+        self.x += self.values["speed"] * dt
+        self._write()
+
+    def get_model_state(self):
+        return {"x": self.x}
+
+    def set_model_state(self, s):
+        self.x = s["x"]
+'''
+
+
+@pytest.fixture(scope="module")
+def two_wires():
+    import tempfile
+    import textwrap
+    from pathlib import Path
+
+    from fmus.common.fmu_build import build_fmu
+    from test_orchestrator_doubles import _HOLD
+
+    root = Path(tempfile.mkdtemp(prefix="cathil-two-wires-"))
+    (root / "two_wires").mkdir()
+    (root / "two_wires" / "fmu.py").write_text(_HOLD + textwrap.dedent(TWO_WIRES).lstrip())
+    return build_fmu(root / "two_wires", "TwoWires", root / "out")
+
+
+def _two_wire_run(two_wires, pantograph: dict, monkeypatch, gap=0.001):
+    from orchestrator.scenario import Scenario, from_dict
+
+    monkeypatch.setattr(Scenario, "route_obj", lambda self: route.load("en50318-3sections"))
+    return from_dict({"name": "two-wires", "catenary": {"model": "modal", "line": "c270", "fmu": str(two_wires),
+                                                        "parameters": {"gap": gap}},
+                      "pantograph": [pantograph],
+                      "run": {"speed_kmh": 300.0, "x_start_m": 100.0, "duration_s": 0.2},
+                      "analysis": {"x_from_m": 102.0, "window": [{"name": "w", "x_from_m": 105.0,
+                                                                  "x_to_m": 110.0}]}})
+
+
+def test_through_the_master_both_wires_carry_the_penalty_forces(two_wires, monkeypatch, tmp_path):
+    """The pantograph (en50318, at rest on two rigid wires 1 mm apart) holds the rest split: forces
+    add up to the uplift and differ by k_contact * 1 mm; the catenary's force2 input is the
+    pantograph's force2 output of each sample; stats.json adds the force on each wire."""
+    from orchestrator import results
+    from orchestrator.run import run_scenario
+
+    sc = _two_wire_run(two_wires, {"preset": "en50318"}, monkeypatch)
+    res = run_scenario(sc, tmp_path, plots=False, progress=False)
+    assert res.report.ok, res.report.reason
+    d = results.read(tmp_path)
+    f1, f2 = d["pantograph1.strip[1].force"], d["pantograph1.strip[1].force2"]
+    assert np.allclose(f1 + f2, 120.0, rtol=1e-12) and np.allclose(f1 - f2, 50000.0 * 0.001, rtol=1e-9)
+    assert np.array_equal(d["catenary.contact[1].force2"], f2)
+    assert np.allclose(d["pantograph1.strip[1].z_wire2"], 0.001)
+    meta = results.read_meta(tmp_path)
+    assert meta["second_wire"] is True and meta["route"]["name"] == "en50318-3sections"
+    st = res.stats["pantograph1"]
+    assert st["wire1_mean_N"] == pytest.approx(85.0, rel=1e-9) and st["wire2_mean_N"] == pytest.approx(35.0, rel=1e-9)
+    assert st["windows"]["w"]["mean_N"] == pytest.approx(120.0, rel=1e-9) and st["overlaps"] == []
+    assert st["windows"]["w"][stats.UPLIFT_KEY] is None  # no support between 105 and 110 m
+    assert st["loss_of_contact_pct"] == 0.0
+
+
+def test_through_the_command_a_single_wire_pantograph_on_a_route_is_one_error_line(two_wires, monkeypatch,
+                                                                                   tmp_path, capsys):
+    from test_orchestrator_doubles import build
+
+    from orchestrator import run as run_mod
+
+    sc = _two_wire_run(two_wires, {"preset": "test", "fmu": str(build("spring_pantograph"))}, monkeypatch)
+    monkeypatch.setattr(run_mod, "load", lambda _: sc)
+    args = type("Args", (), {"scenario": "two-wires", "catenary": None, "speed": None, "coupling": None,
+                             "out": str(tmp_path / "out"), "realtime": False, "no_plots": True, "overwrite": False,
+                             "spread": None})()
+    assert run_mod.main(args) == 2
+    err = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
+    assert len(err) == 1 and err[0].startswith("error: pantograph1 does not declare port strip[1].z_wire2: route "
+                                               "'en50318-3sections' has 2 overlap(s)"), err
