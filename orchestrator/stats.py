@@ -287,7 +287,8 @@ def _parts_table(stats: dict, panto: list[str], w: int) -> list[str]:
     for p in panto:
         for ov in stats[p].get("overlaps", []):
             at = "none" if ov["handover_m"] is None else f"{ov['handover_m']:.2f} m"
-            lines.append(f"{p}: overlap {ov['outgoing']} -> {ov['incoming']} ({ov['x_from_m']:g} - {ov['x_to_m']:g} m): "
+            lines.append(f"{p}: overlap {ov['outgoing']} -> {ov['incoming']} "
+                         f"({ov['x_from_m']:g} - {ov['x_to_m']:g} m): "
                          f"handover at {at}; mean force on {ov['outgoing']} {ov['outgoing_mean_N']:.1f} N, on "
                          f"{ov['incoming']} {ov['incoming_mean_N']:.1f} N")
     return lines

@@ -190,7 +190,8 @@ def test_on_two_wires_it_gives_the_pythonfmu_numbers_bit_for_bit(tmp_path_factor
 
     def run(fmu, start):
         return fmpy.simulate_fmu(str(fmu), stop_time=2.0, step_size=H, output_interval=H,
-                                 input=two_wire_inputs(n_strips), output=out, start_values={"n_strips": n_strips, **start})
+                                 input=two_wire_inputs(n_strips), output=out,
+                                 start_values={"n_strips": n_strips, **start})
 
     a, b = run(pythonfmu, {"preset": name}), run(native(tmp_path_factory, name), {})
     for k in out:

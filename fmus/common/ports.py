@@ -258,7 +258,8 @@ def pantograph_wire2_ports() -> list[Port]:
                  f"strip {s} relative to the nominal height (the higher of two wires; {MAX_WIRE_HEIGHT:g} m: none in "
                  f"reach), |z_wire2| <= {MAX_WIRE_HEIGHT:g} m", min=-MAX_WIRE_HEIGHT, max=MAX_WIRE_HEIGHT),
             Port(strip(s, "vz_wire2"), "input", "Real", "m/s", 0.0, f"vertical velocity of the second contact wire "
-                 f"at strip {s}, |vz_wire2| <= {MAX_WIRE_VELOCITY:g} m/s", min=-MAX_WIRE_VELOCITY, max=MAX_WIRE_VELOCITY),
+                 f"at strip {s}, |vz_wire2| <= {MAX_WIRE_VELOCITY:g} m/s", min=-MAX_WIRE_VELOCITY,
+                 max=MAX_WIRE_VELOCITY),
         ]
     ports += [Port(strip(s, "force2"), "output", "Real", "N", 0.0, f"contact force of strip {s} on the second wire, "
                    f"upward on the wire, >= 0 (strip[{s}].force is the one on the first)", initial="calculated")

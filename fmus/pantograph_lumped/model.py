@@ -215,8 +215,8 @@ class HardwarePantograph(_ContactRecord):
         if not p.step <= self.step_bound:
             raise PantographParameterError(
                 f"pantograph {p.name!r}: step = {p.step!r} s exceeds the stability bound {self.step_bound:.4g} s of "
-                f"the hardware-like model (stiffest link with bump stop and contact on two wires, friction regularised over "
-                f"{hw.friction_velocity:g} m/s); use a smaller step or a larger hw.friction_velocity")
+                f"the hardware-like model (stiffest link with bump stop and contact on two wires, friction regularised "
+                f"over {hw.friction_velocity:g} m/s); use a smaller step or a larger hw.friction_velocity")
         self._zw, self._vzw, self._yw = np.zeros(self.ns), np.zeros(self.ns), np.zeros(self.ns)
         self._zw2, self._vzw2 = np.zeros(self.ns), np.zeros(self.ns)
         self._af = np.zeros(self.n - 1)
