@@ -341,6 +341,9 @@ def test_through_the_master_both_wires_carry_the_penalty_forces(two_wires, monke
     assert st["windows"]["w"]["mean_N"] == pytest.approx(120.0, rel=1e-9) and st["overlaps"] == []
     assert st["windows"]["w"][stats.UPLIFT_KEY] is None  # no support between 105 and 110 m
     assert st["loss_of_contact_pct"] == 0.0
+    # a study's loop records only what the statistics read, the second wire's columns among them
+    fast = run_scenario(sc, tmp_path / "fast", plots=False, progress=False, loop="fast")
+    assert fast.stats == res.stats
 
 
 def test_through_the_command_a_single_wire_pantograph_on_a_route_is_one_error_line(two_wires, monkeypatch,
