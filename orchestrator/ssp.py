@@ -41,7 +41,7 @@ from fmus import registry
 from fmus.common import ports
 from . import schema
 from .coupling import plan_for
-from .master import settable_parameters
+from .master import MasterError, second_wire_plan, settable_parameters
 from .scenario import Scenario, ScenarioError, check, load
 
 SSD = "http://ssp-standard.org/SSP1/SystemStructureDescription"
@@ -127,9 +127,16 @@ def resource_names(comps: list[dict]) -> dict[Path, str]:
     return names
 
 
-def connections(sc: Scenario) -> list[tuple[str, str, str, str]]:
-    """(start element, start connector, end element, end connector) of the coupling: the master's links."""
-    return [(ln.source, ln.output, ln.target, ln.input) for ln in plan_for(sc.contacts(), sc.speed).links]
+def connections(sc: Scenario, fmus: dict[str, Path] | None = None) -> list[tuple[str, str, str, str]]:
+    """(start element, start connector, end element, end connector) of the coupling: the master's links,
+    with the second contact wire's on a route with overlaps (master.second_wire_plan, from the
+    variables of the FMUs `fmus`; MasterError naming a missing port, as in the master)."""
+    plan = plan_for(sc.contacts(), sc.speed)
+    if fmus is not None:
+        declared = {c["name"]: {v.name for v in read_model_description(str(c["fmu"])).modelVariables}
+                    for c in _components(sc, fmus)} if sc.route_obj() is not None else {}
+        plan = second_wire_plan(sc, plan, declared)
+    return [(ln.source, ln.output, ln.target, ln.input) for ln in plan.links]
 
 
 def _type_xml(var, value) -> str:
@@ -152,7 +159,7 @@ def system_structure(sc: Scenario, fmus: dict[str, Path], initial: dict | None =
     master initialises them with (pressed against the wire as the catenary initialised it, unloaded),
     so an engine that does not exchange values during initialisation starts from the same state."""
     comps = _components(sc, fmus)
-    conns = connections(sc)
+    conns = connections(sc, fmus)
     for k in range(1, len(sc.contacts()) + 1):  # as in the master: the catenary initialises unloaded
         comps[0]["params"][ports.contact(k, "force")] = 0.0
     if initial is not None:
@@ -239,12 +246,16 @@ def main(args) -> int:
         return 2
     out = Path(args.out) if args.out else Path("out") / f"{sc.name}.ssp"
     fmus = ensure_fmus(sc)
-    _, _, left_out = system_structure(sc, fmus)
+    try:
+        _, _, left_out = system_structure(sc, fmus)
+    except MasterError as e:  # a parameter or a second-wire port an FMU lacks
+        print(f"error: {e}", file=sys.stderr)
+        return 2
     path = export(sc, fmus, out)
     if left_out:
         print(f"note: constants of their FMU's build, left out of the parameter sets: {', '.join(left_out)}",
               file=sys.stderr)
-    print(f"wrote {path} ({len(connections(sc))} connections, {1 + len(sc.pantographs)} components, "
+    print(f"wrote {path} ({len(connections(sc, fmus))} connections, {1 + len(sc.pantographs)} components, "
           f"step {sc.step_s} s, stop time {sc.n_steps * sc.step_s:g} s; every component's parameters in the set "
           f"{PARAMETER_SET!r}, which Ecos applies with init(parameter_set={PARAMETER_SET!r}))")
     return 0

@@ -361,3 +361,18 @@ def test_through_the_command_a_single_wire_pantograph_on_a_route_is_one_error_li
     err = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
     assert len(err) == 1 and err[0].startswith("error: pantograph1 does not declare port strip[1].z_wire2: route "
                                                "'en50318-3sections' has 2 overlap(s)"), err
+
+
+def test_an_ssp_export_on_a_route_holds_the_second_wires_connections_or_is_refused(two_wires, monkeypatch):
+    from test_orchestrator_doubles import build
+
+    from orchestrator import ssp
+    from orchestrator.run import ensure_fmus
+
+    sc = _two_wire_run(two_wires, {"preset": "en50318"}, monkeypatch)
+    conns = set(ssp.connections(sc, ensure_fmus(sc)))
+    assert ("pantograph1", "strip[1].force2", "catenary", "contact[1].force2") in conns
+    assert ("catenary", "contact[1].z2", "pantograph1", "strip[1].z_wire2") in conns
+    single = _two_wire_run(two_wires, {"preset": "test", "fmu": str(build("spring_pantograph"))}, monkeypatch)
+    with pytest.raises(master.MasterError, match=r"pantograph1 does not declare port strip\[1\].z_wire2"):
+        ssp.connections(single, {})
