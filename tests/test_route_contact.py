@@ -376,3 +376,11 @@ def test_an_ssp_export_on_a_route_holds_the_second_wires_connections_or_is_refus
     single = _two_wire_run(two_wires, {"preset": "test", "fmu": str(build("spring_pantograph"))}, monkeypatch)
     with pytest.raises(master.MasterError, match=r"pantograph1 does not declare port strip\[1\].z_wire2"):
         ssp.connections(single, {})
+
+
+def test_rt_bench_refuses_a_route_with_overlaps_naming_the_second_wire(tmp_path):
+    from orchestrator import rtbench
+
+    with pytest.raises(rtbench.RtBenchError, match=r"route 'en50318-3sections' has 2 overlap\(s\) .* not the second "
+                                                   r"wire's contact\[k\].z2/vz2/force2"):
+        rtbench.write_input(_route_scenario(), tmp_path / "none.fmu", tmp_path, steps=10)

@@ -158,6 +158,11 @@ def write_input(sc, fmu_path: Path, work: Path, steps: int, realtime: bool = Tru
     if len(sc.pantographs) != 1:
         raise RtBenchError(f"scenario {sc.name!r}: the runner couples one pantograph, the scenario has "
                            f"{len(sc.pantographs)}")
+    route = sc.route_obj()
+    if route is not None and route.overlaps():  # its strip would pass through the second wire
+        raise RtBenchError(f"scenario {sc.name!r}: route {route.name!r} has {len(route.overlaps())} overlap(s) where a "
+                           f"strip touches two contact wires; the runner couples contact[k].z/vz/force only, not the "
+                           f"second wire's contact[k].z2/vz2/force2 (run it with catenary-hil run)")
     work = Path(work)
     md, vars_ = _unpack(Path(fmu_path), work / "fmu")
     pan_path = Path(pantograph) if pantograph is not None else pantograph_fmu(sc)
