@@ -419,20 +419,8 @@ class _System:
         # an inserted FMU with strip ports: its n_strips setting says how many are recorded
         n_strips.update({r: int(c["n_strips"]) for r, c in plan.constants.items()
                          if r not in n_strips and "n_strips" in c})
-        only = None
-        if record == "statistics":
-            only = schema.columns_for_statistics({"contacts": [{"k": k, "pantograph": p, "strip": s} for k, (p, s, _)
-                                                               in enumerate(sc.contacts(), 1)],
-                                                  "second_wire": has_second_wire(plan), "scenario": sc.to_dict(),
-                                                  "route": sc.route_obj() is not None})
-        else:  # the second wire's ports are recorded where they are linked (on a route with overlaps)
-            linked = {(lk.source, lk.output) for lk in plan.links} | {(lk.target, lk.input) for lk in plan.links}
-            opt = wire2_ports()
-            cols = [schema.column(i.role, n) for i in exchange.instances
-                    for n in recorded_ports(i, len(sc.contacts()), n_strips.get(i.role, 0))
-                    if n not in opt or (i.role, n) in linked]
-            only = cols if any(n in opt for i in exchange.instances for n in i.vars) else None
-        recorder = Recorder(exchange.instances, len(sc.contacts()), n_strips, only)
+        recorder = Recorder(exchange.instances, len(sc.contacts()), n_strips,
+                            _recorded(sc, plan, exchange.instances, n_strips, record))
         return cls(sc, exchange, recorder, Stepper(exchange, sc.coupling, recorder, reads))
 
     def meta(self, notes: list) -> dict:
@@ -445,6 +433,23 @@ class _System:
                              for k, (p, st, off) in enumerate(sc.contacts(), 1)],
                 "links": [vars(lk) for lk in self.exchange.plan.links], "notes": notes,
                 **_route_meta(sc, self.exchange.plan)}
+
+
+def _recorded(sc: Scenario, plan: Plan, instances: list, n_strips: dict, record: str) -> list[str] | None:
+    """The columns a run records (Recorder's `only`; None: every port): under "statistics" those the
+    statistics read; else every port but the second wire's where it is not linked (a single line)."""
+    if record == "statistics":
+        return schema.columns_for_statistics({"contacts": [{"k": k, "pantograph": p, "strip": s} for k, (p, s, _)
+                                                           in enumerate(sc.contacts(), 1)],
+                                              "second_wire": has_second_wire(plan), "scenario": sc.to_dict(),
+                                              "route": sc.route_obj() is not None})
+    opt = wire2_ports()
+    if not any(n in opt for i in instances for n in i.vars):
+        return None
+    linked = {(lk.source, lk.output) for lk in plan.links} | {(lk.target, lk.input) for lk in plan.links}
+    return [schema.column(i.role, n) for i in instances for n in recorded_ports(i, len(sc.contacts()),
+                                                                             n_strips.get(i.role, 0))
+            if n not in opt or (i.role, n) in linked]
 
 
 def has_second_wire(plan: Plan) -> bool:
