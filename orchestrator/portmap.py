@@ -61,7 +61,8 @@ class Entry:
 
 def our_ports(kind: str) -> dict[str, ports.Port]:
     """Our ports of an FMU kind, by name."""
-    table = ports.catenary_ports() + ports.static_force_ports() if kind == "catenary" else ports.pantograph_ports()
+    table = (ports.catenary_ports() + ports.static_force_ports() if kind == "catenary"
+             else ports.pantograph_ports() + ports.pantograph_wire2_ports())  # the second wire's too (optional)
     return ports.by_name(table)
 
 

@@ -384,3 +384,15 @@ def test_rt_bench_refuses_a_route_with_overlaps_naming_the_second_wire(tmp_path)
     with pytest.raises(rtbench.RtBenchError, match=r"route 'en50318-3sections' has 2 overlap\(s\) .* not the second "
                                                    r"wire's contact\[k\].z2/vz2/force2"):
         rtbench.write_input(_route_scenario(), tmp_path / "none.fmu", tmp_path, steps=10)
+
+
+def test_another_tools_pantograph_may_map_the_second_wire_by_its_port_map():
+    from orchestrator import portmap
+
+    entries = portmap.parse({"strip[1].z_wire2": "z_other", "strip[1].vz_wire2": "vz_other",
+                             "strip[1].force2": "F_other"}, "pantograph", "[pantograph.ports]")
+    assert {p: e.name for p, e in entries.items()} == {"strip[1].z_wire2": "z_other", "strip[1].vz_wire2": "vz_other",
+                                                       "strip[1].force2": "F_other"}
+    assert portmap.our_ports("pantograph")["strip[1].force2"].unit == "N"
+    with pytest.raises(portmap.PortMapError, match=r"'strip\[1\].z_wire3': not a port of our pantograph"):
+        portmap.parse({"strip[1].z_wire3": "z"}, "pantograph", "[pantograph.ports]")
