@@ -25,7 +25,7 @@ With the second contact wire linked (an overlap: wire 1 the lower of the two wir
 point, wire 2 the other) the contact force is the total on both wires, loss of contact counts the
 samples where that total is 0, and each section adds the force on each wire (raw, unfiltered: a
 wire's force starts and stops within a span). In each overlap the wires are named by their section
-(`handover`): outgoing and incoming, and the handover is the first position where the incoming
+(`overlap_stats`, `outgoing_is_wire1`): outgoing and incoming, and the handover is the first position where the incoming
 wire's force exceeds the outgoing one's.
 """
 
@@ -325,7 +325,7 @@ def wire_stats(force1: np.ndarray, force2: np.ndarray, mask: np.ndarray) -> dict
 
 
 def window_uplift_mm(uplift_support: np.ndarray, x_support: np.ndarray, x_from: float, x_to: float,
-                     tol: float = 1e-3) -> float | None:
+                     tol: float = 1e-3) -> float | None:  # tol: fmus/common/route.MAST_TOLERANCE
     """Largest support uplift (mm) over every support in [x_from, x_to], ends included (within tol m):
     the catenary's uplift_support over the samples whose x_support lies there; None for a window
     with no support inside (shorter than a span)."""
