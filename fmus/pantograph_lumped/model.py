@@ -63,24 +63,33 @@ def _rest(p: PantographParameters, zw: np.ndarray, zw2: np.ndarray, force: float
     return z_head0, f1, f2, (active[:ns] | active[ns:]).astype(np.int8)
 
 
-def _second_wire(zw2: np.ndarray, vzw2: np.ndarray, z_wire2, vz_wire2, ns: int) -> None:
-    """The second wire of this step into zw2, vzw2: given per strip (finite), else out of reach at rest."""
-    if z_wire2 is None:
-        zw2[:] = MAX_WIRE_HEIGHT
-        vzw2[:] = 0.0
-        return
-    if len(z_wire2) != ns or len(vz_wire2) != ns:
-        raise PantographParameterError(f"z_wire2, vz_wire2: {len(z_wire2)}, {len(vz_wire2)} values given for "
-                                       f"{ns} strip(s)")
-    for s in range(ns):
-        a, b = float(z_wire2[s]), float(vz_wire2[s])
-        if not (math.isfinite(a) and math.isfinite(b)):
-            raise PantographParameterError(f"strip {s + 1}: z_wire2 = {a!r} m, vz_wire2 = {b!r} m/s must be finite")
-        zw2[s], vzw2[s] = a, b
-
-
 class _ContactRecord:
-    """Per-strip contact record both pantograph models keep in `contact`, `events` and `t_off`."""
+    """Per-strip contact record both pantograph models keep in `contact`, `events` and `t_off`, and
+    the second wire's inputs `_zw2`, `_vzw2` (out of reach at rest until given)."""
+
+    def _init_wire2(self) -> None:
+        self._zw2, self._vzw2 = np.full(self.ns, MAX_WIRE_HEIGHT), np.zeros(self.ns)
+        self._wire2_given = False
+
+    def _set_wire2(self, z_wire2, vz_wire2) -> None:
+        """The second wire of this step: given per strip (finite), else out of reach at rest."""
+        zw2, vzw2, ns = self._zw2, self._vzw2, self.ns
+        if z_wire2 is None:
+            if self._wire2_given:  # back out of reach (written only then: this runs every step)
+                zw2.fill(MAX_WIRE_HEIGHT)
+                vzw2.fill(0.0)
+                self._wire2_given = False
+            return
+        if len(z_wire2) != ns or len(vz_wire2) != ns:
+            raise PantographParameterError(f"z_wire2, vz_wire2: {len(z_wire2)}, {len(vz_wire2)} values given for "
+                                           f"{ns} strip(s)")
+        for s in range(ns):
+            a, b = float(z_wire2[s]), float(vz_wire2[s])
+            if not (math.isfinite(a) and math.isfinite(b)):
+                raise PantographParameterError(f"strip {s + 1}: z_wire2 = {a!r} m, vz_wire2 = {b!r} m/s must be "
+                                               f"finite")
+            zw2[s], vzw2[s] = a, b
+        self._wire2_given = True
 
     @property
     def in_contact(self) -> np.ndarray:
@@ -116,7 +125,7 @@ class LumpedPantograph(_ContactRecord):
         self.n = p.n_bodies
         self.ns = p.n_strips
         self._zw, self._vzw = np.zeros(self.ns), np.zeros(self.ns)  # wire inputs, reused every step
-        self._zw2, self._vzw2 = np.zeros(self.ns), np.zeros(self.ns)
+        self._init_wire2()
         self.reset(np.zeros(self.ns) if z_wire is None else z_wire, speed, z_wire2)
 
     # ---- state -------------------------------------------------------------------------------
@@ -158,7 +167,7 @@ class LumpedPantograph(_ContactRecord):
             if not (math.isfinite(a) and math.isfinite(b)):
                 raise PantographParameterError(f"strip {s + 1}: z_wire = {a!r} m, vz_wire = {b!r} m/s must be finite")
             zw[s], vzw[s] = a, b
-        _second_wire(self._zw2, self._vzw2, z_wire2, vz_wire2, self.ns)
+        self._set_wire2(z_wire2, vz_wire2)
         self._check_speed(speed)
         p = self.params
         kernels().advance(self.x, self.v, self.minv, self.K, self.C, self.f_ref, p.uplift(speed), self.z_head0,
@@ -218,7 +227,7 @@ class HardwarePantograph(_ContactRecord):
                 f"the hardware-like model (stiffest link with bump stop and contact on two wires, friction regularised "
                 f"over {hw.friction_velocity:g} m/s); use a smaller step or a larger hw.friction_velocity")
         self._zw, self._vzw, self._yw = np.zeros(self.ns), np.zeros(self.ns), np.zeros(self.ns)
-        self._zw2, self._vzw2 = np.zeros(self.ns), np.zeros(self.ns)
+        self._init_wire2()
         self._af = np.zeros(self.n - 1)
         self.reset(np.zeros(self.ns) if z_wire is None else z_wire, speed, z_wire2)
 
@@ -277,7 +286,7 @@ class HardwarePantograph(_ContactRecord):
                 raise PantographParameterError(f"strip {s + 1}: z_wire = {a!r} m, vz_wire = {b!r} m/s, y_wire = "
                                                f"{c!r} m must be finite")
             zw[s], vzw[s], yw[s] = a, b, c
-        _second_wire(self._zw2, self._vzw2, z_wire2, vz_wire2, self.ns)
+        self._set_wire2(z_wire2, vz_wire2)
         LumpedPantograph._check_speed(speed)
         p, hw = self.params, self.params.hardware
         kernels().advance_hardware(
