@@ -135,14 +135,14 @@ def now_ns(typingctx, fn, ts):
     return sig, codegen
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _call(fmi3, fn, comp, vr, start, n, values):
     if fmi3:
         return values3(fn, comp, vr, start, n, values)
     return values2(fn, comp, vr, start, n, values)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def get_block(b, fn, comp, fmi3, blk_fmu, blk_kind, blk_start, blk_n, blk_conv, vr, scale, shift, pool, raw, iraw,
               braw):
     """Reads block b into pool (in our units); returns (status, function)."""
@@ -174,7 +174,7 @@ def get_block(b, fn, comp, fmi3, blk_fmu, blk_kind, blk_start, blk_n, blk_conv, 
     return st, F_GET_BOOLEAN
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def record_row(t, fn, comp, fmi3, blk_fmu, blk_kind, blk_start, blk_n, blk_conv, vr, scale, shift, pool, raw, iraw,
                braw, rec_blocks, rec_slot, rec_read, out, row):
     """Reads the recorded blocks not read yet in this step (rec_read[i]: block i is) and writes row

@@ -142,6 +142,9 @@ class ResultsWriter:
                          started=time.strftime("%Y-%m-%dT%H:%M:%S%z"), rows=0, record=RECORD)
         self.schema = pa.schema([pa.field(c, pa.float64(), metadata={"unit": u}) for c, u in zip(columns, units)])
         self._buf = np.empty((len(columns), flush_every))  # column-major: a batch is contiguous columns
+        # a full batch after the first is written as pyarrow's message header and the buffer's bytes
+        self._prefix = batch_prefix(self.schema, flush_every)
+        self._started = False  # pyarrow has written the schema (with the first batch)
         self._n = 0
         self.rows = 0
         self.failed: str | None = None  # the write error that stopped the record
@@ -196,7 +199,13 @@ class ResultsWriter:
         self._last_flush = time.monotonic()
 
     def _write_batch(self, cols: np.ndarray) -> None:
+        if self._started and self._prefix is not None and cols.shape[1] == self._buf.shape[1] and \
+                cols.flags.c_contiguous:
+            self._file.write(self._prefix)
+            self._file.write(cols.data)
+            return
         self._stream.write_batch(pa.record_batch(list(cols), schema=self.schema))
+        self._started = True
 
     def write_meta(self) -> None:
         """Write run.json: atomically (a reader never sees half a file); on a full disk again with
@@ -315,6 +324,33 @@ class ResultsWriter:
             self.finish("error", reason=f"{kind.__name__}: {exc}")
         self._free_reserve()
         self.claim.release()
+
+
+def batch_prefix(schema: pa.Schema, rows: int) -> bytes | None:
+    """The bytes pyarrow's IPC stream writes before the body of a record batch of `rows` rows of
+    `schema` (float64 columns, no nulls) after its first batch: the body is then the columns' values
+    one after the other, so a C-contiguous (columns x rows) block is written as prefix + its bytes.
+    Taken from pyarrow itself and checked on two batches of other values; None when its message is
+    not of that form (then every batch goes through pyarrow)."""
+    if rows < 1 or any(f.type != pa.float64() for f in schema):
+        return None
+    rng = np.random.default_rng(0)
+    blocks = [rng.standard_normal((len(schema), rows)) for _ in range(3)]
+    sink = pa.BufferOutputStream()
+    writer = pa.ipc.new_stream(sink, schema)
+    ends = []
+    for b in blocks:
+        writer.write_batch(pa.record_batch(list(b), schema=schema))
+        ends.append(sink.tell())
+    writer.close()
+    data = sink.getvalue().to_pybytes()
+    prefixes = set()
+    for b, start, end in zip(blocks[1:], ends, ends[1:]):
+        message, body = data[start:end], b.tobytes()
+        if not message.endswith(body):
+            return None
+        prefixes.add(message[:-len(body)])
+    return prefixes.pop() if len(prefixes) == 1 else None
 
 
 def _oserror(e: OSError) -> str:
