@@ -53,8 +53,8 @@ def do_steps_only(sc: scenario.Scenario, fmus: dict) -> tuple[float, float]:
     only their doStep calls in the program."""
     with master.started(sc, fmus, None, False, []) as (system, _):
         st = system.stepper
-        st.prog = np.array([(st.k.DO_STEP, f) for f in range(len(st.instances))], dtype=np.int64)
-        st.rec_blocks, st.rec_slot = np.zeros(0, np.int64), np.zeros(0, np.int64)
+        st.progs = np.array([(st.k.DO_STEP, f) for f in range(len(st.instances))], dtype=np.int64)
+        st.n_plain = len(st.progs)
         rows = np.empty((2, len(system.recorder.columns)))
         wall0, cpu0 = time.perf_counter(), time.process_time()
         done, _, fail = st.run(0, sc.n_steps, sc.step_s, sc.n_steps + 1, sc.n_steps + 1, rows, 0)

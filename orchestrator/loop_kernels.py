@@ -7,15 +7,19 @@ fmi3GetBoolean) is passed as an integer address with its instance pointer and ca
 intrinsics that cast the address to the C function type; nothing in the loop depends on where a
 library was loaded, so one compiled loop serves every FMU, every plan and every process.
 
-What one step does is a program (orchestrator.stepper builds it from the coupling plan and the
-scheme): rows (op, arg) of SET block, DO_STEP fmu, GET block. A block is a run of slots of one FMU
-and one type: value references, our SI values (`pool`), their values (`raw`, `iraw`, `braw`) and,
-for a port map, ours = scale * theirs + shift. A set block first copies each slot's source
-(`src`, the linked output's slot). A get block of the program is checked finite; the recorded
-blocks are read on every recorded step and their slots written as one row of `out`; on a
-recorded step a program get block with a recorded read (`merged`: that read's index, -1 for none)
-takes its values from that read instead, one FMI get for both (the stepper merges only where no
-call reaches the FMU between the two).
+What one step does is a program (orchestrator.stepper builds it from the coupling plan, the scheme
+and the recorder): rows (op, arg) of SET block, DO_STEP fmu, GET block (checked finite), READ block
+(a recorded read), COPY block (a checked block's values from the slots `src` names), REC (the
+recording's clock starts) and ROW (one row of `out`: the step's end time, then pool[rec_slot],
+refused when not finite). A step that records runs the second program of `progs`, in which a GET
+that a recorded read covers is that READ and a COPY (one FMI get for both: the stepper merges only
+where no call reaches the FMU between the two), and the remaining reads and the ROW follow.
+A block is a run of slots of one FMU and one type: value references, our SI values (`pool`), their
+values (`raw`, `iraw`, `braw`) and, for a port map, ours = scale * theirs + shift; a SET block
+first copies each slot's source (`src`, the linked output's slot).
+
+The whole step is one function: numba counts references of the arrays handed to a called
+function, atomic operations on every call, so nothing in the loop is a call but the FMUs' own.
 """
 
 import math
@@ -32,13 +36,13 @@ _I64 = ir.IntType(64)
 _F64 = ir.DoubleType()
 
 # program ops
-SET, DO_STEP, GET = 0, 1, 2
+SET, DO_STEP, GET, READ, COPY, REC, ROW = 0, 1, 2, 3, 4, 5, 6
 # function columns of `fn`, also the `call` a failure names
 F_DO_STEP, F_GET_REAL, F_SET_REAL, F_GET_INTEGER, F_GET_BOOLEAN = 0, 1, 2, 3, 4
 # block kinds
 REAL, INTEGER, BOOLEAN = 0, 1, 2
 # status codes of the loop besides the FMI ones (0 ok .. 4 fatal)
-NON_FINITE = 100  # a checked get block (its index in `block`)
+NON_FINITE = 100  # a checked block (its index in `block`)
 NON_FINITE_ROW = 101  # a recorded row (not written)
 
 
@@ -135,87 +139,25 @@ def now_ns(typingctx, fn, ts):
     return sig, codegen
 
 
-@njit(cache=True, inline="always")
-def _call(fmi3, fn, comp, vr, start, n, values):
-    if fmi3:
-        return values3(fn, comp, vr, start, n, values)
-    return values2(fn, comp, vr, start, n, values)
-
-
-@njit(cache=True, inline="always")
-def get_block(b, fn, comp, fmi3, blk_fmu, blk_kind, blk_start, blk_n, blk_conv, vr, scale, shift, pool, raw, iraw,
-              braw):
-    """Reads block b into pool (in our units); returns (status, function)."""
-    f = blk_fmu[b]
-    s0, n = blk_start[b], blk_n[b]
-    kind = blk_kind[b]
-    if kind == REAL:
-        st = _call(fmi3[f], fn[f, F_GET_REAL], comp[f], vr, s0, n, raw)
-        if blk_conv[b]:
-            for j in range(s0, s0 + n):
-                pool[j] = scale[j] * raw[j] + shift[j]
-        else:
-            for j in range(s0, s0 + n):
-                pool[j] = raw[j]
-        return st, F_GET_REAL
-    if kind == INTEGER:
-        st = _call(fmi3[f], fn[f, F_GET_INTEGER], comp[f], vr, s0, n, iraw)
-        for j in range(s0, s0 + n):
-            pool[j] = iraw[j]
-        return st, F_GET_INTEGER
-    if fmi3[f]:
-        st = values3(fn[f, F_GET_BOOLEAN], comp[f], vr, s0, n, braw)
-        for j in range(s0, s0 + n):
-            pool[j] = braw[j]
-    else:
-        st = values2(fn[f, F_GET_BOOLEAN], comp[f], vr, s0, n, iraw)
-        for j in range(s0, s0 + n):
-            pool[j] = iraw[j]
-    return st, F_GET_BOOLEAN
-
-
-@njit(cache=True, inline="always")
-def record_row(t, fn, comp, fmi3, blk_fmu, blk_kind, blk_start, blk_n, blk_conv, vr, scale, shift, pool, raw, iraw,
-               braw, rec_blocks, rec_slot, rec_read, out, row):
-    """Reads the recorded blocks not read yet in this step (rec_read[i]: block i is) and writes row
-    `row` of out: t, then pool[rec_slot]. Returns (status, fmu, function, block): NON_FINITE_ROW for
-    a row with a NaN or infinite value."""
-    for i in range(rec_blocks.shape[0]):
-        if rec_read[i]:
-            continue
-        b = rec_blocks[i]
-        st, call = get_block(b, fn, comp, fmi3, blk_fmu, blk_kind, blk_start, blk_n, blk_conv, vr, scale, shift,
-                             pool, raw, iraw, braw)
-        if st > 1:
-            return st, blk_fmu[b], call, b
-    out[row, 0] = t
-    bad = False
-    for c in range(rec_slot.shape[0]):
-        x = pool[rec_slot[c]]
-        out[row, 1 + c] = x
-        if not math.isfinite(x):
-            bad = True
-    if bad:
-        return NON_FINITE_ROW, -1, 0, -1
-    return 0, 0, 0, 0
-
-
 @njit(cache=True)
-def run_block(step0, n_steps, h, record_every, last_step, fn, comp, fmi3, prog,
+def run_block(step0, n_steps, h, record_every, last_step, fn, comp, fmi3, progs, n_plain,
               blk_fmu, blk_kind, blk_start, blk_n, blk_conv, vr, scale, shift, src, pool, raw, iraw, braw,
-              rec_blocks, rec_slot, merged, rec_read, clock_fn, ts, step_ns, rec_ns, out, row0):
-    """Steps step0 .. step0 + n_steps - 1 by the program `prog`, a recorded row into out (from row0)
-    after every record_every-th step and after last_step. step_ns[f] adds FMU f's time in doStep,
-    rec_ns[0] the recording's. Returns (steps done, rows written, status, fmu, function, block):
-    status 0, an FMI status > 1 (of `function` of `fmu`), NON_FINITE (get block `block`) or
-    NON_FINITE_ROW."""
+              rec_slot, clock_fn, ts, step_ns, rec_ns, out, row0):
+    """Steps step0 .. step0 + n_steps - 1, each by progs[:n_plain] or, after every record_every-th
+    step and after last_step, by progs[n_plain:], which writes a row into out (from row0). step_ns[f]
+    adds FMU f's time in doStep, rec_ns[0] the recording's (REC to ROW). Returns (steps done, rows
+    written, status, fmu, function, block): status 0, an FMI status > 1 (of `function` of `fmu`),
+    NON_FINITE (block `block`) or NON_FINITE_ROW."""
     row = row0
+    t_rec = 0
     for i in range(n_steps):
         step = step0 + i
         t = step * h
-        recording = (step + 1) % record_every == 0 or step == last_step
-        for o in range(prog.shape[0]):
-            op, a = prog[o, 0], prog[o, 1]
+        lo, hi = 0, n_plain
+        if (step + 1) % record_every == 0 or step == last_step:
+            lo, hi = n_plain, progs.shape[0]
+        for o in range(lo, hi):
+            op, a = progs[o, 0], progs[o, 1]
             if op == DO_STEP:
                 t0 = now_ns(clock_fn, ts)
                 if fmi3[a]:
@@ -225,24 +167,51 @@ def run_block(step0, n_steps, h, record_every, last_step, fn, comp, fmi3, prog,
                 step_ns[a] += now_ns(clock_fn, ts) - t0
                 if st > 1:
                     return i, row - row0, st, a, F_DO_STEP, -1
-            elif op == GET:
-                r = merged[a] if recording else -1
-                if r >= 0:  # the recorded read, then this block's values from it (src: their slots there)
-                    b = rec_blocks[r]
-                    st, call = get_block(b, fn, comp, fmi3, blk_fmu, blk_kind, blk_start, blk_n, blk_conv, vr, scale,
-                                         shift, pool, raw, iraw, braw)
-                    rec_read[r] = True
-                    for j in range(blk_start[a], blk_start[a] + blk_n[a]):
-                        pool[j] = pool[src[j]]
+            elif op == GET or op == READ:  # block a into pool, in our units
+                f, s0, n, kind = blk_fmu[a], blk_start[a], blk_n[a], blk_kind[a]
+                if kind == REAL:
+                    call = F_GET_REAL
+                    if fmi3[f]:
+                        st = values3(fn[f, call], comp[f], vr, s0, n, raw)
+                    else:
+                        st = values2(fn[f, call], comp[f], vr, s0, n, raw)
+                    if blk_conv[a]:
+                        for j in range(s0, s0 + n):
+                            pool[j] = scale[j] * raw[j] + shift[j]
+                    else:
+                        for j in range(s0, s0 + n):
+                            pool[j] = raw[j]
+                elif kind == INTEGER:
+                    call = F_GET_INTEGER
+                    if fmi3[f]:
+                        st = values3(fn[f, call], comp[f], vr, s0, n, iraw)
+                    else:
+                        st = values2(fn[f, call], comp[f], vr, s0, n, iraw)
+                    for j in range(s0, s0 + n):
+                        pool[j] = iraw[j]
                 else:
-                    st, call = get_block(a, fn, comp, fmi3, blk_fmu, blk_kind, blk_start, blk_n, blk_conv, vr, scale,
-                                         shift, pool, raw, iraw, braw)
+                    call = F_GET_BOOLEAN
+                    if fmi3[f]:
+                        st = values3(fn[f, call], comp[f], vr, s0, n, braw)
+                        for j in range(s0, s0 + n):
+                            pool[j] = braw[j]
+                    else:
+                        st = values2(fn[f, call], comp[f], vr, s0, n, iraw)
+                        for j in range(s0, s0 + n):
+                            pool[j] = iraw[j]
                 if st > 1:
-                    return i, row - row0, st, blk_fmu[a], call, a
+                    return i, row - row0, st, f, call, a
+                if op == GET:
+                    for j in range(s0, s0 + n):
+                        if not math.isfinite(pool[j]):
+                            return i, row - row0, NON_FINITE, f, F_GET_REAL, a
+            elif op == COPY:  # a checked block's values from a recorded read
+                for j in range(blk_start[a], blk_start[a] + blk_n[a]):
+                    pool[j] = pool[src[j]]
                 for j in range(blk_start[a], blk_start[a] + blk_n[a]):
                     if not math.isfinite(pool[j]):
                         return i, row - row0, NON_FINITE, blk_fmu[a], F_GET_REAL, a
-            else:  # SET: the sources' values, in their units where the block converts
+            elif op == SET:  # the sources' values, in their units where the block converts
                 s0, n = blk_start[a], blk_n[a]
                 for j in range(s0, s0 + n):
                     if src[j] >= 0:
@@ -254,17 +223,24 @@ def run_block(step0, n_steps, h, record_every, last_step, fn, comp, fmi3, prog,
                     for j in range(s0, s0 + n):
                         raw[j] = pool[j]
                 f = blk_fmu[a]
-                st = _call(fmi3[f], fn[f, F_SET_REAL], comp[f], vr, s0, n, raw)
+                if fmi3[f]:
+                    st = values3(fn[f, F_SET_REAL], comp[f], vr, s0, n, raw)
+                else:
+                    st = values2(fn[f, F_SET_REAL], comp[f], vr, s0, n, raw)
                 if st > 1:
                     return i, row - row0, st, f, F_SET_REAL, a
-        if recording:
-            t0 = now_ns(clock_fn, ts)
-            st, f, call, b = record_row((step + 1) * h, fn, comp, fmi3, blk_fmu, blk_kind, blk_start, blk_n,
-                                        blk_conv, vr, scale, shift, pool, raw, iraw, braw, rec_blocks, rec_slot,
-                                        rec_read, out, row)
-            rec_ns[0] += now_ns(clock_fn, ts) - t0
-            rec_read[:] = False
-            if st:
-                return i, row - row0, st, f, call, b
-            row += 1
+            elif op == REC:
+                t_rec = now_ns(clock_fn, ts)
+            else:  # ROW
+                out[row, 0] = (step + 1) * h
+                bad = False
+                for c in range(rec_slot.shape[0]):
+                    x = pool[rec_slot[c]]
+                    out[row, 1 + c] = x
+                    if not math.isfinite(x):
+                        bad = True
+                rec_ns[0] += now_ns(clock_fn, ts) - t_rec
+                if bad:
+                    return i, row - row0, NON_FINITE_ROW, -1, 0, -1
+                row += 1
     return n_steps, row - row0, 0, 0, 0, 0

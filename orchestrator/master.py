@@ -491,7 +491,7 @@ def _loop(system: _System, writer, clock, bar: Progress, stop: StopRequest, inje
 
     step, size = 0, 64
     try:
-        fail = stepper.record(0.0, rows, 0)
+        fail = stepper.record(rows, 0)
         if fail is not None:
             return _ended(fail, 0, h)
         state["filled"] = 1

@@ -118,24 +118,32 @@ class Stepper:
         ops = {"set": self.k.SET, "step": self.k.DO_STEP, "get": self.k.GET}
         program = coupling.program(scheme, plan)
         prog = [(ops[op], index[r] if op == "step" else named[(r, part)]) for op, r, part in program]
-        # an FMU's linked outputs come from its recorded Real read where nothing reaches the FMU
-        # between its get and the end of the step (the pantographs under Gauss-Seidel)
-        merged = np.full(len(blocks), -1, np.int64)
+        # a recording step: an FMU's linked outputs come from its recorded Real read where nothing
+        # reaches the FMU between its get and the end of the step (the pantographs under Gauss-Seidel)
+        merged = {}  # program get block -> recorded block
         for o, (op, r, part) in enumerate(program):
             if op != "get" or any(r2 == r for _, r2, _ in program[o + 1:]):
                 continue
             b = named[(r, "outputs")]
-            for i, rb in enumerate(rec_blocks):
+            for rb in rec_blocks:
                 names = blocks[rb][1]
                 if blocks[rb][0] == index[r] and blocks[rb][2] == "Real" and set(blocks[b][1]) <= set(names):
-                    merged[b] = i
+                    merged[b] = rb
                     for j, n in enumerate(blocks[b][1]):
                         src[blocks[b][4] + j] = blocks[rb][4] + names.index(n)
                     break
+        k = self.k
+        recording = []
+        for op, a in prog:
+            recording += [(k.READ, merged[a]), (k.COPY, a)] if op == k.GET and a in merged else [(op, a)]
+        recording += [(k.REC, 0)] + [(k.READ, rb) for rb in rec_blocks if rb not in merged.values()] + [(k.ROW, 0)]
+        self.progs = np.array(prog + recording, dtype=np.int64).reshape(-1, 2)
+        self.n_plain = len(prog)
+        # the row at t = 0: every recorded read, then the row
+        self.first = np.array([(k.REC, 0)] + [(k.READ, rb) for rb in rec_blocks] + [(k.ROW, 0)], np.int64)
         fn = np.array([[ctypes.cast(inst.fmu._functions[name], ctypes.c_void_p).value
                         for name in (_FUNCTIONS3 if inst.fmi3 else _FUNCTIONS2)] for inst in self.instances],
                       dtype=np.int64)
-        self.prog = np.array(prog, dtype=np.int64).reshape(-1, 2)
         self.fmus = (fn, np.array([int(i.fmu.component) for i in self.instances], dtype=np.int64),
                      np.array([i.fmi3 for i in self.instances], dtype=np.bool_))
         self.layout = (np.array([b[0] for b in blocks], np.int64), np.array([_KIND[b[2]] for b in blocks], np.int64),
@@ -144,8 +152,7 @@ class Stepper:
         self.src = src
         self.pool, self.raw = np.zeros(S), np.zeros(S)
         self.iraw, self.braw = np.zeros(S, np.int32), np.zeros(S, np.uint8)
-        self.rec_blocks, self.rec_slot = np.array(rec_blocks, np.int64), np.array(rec_slot, np.int64)
-        self.merged, self.rec_read = merged, np.zeros(len(rec_blocks), np.bool_)
+        self.rec_slot = np.array(rec_slot, np.int64)
         self.clock = _clock_gettime()
         self.ts = np.zeros(2, np.int64)
         self.step_ns = np.zeros(len(self.instances), np.int64)
@@ -160,23 +167,24 @@ class Stepper:
     def record_s(self) -> float:
         return 1e-9 * float(self.rec_ns[0])
 
-    def record(self, t: float, out: np.ndarray, row: int) -> Failure | None:
-        """Row `row` of out: the recorded values now, at time t."""
-        self.rec_read[:] = False
-        st, f, call, b = self.k.record_row(t, *self.fmus, *self.layout, self.pool, self.raw, self.iraw, self.braw,
-                                           self.rec_blocks, self.rec_slot, self.rec_read, out, row)
-        return self._failure(st, f, call, b, out, row)
+    def record(self, out: np.ndarray, row: int) -> Failure | None:
+        """Row `row` of out: the recorded values at t = 0 (after the first exchange)."""
+        # one step of the program `first` as step -1: its row's time is (-1 + 1) h = 0
+        done, rows, st, f, call, b = self._run(-1, 1, 0.0, 1, -1, self.first, 0, out, row)
+        return self._failure(st, f, call, b, out, row + rows)
 
     def run(self, step0: int, n: int, h: float, record_every: int, last_step: int, out: np.ndarray,
             row0: int) -> tuple[int, int, Failure | None]:
         """Steps step0 .. step0 + n - 1; returns (steps done, rows written into out from row0, why it stopped
         early or None)."""
-        done, rows, st, f, call, b = self.k.run_block(
-            step0, n, h, record_every, last_step, *self.fmus, self.prog, *self.layout, self.src, self.pool,
-            self.raw, self.iraw, self.braw, self.rec_blocks, self.rec_slot, self.merged, self.rec_read, self.clock,
-            self.ts, self.step_ns,
-            self.rec_ns, out, row0)
+        done, rows, st, f, call, b = self._run(step0, n, h, record_every, last_step, self.progs, self.n_plain, out,
+                                               row0)
         return done, rows, self._failure(st, f, call, b, out, row0 + rows)
+
+    def _run(self, step0, n, h, record_every, last_step, progs, n_plain, out, row0):
+        return self.k.run_block(step0, n, h, record_every, last_step, *self.fmus, progs, n_plain, *self.layout,
+                                self.src, self.pool, self.raw, self.iraw, self.braw, self.rec_slot, self.clock,
+                                self.ts, self.step_ns, self.rec_ns, out, row0)
 
     def _failure(self, st, f, call, b, out, row) -> Failure | None:
         if st == 0:
@@ -197,8 +205,5 @@ def _warm_up(k) -> None:
     fmus = (np.zeros((1, 5), np.int64), i64, np.zeros(1, np.bool_))
     layout = (i64, i64, i64, i64, np.zeros(1, np.bool_), u32, f64, f64)
     bufs = (f64, f64, np.zeros(1, np.int32), np.zeros(1, np.uint8))
-    out = np.zeros((1, 2))
-    no = np.zeros(1, np.bool_)
-    k.run_block(0, 0, 0.0005, 1, 0, *fmus, np.zeros((1, 2), np.int64), *layout, i64, *bufs, i64, i64, i64, no, 0,
-                np.zeros(2, np.int64), i64, i64, out, 0)
-    k.record_row(0.0, *fmus, *layout, *bufs, np.zeros(0, np.int64), np.zeros(0, np.int64), no, out, 0)
+    k.run_block(0, 0, 0.0005, 1, 0, *fmus, np.zeros((1, 2), np.int64), 0, *layout, i64, *bufs, i64, 0,
+                np.zeros(2, np.int64), i64, i64, np.zeros((1, 2)), 0)
