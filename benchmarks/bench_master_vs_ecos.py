@@ -127,11 +127,19 @@ def main() -> None:
               f"{cmed[name] / ecos_cpu:>12.2f}")
     for f in failures:
         print(f"ecos sample lost: {f}")
-    own = med["doStep only (the FMUs' own cost)"]
+    own, own_cpu = med["doStep only (the FMUs' own cost)"], cmed["doStep only (the FMUs' own cost)"]
     inside = 1e6 * statistics.median(dostep_in_loop) / n
-    print(f"master recording every port / doStep only: {med['master (records every port to disk)'] / own:.2f}; "
-          f"doStep inside the coupled loop {inside:.1f} us/step, master recording every port / that: "
-          f"{med['master (records every port to disk)'] / inside:.2f}")
+    rec, rec_cpu = med["master (records every port to disk)"], cmed["master (records every port to disk)"]
+    print(f"master recording every port / doStep only: {rec / own:.2f} (CPU {rec_cpu / own_cpu:.2f}); doStep inside "
+          f"the coupled loop {inside:.1f} us/step, master recording every port / that: {rec / inside:.2f}")
+    print("goals, the master recording every port (medians):")
+    goals = [("wall time per step at most Ecos's wall time", rec / ecos_us, rec <= ecos_us),
+             ("CPU time per step below Ecos's CPU time", rec_cpu / ecos_cpu, rec_cpu < ecos_cpu),
+             ("wall time per step within 1.5 times the FMUs' own doStep (doStep only)", rec / own, rec <= 1.5 * own)]
+    for text, ratio, met in goals:
+        print(f"  {text:<76}{ratio:>6.2f}  {'met' if met else 'NOT MET'}")
+    if args.pantograph != "native":
+        print("  (the 1.5 goal is set for the native catenary with the native pantograph: --pantograph native)")
 
 
 if __name__ == "__main__":
