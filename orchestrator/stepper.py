@@ -4,7 +4,8 @@
 per FMU the addresses of its FMI get/set/doStep functions (fmpy's loaded functions) and its
 instance; per block (the linked outputs of an FMU, its forward and feedback inputs, each recorded
 read) its value references and, for a port map, its unit conversion; the scheme as a program
-(coupling.program). `run(step0, n, out, row0)` then steps n communication steps without returning
+(coupling.program), and for a step that records the same program ending in the recorded reads and
+the row (loop_kernels). `run(step0, n, out, row0)` then steps n communication steps without returning
 to Python, the recorded rows written into `out`; the master calls it block by block, between blocks
 checking for signals, writing the rows, pacing the clock. The loop keeps the GIL, so a pythonfmu
 FMU runs its Python code inside it, its log messages reaching its session.Instance as ever.
