@@ -96,13 +96,32 @@ class Stepper:
             "x_train" in reads[1][1]
         if x_train_alias:
             reads = reads[1:]
-        rec_blocks = []
+        # an input the loop sets is recorded as set (an FMU returns an input's value as it was set;
+        # behind a port map it is read back, its conversion taken both ways); one it never sets (the
+        # speed) is read with the row at t = 0 only
+        set_slot = {}  # (fmu, input) -> slot of the set block's value
+        for (r, part), b in named.items():
+            if part != "outputs":
+                f = index[r]
+                for j, n in enumerate(blocks[b][1]):
+                    v = self.instances[f].vars[n]
+                    if getattr(v, "scale", 1.0) == 1.0 and getattr(v, "shift", 0.0) == 0.0:
+                        set_slot[(f, n)] = blocks[b][4] + j
+        linked = {(index[r], lk.input) for r in plan.order for lk in plan.inputs_of(r)}
+        rec_blocks, once_blocks = [], []
         for inst, names, kind in reads:
-            b = add(index[inst.role], names, kind)
-            rec_blocks.append(b)
-            rec_slot += [blocks[b][4] + j for j in range(len(names))]
-        if x_train_alias:
-            rec_slot.insert(0, blocks[rec_blocks[0]][4] + blocks[rec_blocks[0]][1].index("x_train"))
+            f = index[inst.role]
+            start = [n for n in names if inst.vars[n].causality == "input" and (f, n) not in linked]
+            read = [n for n in names if (f, n) not in set_slot and n not in start]
+            at = {}
+            for part, sel, to in (("read", read, rec_blocks), ("start", start, once_blocks)):
+                if sel:
+                    b = add(f, sel, kind)
+                    to.append(b)
+                    at.update({n: blocks[b][4] + j for j, n in enumerate(sel)})
+            rec_slot += [at[n] if n in at else set_slot[(f, n)] for n in names]
+            if x_train_alias and len(rec_slot) == len(names):  # the catenary's read: x_train first
+                rec_slot.insert(0, at["x_train"])
         S = slot
         self.blocks = blocks
         vr, scale, shift, src = np.zeros(S, np.uint32), np.ones(S), np.zeros(S), np.full(S, -1, np.int64)
@@ -140,8 +159,11 @@ class Stepper:
         recording += [(k.REC, 0)] + [(k.READ, rb) for rb in rec_blocks if rb not in merged.values()] + [(k.ROW, 0)]
         self.progs = np.array(prog + recording, dtype=np.int64).reshape(-1, 2)
         self.n_plain = len(prog)
-        # the row at t = 0: every recorded read, then the row
-        self.first = np.array([(k.REC, 0)] + [(k.READ, rb) for rb in rec_blocks] + [(k.ROW, 0)], np.int64)
+        # the row at t = 0: every recorded read, the start inputs and the inputs the start exchange set
+        # (read into their set blocks), then the row
+        set_blocks = sorted({b for (r, part), b in named.items() if part != "outputs"}) if reads else []
+        self.first = np.array([(k.REC, 0)] + [(k.READ, b) for b in rec_blocks + once_blocks + set_blocks]
+                              + [(k.ROW, 0)], np.int64)
         fn = np.array([[ctypes.cast(inst.fmu._functions[name], ctypes.c_void_p).value
                         for name in (_FUNCTIONS3 if inst.fmi3 else _FUNCTIONS2)] for inst in self.instances],
                       dtype=np.int64)
