@@ -18,6 +18,12 @@ of the FMUs' doStep calls alone (no exchange, no recording: a C-level loop of do
 master's run.json times every doStep inside the coupled loop (`fmu_doStep_us`); the coupling's
 overhead is the master's wall time over the sum of the doStep times.
 
+The goals, printed with their ratios and whether each is met (the master recording every port,
+medians): wall time per step at most Ecos's wall time on the same FMUs; CPU time per step below
+Ecos's; and, for the native catenary with the native pantograph, wall time within 1.5 times the
+FMUs' own doStep cost (`doStep only`). On a shared machine the wall times follow its load: the load
+average before and after is printed, and the CPU ratios are the steadier ones.
+
     python benchmarks/bench_master_vs_ecos.py [--seconds 5] [--repeat 3] [--catenary native|modal]
                                               [--pantograph pythonfmu|native]
 """
