@@ -4,7 +4,9 @@ Columns (orchestrator.schema): `time`, `x_train`, then per FMU in the plan's ord
 and output of type Real, Integer or Boolean (Real first), except the indexed ports past the active
 ones; `only` keeps a subset (a study's statistics columns). The stepping loop
 (orchestrator.stepper) reads them after the step, one FMI get per FMU and type, and refuses a row
-with a NaN or infinite value (coupling.NonFinite) before it is written.
+with a NaN or infinite value (coupling.NonFinite) before it is written. An input the loop sets is
+recorded as it was set (an FMU returns an input as set; behind a port map it is read back), one it
+never sets (the speed) is read with the row at t = 0.
 """
 
 from __future__ import annotations
