@@ -59,6 +59,36 @@ def test_a_studys_record_is_the_full_records_columns(tmp_path, catenary, couplin
     assert results.read_meta(tmp_path / "f")["recorded"] == "statistics"
 
 
+@pytest.mark.parametrize("coupling", ["gauss-seidel", "jacobi"])
+def test_a_recorded_input_is_the_fmus_own_value_of_it(tmp_path, fmus, coupling):
+    """Inputs are recorded as the loop set them (a linked one) or as read at t = 0 (one the loop never
+    sets, the speed): every row equals what the FMU itself returns for each input after that step,
+    read through fmpy between the steps (the native catenary and the pythonfmu pantograph)."""
+    sc = _scenario(coupling, seconds=0.05)
+    seen = []
+
+    def inject(step, insts):
+        values = {}
+        for inst in insts:
+            for n, v in inst.vars.items():
+                if v.causality == "input" and v.type in ("Real", "Integer", "Boolean"):
+                    get = {"Real": inst.fmu.getReal, "Integer": inst.fmu.getInteger, "Boolean": inst.fmu.getBoolean}
+                    values[f"{inst.role}.{n}"] = float(get[v.type]([v.valueReference])[0])
+        seen.append(values)
+
+    rep = master.run(sc, fmus, out=tmp_path / "r", progress=False, inject=inject)
+    assert rep.ok, rep.reason
+    rec = results.read(tmp_path / "r")
+    inputs = [c for c in rec.dtype.names if c in seen[0]]
+    assert {"catenary.speed", "catenary.contact[1].force", "pantograph1.speed", "pantograph1.strip[1].z_wire",
+            "pantograph1.strip[1].vz_wire"} <= set(inputs), inputs
+    assert len(seen) == sc.n_steps and len(rec) == sc.n_steps + 1
+    for c in inputs:
+        fmu = np.array([v[c] for v in seen])
+        assert fmu.tobytes() == rec[c][:-1].tobytes(), c  # row s: after step s - 1, as seen before step s
+    assert np.ptp(rec["pantograph1.strip[1].z_wire"]) > 0 and np.ptp(rec["catenary.contact[1].force"]) > 0
+
+
 def test_record_every_and_interruption(tmp_path, fmus):
     sc = _scenario()
     sc.record_every = 7
