@@ -19,12 +19,11 @@ values (`raw`, `iraw`, `braw`) and, for a port map, ours = scale * theirs + shif
 first copies each slot's source (`src`, the linked output's slot).
 
 The whole step is one function: numba counts references of the arrays handed to a called
-function, atomic operations on every call, so nothing in the loop is a call but the FMUs' own.
+function, atomic operations on every call, so the loop calls nothing but the FMUs and the clock.
 """
 
 import math
 
-import numpy as np
 from llvmlite import ir
 from numba import njit, types
 from numba.core import cgutils
