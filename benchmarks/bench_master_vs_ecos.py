@@ -24,7 +24,7 @@ Ecos's; and, for the native catenary with the native pantograph, wall time withi
 FMUs' own doStep cost (`doStep only`). On a shared machine the wall times follow its load: the load
 average before and after is printed, and the CPU ratios are the steadier ones.
 
-    python benchmarks/bench_master_vs_ecos.py [--seconds 5] [--repeat 3] [--catenary native|modal]
+    python benchmarks/bench_master_vs_ecos.py [--seconds 5] [--repeat 5] [--catenary native|modal]
                                               [--pantograph pythonfmu|native]
 """
 
@@ -72,7 +72,7 @@ def do_steps_only(sc: scenario.Scenario, fmus: dict) -> tuple[float, float]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=5.0, help="simulated seconds per run")
-    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--catenary", choices=["native", "modal"], default="native",
                     help="native C catenary (default) or the pythonfmu modal one")
     ap.add_argument("--pantograph", choices=["pythonfmu", "native"], default="pythonfmu",
@@ -138,12 +138,17 @@ def main() -> None:
     rec, rec_cpu = med["master (records every port to disk)"], cmed["master (records every port to disk)"]
     print(f"master recording every port / doStep only: {rec / own:.2f} (CPU {rec_cpu / own_cpu:.2f}); doStep inside "
           f"the coupled loop {inside:.1f} us/step, master recording every port / that: {rec / inside:.2f}")
-    print("goals, the master recording every port (medians):")
-    goals = [("wall time per step at most Ecos's wall time", rec / ecos_us, rec <= ecos_us),
-             ("CPU time per step below Ecos's CPU time", rec_cpu / ecos_cpu, rec_cpu < ecos_cpu),
-             ("wall time per step within 1.5 times the FMUs' own doStep (doStep only)", rec / own, rec <= 1.5 * own)]
-    for text, ratio, met in goals:
-        print(f"  {text:<76}{ratio:>6.2f}  {'met' if met else 'NOT MET'}")
+    best = {k: min(v) for k, v in us.items()}
+    b_rec, b_own, b_ecos = (best[k] for k in ("master (records every port to disk)",
+                                              "doStep only (the FMUs' own cost)", "ecos (nothing read back)"))
+    print("goals, the master recording every port (ratio of the medians, met or not; of the best runs):")
+    goals = [("wall time per step at most Ecos's wall time", rec / ecos_us, rec <= ecos_us, b_rec / b_ecos),
+             ("CPU time per step below Ecos's CPU time", rec_cpu / ecos_cpu, rec_cpu < ecos_cpu, None),
+             ("wall time per step within 1.5 times the FMUs' own doStep (doStep only)", rec / own, rec <= 1.5 * own,
+              b_rec / b_own)]
+    for text, ratio, met, of_best in goals:
+        print(f"  {text:<76}{ratio:>6.2f}  {'met' if met else 'NOT MET':<8}"
+              + (f"best {of_best:.2f}" if of_best is not None else ""))
     if args.pantograph != "native":
         print("  (the 1.5 goal is set for the native catenary with the native pantograph: --pantograph native)")
 
