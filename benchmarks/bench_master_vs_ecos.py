@@ -18,7 +18,13 @@ of the FMUs' doStep calls alone (no exchange, no recording: a C-level loop of do
 master's run.json times every doStep inside the coupled loop (`fmu_doStep_us`); the coupling's
 overhead is the master's wall time over the sum of the doStep times.
 
-    python benchmarks/bench_master_vs_ecos.py [--seconds 5] [--repeat 3] [--catenary native|modal]
+The goals, printed with their ratios and whether each is met (the master recording every port,
+medians): wall time per step at most Ecos's wall time on the same FMUs; CPU time per step below
+Ecos's; and, for the native catenary with the native pantograph, wall time within 1.5 times the
+FMUs' own doStep cost (`doStep only`). On a shared machine the wall times follow its load: the load
+average before and after is printed, and the CPU ratios are the steadier ones.
+
+    python benchmarks/bench_master_vs_ecos.py [--seconds 5] [--repeat 5] [--catenary native|modal]
                                               [--pantograph pythonfmu|native]
 """
 
@@ -53,8 +59,8 @@ def do_steps_only(sc: scenario.Scenario, fmus: dict) -> tuple[float, float]:
     only their doStep calls in the program."""
     with master.started(sc, fmus, None, False, []) as (system, _):
         st = system.stepper
-        st.prog = np.array([(st.k.DO_STEP, f) for f in range(len(st.instances))], dtype=np.int64)
-        st.rec_blocks, st.rec_slot = np.zeros(0, np.int64), np.zeros(0, np.int64)
+        st.progs = np.array([(st.k.DO_STEP, f) for f in range(len(st.instances))], dtype=np.int64)
+        st.n_plain = len(st.progs)
         rows = np.empty((2, len(system.recorder.columns)))
         wall0, cpu0 = time.perf_counter(), time.process_time()
         done, _, fail = st.run(0, sc.n_steps, sc.step_s, sc.n_steps + 1, sc.n_steps + 1, rows, 0)
@@ -66,7 +72,7 @@ def do_steps_only(sc: scenario.Scenario, fmus: dict) -> tuple[float, float]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=5.0, help="simulated seconds per run")
-    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--catenary", choices=["native", "modal"], default="native",
                     help="native C catenary (default) or the pythonfmu modal one")
     ap.add_argument("--pantograph", choices=["pythonfmu", "native"], default="pythonfmu",
@@ -127,11 +133,24 @@ def main() -> None:
               f"{cmed[name] / ecos_cpu:>12.2f}")
     for f in failures:
         print(f"ecos sample lost: {f}")
-    own = med["doStep only (the FMUs' own cost)"]
+    own, own_cpu = med["doStep only (the FMUs' own cost)"], cmed["doStep only (the FMUs' own cost)"]
     inside = 1e6 * statistics.median(dostep_in_loop) / n
-    print(f"master recording every port / doStep only: {med['master (records every port to disk)'] / own:.2f}; "
-          f"doStep inside the coupled loop {inside:.1f} us/step, master recording every port / that: "
-          f"{med['master (records every port to disk)'] / inside:.2f}")
+    rec, rec_cpu = med["master (records every port to disk)"], cmed["master (records every port to disk)"]
+    print(f"master recording every port / doStep only: {rec / own:.2f} (CPU {rec_cpu / own_cpu:.2f}); doStep inside "
+          f"the coupled loop {inside:.1f} us/step, master recording every port / that: {rec / inside:.2f}")
+    best = {k: min(v) for k, v in us.items()}
+    b_rec, b_own, b_ecos = (best[k] for k in ("master (records every port to disk)",
+                                              "doStep only (the FMUs' own cost)", "ecos (nothing read back)"))
+    print("goals, the master recording every port (ratio of the medians, met or not; of the best runs):")
+    goals = [("wall time per step at most Ecos's wall time", rec / ecos_us, rec <= ecos_us, b_rec / b_ecos),
+             ("CPU time per step below Ecos's CPU time", rec_cpu / ecos_cpu, rec_cpu < ecos_cpu, None),
+             ("wall time per step within 1.5 times the FMUs' own doStep (doStep only)", rec / own, rec <= 1.5 * own,
+              b_rec / b_own)]
+    for text, ratio, met, of_best in goals:
+        print(f"  {text:<76}{ratio:>6.2f}  {'met' if met else 'NOT MET':<8}"
+              + (f"best {of_best:.2f}" if of_best is not None else ""))
+    if args.pantograph != "native":
+        print("  (the 1.5 goal is set for the native catenary with the native pantograph: --pantograph native)")
 
 
 if __name__ == "__main__":

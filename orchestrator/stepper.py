@@ -4,7 +4,8 @@
 per FMU the addresses of its FMI get/set/doStep functions (fmpy's loaded functions) and its
 instance; per block (the linked outputs of an FMU, its forward and feedback inputs, each recorded
 read) its value references and, for a port map, its unit conversion; the scheme as a program
-(coupling.program). `run(step0, n, out, row0)` then steps n communication steps without returning
+(coupling.program), and for a step that records the same program ending in the recorded reads and
+the row (loop_kernels). `run(step0, n, out, row0)` then steps n communication steps without returning
 to Python, the recorded rows written into `out`; the master calls it block by block, between blocks
 checking for signals, writing the rows, pacing the clock. The loop keeps the GIL, so a pythonfmu
 FMU runs its Python code inside it, its log messages reaching its session.Instance as ever.
@@ -95,13 +96,32 @@ class Stepper:
             "x_train" in reads[1][1]
         if x_train_alias:
             reads = reads[1:]
-        rec_blocks = []
+        # an input the loop sets is recorded as set (an FMU returns an input's value as it was set;
+        # behind a port map it is read back, its conversion taken both ways); one it never sets (the
+        # speed) is read with the row at t = 0 only
+        set_slot = {}  # (fmu, input) -> slot of the set block's value
+        for (r, part), b in named.items():
+            if part != "outputs":
+                f = index[r]
+                for j, n in enumerate(blocks[b][1]):
+                    v = self.instances[f].vars[n]
+                    if getattr(v, "scale", 1.0) == 1.0 and getattr(v, "shift", 0.0) == 0.0:
+                        set_slot[(f, n)] = blocks[b][4] + j
+        linked = {(index[r], lk.input) for r in plan.order for lk in plan.inputs_of(r)}
+        rec_blocks, once_blocks = [], []
         for inst, names, kind in reads:
-            b = add(index[inst.role], names, kind)
-            rec_blocks.append(b)
-            rec_slot += [blocks[b][4] + j for j in range(len(names))]
-        if x_train_alias:
-            rec_slot.insert(0, blocks[rec_blocks[0]][4] + blocks[rec_blocks[0]][1].index("x_train"))
+            f = index[inst.role]
+            start = [n for n in names if inst.vars[n].causality == "input" and (f, n) not in linked]
+            read = [n for n in names if (f, n) not in set_slot and n not in start]
+            at = {}
+            for part, sel, to in (("read", read, rec_blocks), ("start", start, once_blocks)):
+                if sel:
+                    b = add(f, sel, kind)
+                    to.append(b)
+                    at.update({n: blocks[b][4] + j for j, n in enumerate(sel)})
+            rec_slot += [at[n] if n in at else set_slot[(f, n)] for n in names]
+            if x_train_alias and len(rec_slot) == len(names):  # the catenary's read: x_train first
+                rec_slot.insert(0, at["x_train"])
         S = slot
         self.blocks = blocks
         vr, scale, shift, src = np.zeros(S, np.uint32), np.ones(S), np.zeros(S), np.full(S, -1, np.int64)
@@ -118,24 +138,35 @@ class Stepper:
         ops = {"set": self.k.SET, "step": self.k.DO_STEP, "get": self.k.GET}
         program = coupling.program(scheme, plan)
         prog = [(ops[op], index[r] if op == "step" else named[(r, part)]) for op, r, part in program]
-        # an FMU's linked outputs come from its recorded Real read where nothing reaches the FMU
-        # between its get and the end of the step (the pantographs under Gauss-Seidel)
-        merged = np.full(len(blocks), -1, np.int64)
+        # a recording step: an FMU's linked outputs come from its recorded Real read where nothing
+        # reaches the FMU between its get and the end of the step (the pantographs under Gauss-Seidel)
+        merged = {}  # program get block -> recorded block
         for o, (op, r, part) in enumerate(program):
             if op != "get" or any(r2 == r for _, r2, _ in program[o + 1:]):
                 continue
             b = named[(r, "outputs")]
-            for i, rb in enumerate(rec_blocks):
+            for rb in rec_blocks:
                 names = blocks[rb][1]
                 if blocks[rb][0] == index[r] and blocks[rb][2] == "Real" and set(blocks[b][1]) <= set(names):
-                    merged[b] = i
+                    merged[b] = rb
                     for j, n in enumerate(blocks[b][1]):
                         src[blocks[b][4] + j] = blocks[rb][4] + names.index(n)
                     break
+        k = self.k
+        recording = []
+        for op, a in prog:
+            recording += [(k.READ, merged[a]), (k.COPY, a)] if op == k.GET and a in merged else [(op, a)]
+        recording += [(k.REC, 0)] + [(k.READ, rb) for rb in rec_blocks if rb not in merged.values()] + [(k.ROW, 0)]
+        self.progs = np.array(prog + recording, dtype=np.int64).reshape(-1, 2)
+        self.n_plain = len(prog)
+        # the row at t = 0: every recorded read, the start inputs and the inputs the start exchange set
+        # (read into their set blocks), then the row
+        set_blocks = sorted({b for (r, part), b in named.items() if part != "outputs"}) if reads else []
+        self.first = np.array([(k.REC, 0)] + [(k.READ, b) for b in rec_blocks + once_blocks + set_blocks]
+                              + [(k.ROW, 0)], np.int64)
         fn = np.array([[ctypes.cast(inst.fmu._functions[name], ctypes.c_void_p).value
                         for name in (_FUNCTIONS3 if inst.fmi3 else _FUNCTIONS2)] for inst in self.instances],
                       dtype=np.int64)
-        self.prog = np.array(prog, dtype=np.int64).reshape(-1, 2)
         self.fmus = (fn, np.array([int(i.fmu.component) for i in self.instances], dtype=np.int64),
                      np.array([i.fmi3 for i in self.instances], dtype=np.bool_))
         self.layout = (np.array([b[0] for b in blocks], np.int64), np.array([_KIND[b[2]] for b in blocks], np.int64),
@@ -144,8 +175,7 @@ class Stepper:
         self.src = src
         self.pool, self.raw = np.zeros(S), np.zeros(S)
         self.iraw, self.braw = np.zeros(S, np.int32), np.zeros(S, np.uint8)
-        self.rec_blocks, self.rec_slot = np.array(rec_blocks, np.int64), np.array(rec_slot, np.int64)
-        self.merged, self.rec_read = merged, np.zeros(len(rec_blocks), np.bool_)
+        self.rec_slot = np.array(rec_slot, np.int64)
         self.clock = _clock_gettime()
         self.ts = np.zeros(2, np.int64)
         self.step_ns = np.zeros(len(self.instances), np.int64)
@@ -160,23 +190,24 @@ class Stepper:
     def record_s(self) -> float:
         return 1e-9 * float(self.rec_ns[0])
 
-    def record(self, t: float, out: np.ndarray, row: int) -> Failure | None:
-        """Row `row` of out: the recorded values now, at time t."""
-        self.rec_read[:] = False
-        st, f, call, b = self.k.record_row(t, *self.fmus, *self.layout, self.pool, self.raw, self.iraw, self.braw,
-                                           self.rec_blocks, self.rec_slot, self.rec_read, out, row)
-        return self._failure(st, f, call, b, out, row)
+    def record(self, out: np.ndarray, row: int) -> Failure | None:
+        """Row `row` of out: the recorded values at t = 0 (after the first exchange)."""
+        # one step of the program `first` as step -1: its row's time is (-1 + 1) h = 0
+        done, rows, st, f, call, b = self._run(-1, 1, 0.0, 1, -1, self.first, 0, out, row)
+        return self._failure(st, f, call, b, out, row + rows)
 
     def run(self, step0: int, n: int, h: float, record_every: int, last_step: int, out: np.ndarray,
             row0: int) -> tuple[int, int, Failure | None]:
         """Steps step0 .. step0 + n - 1; returns (steps done, rows written into out from row0, why it stopped
         early or None)."""
-        done, rows, st, f, call, b = self.k.run_block(
-            step0, n, h, record_every, last_step, *self.fmus, self.prog, *self.layout, self.src, self.pool,
-            self.raw, self.iraw, self.braw, self.rec_blocks, self.rec_slot, self.merged, self.rec_read, self.clock,
-            self.ts, self.step_ns,
-            self.rec_ns, out, row0)
+        done, rows, st, f, call, b = self._run(step0, n, h, record_every, last_step, self.progs, self.n_plain, out,
+                                               row0)
         return done, rows, self._failure(st, f, call, b, out, row0 + rows)
+
+    def _run(self, step0, n, h, record_every, last_step, progs, n_plain, out, row0):
+        return self.k.run_block(step0, n, h, record_every, last_step, *self.fmus, progs, n_plain, *self.layout,
+                                self.src, self.pool, self.raw, self.iraw, self.braw, self.rec_slot, self.clock,
+                                self.ts, self.step_ns, self.rec_ns, out, row0)
 
     def _failure(self, st, f, call, b, out, row) -> Failure | None:
         if st == 0:
@@ -197,8 +228,5 @@ def _warm_up(k) -> None:
     fmus = (np.zeros((1, 5), np.int64), i64, np.zeros(1, np.bool_))
     layout = (i64, i64, i64, i64, np.zeros(1, np.bool_), u32, f64, f64)
     bufs = (f64, f64, np.zeros(1, np.int32), np.zeros(1, np.uint8))
-    out = np.zeros((1, 2))
-    no = np.zeros(1, np.bool_)
-    k.run_block(0, 0, 0.0005, 1, 0, *fmus, np.zeros((1, 2), np.int64), *layout, i64, *bufs, i64, i64, i64, no, 0,
-                np.zeros(2, np.int64), i64, i64, out, 0)
-    k.record_row(0.0, *fmus, *layout, *bufs, np.zeros(0, np.int64), np.zeros(0, np.int64), no, out, 0)
+    k.run_block(0, 0, 0.0005, 1, 0, *fmus, np.zeros((1, 2), np.int64), 0, *layout, i64, *bufs, i64, 0,
+                np.zeros(2, np.int64), i64, i64, np.zeros((1, 2)), 0)
