@@ -15,6 +15,10 @@ Conventions (SI, upward positive):
   the `speed` input from `x_start`.
 - Pantograph `strip[s].z_wire` / `vz_wire` take the catenary's `contact[k].z` / `vz`; the
   pantograph's `strip[s].force` (>= 0, N) goes to the catenary's `contact[k].force`.
+- A catenary that takes routes also declares `catenary_route_ports()`: per contact point a second
+  wire (`contact[k].z2` / `vz2` out, `contact[k].force2` in; wire 1 is the lower of the two); a
+  pantograph that touches two wires declares `pantograph_second_wire_ports()` (`strip[s].z_wire2` /
+  `vz_wire2` in, `strip[s].force2` out). Both sets are optional: a model without them touches wire 1.
 - The HIL rig (`rig_ports()`) goes between them, one per pantograph: towards the catenary it has a
   pantograph's strip ports, towards the pantograph a catenary's contact ports (contact[s] faces
   strip[s]); `rig_connections()` lists the links as data.
@@ -178,6 +182,56 @@ def static_force_ports() -> list[Port]:
                  f"wire): the catenary starts from its static equilibrium under it; 0 = the undeflected static "
                  f"design, |static_force| <= {MAX_CONTACT_FORCE:g} N", min=-MAX_CONTACT_FORCE, max=MAX_CONTACT_FORCE)
             for k in range(1, MAX_CONTACTS + 1)]
+
+
+def catenary_route_ports() -> list[Port]:
+    """The ports of a catenary that takes routes (declared after its own parameters, so value
+    references of the shared ports do not move): the `route` parameter and, per contact point, the
+    second contact wire reaching it (in an overlap a strip touches two).
+
+    Wire 1 (`contact[k].z` / `vz` / `force`) is the lower of the wires reaching contact point k,
+    wire 2 (`contact[k].z2` / `vz2` / `force2`) the other; with no second wire, `z2` =
+    MAX_WIRE_HEIGHT (out of any strip's reach) and `vz2` = 0. The catenary applies the forces it
+    receives to the wires in the assignment it output at the step's start, so the assignment may
+    swap from one step to the next when the two heights cross."""
+    ports = [Port("route", "parameter", "String", "", "",
+                  "the route (fmus/common/route.py): a route preset name (fmus/common/routes) or the TOML text of a "
+                  "route file; empty: the one tension section of `line`")]
+    for k in range(1, MAX_CONTACTS + 1):
+        ports += [
+            Port(contact(k, "force2"), "input", "Real", "N", 0.0,
+                 f"force of the pantograph on the second contact wire at contact point {k} (contact[{k}].z2), upward "
+                 f"on the wire, |force2| <= {MAX_CONTACT_FORCE:g} N", min=-MAX_CONTACT_FORCE, max=MAX_CONTACT_FORCE),
+            Port(contact(k, "z2"), "output", "Real", "m", MAX_WIRE_HEIGHT,
+                 f"height of the second contact wire reaching contact point {k} (the higher one) relative to the "
+                 f"nominal height; {MAX_WIRE_HEIGHT:g} m (out of reach) where only one wire reaches it",
+                 initial="calculated"),
+            Port(contact(k, "vz2"), "output", "Real", "m/s", 0.0,
+                 f"rate of change of the second contact wire's height under moving contact point {k} "
+                 "(dz2/dt + speed dz2/dx); 0 where only one wire reaches it", initial="calculated"),
+        ]
+    return ports
+
+
+def pantograph_second_wire_ports() -> list[Port]:
+    """The ports of a pantograph that touches two contact wires (a strip in an overlap): per strip
+    the second wire (the catenary's contact[k].z2 / vz2, out of reach at MAX_WIRE_HEIGHT when there
+    is none, which is the start value) and the strip's force on it (to contact[k].force2). The
+    strip's force on the lower wire stays `strip[s].force`; the head carries the sum."""
+    ports = []
+    for s in range(1, MAX_STRIPS + 1):
+        ports += [
+            Port(strip(s, "z_wire2"), "input", "Real", "m", MAX_WIRE_HEIGHT,
+                 f"second contact wire's height at strip {s} relative to the nominal height ({MAX_WIRE_HEIGHT:g} m: "
+                 f"none), |z_wire2| <= {MAX_WIRE_HEIGHT:g} m", min=-MAX_WIRE_HEIGHT, max=MAX_WIRE_HEIGHT),
+            Port(strip(s, "vz_wire2"), "input", "Real", "m/s", 0.0, f"second contact wire's vertical velocity at "
+                 f"strip {s}, |vz_wire2| <= {MAX_WIRE_VELOCITY:g} m/s", min=-MAX_WIRE_VELOCITY, max=MAX_WIRE_VELOCITY),
+        ]
+    for s in range(1, MAX_STRIPS + 1):
+        ports.append(Port(strip(s, "force2"), "output", "Real", "N", 0.0,
+                          f"contact force of strip {s} on the second wire, upward on the wire, >= 0",
+                          initial="calculated"))
+    return ports
 
 
 def _default_line():
