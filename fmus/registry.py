@@ -5,8 +5,8 @@ name (the .fmu file name, fmus.build), its role (catenary, pantograph, rig: the 
 fmus/common/ports.py it declares), its builder (a pythonfmu FMU from fmus/<folder>/fmu.py, or a
 native C FMU from `<module>.build(out_dir, preset=None, overrides=None, ...)`), the build options a
 scenario gives it (a native build fixes its preset, line and parameters), whether its line is
-periodic (a run may go on past the tension section), whether it takes the scenario's preset, and
-the word of its native counterpart. fmus.build, the scenario, the run, the command line, the
+periodic (a run may go on past the tension section), whether it takes a route (and if not, why),
+whether it takes the scenario's preset, and the word of its native counterpart. fmus.build, the scenario, the run, the command line, the
 studies, the SSP export and the master read it; adding a model is its folder plus one entry here.
 
 This module imports no model and nothing heavy: the scenario reads it before any FMU is built.
@@ -136,6 +136,10 @@ class Model:
     builder: PythonFmu | NativeFmu
     summary: str  # one line for the command line's help and the README's model table
     periodic: bool = False  # its line repeats span by span: a run may go past the tension section
+    # takes a route ([catenary] route: it declares ports.catenary_route_ports); a catenary that does
+    # not says why in no_route (the scenario's error line)
+    routes: bool = False
+    no_route: str = ""
     preset: bool = False  # takes the scenario's [catenary] preset (a pantograph's preset always)
     native: str | None = None  # the word of its native (Python-free) counterpart; a native model: itself
     options: Callable | None = None  # (scenario, pantograph p) -> its build options; None: it takes none
@@ -150,22 +154,28 @@ class Model:
         return self.options(sc, p) if self.options is not None else {}
 
 
+# why a catenary refuses a route (Model.no_route)
+_PERIODIC = "it is periodic by construction: one modal basis of identical spans shifted span by span, so it cannot hold a route's sections, overlaps and varying spans"
+_WINDOW = "its window shifts over the identical spans of one line; a route's sections do not enter and leave it yet (use fe)"
+
 MODELS: tuple[Model, ...] = (
     Model("modal", "catenary_modal", "catenary",
           PythonFmu("catenary_modal", "CatenaryModal", exclude=("native",)),
-          "modal window over identical spans (pythonfmu, numba)", periodic=True, preset=True, native="native"),
+          "modal window over identical spans (pythonfmu, numba)", periodic=True, preset=True, native="native",
+          no_route=_PERIODIC),
     Model("fe", "catenary_fe", "catenary", PythonFmu("catenary_fe"),
-          "FE of the whole tension section (pythonfmu, numba)"),
+          "FE of the whole tension section, or of a whole route (pythonfmu, numba)", routes=True),
     Model("fe-window", "catenary_fe_window", "catenary", PythonFmu("catenary_fe_window", exclude=("native",)),
-          "FE moving window (pythonfmu, numba)", native="fe-window-native"),
+          "FE moving window (pythonfmu, numba)", native="fe-window-native", no_route=_WINDOW),
     # the build fixes its preset, line and line/model parameters (--preset/--set of `catenary-hil build`)
     Model("native", "catenary_modal_native", "catenary", NativeFmu("fmus.catenary_modal.native.build"),
           "the modal window in C (Python-free)", periodic=True, preset=True, native="native",
-          options=_modal_native_options, cli_options=True),
+          options=_modal_native_options, cli_options=True, no_route=_PERIODIC),
     # the build fixes its line, window and step; --preset/--set reach it only when it is named with --only
     Model("fe-window-native", "catenary_fe_window_native", "catenary",
           NativeFmu("fmus.catenary_fe_window.native.build", sources=("catenary_fe_window",)),
-          "the FE moving window in C (Python-free)", native="fe-window-native", options=_fe_window_native_options),
+          "the FE moving window in C (Python-free)", native="fe-window-native", options=_fe_window_native_options,
+          no_route=_WINDOW),
     Model("lumped", "pantograph_lumped", "pantograph",
           PythonFmu("pantograph_lumped", "PantographLumped", exclude=("native",)),
           "lumped-mass pantograph (pythonfmu)", preset=True, native="native"),

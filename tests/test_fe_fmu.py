@@ -13,7 +13,7 @@ from fmpy.fmi1 import FMICallException
 from fmus.catenary_fe.model import FECatenary
 from fmus.common.fe.parameters import FEParameters
 from fmus.common.line import preset
-from fmus.common.ports import catenary_ports, static_force_ports
+from fmus.common.ports import catenary_ports, catenary_route_ports, static_force_ports
 
 from fmu_instance import Instance, fmu_fixtures
 
@@ -30,7 +30,8 @@ def test_model_description_adds_the_fe_parameters_after_the_shared_ports(fmu):
     names = [v.name for v in md.modelVariables]
     shared = [p.name for p in catenary_ports()]
     assert names[:len(shared)] == shared
-    assert names[len(shared):] == ["element_length", "n_spans", "newmark_gamma"] + [p.name for p in static_force_ports()]
+    assert names[len(shared):] == ["element_length", "n_spans", "newmark_gamma"] + [p.name for p in static_force_ports()] \
+        + [p.name for p in catenary_route_ports()]
 
 
 def test_default_experiment_is_a_constant_force_on_c270(fmu):

@@ -3,7 +3,10 @@
 The only file of this model that touches FMI: it maps the shared catenary ports
 (fmus/common/ports.py: catenary_ports()) and the FE-specific parameters onto `FECatenary` and
 back. Line overrides and the FE-specific parameters apply only when the importer set them;
-otherwise the line preset's and the FE preset's values hold.
+otherwise the line preset's and the FE preset's values hold. With the `route` parameter set
+(ports.catenary_route_ports) the model is the FE over that route (route_model.FERouteCatenary:
+every section its own mesh, a second wire per contact point in the overlaps); without it the
+second-wire outputs read no wire (z2 out of reach).
 
 Initialisation starts from the static equilibrium under `contact[k].static_force` when one of
 them is not 0 (FECatenary.start_in_static_equilibrium). Stepping, outputs, the unconverged-step
@@ -21,8 +24,11 @@ from pythonfmu import DefaultExperiment
 
 from ..common.fe.slave import FESlave
 from ..common.fmi import PortSlave
-from ..common.ports import Port, catenary_ports, contact, static_force_ports
+from ..common.fe.parameters import FEParameters
+from ..common.ports import LINE_OVERRIDES, Port, catenary_ports, catenary_route_ports, contact, static_force_ports
+from ..common.route import load as load_route
 from .model import FECatenary
+from .route_model import FERouteCatenary
 from .parameters import check_size, preset as fe_preset
 
 _LINE, _FE = fe_preset("c270")  # start values: the default preset's (it holds unless they are set)
@@ -39,7 +45,7 @@ FE_PORTS = [
 class CatenaryFE(FESlave, PortSlave):
     """FE reference catenary: the whole tension section as tensioned Euler-Bernoulli beams."""
 
-    PORTS = catenary_ports() + FE_PORTS + static_force_ports()
+    PORTS = catenary_ports() + FE_PORTS + static_force_ports() + catenary_route_ports()
     description = ("FE reference catenary (Facchinetti, Gasparetto, Bruni 2013, sec. 3.1): contact and messenger wires "
                    "as tensioned Euler-Bernoulli Hermite beams over the whole tension section, bilinear droppers with "
                    "clamp masses, steady arms and messenger supports, static design, Newmark implicit integration")
@@ -47,10 +53,12 @@ class CatenaryFE(FESlave, PortSlave):
 
     model_identifier = "catenary_fe"
 
-    model: FECatenary | None
+    model: FECatenary | FERouteCatenary | None
 
-    def build_model(self) -> FECatenary:
+    def build_model(self) -> FECatenary | FERouteCatenary:
         v = self.values
+        if v["route"]:
+            return self.build_route_model()
         try:
             line, params = fe_preset(v["line"])
         except ValueError as e:
@@ -61,6 +69,23 @@ class CatenaryFE(FESlave, PortSlave):
         return FECatenary(line, params, n_contacts=v["n_contacts"], offsets=self.contact_offsets(),
                           x_start=v["x_start"], speed=v["speed"])
 
+    def build_route_model(self) -> FERouteCatenary:
+        """The FE over the route of the `route` parameter: every section its own line and mesh; the FE
+        settings (step, element_length, newmark_gamma) apply to every section."""
+        v = self.values
+        shown = v["route"] if len(v["route"]) <= 60 else v["route"][:60] + "..."
+        lined = [name for name, *_ in LINE_OVERRIDES if self.is_set(name)] + (["n_spans"] if self.is_set("n_spans") else [])
+        if lined:
+            raise ValueError(f"route = {shown!r} with {', '.join(lined)} set: a route's sections carry their own lines "
+                             "and spans (the route file); these parameters apply to `line` only")
+        try:
+            route = load_route(v["route"])
+        except ValueError as e:
+            raise ValueError(f"route = {shown!r}: {e}") from None
+        _, params = self.line_and_fe(route.sections[0].line, FEParameters())
+        return FERouteCatenary(route, params, n_contacts=v["n_contacts"], offsets=self.contact_offsets(),
+                               x_start=v["x_start"], speed=v["speed"])
+
     def setup(self) -> None:
         self.model = m = self.build_model()
         self.warm_up()  # before the static start: its factorisation is not copied
@@ -69,6 +94,11 @@ class CatenaryFE(FESlave, PortSlave):
             m.start_in_static_equilibrium(static)
             m._static = None  # the static factorisation is needed at the start only
         self._outputs()
+        if isinstance(m, FERouteCatenary):
+            self.log_info(f"catenary_fe: route {m.route.name}, {len(m.sections)} sections, "
+                          f"{sum(s.system.n for s in m.sections)} dofs, step {m.params.step:g} s, contact points must "
+                          f"stay in {m.x_min:g} ... {m.x_max:g} m")
+            return
         self.log_info(f"catenary_fe: line {m.line.name}, {m.line.n_spans} spans, {m.system.mesh.n_nodes - 1} elements "
                       f"per wire (<= {m.params.element_length:g} m), {m.system.n} dofs, step {m.params.step:g} s, "
                       f"contact points must stay below x = {m.x_max:g} m")

@@ -1,7 +1,7 @@
 """What the FMU slaves of the FE catenaries (catenary_fe, catenary_fe_window) share.
 
 `FESlave` is a mixin for a `PortSlave` subclass that keeps an FE catenary model (FECatenary or
-FEWindowCatenary: `advance`, `outputs`, `unconverged_steps`, `params`, `system.dropper_law`) in
+FEWindowCatenary, or FERouteCatenary over a route: `advance`, `outputs`, `unconverged_steps`, `params`) in
 `self.model`: it applies the importer's line and FE settings to a preset's, writes the outputs,
 takes a communication step, reports steps whose slack-dropper active set did not settle as
 warnings, loads the stepping kernels in initialisation and checks that a restored model state is
@@ -21,6 +21,16 @@ from ..line import Line, LineError
 from ..ports import LINE_OVERRIDES, MAX_CONTACT_FORCE, MAX_CONTACTS, contact
 from .assembly import NDOF_NODE, TC, TM, WC, WM
 from .parameters import FEParameters
+
+
+def _bounds(m) -> tuple[float, float, float, float, int]:
+    """(lower wire tension N, shortest element m, longest span m, wave speed m/s, dropper law segments)
+    of an FE model: its line's and mesh's, or over every section of a route model (FERouteCatenary)."""
+    if hasattr(m, "route"):
+        return m.min_tension, m.min_element_length, m.max_span, m.wave_speed, m.n_dropper_segments
+    line = m.line
+    return (min(line.contact_wire.tension, line.messenger.tension), float(np.diff(m.system.mesh.x).min()),
+            line.span_length, line.wave_speed(), m.system.dropper_law.eb.size)
 
 
 class FESlave:
@@ -57,8 +67,14 @@ class FESlave:
     def _outputs(self) -> None:
         self.values.update(self.model.outputs())
 
-    def _forces(self) -> list[float]:
-        return [self.values[contact(k, "force")] for k in range(1, self.model.n_contacts + 1)]
+    def _forces(self) -> tuple:
+        """The step's force inputs as the model's advance takes them: the force on wire 1 of every
+        active contact point, and on wire 2 for a model of two wires (a route: ports.catenary_route_ports)."""
+        n = self.model.n_contacts
+        f = [self.values[contact(k, "force")] for k in range(1, n + 1)]
+        if getattr(self.model, "two_wires", False):
+            return f, [self.values[contact(k, "force2")] for k in range(1, n + 1)]
+        return (f,)
 
     def warm_up(self) -> None:
         """Load the stepping kernels now, not in the first doStep: a throwaway copy of the model takes one step.
@@ -66,11 +82,11 @@ class FESlave:
         m = self.model
         self._x_start = float(m.x_train)
         keep = {id(k): k for k in (getattr(m, a) for a in self.KERNELS)}
-        copy.deepcopy(m, keep).advance(m.params.step, self.values["speed"], self._forces())
+        copy.deepcopy(m, keep).advance(m.params.step, self.values["speed"], *self._forces())
 
     def step(self, t: float, dt: float, n_sub: int) -> None:
         m = self.model
-        m.advance(n_sub * m.params.step, self.values["speed"], self._forces())
+        m.advance(n_sub * m.params.step, self.values["speed"], *self._forces())
         self._outputs()
         # the model's range, as a restored state's: one dot product per array first (sum a^2 <= b^2 holds
         # every |a_i| <= b for the smaller of its two bounds), the exact check only beyond
@@ -94,10 +110,10 @@ class FESlave:
             h = m.params.step
             # slopes at most ten times the kink of a string of the lower tension under every contact
             # force at once, F / (2 T) each
-            tension = min(m.line.contact_wire.tension, m.line.messenger.tension)
+            tension, element = _bounds(m)[:2]
             slope = fmu_state.STATE_MARGIN * MAX_CONTACTS * MAX_CONTACT_FORCE / (2.0 * tension)
             # a slope rate: two nodal velocities at their bound across the shortest element
-            slope_rate = 2.0 * fmu_state.MAX_STATE_VELOCITY / float(np.diff(m.system.mesh.x).min())
+            slope_rate = 2.0 * fmu_state.MAX_STATE_VELOCITY / element
             self._rows = [("u", fmu_state.MAX_STATE_HEIGHT, slope, "deflection (m) / slope"),
                           ("v", fmu_state.MAX_STATE_VELOCITY, slope_rate, "velocity (m/s) / slope rate (1/s)"),
                           # Newmark's update v+ = v + h (a + a+) / 2 keeps v within its bound only below 4 v / h
@@ -117,14 +133,14 @@ class FESlave:
                 if peak[col] > bound:
                     fmu_state.within(f"{name} (every {NDOF_NODE}th from {col}: {what})", a[:, col], -bound, bound,
                                      "beyond the FE catenary's range under the ports' forces", prefix)
-        fmu_state.check_catenary_ports(values, x_train=state["x_train"], offsets=m.offsets, span=m.line.span_length,
+        fmu_state.check_catenary_ports(values, x_train=state["x_train"], offsets=m.offsets, span=_bounds(m)[2],
                                        n_droppers=state["seg"].size, prefix=prefix)
 
     def check_model_state(self, state) -> None:
         """A state the FE model could have reached (fmu_state: the bounds and why)."""
         m = self.model
         # the kernels index the dropper law by segment without bounds checks
-        n_seg = m.system.dropper_law.eb.size
+        n_seg = _bounds(m)[4]
         seg = state["seg"]
         if seg.size and (seg.min() < -1 or seg.max() >= n_seg):
             raise ValueError(f"the state's dropper segments span {int(seg.min())}..{int(seg.max())}; the dropper law "
@@ -136,7 +152,9 @@ class FESlave:
         fmu_state.within("unconverged_steps", state["unconverged_steps"], 0, steps,
                          f"at most one per internal step taken ({steps})")
         fmu_state.check_travel(state["x_train"], self._x_start, state["time"])
-        fmu_state.check_catenary_inputs(state["speed"], state["forces"], m.line.wave_speed())
+        fmu_state.check_catenary_inputs(state["speed"], state["forces"], _bounds(m)[3])
+        if "forces2" in state:
+            fmu_state.check_catenary_inputs(state["speed"], state["forces2"], _bounds(m)[3])
         values = r.values
         self._check_range(state, values, "the state's ")
         if values["n_slack"] != int(np.count_nonzero(seg < 0)):
