@@ -22,6 +22,11 @@ m/s inside the code; keys carry their unit where it is not SI):
     base = "en50318"
     span_length = 63.0
 
+    [catenary]                   # or a route, in place of the line: tension sections joined by overlaps
+    route = "en50318-3sections"  #  (fmus/common/route.py): a route preset (fmus/common/routes) or a route
+                                 #  file, relative to this file; only a catenary the registry says takes
+                                 #  routes (fe) runs one, the others refuse it with the reason
+
     [[pantograph]]               # one table per pantograph; pantograph 1 first
     model = "lumped"             # lumped (pythonfmu) | native (C, built for this preset and parameters)
     preset = "3mass-hs"
@@ -43,6 +48,10 @@ m/s inside the code; keys carry their unit where it is not SI):
     x_from_m = 228.0             #  contact point 1 inside it)
     x_to_m = 570.0
     filter_order = 8             # Butterworth order of the low-pass (default orchestrator.stats.FILTER_ORDER)
+    [[analysis.window]]          # optional: more named parts of the line with statistics of their own
+    name = "overlap-AB"          #  (a plain name, unique), each inside every pantograph's run
+    x_from_m = 540.0
+    x_to_m = 720.0
 
     [outputs]
     every = 1                    # record every n-th communication step
@@ -120,6 +129,7 @@ class Scenario:
     catenary_model: str = registry.DEFAULT_CATENARY
     line: str = "c270"  # preset name or line file as written ("[line]" for a table in the scenario)
     line_table: dict | None = None  # the scenario's own [line] table
+    route: str | None = None  # [catenary] route: a route preset name or file as written (None: the line)
     catenary_preset: str | None = None
     catenary_parameters: dict = field(default_factory=dict)
     catenary_fmu: str | None = None  # explicit FMU file; None = the built one for the model
@@ -134,6 +144,7 @@ class Scenario:
     start: str = "rest"
     analysis_from_m: float | None = None
     analysis_to_m: float | None = None
+    analysis_windows: list = field(default_factory=list)  # [[analysis.window]]: {name, x_from_m, x_to_m}
     record_every: int = 1
     plots: bool = True
     filter_order: int = FILTER_ORDER
@@ -201,8 +212,29 @@ class Scenario:
         """Folder that relative line files are read from: the scenario file's."""
         return Path(self.source).parent if self.source else None
 
+    def route_obj(self):
+        """The route the scenario names (fmus.common.route.Route), None when it runs a line."""
+        if self.route is None:
+            return None
+        from fmus.common.route import load as load_route
+
+        return load_route(self.route, self.base_dir)
+
+    def route_parameter(self) -> str:
+        """The catenary FMU's `route` parameter: the preset name for an unchanged preset, else the
+        route's TOML text with every section's line written out (Route.to_toml)."""
+        from fmus.common.route import load as load_route, presets as route_presets
+
+        route = self.route_obj()
+        if self.route in route_presets() and route == load_route(self.route):
+            return self.route
+        return route.to_toml()
+
     def base_line(self) -> Line:
-        """The line the scenario names or holds, before the overrides of [catenary.parameters]."""
+        """The line the scenario names or holds, before the overrides of [catenary.parameters]; for a
+        route, its first section's line (its span sets the default start and end)."""
+        if self.route is not None:
+            return self.route_obj().sections[0].line
         if self.line_table is not None:
             return line_from_table(self.line_table, f"{self.source or 'scenario'} [line]", self.base_dir)
         return load_line(self.line, self.base_dir)
@@ -224,12 +256,17 @@ class Scenario:
     @property
     def line_label(self) -> str:
         """How to name the line in a message: its preset name or file, or the scenario's [line]."""
+        if self.route is not None:
+            return f"route {self.route}"
         return f"[line] of {self.source or 'the scenario'}" if self.line_table is not None else self.line
 
     def catenary_fmu_parameters(self) -> dict:
         """Parameters the scenario gives the catenary FMU (only these are set)."""
         params = {"line": self.line_parameter(), "n_contacts": len(self.contacts()), "x_start": float(self.x_start_m),
                   "step": float(self.step_s)}
+        if self.route is not None:
+            del params["line"]  # the route's sections carry their lines
+            params["route"] = self.route_parameter()
         if self.catenary_preset is not None and self.catenary_entry.preset:
             params["preset"] = self.catenary_preset
         for k, (_, _, off) in enumerate(self.contacts(), 1):
@@ -265,7 +302,9 @@ class Scenario:
     def to_dict(self) -> dict:
         """The scenario in its TOML layout (for run.json and the SSP export)."""
         d = {"name": self.name, "description": self.description,
-             "catenary": {"model": self.catenary_model, **({"line": self.line} if self.line_table is None else {}),
+             "catenary": {"model": self.catenary_model,
+                          **({"route": self.route} if self.route is not None else
+                             {"line": self.line} if self.line_table is None else {}),
                           **({"preset": self.catenary_preset} if self.catenary_preset is not None else {}),
                           **({"fmu": self.catenary_fmu} if self.catenary_fmu else {}),
                           **({"ports": _ports_table(self.catenary_ports)} if self.catenary_ports else {}),
@@ -278,7 +317,8 @@ class Scenario:
              "run": {"speed_kmh": self.speed_kmh, "x_start_m": self.x_start_m, "step_s": self.step_s,
                      "coupling": self.coupling, **({"start": self.start} if self.start != "rest" else {}),
                      **({"duration_s": self.duration_s} if self.duration_s is not None else {"x_end_m": self.x_end_m})},
-             "analysis": {**dict(zip(("x_from_m", "x_to_m"), self.analysis())), "filter_order": self.filter_order},
+             "analysis": {**dict(zip(("x_from_m", "x_to_m"), self.analysis())), "filter_order": self.filter_order,
+                          **({"window": [dict(w) for w in self.analysis_windows]} if self.analysis_windows else {})},
              "outputs": {"every": self.record_every, "plots": self.plots}}
         if self.line_table is not None:
             d["line"] = self.base_line().to_table()
@@ -311,10 +351,11 @@ def _ports_table(entries: dict) -> dict:
 
 _KEYS = {
     "": {"name", "description", "catenary", "line", "pantograph", "run", "analysis", "outputs", "rig"},
-    "catenary": {"model", "line", "preset", "parameters", "fmu", "ports"},
+    "catenary": {"model", "line", "route", "preset", "parameters", "fmu", "ports"},
     "pantograph": {"model", "preset", "n_strips", "strip_spacing_m", "position_m", "parameters", "fmu", "ports"},
     "run": {"speed_kmh", "x_start_m", "x_end_m", "duration_s", "step_s", "coupling", "start"},
-    "analysis": {"x_from_m", "x_to_m", "filter_order"},
+    "analysis": {"x_from_m", "x_to_m", "filter_order", "window"},
+    "analysis.window": {"name", "x_from_m", "x_to_m"},
     "outputs": {"every", "plots"},
 }
 _MISSING = object()
@@ -433,12 +474,17 @@ def from_dict(d: dict, source: str = "") -> Scenario:
     if line_table is not None and "line" in cat:
         raise ScenarioError(f"{where}: both [catenary] line = {cat['line']!r} and a [line] table; give one (a [line] "
                             "table may start from a preset or file with base = ...)")
+    if "route" in cat and (line_table is not None or "line" in cat):
+        given = "a [line] table" if line_table is not None else f"[catenary] line = {cat['line']!r}"
+        raise ScenarioError(f"{where}: both [catenary] route = {cat['route']!r} and {given}; give one (a route's "
+                            "sections name their lines in the route file)")
     D = Scenario  # the defaults of a key the file does not give are the dataclass's
     line_spec = _get(cat, "line", "path", where, "catenary", D.line) if line_table is None else "[line]"
     name = _get(d, "name", "name", where, "", Path(source).stem if source else "scenario")
     s = Scenario(
         name=name, description=_get(d, "description", "str", where, "", D.description),
         catenary_model=_get(cat, "model", "str", where, "catenary", D.catenary_model), line=line_spec, line_table=line_table,
+        route=_get(cat, "route", "path", where, "catenary", None),
         catenary_preset=_get(cat, "preset", "str", where, "catenary", None),
         catenary_parameters=_parameters(cat, "parameters", where, "catenary"),
         catenary_fmu=_get(cat, "fmu", "path", where, "catenary", None), pantographs=pantographs,
@@ -451,6 +497,7 @@ def from_dict(d: dict, source: str = "") -> Scenario:
         analysis_from_m=_get(ana, "x_from_m", "number", where, "analysis", None),
         analysis_to_m=_get(ana, "x_to_m", "number", where, "analysis", None),
         filter_order=_get(ana, "filter_order", "int", where, "analysis", D.filter_order),
+        analysis_windows=_windows(ana, where),
         record_every=_get(out, "every", "int", where, "outputs", D.record_every),
         plots=_get(out, "plots", "bool", where, "outputs", D.plots), source=source)
     try:  # defaults: start START_SPANS spans into the line, end END_SPANS spans in
@@ -467,6 +514,31 @@ def from_dict(d: dict, source: str = "") -> Scenario:
             raise ScenarioError(f"{where}: [rig] must be a table of hil_rig parameters, not {d['rig']!r}")
         s.rig = _parameters(d, "rig", where, "")
     return s
+
+
+def _windows(ana: dict, where: str) -> list[dict]:
+    """[[analysis.window]]: each a table of a plain unique name and its x_from_m < x_to_m (m)."""
+    ws = ana.get("window", [])
+    if isinstance(ws, dict):
+        ws = [ws]
+    if not isinstance(ws, list):
+        raise ScenarioError(f"{where}: [analysis] window = {ws!r} must be [[analysis.window]] tables (name, x_from_m, "
+                            "x_to_m)")
+    out = []
+    for i, w in enumerate(ws, 1):
+        t = f"analysis.window {i}"
+        if not isinstance(w, dict):
+            raise ScenarioError(f"{where}: [[analysis.window]] {i} = {w!r} must be a table (name, x_from_m, x_to_m)")
+        _unknown("analysis.window", w, where)
+        name = _get(w, "name", "name", where, t)
+        a, b = _get(w, "x_from_m", "number", where, t), _get(w, "x_to_m", "number", where, t)
+        if any(o["name"] == name for o in out):
+            raise ScenarioError(f"{where}: [[analysis.window]] {i} name = {name!r} is given twice; window names are "
+                                "unique")
+        if not a < b:
+            raise ScenarioError(f"{where}: [[analysis.window]] {name!r}: x_from_m = {a:g} must be below x_to_m = {b:g}")
+        out.append({"name": name, "x_from_m": a, "x_to_m": b})
+    return out
 
 
 def shipped() -> dict[str, Path]:
@@ -514,8 +586,10 @@ def check(s: Scenario) -> list[str]:
         if p.model not in registry.words("pantograph"):
             raise ScenarioError(f"{where}: pantograph {i} model = {p.model!r} is not one of "
                                 f"{', '.join(registry.words('pantograph'))}")
+    route = _checked_route(s, where)
     try:
-        line = s.line_obj()
+        # a route's speed is checked against its slowest contact wire
+        line = s.line_obj() if route is None else min((sec.line for sec in route.sections), key=Line.wave_speed)
     except LineError as e:
         raise ScenarioError(f"{where}: {'[line]' if s.line_table is not None else '[catenary] line'}: {e}") from None
     _check_fmu_files(s, where)
@@ -525,8 +599,28 @@ def check(s: Scenario) -> list[str]:
     _check_run(s, line, where, notes)
     _check_pantographs(s, where)
     notes += _check_port_maps(s, where)
-    _check_on_line(s, line, where)
+    _check_on_line(s, line, where, route)
     return notes
+
+
+def _checked_route(s: Scenario, where: str):
+    """The scenario's route (None for a line), refused by a catenary that takes none, with the reason."""
+    if s.route is None:
+        return None
+    entry = s.catenary_entry
+    if not entry.routes:
+        raise ScenarioError(f"{where}: [catenary] route = {s.route!r}: the {s.catenary_model} catenary takes no route: "
+                            f"{entry.no_route or 'it models one line'}; the catenaries that take routes: "
+                            f"{', '.join(m.word for m in registry.models('catenary') if m.routes)}")
+    try:
+        route = s.route_obj()
+    except LineError as e:  # a RouteError is a LineError
+        raise ScenarioError(f"{where}: [catenary] route: {e}") from None
+    lined = sorted(set(s.catenary_parameters) & ({n for n, *_ in ports.LINE_OVERRIDES} | {"n_spans"}))
+    if lined:
+        raise ScenarioError(f"{where}: [catenary.parameters] {', '.join(lined)} with [catenary] route = {s.route!r}: a "
+                            "route's sections carry their own lines and spans; change them in the route file")
+    return route
 
 
 def _check_fmu_files(s: Scenario, where: str) -> None:
@@ -638,9 +732,11 @@ def _check_pantographs(s: Scenario, where: str) -> None:
         raise ScenarioError(f"{where}: [outputs] every = {s.record_every!r} must be a whole number >= 1")
 
 
-def _check_on_line(s: Scenario, line, where: str) -> None:
-    """Every contact point on the line for the whole run; the analysis section on the line and in every
-    pantograph's run."""
+def _check_on_line(s: Scenario, line, where: str, route=None) -> None:
+    """Every contact point on the line (or route) for the whole run; the analysis section and windows on
+    it and in every pantograph's run."""
+    if route is not None:
+        return _check_on_route(s, route, where)
     # every contact point must be on the line for the whole run
     offs = [off for *_, off in s.contacts()]
     first = s.x_start_m + min(offs)
@@ -657,19 +753,45 @@ def _check_on_line(s: Scenario, line, where: str) -> None:
                             f"({line.n_spans} spans of {line.span_length} m) must be left before its last span "
                             f"at {limit:.1f} m; shorten the run (x_end_m) or use a longer line (n_spans); the "
                             f"periodic modal catenaries ({', '.join(PERIODIC_CATENARIES)}) run past it")
-    a, b = s.analysis()
-    for key, v in (("x_from_m", a), ("x_to_m", b)):
-        if not 0.0 <= v <= (math.inf if periodic else line.length):
-            on = "from 0 m on" if periodic else f"0 - {line.length:g} m"
-            raise ScenarioError(f"{where}: [analysis] {key} = {v:g} m is not on line {line.name!r} ({on}, "
-                                f"{line.n_spans} spans of {line.span_length} m)")
-    if not a < b:
-        raise ScenarioError(f"{where}: [analysis] x_from_m = {a} must be below x_to_m = {b}")
-    for i, p in enumerate(s.pantographs, 1):
-        lo, hi = s.x_start_m + p.position_m, s.x_end + p.position_m
-        if a < lo - 1e-9 or b > hi + 1e-9:
-            raise ScenarioError(f"{where}: [analysis] section {a:.1f} - {b:.1f} m lies outside the run of pantograph "
-                                f"{i} ({lo:.1f} - {hi:.1f} m); move the section inside or change x_start_m/x_end_m")
+    _check_sections(s, where, 0.0, math.inf if periodic else line.length,
+                    f"line {line.name!r} ({'from 0 m on' if periodic else f'0 - {line.length:g} m'}, "
+                    f"{line.n_spans} spans of {line.span_length} m)")
+
+
+def _check_on_route(s: Scenario, route, where: str) -> None:
+    """Every contact point on the route from its start to its last span for the whole run (the FE
+    models the whole route, as a line's section); the analysis section and windows on the route."""
+    offs = [off for *_, off in s.contacts()]
+    lo, hi = route.start, route.end - route.sections[-1].spans[-1]
+    first, last = s.x_start_m + min(offs), s.x_end + max(offs)
+    label = f"route {route.name!r} ({route.start:g} - {route.end:g} m, {len(route.sections)} sections)"
+    if first < lo - 1e-9:
+        raise ScenarioError(f"{where}: a contact point starts at x = {first:.1f} m, before the first support of {label}; "
+                            f"raise [run] x_start_m by at least {lo - first:.1f} m")
+    if last > hi + 1e-9:
+        raise ScenarioError(f"{where}: a contact point reaches x = {last:.1f} m but {label} must be left before the last "
+                            f"span of its last section at {hi:.1f} m; shorten the run (x_end_m)")
+    _check_sections(s, where, route.start, route.end, label)
+
+
+def _check_sections(s: Scenario, where: str, lo: float, hi: float, label: str) -> None:
+    """The analysis section and every [[analysis.window]] on [lo, hi] (of `label`) and inside every
+    pantograph's run."""
+    parts = [("[analysis]", *s.analysis())] + [(f"[[analysis.window]] {w['name']!r}", w["x_from_m"], w["x_to_m"])
+                                               for w in s.analysis_windows]
+    for key, a, b in parts:
+        for k, v in (("x_from_m", a), ("x_to_m", b)):
+            if not lo <= v <= hi:
+                raise ScenarioError(f"{where}: {key} {k} = {v:g} m is not on {label}")
+        if not a < b:
+            raise ScenarioError(f"{where}: {key} x_from_m = {a} must be below x_to_m = {b}")
+        for i, p in enumerate(s.pantographs, 1):
+            rlo, rhi = s.x_start_m + p.position_m, s.x_end + p.position_m
+            if a < rlo - 1e-9 or b > rhi + 1e-9:
+                what = "section" if key == "[analysis]" else "window"
+                raise ScenarioError(f"{where}: {key} {what} {a:.1f} - {b:.1f} m lies outside the run of pantograph "
+                                    f"{i} ({rlo:.1f} - {rhi:.1f} m); move the {what} inside or change "
+                                    "x_start_m/x_end_m")
 
 
 def check_out(out: str | Path, option: str = "--out") -> Path:

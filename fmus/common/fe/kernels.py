@@ -302,6 +302,16 @@ def advance(n_steps, a, u, v, acc, M_band, KwB_band, c_diag, alpha, chol_R, chol
 
 
 @njit(cache=True)
+def sum_squares(a):
+    """sum of a_i^2 in one pass (the FMU's range pre-check: no BLAS call, whose threads contend on a
+    loaded machine)."""
+    s = 0.0
+    for i in range(a.size):
+        s += a[i] * a[i]
+    return s
+
+
+@njit(cache=True)
 def shape_dx(xn, e, x, D):
     """x-derivatives of the Hermite shape functions of element e at x into D[0:4]."""
     l = xn[e + 1] - xn[e]

@@ -20,6 +20,7 @@ from .. import fmu_state
 from ..line import Line, LineError
 from ..ports import LINE_OVERRIDES, MAX_CONTACT_FORCE, MAX_CONTACTS, contact
 from .assembly import NDOF_NODE, TC, TM, WC, WM
+from .kernels_loader import kernels as fe_kernels
 from .parameters import FEParameters
 
 
@@ -88,11 +89,12 @@ class FESlave:
         m = self.model
         m.advance(n_sub * m.params.step, self.values["speed"], *self._forces())
         self._outputs()
-        # the model's range, as a restored state's: one dot product per array first (sum a^2 <= b^2 holds
+        # the model's range, as a restored state's: one sum of squares per array first (sum a^2 <= b^2 holds
         # every |a_i| <= b for the smaller of its two bounds), the exact check only beyond
         v = self.values
         fast = [min(w, t) ** 2 for _, w, t, _ in self._range_rows()]
-        if not (m.u @ m.u <= fast[0] and m.v @ m.v <= fast[1] and m.acc @ m.acc <= fast[2]) \
+        sq = fe_kernels().sum_squares
+        if not (sq(m.u) <= fast[0] and sq(m.v) <= fast[1] and sq(m.acc) <= fast[2]) \
                 or any(abs(v[n]) > lim for n, lim in fmu_state.CATENARY_OUTPUT_LIMITS):
             self._check_range({"u": m.u, "v": m.v, "acc": m.acc, "x_train": m.x_train, "seg": m.seg}, v,
                               f"at t = {t + dt:.4f} s {fmu_state.AFTER_STEP}")
