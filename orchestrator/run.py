@@ -191,7 +191,8 @@ def main(args) -> int:
     for n in notes:
         print(f"note: {n}", file=sys.stderr)
     a, b = sc.analysis()
-    print(f"scenario {sc.name}: {sc.catenary_model} catenary ({sc.catenary_fmu_name}), line {sc.line_obj().name}, "
+    print(f"scenario {sc.name}: {sc.catenary_model} catenary ({sc.catenary_fmu_name}), "
+          f"{sc.line_label if sc.route is not None else 'line ' + sc.line_obj().name}, "
           f"{len(sc.pantographs)} pantograph(s) {', '.join(p.preset for p in sc.pantographs)}, {sc.speed_kmh:g} km/h, "
           f"x {sc.x_start_m:g} -> {sc.x_end:g} m, analysis {a:g} - {b:g} m, step {sc.step_s * 1e3:g} ms, {sc.coupling}")
     try:

@@ -255,8 +255,9 @@ class FERouteCatenary(ContactOutputs):
                 if j < 0:
                     if f != 0.0:
                         raise FECatenaryError(
-                            f"{contact(k + 1, 'force2')} = {f!r} N at x = {x0[k]:.3f} m: only one contact wire reaches "
-                            "this contact point (contact[k].z2 is out of reach); the force on a second wire must be 0")
+                            f"{contact(k + 1, 'force2')} = {float(f)!r} N at x = {x0[k]:.3f} m: only one contact wire "
+                            f"reaches this contact point ({contact(k + 1, 'z2')} is out of reach); the force on a "
+                            "second wire must be 0")
                     continue
                 if f != 0.0:
                     loads.append((j, float(x0[k]), f))
