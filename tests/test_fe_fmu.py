@@ -13,7 +13,7 @@ from fmpy.fmi1 import FMICallException
 from fmus.catenary_fe.model import FECatenary
 from fmus.common.fe.parameters import FEParameters
 from fmus.common.line import preset
-from fmus.common.ports import catenary_ports, catenary_route_ports, static_force_ports
+from fmus.common.ports import MAX_WIRE_HEIGHT, catenary_ports, catenary_route_ports, static_force_ports
 
 from fmu_instance import Instance, fmu_fixtures
 
@@ -115,5 +115,59 @@ def test_run_into_the_last_span_is_an_fmi_error(unzipped):
         with pytest.raises(FMICallException):
             a.step(0.1)
         assert "last span" in a.errors()
+    finally:
+        a.close()
+
+
+# --- on a route (the route parameter: fmus/catenary_fe/route_model.py) ----------------------------------
+
+def test_fmu_on_a_route_gives_the_same_numbers_as_the_model_with_both_wires(unzipped):
+    from fmus.catenary_fe.route_model import FERouteCatenary
+
+    a = Instance(unzipped)
+    try:
+        # in overlap AB from 640 m: B in running is wire 1, A rising to +0.15 m at 660 m wire 2
+        a.init(route="en50318-3sections", element_length=1.0, x_start=640.0, speed=V)
+        m = FERouteCatenary("en50318-3sections", FEParameters(element_length=1.0), x_start=640.0, speed=V)
+        m.outputs()
+        for i in range(40):
+            a.setv("contact[1].force", 120.0)
+            a.setv("contact[1].force2", 30.0)
+            a.step(0.005)
+            m.advance(0.005, V, [120.0], [30.0])
+            o = m.outputs()
+            for name in ("contact[1].z", "contact[1].vz", "contact[1].z2", "contact[1].vz2", "uplift_support"):
+                assert a.get(name) == pytest.approx(o[name], rel=1e-12, abs=1e-15), (i, name)
+        assert a.get("contact[1].z2") < 1.0 and a.get("contact[2].z2") == MAX_WIRE_HEIGHT
+        state = a.fmu.getFMUstate()
+        t0 = a.t
+        a.step(0.005)
+        z2 = a.get("contact[1].z2")
+        a.fmu.setFMUstate(state)
+        a.t = t0
+        a.step(0.005)
+        assert a.get("contact[1].z2") == z2
+        a.fmu.freeFMUstate(state)
+    finally:
+        a.close()
+
+
+def test_fmu_on_a_line_reaches_no_second_wire(unzipped):
+    a = Instance(unzipped)
+    try:
+        a.init(line="en50318", element_length=1.0, n_spans=5)
+        a.step(0.005)
+        assert [a.get(f"contact[{k}].z2") for k in (1, 2)] == [MAX_WIRE_HEIGHT] * 2
+        assert a.get("contact[1].vz2") == 0.0
+    finally:
+        a.close()
+
+
+def test_fmu_on_a_route_refuses_line_overrides_naming_them(unzipped):
+    a = Instance(unzipped)
+    try:
+        with pytest.raises(FMICallException):
+            a.init(route="en50318-3sections", n_spans=5)
+        assert "route = 'en50318-3sections' with n_spans set" in a.errors()
     finally:
         a.close()
