@@ -90,3 +90,29 @@ def test_a_route_file_is_read_beside_the_scenario(tmp_path):
     assert s.route_obj().name == "mine"
     # not the preset: the FMU gets the route's text, every section's line written out in it
     assert R.load(s.catenary_fmu_parameters()["route"]).sections == route.sections
+
+
+def test_the_reference_route_runs_with_the_fe_through_the_master_over_an_overlap(tmp_path):
+    # a short stretch of en50318-route across the handover of overlap AB (the whole route: the report)
+    import numpy as np
+
+    from fmus.common.ports import MAX_WIRE_HEIGHT
+    from orchestrator import results
+    from orchestrator.run import run_scenario
+
+    d = S.load("en50318-route").to_dict()
+    d["run"].update(x_start_m=560.0, x_end_m=740.0)
+    d["analysis"] = {"x_from_m": 600.0, "x_to_m": 740.0, "window": [{"name": "handover", "x_from_m": 600.0,
+                                                                      "x_to_m": 660.0}]}
+    d["outputs"]["plots"] = False
+    s = S.from_dict(d, "en50318-route-short")
+    S.check(s)
+    outcome = run_scenario(s, tmp_path / "out", progress=False)
+    assert outcome.report.ok, outcome.report.reason
+    r = results.read_columns(tmp_path / "out", ["catenary.contact[1].x", "catenary.contact[1].z",
+                                                 "catenary.contact[1].z2", "catenary.contact[1].vz2"])
+    x, z, z2, vz2 = (r[f"catenary.contact[1].{k}"] for k in ("x", "z", "z2", "vz2"))
+    over = x <= 720.0
+    assert np.all(z[over] <= z2[over]) and np.all(z2[over] < 1.0)  # two wires in the overlap, wire 1 the lower
+    assert np.all(z2[~over] == MAX_WIRE_HEIGHT) and np.all(vz2[~over] == 0.0)  # one wire beyond it
+    assert outcome.stats is not None and outcome.stats["pantograph1"]["mean_N"] > 0
