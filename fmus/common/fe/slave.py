@@ -84,6 +84,7 @@ class FESlave:
         self._x_start = float(m.x_train)
         keep = {id(k): k for k in (getattr(m, a) for a in self.KERNELS)}
         copy.deepcopy(m, keep).advance(m.params.step, self.values["speed"], *self._forces())
+        fe_kernels().sum_squares(m.u)  # the step's range pre-check
 
     def step(self, t: float, dt: float, n_sub: int) -> None:
         m = self.model
