@@ -60,6 +60,21 @@ def test_a_section_under_its_own_forces_moves_as_the_single_section_and_the_othe
     assert z[0] == pytest.approx(zl[0], abs=1e-6 * peak) and vz[0] == pytest.approx(vzl[0], abs=1e-6 * abs(vzl[0]) + 1e-9)
 
 
+def test_the_static_start_is_the_single_sections_and_leaves_the_other_section_at_its_design():
+    route = identical_route()
+    b0 = route.sections[1].start
+    x0 = route.sections[0].end + 0.5 * L  # over B alone
+    rc = FERouteCatenary(route, x_start=x0, speed=V)
+    lc = FECatenary(LINE.with_overrides(n_spans=N), x_start=x0 - b0, speed=V)
+    rc.start_in_static_equilibrium([150.0])
+    lc.start_in_static_equilibrium([150.0])
+    a, b = rc.sections
+    assert not a.live and not np.any(a.u) and b.live
+    np.testing.assert_array_equal(b.seg, lc.seg)  # the same droppers slack
+    # one sparse solve of the same matrices (1e-9 relative, the mesh shifted by 360 m): round-off level
+    np.testing.assert_allclose(b.u, lc.u, rtol=0, atol=1e-9 * np.abs(lc.u).max())
+
+
 # --- the contact contract -------------------------------------------------------------------------
 
 def test_wire_1_is_the_lower_and_at_a_mast_the_heights_are_the_offsets(reference):

@@ -1,0 +1,59 @@
+"""Speed of the FE over a whole route (fmus/catenary_fe/route_model.py): time per 0.5 ms step.
+
+The reference route en50318-3sections (3 sections of 11520 dofs at 0.25 m) with a 120 N force on
+wire 1 and 40 N on wire 2 where there is one, at 300 km/h, one `outputs()` and one `advance` per
+step (what the FMU's doStep does), best of several repeats (the machine is shared), in three
+places: in section A alone before anything else was touched (1 section stepped), in overlap AB with
+both wires loaded (2), and in section C after every section was touched (3: a section once touched
+is stepped for the rest of the run). Printed as ms per step, the fraction of the 0.5 ms budget and
+the process CPU time per step (on a loaded machine the wall time includes waiting for a core).
+
+    python benchmarks/bench_route_fe.py [--steps N] [--repeats R]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+from fmus.catenary_fe.route_model import FERouteCatenary
+
+STEP = 0.5e-3
+V = 300 / 3.6
+
+
+def run(m, steps):
+    for _ in range(steps):
+        o = m.outputs()
+        m.advance(STEP, V, [120.0], [40.0 if o["contact[1].z2"] < 1.0 else 0.0])
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--steps", type=int, default=400)
+    ap.add_argument("--repeats", type=int, default=3)
+    args = ap.parse_args(argv)
+    t = time.perf_counter()
+    base = FERouteCatenary("en50318-3sections", x_start=100.0, speed=V)
+    print(f"assembly and factorisation of {len(base.sections)} sections: {time.perf_counter() - t:.2f} s")
+    cases = [("section A alone (1 stepped)", 100.0, ()), ("overlap AB, both wires (2 stepped)", 630.0, (0,)),
+             ("section C, all touched (3 stepped)", 1400.0, (0, 1))]
+    state0 = base.get_state()
+    print(f"{'case':<38}{'ms/step':>9}{'budget':>9}{'cpu ms':>9}")
+    for label, x, touched in cases:
+        best = (float("inf"), float("inf"))
+        for _ in range(args.repeats):
+            base.set_state(state0)
+            base.x_train = x
+            for j in touched:
+                base.sections[j].live = True
+            run(base, 10)  # warm
+            w, c = time.perf_counter(), time.process_time()
+            run(base, args.steps)
+            best = min(best, ((time.perf_counter() - w) / args.steps, (time.process_time() - c) / args.steps))
+        print(f"{label:<38}{best[0] * 1e3:>9.3f}{best[0] / STEP:>9.2f}{best[1] * 1e3:>9.3f}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
