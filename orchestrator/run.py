@@ -66,7 +66,7 @@ class Outcome:
 LOOPS = ("master", "fast")
 SPREAD_DIR = "spread"  # under a run's folder: the perturbed repeats of `run --spread N`
 PERTURBATION = ("repeat k moves the start position x_start_m up by k ulps of max(|x_start_m|, 1 m), "
-                "the speed down by k ulps and the contact wire tension down by k ulps")
+                "the speed down by k ulps and the contact wire tension (on a route: every section's) down by k ulps")
 
 
 def perturbed(scenario: Scenario, k: int) -> Scenario:
@@ -79,6 +79,17 @@ def perturbed(scenario: Scenario, k: int) -> Scenario:
     s = copy.deepcopy(scenario)
     s.x_start_m = float(scenario.x_start_m + k * np.spacing(max(abs(scenario.x_start_m), 1.0)))
     s.speed_kmh = float(scenario.speed_kmh - k * np.spacing(scenario.speed_kmh))
+    if scenario.route is not None:  # the route's sections carry their lines: each one's tension, in the route's text
+        from dataclasses import replace
+
+        route = scenario.route_obj()
+        sections = []
+        for sec in route.sections:
+            t = float(sec.line.contact_wire.tension)
+            sections.append(replace(sec, line=sec.line.with_overrides(
+                **{"contact_wire.tension": float(t - k * np.spacing(t))})))
+        s.route = replace(route, sections=tuple(sections)).to_toml()
+        return s
     tension = float(scenario.line_obj().contact_wire.tension)
     s.catenary_parameters = {**scenario.catenary_parameters,
                              "contact_wire.tension": float(tension - k * np.spacing(tension))}

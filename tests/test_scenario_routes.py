@@ -116,3 +116,19 @@ def test_the_reference_route_runs_with_the_fe_through_the_master_over_an_overlap
     assert np.all(z[over] <= z2[over]) and np.all(z2[over] < 1.0)  # two wires in the overlap, wire 1 the lower
     assert np.all(z2[~over] == MAX_WIRE_HEIGHT) and np.all(vz2[~over] == 0.0)  # one wire beyond it
     assert outcome.stats is not None and outcome.stats["pantograph1"]["mean_N"] > 0
+
+
+def test_a_spread_repeat_on_a_route_perturbs_every_sections_tension_in_its_last_bits():
+    import numpy as np
+
+    from orchestrator.run import perturbed
+
+    s = S.load("en50318-route")
+    p = perturbed(s, 2)
+    S.check(p)
+    route, base = p.route_obj(), s.route_obj()
+    for sec, ref in zip(route.sections, base.sections):
+        t = ref.line.contact_wire.tension
+        assert sec.line.contact_wire.tension == t - 2 * np.spacing(t)
+        assert (sec.position, sec.spans, sec.height_offset) == (ref.position, ref.spans, ref.height_offset)
+    assert p.catenary_parameters == {} and R.load(p.catenary_fmu_parameters()["route"]) == route
