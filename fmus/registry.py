@@ -156,7 +156,7 @@ class Model:
 
 # why a catenary refuses a route (Model.no_route)
 _PERIODIC = "it is periodic by construction: one modal basis of identical spans shifted span by span, so it cannot hold a route's sections, overlaps and varying spans"
-_WINDOW = "its window shifts over the identical spans of one line; a route's sections do not enter and leave it yet (use fe)"
+_WINDOW = "the C window is built for one line's identical spans; its sections do not enter and leave it yet (use fe-window or fe)"
 
 MODELS: tuple[Model, ...] = (
     Model("modal", "catenary_modal", "catenary",
@@ -165,8 +165,10 @@ MODELS: tuple[Model, ...] = (
           no_route=_PERIODIC),
     Model("fe", "catenary_fe", "catenary", PythonFmu("catenary_fe"),
           "FE of the whole tension section, or of a whole route (pythonfmu, numba)", routes=True),
-    Model("fe-window", "catenary_fe_window", "catenary", PythonFmu("catenary_fe_window", exclude=("native",)),
-          "FE moving window (pythonfmu, numba)", native="fe-window-native", no_route=_WINDOW),
+    # on a route it takes each section's FE static design from catenary_fe/route.py
+    Model("fe-window", "catenary_fe_window", "catenary",
+          PythonFmu("catenary_fe_window", exclude=("native",), uses=("catenary_fe",)),
+          "FE moving window, on a line or a route (pythonfmu, numba)", native="fe-window-native", routes=True),
     # the build fixes its preset, line and line/model parameters (--preset/--set of `catenary-hil build`)
     Model("native", "catenary_modal_native", "catenary", NativeFmu("fmus.catenary_modal.native.build"),
           "the modal window in C (Python-free)", periodic=True, preset=True, native="native",

@@ -20,7 +20,7 @@ from fmus.common.fe.parameters import FEParameters
 from fmus.catenary_fe_window.model import FEWindowCatenary
 from fmus.catenary_fe_window.parameters import WindowParameters
 from fmus.common.line import preset
-from fmus.common.ports import catenary_ports
+from fmus.common.ports import MAX_WIRE_HEIGHT, catenary_ports, catenary_route_ports
 
 from fmu_instance import Instance, fmu_fixtures, step_times_in_a_fresh_process
 
@@ -39,7 +39,8 @@ def test_model_description_adds_the_window_parameters_after_the_shared_ports(fmu
     names = [v.name for v in md.modelVariables]
     shared = [p.name for p in catenary_ports()]
     assert names[:len(shared)] == shared
-    assert names[len(shared):] == ["window_spans", "spans_ahead", "element_length", "n_spans", "newmark_gamma"]
+    assert names[len(shared):] == ["window_spans", "spans_ahead", "element_length", "n_spans", "newmark_gamma"] \
+        + [p.name for p in catenary_route_ports()]
 
 
 def test_default_experiment_runs_alone_and_shifts_along_c270(fmu):
@@ -179,3 +180,39 @@ def test_scenario_check_keeps_fe_window_runs_off_the_last_span():
     with pytest.raises(ScenarioError, match="before its last span"):
         check(sc)
     assert sc.catenary_fmu_name == "catenary_fe_window"
+
+
+# --- on a route (a window per section under the pantograph: route_model.py) ---------------------------
+
+def test_fmu_on_a_route_gives_the_route_windows_numbers_and_restores_its_state(unzipped):
+    from fmus.catenary_fe_window.route_model import FERouteWindowCatenary
+
+    a = Instance(unzipped)
+    try:
+        # from 520 m in section A into overlap AB: section B enters at 540 m
+        a.init(route="en50318-3sections", element_length=1.0, window_spans=5, spans_ahead=2, x_start=520.0, speed=V)
+        m = FERouteWindowCatenary("en50318-3sections", FEParameters(element_length=1.0),
+                                  WindowParameters(window_spans=5, spans_ahead=2), x_start=520.0, speed=V)
+        m.outputs()
+        for i in range(60):
+            o = m.outputs()
+            f2 = 30.0 if o["contact[1].z2"] < MAX_WIRE_HEIGHT else 0.0
+            a.setv("contact[1].force", 120.0)
+            a.setv("contact[1].force2", f2)
+            a.step(0.005)
+            m.advance(0.005, V, [120.0], [f2])
+            o = m.outputs()
+            for name in ("contact[1].z", "contact[1].vz", "contact[1].z2", "contact[1].vz2", "uplift_support"):
+                assert a.get(name) == pytest.approx(o[name], rel=1e-12, abs=1e-15), (i, name)
+        assert sorted(m.windows) == [0, 1] and a.get("contact[1].z2") < 1.0
+        state = a.fmu.getFMUstate()
+        t0 = a.t
+        a.step(0.005)
+        z2 = a.get("contact[1].z2")
+        a.fmu.setFMUstate(state)
+        a.t = t0
+        a.step(0.005)
+        assert a.get("contact[1].z2") == z2
+        a.fmu.freeFMUstate(state)
+    finally:
+        a.close()

@@ -24,9 +24,7 @@ from pythonfmu import DefaultExperiment
 
 from ..common.fe.slave import FESlave
 from ..common.fmi import PortSlave
-from ..common.fe.parameters import FEParameters
-from ..common.ports import LINE_OVERRIDES, Port, catenary_ports, catenary_route_ports, contact, static_force_ports
-from ..common.route import load as load_route
+from ..common.ports import Port, catenary_ports, catenary_route_ports, contact, static_force_ports
 from .model import FECatenary
 from .route_model import FERouteCatenary
 from .parameters import check_size, preset as fe_preset
@@ -70,21 +68,10 @@ class CatenaryFE(FESlave, PortSlave):
                           x_start=v["x_start"], speed=v["speed"])
 
     def build_route_model(self) -> FERouteCatenary:
-        """The FE over the route of the `route` parameter: every section its own line and mesh; the FE
-        settings (step, element_length, newmark_gamma) apply to every section."""
-        v = self.values
-        shown = v["route"] if len(v["route"]) <= 60 else v["route"][:60] + "..."
-        lined = [name for name, *_ in LINE_OVERRIDES if self.is_set(name)] + (["n_spans"] if self.is_set("n_spans") else [])
-        if lined:
-            raise ValueError(f"route = {shown!r} with {', '.join(lined)} set: a route's sections carry their own lines "
-                             "and spans (the route file); these parameters apply to `line` only")
-        try:
-            route = load_route(v["route"])
-        except ValueError as e:
-            raise ValueError(f"route = {shown!r}: {e}") from None
-        _, params = self.line_and_fe(route.sections[0].line, FEParameters())
-        return FERouteCatenary(route, params, n_contacts=v["n_contacts"], offsets=self.contact_offsets(),
-                               x_start=v["x_start"], speed=v["speed"])
+        """The FE over the route of the `route` parameter: every section its own line and mesh."""
+        route, params = self.route_and_fe()
+        return FERouteCatenary(route, params, n_contacts=self.values["n_contacts"], offsets=self.contact_offsets(),
+                               x_start=self.values["x_start"], speed=self.values["speed"])
 
     def setup(self) -> None:
         self.model = m = self.build_model()

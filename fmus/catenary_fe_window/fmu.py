@@ -24,8 +24,9 @@ from pythonfmu import DefaultExperiment
 
 from ..common.fe.slave import FESlave
 from ..common.fmi import PortSlave
-from ..common.ports import Port, catenary_ports
+from ..common.ports import Port, catenary_ports, catenary_route_ports
 from .model import FEWindowCatenary
+from .route_model import FERouteWindowCatenary
 from .parameters import WindowParameters, preset as window_preset
 
 WINDOW_PORTS = [
@@ -45,7 +46,7 @@ WINDOW_PORTS = [
 class CatenaryFEWindow(FESlave, PortSlave):
     """FE catenary on a window of whole spans moving with the train."""
 
-    PORTS = catenary_ports() + WINDOW_PORTS
+    PORTS = catenary_ports() + WINDOW_PORTS + catenary_route_ports()
     description = ("FE moving-window catenary: the FE reference model's discretisation (Facchinetti, Gasparetto, Bruni "
                    "2013, sec. 3.1: tensioned Euler-Bernoulli Hermite beams, bilinear droppers with clamp masses, steady "
                    "arms, messenger supports, static design, Newmark) on 3 to 7 whole spans around the pantograph, "
@@ -55,10 +56,15 @@ class CatenaryFEWindow(FESlave, PortSlave):
     model_identifier = "catenary_fe_window"
     KERNELS = ("_k", "_kw")  # the FE's stepping kernels and the window's shift kernels
 
-    model: FEWindowCatenary | None
+    model: FEWindowCatenary | FERouteWindowCatenary | None
 
-    def build_model(self) -> FEWindowCatenary:
+    def build_model(self) -> FEWindowCatenary | FERouteWindowCatenary:
         v = self.values
+        if v["route"]:  # a window per section under the pantograph (route_model.py)
+            route, fe = self.route_and_fe()
+            win = {k: v[k] for k in ("window_spans", "spans_ahead") if self.is_set(k)}
+            return FERouteWindowCatenary(route, fe, WindowParameters(**win), n_contacts=v["n_contacts"],
+                                         offsets=self.contact_offsets(), x_start=v["x_start"], speed=v["speed"])
         try:
             line, fe, window = window_preset(v["line"])
         except ValueError as e:
@@ -75,6 +81,11 @@ class CatenaryFEWindow(FESlave, PortSlave):
         self._outputs()
         self.warm_up()
         w = m.window
+        if isinstance(m, FERouteWindowCatenary):
+            self.log_info(f"catenary_fe_window: route {m.route.name}, {len(m.route.sections)} sections, a window of "
+                          f"{w.window_spans} spans ({w.spans_ahead} ahead) per section under the pantograph, step "
+                          f"{m.params.step:g} s")
+            return
         self.log_info(f"catenary_fe_window: line {m.line.name}, {m.line.n_spans}-span section, window of {w.window_spans} "
                       f"spans ({w.spans_ahead} ahead, {w.spans_behind} behind), {m.system.mesh.n_nodes - 1} elements per "
                       f"wire (<= {m.params.element_length:g} m), {m.system.n} dofs, {len(m.system.configs)} end "
@@ -83,6 +94,8 @@ class CatenaryFEWindow(FESlave, PortSlave):
     def check_model_state(self, state) -> None:
         super().check_model_state(state)  # the FE's checks: segments, counters, clock, bounds, outputs
         m = self.model
+        if isinstance(m, FERouteWindowCatenary):
+            return  # each section's window is placed by its own state (FEWindowCatenary.set_state)
         smax = m.system.max_start_span
         s0 = int(state["s0"])
         if not 0 <= s0 <= smax:

@@ -69,7 +69,8 @@ class FEWindowCatenary(ContactOutputs):
     """
 
     def __init__(self, line: Line | str = "c270", fe: FEParameters | None = None, window: WindowParameters | None = None,
-                 *, n_contacts: int = 1, offsets=None, x_start: float = -1.0, speed: float = 0.0):
+                 *, n_contacts: int = 1, offsets=None, x_start: float = -1.0, speed: float = 0.0,
+                 system: WindowSystem | None = None):
         if isinstance(line, str):
             line, fe_p, win_p = window_preset(line)
             fe = fe_p if fe is None else fe
@@ -98,7 +99,8 @@ class FEWindowCatenary(ContactOutputs):
 
         self._k = fe_kernels()
         self._kw = window_kernels()
-        self.system: WindowSystem = assemble_window(line, fe, window)
+        # an assembled window may be given (a route's section: its own static design, route_model.py)
+        self.system: WindowSystem = assemble_window(line, fe, window) if system is None else system
         sysw = self.system
         N = window.window_spans
         sep = float(offsets.max() - offsets.min())

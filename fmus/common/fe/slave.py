@@ -60,6 +60,24 @@ class FESlave:
             fe_over["newmark_gamma"], fe_over["newmark_beta"] = g, 0.25 * (g + 0.5) ** 2
         return line, replace(fe, **fe_over)
 
+    def route_and_fe(self):
+        """(route, FE parameters) of the `route` parameter (ports.catenary_route_ports): the route's sections
+        carry their lines, so line overrides and n_spans are refused; step, element_length and newmark_gamma
+        apply to every section."""
+        from ..route import load as load_route
+
+        v = self.values
+        shown = v["route"] if len(v["route"]) <= 60 else v["route"][:60] + "..."
+        lined = [name for name, *_ in LINE_OVERRIDES if self.is_set(name)] + (["n_spans"] if self.is_set("n_spans") else [])
+        if lined:
+            raise ValueError(f"route = {shown!r} with {', '.join(lined)} set: a route's sections carry their own lines "
+                             "and spans (the route file); these parameters apply to `line` only")
+        try:
+            route = load_route(v["route"])
+        except ValueError as e:
+            raise ValueError(f"route = {shown!r}: {e}") from None
+        return route, self.line_and_fe(route.sections[0].line, FEParameters())[1]
+
     def contact_offsets(self) -> list[float]:
         """The active contact points' offsets (none when n_contacts is out of range: the model refuses it)."""
         n = self.values["n_contacts"]

@@ -1,0 +1,242 @@
+"""The FE moving window over a route (fmus/common/route.py) as a plain Python object.
+
+Every tension section the pantograph is over has its own moving window (FEWindowCatenary on the
+section's spans, about the section's own FE static design: fmus/catenary_fe/route.py
+section_statics, its height offsets included). A section enters when a contact point first
+reaches its first support: its window is placed there with the section's first support as its
+pinned left end, at rest at the static design, which is exact (sections touch only through the
+pantograph: an untouched section is at rest in the full FE too). It leaves when every contact
+point is past its last support (the window then ends at that pinned support; the pantograph never
+comes back). Inside a section the window shifts span by span as on a line, an absorbing end behind.
+
+Contact is the full route FE's (fmus/catenary_fe/route_model.py): wire 1 the lower of the wires
+reaching a contact point, wire 2 the other (z2 = MAX_WIRE_HEIGHT where there is none), the forces
+on the wires of the step's start. A force on a wire whose contact point would leave that wire's
+section within the step is dropped for the step (the wire is out of running there, raised).
+
+A section's window needs the section to repeat the line's span (every span of its length, its
+dropper layout): the window's matrices are assembled once per line.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..catenary_fe.route import section_statics
+from ..common.fe.assembly import Statics
+from ..common.fe.contacts import checked_speed, read_forces
+from ..common.fe.parameters import FEParameters
+from ..common.ports import MAX_CONTACTS, MAX_WIRE_HEIGHT, contact
+from ..common.route import Route, load as load_route
+from .assembly import assemble_window
+from ..common.fe.kernels_loader import kernels as fe_kernels
+from .model import FEWindowCatenary, FEWindowError, window_kernels
+from .parameters import WindowParameters
+
+EDGE = 1e-9  # m
+
+
+def section_window_system(sec, fe: FEParameters, window: WindowParameters):
+    """The window system of a route section: the line's window matrices, the section's static design."""
+    line = sec.line
+    if any(abs(L - line.span_length) > 1e-9 for L in sec.spans):
+        raise FEWindowError(f"section {sec.name!r}: spans {sorted(set(sec.spans))} m differ from the span of its line "
+                            f"{line.name!r} ({line.span_length:g} m): the moving window repeats the line's span; use the "
+                            "full FE (fe)")
+    sysw = assemble_window(line.with_overrides(n_spans=sec.n_spans), fe, window)
+    st = section_statics(sec, fe)
+    if st.mesh.n_nodes != sysw.full_mesh.n_nodes or not np.allclose(st.mesh.x - sec.start, sysw.full_mesh.x, atol=1e-9):
+        raise FEWindowError(f"section {sec.name!r}: its mesh differs from the line's; the window cannot hold it")
+    law = sysw.dropper_law
+    e0 = law.elongation(st.dropper_tension)
+    sysw.statics = Statics(contact=st.contact, messenger=st.messenger, dropper_tension=st.dropper_tension,
+                           dropper_length=st.dropper_length, steady_arm_force=st.steady_arm_force,
+                           messenger_support_force=st.messenger_support_force)
+    sysw.dropper_e0 = e0
+    sysw.dropper_seg0 = law.segment(e0).astype(np.int64)
+    return sysw
+
+
+class FERouteWindowCatenary:
+    """The FE window over a whole route, one window per section under the pantograph (module docstring)."""
+
+    two_wires = True
+
+    def __init__(self, route: Route | str, fe: FEParameters | None = None, window: WindowParameters | None = None, *,
+                 n_contacts: int = 1, offsets=None, x_start: float = -1.0, speed: float = 0.0):
+        self.route = route = load_route(route)
+        self.params = fe = FEParameters() if fe is None else fe
+        self.window = window = WindowParameters() if window is None else window
+        self.n_contacts = int(n_contacts)
+        self.offsets = np.zeros(self.n_contacts) if offsets is None else np.asarray(offsets, dtype=float).ravel()
+        first = route.sections[0]
+        self.x_train = route.start + sum(first.spans[:2]) if x_start < 0 else float(x_start)
+        self.speed = float(speed)
+        self.x_min, self.x_max = route.start, route.end - route.sections[-1].spans[-1]
+        self._c = min(s.line.wave_speed() for s in route.sections)
+        self._systems = {}  # section index -> its window system (built when it first enters)
+        self.windows: dict[int, FEWindowCatenary] = {}
+        self.left: set[int] = set()
+        self._assign = None
+        self.time = 0.0
+        self.unconverged_steps = 0
+        self.entered = []  # (section index, x_train) at each entry
+        self._k, self._kw = fe_kernels(), window_kernels()  # shared by every window (FESlave.KERNELS)
+        self.forces = np.zeros(self.n_contacts)
+        self.forces2 = np.zeros(self.n_contacts)
+        # the FMU's range checks (fmus/common/fe/slave.py: _bounds), over every section's line
+        self.min_tension = min(min(s.line.contact_wire.tension, s.line.messenger.tension) for s in route.sections)
+        self.max_span = max(max(s.spans) for s in route.sections)
+        self.n_dropper_segments = 1 if fe.dropper_curve is None else len(fe.dropper_curve) - 1
+        self.min_element_length = min(min(s.spans) / math.ceil(min(s.spans) / fe.element_length - 1e-9)
+                                      for s in route.sections)
+        self._update_windows()
+
+    @property
+    def wave_speed(self) -> float:
+        return self._c
+
+    # the state of the windows in the route, in section order (the FMU's range checks)
+    def _cat(self, name: str) -> np.ndarray:
+        parts = [getattr(self.windows[j], name) for j in sorted(self.windows)]
+        return np.concatenate(parts) if parts else np.zeros(0)
+
+    u = property(lambda self: self._cat("u"))
+    v = property(lambda self: self._cat("v"))
+    acc = property(lambda self: self._cat("acc"))
+    seg = property(lambda self: self._cat("seg"))
+
+    @property
+    def n_slack(self) -> int:
+        return sum(w.n_slack for w in self.windows.values())
+
+    def get_state(self) -> dict:
+        """A flat dict of arrays and scalars (fmus/common/fmu_state.py): the route's, then each open
+        window's entries under `window<j>.`."""
+        out = {"u": self.u, "v": self.v, "acc": self.acc, "seg": self.seg, "x_train": self.x_train,
+               "time": self.time, "speed": self.speed, "forces": self.forces.copy(), "forces2": self.forces2.copy(),
+               "unconverged_steps": self.unconverged_steps, "left": np.array(sorted(self.left), dtype=np.int64),
+               "open": np.array(sorted(self.windows), dtype=np.int64),
+               "entered_section": np.array([j for j, _ in self.entered], dtype=np.int64),
+               "entered_x": np.array([x for _, x in self.entered], dtype=float)}
+        for j, w in self.windows.items():
+            out.update({f"window{j}.{k}": v for k, v in w.get_state().items()})
+        return out
+
+    def set_state(self, s: dict) -> None:
+        n = len(self.route.sections)
+        open_ = [int(j) for j in s["open"]]
+        if any(not 0 <= j < n for j in open_ + [int(j) for j in s["left"]]):
+            raise FEWindowError(f"the state's sections {open_} / {list(s['left'])} are not sections of route "
+                                f"{self.route.name!r} (0..{n - 1})")
+        self.windows = {}
+        for j in open_:
+            w = self._window(j)
+            w.set_state({k.split(".", 1)[1]: v for k, v in s.items() if k.startswith(f"window{j}.")})
+            w.x_max = math.inf
+        self.left = {int(j) for j in s["left"]}
+        self.entered = [(int(j), float(x)) for j, x in zip(s["entered_section"], s["entered_x"])]
+        self.x_train, self.time, self.speed = float(s["x_train"]), float(s["time"]), float(s["speed"])
+        self.forces[:], self.forces2[:] = s["forces"], s["forces2"]
+        self.unconverged_steps = int(s["unconverged_steps"])
+        self._assign = None
+
+    @property
+    def x_contacts(self) -> np.ndarray:
+        return self.x_train + self.offsets
+
+    def _holds(self, j: int, x: float) -> bool:
+        s = self.route.sections[j]
+        return s.start - EDGE <= x <= s.end + EDGE
+
+    def _window(self, j: int) -> FEWindowCatenary:
+        """Section j's window, entering it (placed at its first support, at rest) the first time."""
+        w = self.windows.get(j)
+        if w is None:
+            sec = self.route.sections[j]
+            sysw = self._systems.get(j)
+            if sysw is None:  # kept: a restored state re-enters it without assembling again
+                sysw = self._systems[j] = section_window_system(sec, self.params, self.window)
+            w = FEWindowCatenary(sysw.line, self.params, self.window, n_contacts=self.n_contacts, offsets=self.offsets,
+                                 x_start=max(self.x_train - sec.start, 0.0), speed=self.speed, system=sysw)
+            w.x_train = self.x_train - sec.start
+            w.x_max = math.inf  # a route runs through its sections' last spans (the overlaps) and beyond
+            self.windows[j] = w
+            self.entered.append((j, self.x_train))
+        return w
+
+    def _update_windows(self) -> None:
+        xc = self.x_contacts
+        for j in range(len(self.route.sections)):
+            if j in self.left:
+                continue
+            if any(self._holds(j, float(x)) for x in xc):
+                self._window(j)
+            elif j in self.windows and xc.min() > self.route.sections[j].end + EDGE:
+                del self.windows[j]  # every contact point is past it: it leaves
+                self.left.add(j)
+
+    def contact_wires(self):
+        self._update_windows()
+        xc = self.x_contacts
+        nk = xc.size
+        z, vz = np.zeros(nk), np.zeros(nk)
+        z2, vz2 = np.full(nk, MAX_WIRE_HEIGHT), np.zeros(nk)
+        assign = np.full((nk, 2), -1, dtype=np.int64)
+        states = {j: w.contact_state() for j, w in self.windows.items()}
+        for k in range(nk):
+            cand = sorted((float(states[j][1][k]), j, float(states[j][2][k])) for j in self.windows
+                          if self._holds(j, float(xc[k])))
+            z[k], assign[k, 0], vz[k] = cand[0]
+            if len(cand) > 1:
+                z2[k], assign[k, 1], vz2[k] = cand[1]
+        return xc, z, vz, z2, vz2, assign
+
+    def outputs(self) -> dict:
+        xc, z, vz, z2, vz2, assign = self.contact_wires()
+        self._assign = assign
+        out = {"x_train": float(self.x_train)}
+        for k in range(MAX_CONTACTS):
+            names = [contact(k + 1, f) for f in ("x", "z", "vz", "z2", "vz2")]
+            vals = (xc[k], z[k], vz[k], z2[k], vz2[k]) if k < self.n_contacts else (0.0, 0.0, 0.0, MAX_WIRE_HEIGHT, 0.0)
+            out.update({n: float(v) for n, v in zip(names, vals)})
+        j = int(assign[0, 0])
+        xs, up = self.windows[j].nearest_support(float(xc[0]) - self.route.sections[j].start)
+        out["x_support"], out["uplift_support"] = xs + self.route.sections[j].start, up
+        out["n_slack"] = sum(w.n_slack for w in self.windows.values())
+        return out
+
+    def advance(self, dt: float, speed: float, forces, forces2=None) -> None:
+        h = self.params.step
+        speed = checked_speed(speed, self._c, self.route.name, FEWindowError, "the window moves forward only")
+        f1, f2 = np.zeros(self.n_contacts), np.zeros(self.n_contacts)
+        read_forces(forces, f1, FEWindowError)
+        if forces2 is not None:
+            read_forces(forces2, f2, FEWindowError)
+        assign = self._assign if self._assign is not None else self.contact_wires()[5]
+        n_sub = int(round(dt / h))
+        x_end = self.x_contacts + n_sub * speed * h
+        per = {j: np.zeros(self.n_contacts) for j in self.windows}
+        for k in range(self.n_contacts):
+            for w, f in ((0, f1[k]), (1, f2[k])):
+                j = int(assign[k, w])
+                if j < 0:
+                    if f != 0.0:
+                        raise FEWindowError(f"{contact(k + 1, 'force2')} = {float(f)!r} N: only one contact wire reaches "
+                                            "this contact point; the force on a second wire must be 0")
+                    continue
+                if self._holds(j, float(x_end[k])):
+                    per[j][k] += f
+        for j, w in self.windows.items():
+            before = w.unconverged_steps
+            w.advance(dt, speed, per[j])
+            self.unconverged_steps += w.unconverged_steps - before
+        self.speed = speed
+        self.forces[:], self.forces2[:] = f1, f2
+        self.x_train += n_sub * speed * h
+        self.time += n_sub * h
+        self._assign = None
+        for j, w in self.windows.items():  # the windows' clocks follow the route's, no drift between them
+            w.x_train = self.x_train - self.route.sections[j].start

@@ -1,0 +1,64 @@
+"""The FE moving window over a route (fmus/catenary_fe_window/route_model.py) against the full FE of
+the route (fmus/catenary_fe/route_model.py): a window per section under the pantograph, sections
+entering at their first support and leaving past their last, the window shifting inside a section
+and stopping at its pinned end."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from fmus.catenary_fe.route_model import FERouteCatenary
+from fmus.catenary_fe_window.model import FEWindowError
+from fmus.catenary_fe_window.parameters import WindowParameters
+from fmus.catenary_fe_window.route_model import FERouteWindowCatenary
+from fmus.common import route as R
+from fmus.pantograph_lumped.model import LumpedPantograph
+from fmus.pantograph_lumped.parameters import preset as pantograph_preset
+from orchestrator.stats import force_stats
+
+V, H = 300 / 3.6, 0.5e-3
+X0, X1 = 500.0, 800.0  # section A's last spans, overlap AB, section B's first
+WINDOW = WindowParameters(window_spans=5, spans_ahead=2)  # shifts in B from 720 m; A's window ends at its anchor
+
+
+def coupled(cat):
+    """The EN 50318 pantograph as a head with one strip on each wire, pantograph-first at H."""
+    o = cat.outputs()
+    pan = LumpedPantograph(pantograph_preset("en50318", n_strips=2), [o["contact[1].z"], o["contact[1].z2"]], V)
+    xs, f = [], []
+    while cat.x_train < X1:
+        o = cat.outputs()
+        pan.advance(1, [o["contact[1].z"], o["contact[1].z2"]], [o["contact[1].vz"], o["contact[1].vz2"]], V)
+        cat.advance(H, V, [pan.force[0]], [pan.force[1]])
+        xs.append(cat.x_train)
+        f.append(float(pan.force.sum()))
+    return np.array(xs), np.array(f)
+
+
+def test_the_route_window_is_the_full_route_fe_within_the_goal_in_every_band():
+    xf, ff = coupled(FERouteCatenary("en50318-3sections", x_start=X0, speed=V))
+    win = FERouteWindowCatenary("en50318-3sections", window=WINDOW, x_start=X0, speed=V)
+    xw, fw = coupled(win)
+    np.testing.assert_array_equal(xf, xw)
+    # A entered at the start, B at its first support; A left past its last (720 m); B's window shifted
+    assert [j for j, _ in win.entered] == [0, 1] and win.entered[1][1] == pytest.approx(540.0, abs=V * H)
+    assert win.left == {0} and sorted(win.windows) == [1] and win.windows[1].shifts >= 1
+    # the goal: the window within 1 % of the full FE in the standard deviation and every band (0-2, 7-18,
+    # 0-20 Hz) over the overlap and the start of B
+    for a, b in ((540.0, 720.0), (720.0, 800.0)):
+        m = (xf >= a) & (xf <= b)
+        sf, sw = force_stats(ff, 1 / H, m), force_stats(fw, 1 / H, m)
+        for key in ("std_N", *(k for k in sf.__dataclass_fields__ if k.startswith("rms_"))):
+            assert getattr(sw, key) == pytest.approx(getattr(sf, key), rel=0.01), (a, b, key)
+
+
+def test_a_route_section_of_other_spans_than_its_lines_is_refused_naming_it():
+    t = {"name": "mixed", "line": "en50318", "section": [{"name": "A", "position": 0.0, "n_spans": 8},
+                                                          {"name": "B", "position": 420.0, "n_spans": 8,
+                                                           "span_length": [60.0] + [58.0] * 7}]}
+    route = R.from_table(t)
+    win = FERouteWindowCatenary(route, window=WINDOW, x_start=100.0, speed=V)
+    win.x_train = 430.0
+    with pytest.raises(FEWindowError, match=r"section 'B': spans \[58.0, 60.0\] m differ from the span of its line 'en50318' \(60 m\)"):
+        win.outputs()
