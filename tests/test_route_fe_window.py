@@ -62,3 +62,17 @@ def test_a_route_section_of_other_spans_than_its_lines_is_refused_naming_it():
     win.x_train = 430.0
     with pytest.raises(FEWindowError, match=r"section 'B': spans \[58.0, 60.0\] m differ from the span of its line 'en50318' \(60 m\)"):
         win.outputs()
+
+
+def test_a_run_into_the_last_span_of_the_route_is_refused():
+    with pytest.raises(FEWindowError, match=r"outside \[0, 1740\] m"):
+        FERouteWindowCatenary("en50318-3sections", window=WINDOW, x_start=1750.0)
+    w = FERouteWindowCatenary("en50318-3sections", window=WINDOW, x_start=1739.99, speed=V)
+    w.outputs()
+    with pytest.raises(FEWindowError, match=r"contact point 1 at x = 1740.03\d m at t = 0.0005 s is outside"):
+        w.advance(H, V, [100.0], [0.0])
+
+
+def test_two_pantographs_further_apart_than_a_window_holds_are_refused_before_any_section_enters():
+    with pytest.raises(FEWindowError, match=r"contact points 200.000 m apart do not fit one window of 7 spans"):
+        FERouteWindowCatenary("en50318-3sections", n_contacts=2, offsets=[0.0, -200.0], x_start=400.0, speed=V)

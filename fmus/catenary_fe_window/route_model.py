@@ -32,7 +32,7 @@ from ..common.ports import MAX_CONTACTS, MAX_WIRE_HEIGHT, contact
 from ..common.route import Route, load as load_route
 from .assembly import assemble_window
 from ..common.fe.kernels_loader import kernels as fe_kernels
-from .model import FEWindowCatenary, FEWindowError, window_kernels
+from .model import TRAILING_MARGIN_SPANS, FEWindowCatenary, FEWindowError, window_kernels
 from .parameters import WindowParameters
 
 EDGE = 1e-9  # m
@@ -69,13 +69,27 @@ class FERouteWindowCatenary:
         self.route = route = load_route(route)
         self.params = fe = FEParameters() if fe is None else fe
         self.window = window = WindowParameters() if window is None else window
+        if isinstance(n_contacts, bool) or int(n_contacts) != n_contacts or not 1 <= n_contacts <= MAX_CONTACTS:
+            raise FEWindowError(f"n_contacts = {n_contacts!r} must be a whole number in 1..{MAX_CONTACTS}")
         self.n_contacts = int(n_contacts)
         self.offsets = np.zeros(self.n_contacts) if offsets is None else np.asarray(offsets, dtype=float).ravel()
+        if self.offsets.size != self.n_contacts or not np.all(np.isfinite(self.offsets)):
+            raise FEWindowError(f"offsets = {self.offsets.tolist()} must be {self.n_contacts} finite numbers (m)")
+        if not math.isfinite(x_start):
+            raise FEWindowError(f"x_start = {x_start!r} m must be finite")
         first = route.sections[0]
         self.x_train = route.start + sum(first.spans[:2]) if x_start < 0 else float(x_start)
-        self.speed = float(speed)
         self.x_min, self.x_max = route.start, route.end - route.sections[-1].spans[-1]
         self._c = min(s.line.wave_speed() for s in route.sections)
+        self.speed = checked_speed(speed, self._c, route.name, FEWindowError, "the window moves forward only")
+        self._check_positions(self.x_contacts, "at the start")
+        sep = float(self.offsets.max() - self.offsets.min())
+        room = (window.spans_behind - TRAILING_MARGIN_SPANS) * min(min(s.spans) for s in route.sections)
+        if sep > max(room, 0.0):  # as FEWindowCatenary refuses it on a line, before any section enters
+            raise FEWindowError(f"contact points {sep:.3f} m apart do not fit one window of {window.window_spans} spans "
+                                f"with spans_ahead = {window.spans_ahead}: each trailing contact point keeps "
+                                f"{TRAILING_MARGIN_SPANS:g} spans of window behind itself, so the spread may be "
+                                f"{max(room, 0.0):.1f} m; give each pantograph its own catenary or use the full FE (fe)")
         self._systems = {}  # section index -> its window system (built when it first enters)
         self.windows: dict[int, FEWindowCatenary] = {}
         self.left: set[int] = set()
@@ -147,6 +161,13 @@ class FERouteWindowCatenary:
     def x_contacts(self) -> np.ndarray:
         return self.x_train + self.offsets
 
+    def _check_positions(self, xs, when: str) -> None:
+        for k, x in enumerate(np.atleast_1d(xs)):
+            if not (self.x_min - 1e-9 <= x <= self.x_max + 1e-9):
+                raise FEWindowError(f"contact point {k + 1} at x = {x:.3f} m {when} is outside [{self.x_min:g}, "
+                                    f"{self.x_max:g}] m: a run on route {self.route.name!r} stays between its first "
+                                    "support and the last span of its last section")
+
     def _holds(self, j: int, x: float) -> bool:
         s = self.route.sections[j]
         return s.start - EDGE <= x <= s.end + EDGE
@@ -216,8 +237,12 @@ class FERouteWindowCatenary:
         if forces2 is not None:
             read_forces(forces2, f2, FEWindowError)
         assign = self._assign if self._assign is not None else self.contact_wires()[5]
-        n_sub = int(round(dt / h))
+        n_sub = int(round(dt / h)) if math.isfinite(dt) else 0
+        if n_sub < 1 or abs(dt - n_sub * h) > 1e-6 * h:
+            raise FEWindowError(f"time step dt = {dt!r} s must be a positive integer multiple of step = {h} s")
         x_end = self.x_contacts + n_sub * speed * h
+        if x_end.max() > self.x_max + 1e-9:
+            self._check_positions(x_end, f"at t = {self.time + n_sub * h:.4f} s")
         per = {j: np.zeros(self.n_contacts) for j in self.windows}
         for k in range(self.n_contacts):
             for w, f in ((0, f1[k]), (1, f2[k])):
