@@ -9,6 +9,10 @@ values hold.
 Default experiment: a constant 120 N upward force at 300 km/h (the ports' start values) on the
 C270 line for 5 s, from two spans into the 20-span section.
 
+With the `route` parameter set (ports.catenary_route_ports) the model is the window over that
+route (route_model.FERouteWindowCatenary: a window per section under the pantograph, two wires per
+contact point in the overlaps); without it the second-wire outputs read no wire.
+
 Stepping, outputs, the unconverged-step warnings, the kernels' warm-up in initialisation (a
 throwaway copy of the model takes one step) and the checks of a restored state's dropper segments
 and counters are the FE library's (fmus/common/fe/slave.py: `FESlave`), shared with the full FE; this slave adds the checks
