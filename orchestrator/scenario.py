@@ -22,6 +22,11 @@ m/s inside the code; keys carry their unit where it is not SI):
     base = "en50318"
     span_length = 63.0
 
+    [catenary]                   # or a route, in place of the line: tension sections joined by overlaps
+    route = "en50318-3sections"  #  (fmus/common/route.py): a route preset (fmus/common/routes) or a route
+                                 #  file, relative to this file; only a catenary the registry says takes
+                                 #  routes (fe) runs one, the others refuse it with the reason
+
     [[pantograph]]               # one table per pantograph; pantograph 1 first
     model = "lumped"             # lumped (pythonfmu) | native (C, built for this preset and parameters)
     preset = "3mass-hs"
@@ -126,6 +131,7 @@ class Scenario:
     catenary_model: str = registry.DEFAULT_CATENARY
     line: str = "c270"  # preset name or line file as written ("[line]" for a table in the scenario)
     line_table: dict | None = None  # the scenario's own [line] table
+    route: str | None = None  # [catenary] route: a route preset name or file as written (None: the line)
     catenary_preset: str | None = None
     catenary_parameters: dict = field(default_factory=dict)
     catenary_fmu: str | None = None  # explicit FMU file; None = the built one for the model
@@ -209,29 +215,32 @@ class Scenario:
         """Folder that relative line files are read from: the scenario file's."""
         return Path(self.source).parent if self.source else None
 
+    def route_obj(self):
+        """The route the scenario names (fmus.common.route.Route), None when it runs a line."""
+        if self.route is None:
+            return None
+        from fmus.common.route import load as load_route
+
+        return load_route(self.route, self.base_dir)
+
+    def route_parameter(self) -> str:
+        """The catenary FMU's `route` parameter: the preset name for an unchanged preset, else the
+        route's TOML text with every section's line written out (Route.to_toml)."""
+        from fmus.common.route import load as load_route, presets as route_presets
+
+        route = self.route_obj()
+        if self.route in route_presets() and route == load_route(self.route):
+            return self.route
+        return route.to_toml()
+
     def base_line(self) -> Line:
-        """The line the scenario names or holds, before the overrides of [catenary.parameters]."""
+        """The line the scenario names or holds, before the overrides of [catenary.parameters]; for a
+        route, its first section's line (its span sets the default start and end)."""
+        if self.route is not None:
+            return self.route_obj().sections[0].line
         if self.line_table is not None:
             return line_from_table(self.line_table, f"{self.source or 'scenario'} [line]", self.base_dir)
         return load_line(self.line, self.base_dir)
-
-    def route_obj(self):
-        """The route the scenario runs on where it names one in place of a line (a route preset or a
-        route file: fmus/common/route.py), else None (a single tension section)."""
-        from fmus.common import route as route_mod
-
-        if self.line_table is not None or not isinstance(self.line, str):
-            return None
-        if self.line in route_mod.presets():
-            return route_mod.load(self.line)
-        path = Path(self.line)
-        if not path.is_absolute() and self.base_dir is not None:
-            path = self.base_dir / path
-        try:
-            is_route = path.is_file() and "route" in tomllib.loads(path.read_text(encoding="utf-8"))
-        except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
-            return None  # not a route file: the line's own reading names what is wrong
-        return route_mod.load(path) if is_route else None
 
     def line_obj(self) -> Line:
         """The line with the scenario's overrides of its scalars (fmus.common.line)."""
@@ -250,12 +259,17 @@ class Scenario:
     @property
     def line_label(self) -> str:
         """How to name the line in a message: its preset name or file, or the scenario's [line]."""
+        if self.route is not None:
+            return f"route {self.route}"
         return f"[line] of {self.source or 'the scenario'}" if self.line_table is not None else self.line
 
     def catenary_fmu_parameters(self) -> dict:
         """Parameters the scenario gives the catenary FMU (only these are set)."""
         params = {"line": self.line_parameter(), "n_contacts": len(self.contacts()), "x_start": float(self.x_start_m),
                   "step": float(self.step_s)}
+        if self.route is not None:
+            del params["line"]  # the route's sections carry their lines
+            params["route"] = self.route_parameter()
         if self.catenary_preset is not None and self.catenary_entry.preset:
             params["preset"] = self.catenary_preset
         for k, (_, _, off) in enumerate(self.contacts(), 1):
@@ -291,7 +305,9 @@ class Scenario:
     def to_dict(self) -> dict:
         """The scenario in its TOML layout (for run.json and the SSP export)."""
         d = {"name": self.name, "description": self.description,
-             "catenary": {"model": self.catenary_model, **({"line": self.line} if self.line_table is None else {}),
+             "catenary": {"model": self.catenary_model,
+                          **({"route": self.route} if self.route is not None else
+                             {"line": self.line} if self.line_table is None else {}),
                           **({"preset": self.catenary_preset} if self.catenary_preset is not None else {}),
                           **({"fmu": self.catenary_fmu} if self.catenary_fmu else {}),
                           **({"ports": _ports_table(self.catenary_ports)} if self.catenary_ports else {}),
@@ -339,7 +355,7 @@ def _ports_table(entries: dict) -> dict:
 
 _KEYS = {
     "": {"name", "description", "catenary", "line", "pantograph", "run", "analysis", "outputs", "rig"},
-    "catenary": {"model", "line", "preset", "parameters", "fmu", "ports"},
+    "catenary": {"model", "line", "route", "preset", "parameters", "fmu", "ports"},
     "pantograph": {"model", "preset", "n_strips", "strip_spacing_m", "position_m", "parameters", "fmu", "ports"},
     "run": {"speed_kmh", "x_start_m", "x_end_m", "duration_s", "step_s", "coupling", "start"},
     "analysis": {"x_from_m", "x_to_m", "filter_order", "window"},
@@ -462,12 +478,17 @@ def from_dict(d: dict, source: str = "") -> Scenario:
     if line_table is not None and "line" in cat:
         raise ScenarioError(f"{where}: both [catenary] line = {cat['line']!r} and a [line] table; give one (a [line] "
                             "table may start from a preset or file with base = ...)")
+    if "route" in cat and (line_table is not None or "line" in cat):
+        given = "a [line] table" if line_table is not None else f"[catenary] line = {cat['line']!r}"
+        raise ScenarioError(f"{where}: both [catenary] route = {cat['route']!r} and {given}; give one (a route's "
+                            "sections name their lines in the route file)")
     D = Scenario  # the defaults of a key the file does not give are the dataclass's
     line_spec = _get(cat, "line", "path", where, "catenary", D.line) if line_table is None else "[line]"
     name = _get(d, "name", "name", where, "", Path(source).stem if source else "scenario")
     s = Scenario(
         name=name, description=_get(d, "description", "str", where, "", D.description),
         catenary_model=_get(cat, "model", "str", where, "catenary", D.catenary_model), line=line_spec, line_table=line_table,
+        route=_get(cat, "route", "path", where, "catenary", None),
         catenary_preset=_get(cat, "preset", "str", where, "catenary", None),
         catenary_parameters=_parameters(cat, "parameters", where, "catenary"),
         catenary_fmu=_get(cat, "fmu", "path", where, "catenary", None), pantographs=pantographs,
@@ -588,8 +609,10 @@ def check(s: Scenario) -> list[str]:
         if p.model not in registry.words("pantograph"):
             raise ScenarioError(f"{where}: pantograph {i} model = {p.model!r} is not one of "
                                 f"{', '.join(registry.words('pantograph'))}")
+    route = _checked_route(s, where)
     try:
-        line = s.line_obj()
+        # a route's speed is checked against its slowest contact wire
+        line = s.line_obj() if route is None else min((sec.line for sec in route.sections), key=Line.wave_speed)
     except LineError as e:
         raise ScenarioError(f"{where}: {'[line]' if s.line_table is not None else '[catenary] line'}: {e}") from None
     _check_fmu_files(s, where)
@@ -599,9 +622,29 @@ def check(s: Scenario) -> list[str]:
     _check_run(s, line, where, notes)
     _check_pantographs(s, where)
     notes += _check_port_maps(s, where)
-    _check_on_line(s, line, where)
+    _check_on_line(s, line, where, route)
     _check_windows(s, where)
     return notes
+
+
+def _checked_route(s: Scenario, where: str):
+    """The scenario's route (None for a line), refused by a catenary that takes none, with the reason."""
+    if s.route is None:
+        return None
+    entry = s.catenary_entry
+    if not entry.routes:
+        raise ScenarioError(f"{where}: [catenary] route = {s.route!r}: the {s.catenary_model} catenary takes no route: "
+                            f"{entry.no_route or 'it models one line'}; the catenaries that take routes: "
+                            f"{', '.join(m.word for m in registry.models('catenary') if m.routes)}")
+    try:
+        route = s.route_obj()
+    except LineError as e:  # a RouteError is a LineError
+        raise ScenarioError(f"{where}: [catenary] route: {e}") from None
+    lined = sorted(set(s.catenary_parameters) & ({n for n, *_ in ports.LINE_OVERRIDES} | {"n_spans"}))
+    if lined:
+        raise ScenarioError(f"{where}: [catenary.parameters] {', '.join(lined)} with [catenary] route = {s.route!r}: a "
+                            "route's sections carry their own lines and spans; change them in the route file")
+    return route
 
 
 def _check_fmu_files(s: Scenario, where: str) -> None:
@@ -713,9 +756,11 @@ def _check_pantographs(s: Scenario, where: str) -> None:
         raise ScenarioError(f"{where}: [outputs] every = {s.record_every!r} must be a whole number >= 1")
 
 
-def _check_on_line(s: Scenario, line, where: str) -> None:
-    """Every contact point on the line for the whole run; the analysis section on the line and in every
-    pantograph's run."""
+def _check_on_line(s: Scenario, line, where: str, route=None) -> None:
+    """Every contact point on the line (or route) for the whole run; the analysis section and windows on
+    it and in every pantograph's run."""
+    if route is not None:
+        return _check_on_route(s, route, where)
     # every contact point must be on the line for the whole run
     offs = [off for *_, off in s.contacts()]
     first = s.x_start_m + min(offs)
@@ -732,19 +777,45 @@ def _check_on_line(s: Scenario, line, where: str) -> None:
                             f"({line.n_spans} spans of {line.span_length} m) must be left before its last span "
                             f"at {limit:.1f} m; shorten the run (x_end_m) or use a longer line (n_spans); the "
                             f"periodic modal catenaries ({', '.join(PERIODIC_CATENARIES)}) run past it")
-    a, b = s.analysis()
-    for key, v in (("x_from_m", a), ("x_to_m", b)):
-        if not 0.0 <= v <= (math.inf if periodic else line.length):
-            on = "from 0 m on" if periodic else f"0 - {line.length:g} m"
-            raise ScenarioError(f"{where}: [analysis] {key} = {v:g} m is not on line {line.name!r} ({on}, "
-                                f"{line.n_spans} spans of {line.span_length} m)")
-    if not a < b:
-        raise ScenarioError(f"{where}: [analysis] x_from_m = {a} must be below x_to_m = {b}")
-    for i, p in enumerate(s.pantographs, 1):
-        lo, hi = s.x_start_m + p.position_m, s.x_end + p.position_m
-        if a < lo - 1e-9 or b > hi + 1e-9:
-            raise ScenarioError(f"{where}: [analysis] section {a:.1f} - {b:.1f} m lies outside the run of pantograph "
-                                f"{i} ({lo:.1f} - {hi:.1f} m); move the section inside or change x_start_m/x_end_m")
+    _check_sections(s, where, 0.0, math.inf if periodic else line.length,
+                    f"line {line.name!r} ({'from 0 m on' if periodic else f'0 - {line.length:g} m'}, "
+                    f"{line.n_spans} spans of {line.span_length} m)")
+
+
+def _check_on_route(s: Scenario, route, where: str) -> None:
+    """Every contact point on the route from its start to its last span for the whole run (the FE
+    models the whole route, as a line's section); the analysis section and windows on the route."""
+    offs = [off for *_, off in s.contacts()]
+    lo, hi = route.start, route.end - route.sections[-1].spans[-1]
+    first, last = s.x_start_m + min(offs), s.x_end + max(offs)
+    label = f"route {route.name!r} ({route.start:g} - {route.end:g} m, {len(route.sections)} sections)"
+    if first < lo - 1e-9:
+        raise ScenarioError(f"{where}: a contact point starts at x = {first:.1f} m, before the first support of {label}; "
+                            f"raise [run] x_start_m by at least {lo - first:.1f} m")
+    if last > hi + 1e-9:
+        raise ScenarioError(f"{where}: a contact point reaches x = {last:.1f} m but {label} must be left before the last "
+                            f"span of its last section at {hi:.1f} m; shorten the run (x_end_m)")
+    _check_sections(s, where, route.start, route.end, label)
+
+
+def _check_sections(s: Scenario, where: str, lo: float, hi: float, label: str) -> None:
+    """The analysis section and every [[analysis.window]] on [lo, hi] (of `label`) and inside every
+    pantograph's run."""
+    parts = [("[analysis]", *s.analysis())] + [(f"[[analysis.window]] {n!r}", a, b)
+                                               for n, a, b in s.analysis_windows]
+    for key, a, b in parts:
+        for k, v in (("x_from_m", a), ("x_to_m", b)):
+            if not lo <= v <= hi:
+                raise ScenarioError(f"{where}: {key} {k} = {v:g} m is not on {label}")
+        if not a < b:
+            raise ScenarioError(f"{where}: {key} x_from_m = {a} must be below x_to_m = {b}")
+        for i, p in enumerate(s.pantographs, 1):
+            rlo, rhi = s.x_start_m + p.position_m, s.x_end + p.position_m
+            if a < rlo - 1e-9 or b > rhi + 1e-9:
+                what = "section" if key == "[analysis]" else "window"
+                raise ScenarioError(f"{where}: {key} {what} {a:.1f} - {b:.1f} m lies outside the run of pantograph "
+                                    f"{i} ({rlo:.1f} - {rhi:.1f} m); move the {what} inside or change "
+                                    "x_start_m/x_end_m")
 
 
 def check_out(out: str | Path, option: str = "--out") -> Path:
