@@ -553,17 +553,6 @@ def _windows(ana: dict, where: str) -> tuple:
     return tuple(out)
 
 
-def _check_windows(s: Scenario, where: str) -> None:
-    """Every analysis window inside the run of every pantograph (as the analysis section)."""
-    for name, a, b in s.analysis_windows:
-        for i, p in enumerate(s.pantographs, 1):
-            lo, hi = s.x_start_m + p.position_m, s.x_end + p.position_m
-            if a < lo - 1e-9 or b > hi + 1e-9:
-                raise ScenarioError(f"{where}: [[analysis.window]] {name!r} {a:.1f} - {b:.1f} m lies outside the run "
-                                    f"of pantograph {i} ({lo:.1f} - {hi:.1f} m); move the window inside or change "
-                                    f"x_start_m/x_end_m")
-
-
 def shipped() -> dict[str, Path]:
     """Shipped scenarios: name -> file."""
     folder = resources.files("orchestrator") / "scenarios"
@@ -623,7 +612,6 @@ def check(s: Scenario) -> list[str]:
     _check_pantographs(s, where)
     notes += _check_port_maps(s, where)
     _check_on_line(s, line, where, route)
-    _check_windows(s, where)
     return notes
 
 

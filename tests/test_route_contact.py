@@ -25,7 +25,7 @@ WIRE2 = {"contact[1].z2", "contact[1].vz2", "contact[1].force2"}
 
 def _route_scenario():
     sc = load_scenario("default")
-    sc.line = "en50318-3sections"  # a route preset where a line goes
+    sc.route = "en50318-3sections"  # [catenary] route
     return sc
 
 
@@ -218,7 +218,7 @@ x_to_m = 400.0
 
     sc = parse(tomllib.loads(text), "crafted.toml")
     assert sc.analysis_windows == (("far", 200.0, 400.0),)
-    with pytest.raises(ScenarioError, match=r"\[\[analysis.window\]\] 'far' 200.0 - 400.0 m lies outside the run"):
+    with pytest.raises(ScenarioError, match=r"\[\[analysis.window\]\] 'far' window 200.0 - 400.0 m lies outside the run"):
         check(sc)
     bad = tomllib.loads(text.replace('x_to_m = 400.0', 'x_to_m = 100.0'))
     with pytest.raises(ScenarioError, match=r"'far': x_from_m = 200 must be below x_to_m = 100"):
