@@ -41,13 +41,8 @@ HANDLERS = {
 }
 
 
-# Over 80 lines, but declarations only: one add_parser block per command, in the order of --help.
-def parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="catenary-hil", description=__doc__.splitlines()[0])
-    catenaries = registry.words("catenary")
-    fmus = "; ".join(f"{m.fmu}: {m.summary}" for m in registry.models())
-    sub = p.add_subparsers(dest="command", required=True)
-
+def _build_commands(sub, fmus: str) -> None:
+    """The FMUs: `build`."""
     b = sub.add_parser("build", help="build the FMUs")
     b.add_argument("--out", default="build/fmus", help="output folder (default build/fmus)")
     b.add_argument("--only", nargs="*", default=None,
@@ -65,6 +60,9 @@ def parser() -> argparse.ArgumentParser:
     b.add_argument("--line", default=None, metavar="FILE|PRESET",
                    help="line baked into the native FMU: a preset name or a line file (its values become constants)")
 
+
+def _run_commands(sub, catenaries: list[str]) -> None:
+    """One coupled system: `run`, `scenarios`, `export-ssp`, `compare`, `hil`, `rt-bench`."""
     r = sub.add_parser("run", help="run a coupled pantograph-catenary simulation")
     r.add_argument("scenario", nargs="?", default=None, help="scenario TOML file or shipped scenario name")
     r.add_argument("--catenary", choices=catenaries, default=None, help="catenary model")
@@ -79,22 +77,6 @@ def parser() -> argparse.ArgumentParser:
 
     sub.add_parser("scenarios", help="list the shipped scenarios")
 
-    s = sub.add_parser("stiffness", help="static stiffness of the contact wire along a span (paper Figure 4)")
-    s.add_argument("--catenary", choices=["modal", "fe"], default="modal", help="catenary model")
-    s.add_argument("--preset", default="3s-75-115", help="modal catenary preset")
-    s.add_argument("--line", default="c270", help="line preset or line file")
-    s.add_argument("--force", type=float, default=100.0, help="static contact force (N)")
-    s.add_argument("--points", type=int, default=115, help="points along the span")
-    s.add_argument("--out", default="out/stiffness", help="output folder")
-
-    v = sub.add_parser("validate", help="acceptance tests (EN 50318)")
-    v.add_argument("reference", choices=["en50318"], help="the acceptance test")
-    v.add_argument("--catenary", choices=catenaries, default="fe")
-    v.add_argument("--out", default="out/validate-en50318")
-    v.add_argument("--scheduler", default=None, metavar="ADDRESS", help="run the two speeds on this Dask cluster")
-    v.add_argument("--spread", type=int, default=None, metavar="N",
-                   help="run each speed N times perturbed at round-off level and give each value its spread")
-
     e = sub.add_parser("export-ssp", help="write a scenario's coupled system as an SSP file")
     e.add_argument("scenario", help="scenario TOML file or shipped scenario name")
     e.add_argument("--catenary", choices=catenaries, default=None)
@@ -104,6 +86,36 @@ def parser() -> argparse.ArgumentParser:
     c = sub.add_parser("compare", help="comparison plots of several result folders")
     c.add_argument("folders", nargs="+")
     c.add_argument("--out", default="out/compare")
+
+    hi = sub.add_parser("hil", help="ideal coupling against the virtual HIL rig, without and with compensation")
+    hi.add_argument("scenario", help="scenario TOML file or shipped scenario name")
+    hi.add_argument("--rig", default=None, help="TOML file with the rig's parameters ([rig] table or top-level keys)")
+    hi.add_argument("--out", default=None, help="output folder (default out/hil-<scenario>)")
+    hi.add_argument("--robustness", action="store_true",
+                    help="also run the rig with its actuator bandwidth halved and with its delays doubled")
+    hi.add_argument("--against", default=None, metavar="PRESET",
+                    help="also run pantograph PRESET (e.g. 3mass-hw) ideal and on the compensated rig")
+    hi.add_argument("--each", action="store_true", help="also run each compensation alone")
+    hi.add_argument("--identify", action="store_true",
+                    help="the rig identifies its actuators (multisine) before each test and compensates with that")
+    hi.add_argument("--open-loop", type=int, nargs="?", const=4, default=None, metavar="N",
+                    help="also the paper's open-loop HILS, iterated N times (default 4)")
+
+    rb = sub.add_parser("rt-bench", help="native catenary + C pantograph at 2 kHz with hard deadlines, measured")
+    rb.add_argument("--seconds", type=float, default=10.0, help="run length (s, default 10)")
+    rb.add_argument("--out", default="out/rt-bench", help="output folder (rt.json, rt_hist.png)")
+    rb.add_argument("--scenario", default=None, help="scenario (one pantograph; default: the shipped default)")
+
+
+def _line_commands(sub) -> None:
+    """The statics of a line: `stiffness`, `line`, `route`."""
+    s = sub.add_parser("stiffness", help="static stiffness of the contact wire along a span (paper Figure 4)")
+    s.add_argument("--catenary", choices=["modal", "fe"], default="modal", help="catenary model")
+    s.add_argument("--preset", default="3s-75-115", help="modal catenary preset")
+    s.add_argument("--line", default="c270", help="line preset or line file")
+    s.add_argument("--force", type=float, default=100.0, help="static contact force (N)")
+    s.add_argument("--points", type=int, default=115, help="points along the span")
+    s.add_argument("--out", default="out/stiffness", help="output folder")
 
     ln = sub.add_parser("line", help="static design, wave speeds, static stiffness and stability bound of a line")
     ln.add_argument("line", help="line preset name or line file")
@@ -121,6 +133,17 @@ def parser() -> argparse.ArgumentParser:
                     help="also the FE static stiffness of every contact wire along the route at this force (N)")
     ro.add_argument("--no-plots", action="store_true", help="do not draw the profile")
 
+
+def _study_commands(sub, catenaries: list[str]) -> None:
+    """Many runs: `validate`, `paper`, `sweep`."""
+    v = sub.add_parser("validate", help="acceptance tests (EN 50318)")
+    v.add_argument("reference", choices=["en50318"], help="the acceptance test")
+    v.add_argument("--catenary", choices=catenaries, default="fe")
+    v.add_argument("--out", default="out/validate-en50318")
+    v.add_argument("--scheduler", default=None, metavar="ADDRESS", help="run the two speeds on this Dask cluster")
+    v.add_argument("--spread", type=int, default=None, metavar="N",
+                   help="run each speed N times perturbed at round-off level and give each value its spread")
+
     pa = sub.add_parser("paper", help="reproduce the reference paper's numerical experiments (section 4)")
     pa.add_argument("--out", default="out/paper")
     pa.add_argument("--sweep", action="store_true", help="convergence study of the modal basis against FE")
@@ -137,24 +160,16 @@ def parser() -> argparse.ArgumentParser:
     sw.add_argument("--out", default=None, help="output folder (default out/<study>)")
     sw.add_argument("--jobs", type=int, default=None, help="workers of the local cluster (default: the cores there are)")
 
-    rb = sub.add_parser("rt-bench", help="native catenary + C pantograph at 2 kHz with hard deadlines, measured")
-    rb.add_argument("--seconds", type=float, default=10.0, help="run length (s, default 10)")
-    rb.add_argument("--out", default="out/rt-bench", help="output folder (rt.json, rt_hist.png)")
-    rb.add_argument("--scenario", default=None, help="scenario (one pantograph; default: the shipped default)")
 
-    hi = sub.add_parser("hil", help="ideal coupling against the virtual HIL rig, without and with compensation")
-    hi.add_argument("scenario", help="scenario TOML file or shipped scenario name")
-    hi.add_argument("--rig", default=None, help="TOML file with the rig's parameters ([rig] table or top-level keys)")
-    hi.add_argument("--out", default=None, help="output folder (default out/hil-<scenario>)")
-    hi.add_argument("--robustness", action="store_true",
-                    help="also run the rig with its actuator bandwidth halved and with its delays doubled")
-    hi.add_argument("--against", default=None, metavar="PRESET",
-                    help="also run pantograph PRESET (e.g. 3mass-hw) ideal and on the compensated rig")
-    hi.add_argument("--each", action="store_true", help="also run each compensation alone")
-    hi.add_argument("--identify", action="store_true",
-                    help="the rig identifies its actuators (multisine) before each test and compensates with that")
-    hi.add_argument("--open-loop", type=int, nargs="?", const=4, default=None, metavar="N",
-                    help="also the paper's open-loop HILS, iterated N times (default 4)")
+def parser() -> argparse.ArgumentParser:
+    """The command line: one group of subcommands per function, in the order of --help."""
+    p = argparse.ArgumentParser(prog="catenary-hil", description=__doc__.splitlines()[0])
+    catenaries = registry.words("catenary")
+    sub = p.add_subparsers(dest="command", required=True)
+    _build_commands(sub, "; ".join(f"{m.fmu}: {m.summary}" for m in registry.models()))
+    _run_commands(sub, catenaries)
+    _line_commands(sub)
+    _study_commands(sub, catenaries)
     return p
 
 

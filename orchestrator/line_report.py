@@ -96,7 +96,8 @@ def plot(line, r: dict, out: Path) -> list[Path]:
     s = np.linspace(0.0, line.span_length, 600)
     fig, ax = plt.subplots(figsize=(9, 4))
     xd = np.asarray(line.dropper_positions)
-    zc = line.static_height(s)
+    hangers = fe_static.profile_hangers(line)  # the droppers' installed heights, with installation errors
+    zc = line.static_height(s, hangers)
     ax.plot(s, 1e3 * zc, label="contact wire (static)")
     L, w, T = line.span_length, line.messenger.mass_per_length * 9.81, line.messenger.tension
     P = np.asarray(r["dropper_tension_N"]) + line.clamp_masses()[1] * 9.81
@@ -104,7 +105,7 @@ def plot(line, r: dict, out: Path) -> list[Path]:
     m = ra * s - 0.5 * w * s**2 - np.sum(P[None, :] * np.clip(s[:, None] - xd[None, :], 0, None), axis=1)
     ax.plot(s, 1e3 * (line.encumbrance - m / T), label="messenger")
     for x, zm in zip(xd, r["messenger_height_m"]):
-        ax.plot([x, x], [1e3 * float(line.static_height(x)), 1e3 * zm], color="0.5", lw=0.8)
+        ax.plot([x, x], [1e3 * float(line.static_height(x, hangers)), 1e3 * zm], color="0.5", lw=0.8)
     save(fig, ax, "height above the nominal contact wire (mm)", f"Static profile of line {line.name} (droppers grey)",
          "profile.png")
     fig, ax = plt.subplots(figsize=(9, 4))

@@ -8,6 +8,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from fmus.common.fe import static as fe_static
 from fmus.common.fe.assembly import assemble as fe_assemble
 from fmus.common.fe.parameters import FEParameters
 from fmus.catenary_modal.model import ModalCatenary, kernels
@@ -47,7 +48,7 @@ def test_std_zero_is_exactly_todays_line():
     line = _line()
     again = load(line.to_toml())
     assert again == line
-    np.testing.assert_array_equal(again.dropper_height_errors(), line.dropper_height_errors())
+    np.testing.assert_array_equal(fe_static.dropper_height_errors(again), fe_static.dropper_height_errors(line))
 
 
 def test_fe_contact_wire_moves_by_each_droppers_error():
@@ -74,11 +75,11 @@ def test_fe_contact_wire_moves_by_each_droppers_error():
     share = np.polyfit(-d, dzc, 1)[0]
     print(f"contact wire share of the lift: {share:.3f}")
     assert 0.35 < share < 0.5
-    np.testing.assert_allclose(line.dropper_height_errors(), dzc, atol=1e-4)  # default FE mesh vs 0.5 m
+    np.testing.assert_allclose(fe_static.dropper_height_errors(line), dzc, atol=1e-4)  # default FE mesh vs 0.5 m
     # the supports stay at nominal height; a dropper too long for its place is refused
     np.testing.assert_array_equal(err.statics.contact[err.mesh.support_nodes, 0], 0.0)
     with pytest.raises(LineError, match="slack at rest"):
-        _line(std=0.01, seed=18).dropper_height_errors()
+        fe_static.dropper_height_errors(_line(std=0.01, seed=18))
 
 
 def test_modal_profile_carries_the_same_heights():
@@ -99,10 +100,11 @@ def test_modal_profile_carries_the_same_heights():
     fe = fe_assemble(line, FEParameters())
     fe_z = dict(zip(np.round(x_abs, 9), fe.statics.contact[fe.mesh.dropper_nodes, 0]))
     np.testing.assert_allclose(z, [fe_z[round(v, 9)] for v in x], atol=1e-12)
-    np.testing.assert_allclose(z, line.static_height(x), atol=1e-12)
+    np.testing.assert_allclose(z, fe_static.static_height(line, x), atol=1e-12)
     assert np.abs(z - preset("en50318").static_height(x)).max() > 1e-3  # the errors are there
     # one section later the profile repeats
-    np.testing.assert_allclose(line.static_height(x + line.length), line.static_height(x), atol=1e-12)
+    np.testing.assert_allclose(fe_static.static_height(line, x + line.length), fe_static.static_height(line, x),
+                               atol=1e-12)
 
 
 @pytest.mark.parametrize("key, value, rule", [
@@ -160,7 +162,7 @@ def test_native_modal_build_carries_the_irregular_profile(tmp_path):
     z = np.array(z)
     assert np.max(np.abs(r["contact[1].z"] - z)) <= 1e-9 * np.max(np.abs(z))
     x = np.asarray(r["x_train"])
-    assert np.abs(line.static_height(x) - preset("en50318").static_height(x)).max() > 1e-3  # the errors are in the run
+    assert np.abs(fe_static.static_height(line, x) - preset("en50318").static_height(x)).max() > 1e-3  # errors in the run
 
 
 def test_a_whole_section_fe_window_on_the_irregular_line_is_the_full_fe():

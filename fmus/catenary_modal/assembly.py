@@ -54,6 +54,7 @@ from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
+from ..common.fe.static import profile_hangers
 from ..common.line import static_loads
 from .parameters import ModalParameters
 
@@ -259,7 +260,7 @@ def assemble(p: ModalParameters) -> StepData:
     pd_c, pd_m = shapes(nc, dropper_s, LT), shapes(nm, dropper_s, LT)
     t0 = np.tile(static_loads(line).dropper, p.n_spans)
     k_dropper = np.tile(line.dropper_k(), p.n_spans)
-    hanger_x, hanger_z = line.profile_hangers()
+    hanger_x, hanger_z = profile_hangers(line)
     clamp_c, clamp_m = (np.tile(m, p.n_spans) for m in line.clamp_masses())
     ns = support_s.size
     mr_c, ms_c = _mass_rows([u_c, pd_c], [np.full(ns, float(line.steady_arm_mass)), clamp_c], nc)

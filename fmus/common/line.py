@@ -55,15 +55,15 @@ hangs both wires by the droppers of the changed lengths (fmus.common.fe.assembly
 piecewise-linear dropper law from the design state), so the contact wire is not at its design
 height at the droppers: a dropper shorter by e lifts the contact wire and pulls the messenger down,
 together by about e (on EN 50318 the contact wire takes 43 % of it); a dropper slack at rest is
-refused. `Line.dropper_height_errors` are those contact-wire heights (from the FE design), and the
-static profile then runs over the whole section (`Line.profile_hangers`, repeating every section
+refused. Those contact-wire heights come from the FE design (fmus.common.fe.static.dropper_height_errors:
+the line itself holds data and imports no model), and the static profile then runs over the whole
+section (`Line.profile_hangers` given them, or fmus.common.fe.static.profile_hangers; repeating every section
 instead of every span), so the modal catenary outputs the same irregular profile as the FE and
 the FE window. Std 0 (the default) is today's line, bit for bit, and is not written by `to_toml`.
 """
 
 from __future__ import annotations
 
-import functools
 import json
 import math
 import tomllib
@@ -125,7 +125,7 @@ class Line:
     damping_alpha: float  # 1/s, Rayleigh mass-proportional structural damping of the wires
     damping_beta: float  # s, Rayleigh stiffness-proportional structural damping of the wires
     dropper_height_error_std: float = 0.0  # m, installation tolerance: std of each dropper's length error
-    dropper_height_error_seed: int = 0  # seed of the errors' draw (dropper_height_errors)
+    dropper_height_error_seed: int = 0  # seed of the errors' draw (dropper_length_errors)
     sources: dict = field(default_factory=dict, compare=False, hash=False)  # parameter -> source or assumption
 
     def __post_init__(self):
@@ -257,33 +257,31 @@ class Line:
         rng = np.random.Generator(np.random.PCG64(int(self.dropper_height_error_seed)))
         return rng.normal(0.0, float(self.dropper_height_error_std), n)
 
-    def dropper_height_errors(self) -> np.ndarray:
-        """Static contact-wire height (m, upward, from its design height) at every dropper of the
-        section when the droppers have their length errors: the FE static design
-        (fmus.common.fe.static.design) with each dropper's design length changed by its error.
-        About minus the length error (a dropper shorter by e lifts the wire by about e); the rest is
-        the wires' and droppers' elastic response to the changed dropper forces."""
-        if self.dropper_height_error_std == 0:
-            return np.zeros(self.n_spans * self.n_droppers)
-        return _installed_heights(self.to_toml()).copy()
-
-    def section_hangers(self) -> tuple[np.ndarray, np.ndarray]:
+    def section_hangers(self, dropper_heights) -> tuple[np.ndarray, np.ndarray]:
         """(positions, heights) of the hangers of the whole section from x = 0: steady arms at every
-        support, the droppers at design height plus their installation errors (dropper_height_errors)."""
+        support, the droppers at design height plus `dropper_heights` (m, every dropper of the section
+        in dropper_x order: fmus.common.fe.static.dropper_height_errors)."""
         L, n, nd = self.span_length, self.n_spans, self.n_droppers
         hx, hz = self.hangers()
         x = (np.arange(n)[:, None] * L + hx[None, :-1]).ravel()
         z = np.tile(hz[:-1], n)
         drop = np.ones(x.size, dtype=bool)
         drop[::nd + 1] = False
-        z[drop] += self.dropper_height_errors()
+        z[drop] += np.asarray(dropper_heights, dtype=float)
         return np.append(x, n * L), np.append(z, 0.0)
 
-    def profile_hangers(self) -> tuple[np.ndarray, np.ndarray]:
+    def profile_hangers(self, dropper_heights=None) -> tuple[np.ndarray, np.ndarray]:
         """The hangers that carry the static profile (`static_height`): one span (`hangers`, the
         profile repeats every span) without installation errors, the whole section
-        (`section_hangers`, repeating every section) with them."""
-        return self.hangers() if self.dropper_height_error_std == 0 else self.section_hangers()
+        (`section_hangers`, repeating every section) with them, whose dropper heights the caller
+        gives (fmus.common.fe.static.profile_hangers does)."""
+        if self.dropper_height_error_std == 0:
+            return self.hangers()
+        if dropper_heights is None:
+            raise LineError(f"line {self.name!r}: dropper_height_error_std = {self.dropper_height_error_std:g} m: its "
+                            f"static profile needs the dropper heights of the FE static design; take "
+                            f"fmus.common.fe.static.profile_hangers(line)")
+        return self.section_hangers(dropper_heights)
 
     def design_height(self, s: np.ndarray | float) -> np.ndarray:
         """Design contact-wire height (m, relative to nominal) at distance s from a span's first support:
@@ -305,30 +303,31 @@ class Line:
         """w / T of the contact wire (1/m): the curvature of its static sag between hangers."""
         return float(self.contact_wire.mass_per_length * GRAVITY / self.contact_wire.tension)
 
-    def _bay(self, s):
-        hx, hz = self.profile_hangers()
+    def _bay(self, s, hangers=None):
+        hx, hz = self.profile_hangers() if hangers is None else hangers
         s = np.mod(np.asarray(s, dtype=float), hx[-1])
         # bay [a, b) holding s; at a hanger the bay ahead of it (the contact point moves forward)
         j = np.clip(np.searchsorted(hx, s, side="right") - 1, 0, hx.size - 2)
         return s, hx[j], hx[j + 1], hz[j], hz[j + 1]
 
-    def static_height(self, s: np.ndarray | float) -> np.ndarray:
+    def static_height(self, s: np.ndarray | float, hangers=None) -> np.ndarray:
         """Static contact-wire height (m, relative to nominal) at distance s from a span's first
         support (s is taken modulo the span; with installation errors s is the line position, taken
-        modulo the section, and the droppers carry dropper_height_errors): design height at the hangers, straight between them,
+        modulo the section, and `hangers` = fmus.common.fe.static.profile_hangers(line) carry the droppers'
+        heights): design height at the hangers, straight between them,
         plus the bay sag -w (s - a)(b - s) / (2 T) of the wire's weight between hangers a, b.
 
         The sag does not change `static_loads`: a symmetric parabola over a bay of length l adds
         the slopes -w l / (2 T) and +w l / (2 T) at its ends, so at each hanger the tension's extra
         kink is exactly the half weights w (l_left + l_right) / 2 that `static_loads` already lumps
         there (tests/test_modal_static_profile.py checks the balance numerically)."""
-        s, a, b, za, zb = self._bay(s)
+        s, a, b, za, zb = self._bay(s, hangers)
         chord = za + (zb - za) * (s - a) / (b - a)
         return chord - 0.5 * self.bay_curvature * (s - a) * (b - s)
 
-    def static_slope(self, s: np.ndarray | float) -> np.ndarray:
+    def static_slope(self, s: np.ndarray | float, hangers=None) -> np.ndarray:
         """d static_height / ds (1); at a hanger, where the slope jumps, that of the bay ahead."""
-        s, a, b, za, zb = self._bay(s)
+        s, a, b, za, zb = self._bay(s, hangers)
         return (zb - za) / (b - a) - 0.5 * self.bay_curvature * ((b - s) - (s - a))
 
     def wave_speed(self) -> float:
@@ -421,15 +420,6 @@ class Line:
             out += ["", f"[line.{key}]"] + [f"{json.dumps(k) if not k.isidentifier() else k} = {_toml_value(v)}"
                                             for k, v in value.items()]
         return "\n".join(out) + "\n"
-
-
-@functools.lru_cache(maxsize=16)
-def _installed_heights(text: str) -> np.ndarray:
-    from .fe.static import design
-
-    line = load(text)
-    d = design(line)
-    return d.contact_height - line.design_height(d.dropper_x)
 
 
 def _toml_value(v) -> str:

@@ -8,10 +8,14 @@ is the nonlinear static response of an assembled system to upward point forces o
 wire, the droppers slackening (the kernels' dropper_correction on the static operators K^-1 B);
 `stiffness(line, x, force)` is that response to an upward force at each position x in turn.
 `wire_field` interpolates a wire's height or displacement with the Hermite shape functions.
+`dropper_height_errors(line)` are the contact-wire heights at the droppers of a line with
+installation errors, and `profile_hangers(line)` the hangers of its static profile with them (the
+line holds data only: whoever needs its installed profile takes it from here).
 """
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -65,6 +69,42 @@ def design(line, params: FEParameters | None = None) -> Design:
                   support_x=line.support_positions(), steady_arm_force=st.steady_arm_force,
                   messenger_support_force=st.messenger_support_force,
                   contact_height=st.contact[sysm.mesh.dropper_nodes, 0].copy())
+
+
+@functools.lru_cache(maxsize=16)
+def _installed_heights(text: str) -> np.ndarray:
+    line = load(text)
+    d = design(line)
+    return d.contact_height - line.design_height(d.dropper_x)
+
+
+def dropper_height_errors(line: Line) -> np.ndarray:
+    """Static contact-wire height (m, upward, from its design height) at every dropper of the
+    section when the droppers have their length errors (Line.dropper_length_errors): the static
+    design with each dropper's design length changed by its error. About minus the length error (a
+    dropper shorter by e lifts the wire by about e); the rest is the wires' and droppers' elastic
+    response to the changed dropper forces."""
+    if line.dropper_height_error_std == 0:
+        return np.zeros(line.n_spans * line.n_droppers)
+    return _installed_heights(line.to_toml()).copy()
+
+
+def profile_hangers(line: Line) -> tuple[np.ndarray, np.ndarray]:
+    """The hangers of the line's static profile (Line.profile_hangers), the droppers at the heights
+    of the static design when they have installation errors."""
+    if line.dropper_height_error_std == 0:
+        return line.hangers()
+    return line.section_hangers(dropper_height_errors(line))
+
+
+def static_height(line: Line, s) -> np.ndarray:
+    """Line.static_height over the profile of `profile_hangers` (installation errors included)."""
+    return line.static_height(s, profile_hangers(line))
+
+
+def static_slope(line: Line, s) -> np.ndarray:
+    """Line.static_slope over the profile of `profile_hangers`."""
+    return line.static_slope(s, profile_hangers(line))
 
 
 def middle_span(line: Line) -> float:
