@@ -81,6 +81,8 @@ def plot(line, r: dict, out: Path) -> list[Path]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from fmus.common.fe import static as fe_static
+
     files = []
 
     def save(fig, ax, ylabel: str, title: str, name: str) -> None:
