@@ -65,37 +65,16 @@ def bench_model(line, h, steps, repeats):
 
 
 def bench_fmu(steps, repeats):
-    from fmpy import extract, read_model_description
-    from fmpy.fmi2 import FMU2Slave
-
     from fmus.build import ensure
+    from orchestrator import steptime
+
     path = ensure(["catenary_fe"])["catenary_fe"]
-    unzip = extract(str(path))
-    md = read_model_description(unzip)
-    vr = {v.name: v.valueReference for v in md.modelVariables}
     best = (np.inf, np.inf)
-    for _ in range(repeats):
-        fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzip, modelIdentifier=md.coSimulation.modelIdentifier,
-                        instanceName="bench")
-        fmu.instantiate()
-        fmu.setupExperiment(startTime=0.0)
-        fmu.setString([vr["line"]], ["en50318"])
-        fmu.setReal([vr["x_start"]], [60.0])
-        fmu.enterInitializationMode()
-        fmu.exitInitializationMode()
-        t_sim = 0.0
-        fmu.doStep(currentCommunicationPoint=t_sim, communicationStepSize=STEP)
-        t_sim += STEP
-        w, c = time.perf_counter(), time.process_time()
-        for _ in range(steps):
-            fmu.setReal([vr["contact[1].force"]], [120.0])
-            fmu.doStep(currentCommunicationPoint=t_sim, communicationStepSize=STEP)
-            fmu.getReal([vr["contact[1].z"], vr["contact[1].vz"]])
-            t_sim += STEP
-        w, c = (time.perf_counter() - w) / steps, (time.process_time() - c) / steps
+    for _ in range(repeats):  # a fresh instance each time
+        with steptime.open_fmu(path, {"line": "en50318", "x_start": 60.0}, name="bench", step=STEP) as fmu:
+            fmu.advance()
+            w, c = fmu.block(steps, {"contact[1].force": 120.0}, ["contact[1].z", "contact[1].vz"])
         best = (min(best[0], w), min(best[1], c))
-        fmu.terminate()
-        fmu.freeInstance()
     return best
 
 

@@ -124,34 +124,15 @@ def fmu_cost(name: str, steps: int, speed: float = 300 / 3.6) -> dict:
     """Wall time of each doStep (0.5 ms) of FMU `name` through fmpy on C270 at `speed` from two spans in, with
     set force / get z, vz around it as the master does: median, p99, max, and the largest on a step where the
     leading contact point crossed a support (where fe-window shifts)."""
-    from fmpy import extract, read_model_description
-    from fmpy.fmi2 import FMU2Slave
-
     from fmus.build import ensure
+    from orchestrator import steptime
+
     path = ensure([name])[name]
-    unzip = extract(str(path))
-    md = read_model_description(unzip)
-    vr = {v.name: v.valueReference for v in md.modelVariables}
-    fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzip, modelIdentifier=md.coSimulation.modelIdentifier,
-                    instanceName="bench")
-    fmu.instantiate()
-    fmu.setupExperiment(startTime=0.0)
-    fmu.enterInitializationMode()
-    fmu.exitInitializationMode()
-    t_sim, x0, L = 0.0, 2 * 57.0, 57.0
-    dt = np.empty(steps)
-    shift = np.zeros(steps, dtype=bool)
-    pc = time.perf_counter
-    for i in range(steps):
-        t = pc()
-        fmu.setReal([vr["contact[1].force"]], [120.0])
-        fmu.doStep(currentCommunicationPoint=t_sim, communicationStepSize=STEP)
-        fmu.getReal([vr["contact[1].z"], vr["contact[1].vz"]])
-        dt[i] = pc() - t
-        shift[i] = math.floor((x0 + speed * (t_sim + STEP)) / L) != math.floor((x0 + speed * t_sim) / L)
-        t_sim += STEP
-    fmu.terminate()
-    fmu.freeInstance()
+    with steptime.open_fmu(path, name="bench", step=STEP) as fmu:
+        dt = fmu.times(steps, {"contact[1].force": 120.0}, ["contact[1].z", "contact[1].vz"])
+    x0, L = 2 * 57.0, 57.0
+    t_sim = np.arange(steps) * STEP
+    shift = np.floor((x0 + speed * (t_sim + STEP)) / L) != np.floor((x0 + speed * t_sim) / L)
     ms = dt * 1e3
     return {"median_ms": float(np.median(ms)), "p99_ms": float(np.percentile(ms, 99)), "max_ms": float(ms.max()),
             "shift_max_ms": float(ms[shift].max()) if shift.any() else float("nan"), "shift_steps": int(shift.sum())}

@@ -70,34 +70,11 @@ def stock_copy(fmu: Path, dest: Path) -> Path:
 
 
 def timed(path: Path, steps: int, inputs: list[str], outputs: list[str], set_get: bool) -> float:
-    from fmpy import extract, read_model_description
-    from fmpy.fmi2 import FMU2Slave
+    from orchestrator import steptime
 
-    md = read_model_description(str(path))
-    vr = {v.name: v.valueReference for v in md.modelVariables}
-    fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(path)),
-                    modelIdentifier=md.coSimulation.modelIdentifier, instanceName="bench")
-    fmu.instantiate()
-    fmu.setupExperiment(startTime=0.0)
-    fmu.enterInitializationMode()
-    fmu.exitInitializationMode()
-    vin, vout = [vr[n] for n in inputs], [vr[n] for n in outputs]
-    vals = [0.0] * len(vin)
-    h, t = 0.5e-3, 0.0
-    best = float("inf")
-    for _ in range(3):
-        t0 = time.perf_counter()
-        for _ in range(steps):
-            if set_get:
-                fmu.setReal(vin, vals)
-            fmu.doStep(t, h)
-            if set_get:
-                fmu.getReal(vout)
-            t += h
-        best = min(best, (time.perf_counter() - t0) / steps)
-    fmu.terminate()
-    fmu.freeInstance()
-    return best
+    with steptime.open_fmu(path, name="bench", step=BUDGET) as fmu:
+        io = ({n: 0.0 for n in inputs}, outputs) if set_get else (None, None)
+        return min(fmu.block(steps, *io)[0] for _ in range(3))
 
 
 def main(argv=None) -> int:

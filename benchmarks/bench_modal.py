@@ -79,39 +79,15 @@ def call_step_times(m: ModalCatenary, n: int) -> np.ndarray:
 
 
 def fmu_dostep_times(presets, n: int) -> dict[str, float]:
-    from fmpy import extract, read_model_description
-    from fmpy.fmi2 import FMU2Slave
-
     from fmus.build import ensure
+    from orchestrator import steptime
 
     path = ensure(["catenary_modal"], "build/fmus")["catenary_modal"]
-    unzip = extract(str(path))
-    md = read_model_description(unzip)
-    vr = {v.name: v.valueReference for v in md.modelVariables}
     out = {}
     for name in presets:
-        fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzip, modelIdentifier=md.coSimulation.modelIdentifier,
-                        instanceName=name)
-        fmu.instantiate()
-        fmu.setupExperiment(startTime=0.0)
-        fmu.enterInitializationMode()
-        fmu.setString([vr["preset"]], [name])
-        fmu.exitInitializationMode()
-        t, h = 0.0, BUDGET
-        for _ in range(20):
-            fmu.doStep(t, h)
-            t += h
-        times = np.empty(n)
-        for i in range(n):
-            t0 = time.perf_counter()
-            fmu.setReal([vr["contact[1].force"]], [120.0])
-            fmu.doStep(t, h)
-            fmu.getReal([vr["contact[1].z"]])
-            times[i] = time.perf_counter() - t0
-            t += h
-        fmu.terminate()
-        fmu.freeInstance()
-        out[name] = times
+        with steptime.open_fmu(path, {"preset": name}, name=name, step=BUDGET) as fmu:
+            fmu.advance(20)
+            out[name] = fmu.times(n, {"contact[1].force": 120.0}, ["contact[1].z"])
     return out
 
 

@@ -24,7 +24,6 @@ import math
 import re
 import subprocess
 import tempfile
-import time
 import zipfile
 from pathlib import Path
 
@@ -80,25 +79,11 @@ def importer_times(exe: Path, unz: Path, h: float, n: int = N_STEPS, repeats: in
 
 def fmpy_times(fmu: Path, h: float, n: int = N_STEPS) -> float:
     """Mean time of FMU2Slave.doStep (one step per call) through fmpy."""
-    from fmpy import extract, read_model_description
-    from fmpy.fmi2 import FMU2Slave
+    from orchestrator import steptime
 
-    d = extract(str(fmu))
-    md = read_model_description(d)
-    s = FMU2Slave(guid=md.guid, unzipDirectory=d, modelIdentifier=md.coSimulation.modelIdentifier, instanceName="b")
-    s.instantiate()
-    s.setupExperiment(startTime=0.0)
-    s.enterInitializationMode()
-    s.exitInitializationMode()
-    for k in range(10):
-        s.doStep(k * h, h)
-    t0 = time.perf_counter()
-    for k in range(10, 10 + n):
-        s.doStep(k * h, h)
-    dt = (time.perf_counter() - t0) / n
-    s.terminate()
-    s.freeInstance()
-    return dt
+    with steptime.open_fmu(fmu, name="b", step=h) as s:
+        s.advance(10)
+        return s.block(n)[0]
 
 
 def pythonfmu_times(preset: str, work: Path, n: int = 1000) -> float | None:
@@ -110,28 +95,11 @@ def pythonfmu_times(preset: str, work: Path, n: int = 1000) -> float | None:
     except Exception as e:  # the pythonfmu FMU is the modal helper's; report, do not fail
         print(f"  (pythonfmu catenary_modal.fmu unavailable: {e})")
         return None
-    from fmpy import extract, read_model_description
-    from fmpy.fmi2 import FMU2Slave
+    from orchestrator import steptime
 
-    d = extract(str(fmu))
-    md = read_model_description(d)
-    vr = {v.name: v.valueReference for v in md.modelVariables}
-    s = FMU2Slave(guid=md.guid, unzipDirectory=d, modelIdentifier=md.coSimulation.modelIdentifier, instanceName="p")
-    s.instantiate()
-    s.setupExperiment(startTime=0.0)
-    s.setString([vr["preset"]], [preset])
-    s.enterInitializationMode()
-    s.exitInitializationMode()
-    h = BUDGET
-    for k in range(10):
-        s.doStep(k * h, h)
-    t0 = time.perf_counter()
-    for k in range(10, 10 + n):
-        s.doStep(k * h, h)
-    dt = (time.perf_counter() - t0) / n
-    s.terminate()
-    s.freeInstance()
-    return dt
+    with steptime.open_fmu(fmu, {"preset": preset}, name="p", step=BUDGET) as s:
+        s.advance(10)
+        return s.block(n)[0]
 
 
 def frac(t: float | None) -> str:

@@ -52,7 +52,7 @@ from pathlib import Path
 import numpy as np
 
 from . import stats
-from .hil_coupling import (RIG_FMU, HilError, Record, catenary_alone, check_rig, check_sample_rate, couple,
+from .hil_coupling import (HilError, Record, catenary_alone, check_rig, check_sample_rate, couple,
                            pantograph_on_rig)
 from .scenario import Scenario, ScenarioError, check, check_out, load
 
@@ -332,11 +332,9 @@ def rig_table(sc: Scenario, rig_file: str | None) -> dict:
 
 
 def ensure_fmus(sc: Scenario) -> dict[str, Path]:
-    from .run import ensure_fmus as ensure_run, fmu_dir
-    from fmus import build
-    paths = ensure_run(sc)
-    paths.update({k: Path(p) for k, p in build.ensure([RIG_FMU], fmu_dir()).items()})
-    return paths
+    """The scenario's FMU files and the rig's (orchestrator.jobs.fmus_for)."""
+    from .jobs import fmus_for
+    return {k: Path(p) for k, p in fmus_for([sc], rig=True)[0].items()}
 
 
 def plot(result: dict, path: Path, title: str) -> Path:

@@ -35,7 +35,6 @@ from __future__ import annotations
 import json
 import sys
 import time
-import warnings
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -142,12 +141,6 @@ def scenario(study: Study, label: str, model: str, preset: str | None, parameter
         analysis_from_m=g["x_from_m"], analysis_to_m=g["x_to_m"], plots=False)
 
 
-def fmu_names(models) -> list[str]:
-    from fmus import registry
-    return (sorted({registry.fmu_name("catenary", m) for m in models})
-            + [registry.fmu_name("pantograph", registry.DEFAULT_PANTOGRAPH)])
-
-
 # --- jobs (top-level functions: they run in worker processes, orchestrator.executor) ------------
 
 def stiffness_job(study: Study, label: str, model: str, preset: str | None, force: float,
@@ -172,47 +165,6 @@ def stiffness_job(study: Study, label: str, model: str, preset: str | None, forc
     return {"kind": "stiffness", "label": label, "force_N": float(force), "s_m": s.tolist(),
             "stiffness_N_per_m": np.asarray(k, dtype=float).tolist(), "n_slack": list(map(int, n_slack)),
             "slack_s_m": slack_x, "wall_s": time.perf_counter() - t0}
-
-
-SIGNALS = ("x_m", "z_m", "force_N")  # read back from the run folder, not carried in the job's record
-
-
-def run_job(study: Study, label: str, model: str, preset: str | None, fmus: dict, folder: str,
-            parameters: dict | None = None, loop: str = "fast", perturb: int = 0) -> dict:
-    """One coupled run into `folder`, recording the statistics' columns (or `loop` = "master": every
-    port); returns its statistics and timings (the signals stay in the folder: `collect_run`).
-    `perturb` = k > 0: repeat k of the run perturbed at round-off level (orchestrator.run.perturbed).
-    Raises RuntimeError when the run did not complete."""
-    from .run import perturbed, run_scenario
-
-    sc = perturbed(scenario(study, label, model, preset, parameters), perturb)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # e.g. the FE FMU does not declare `preset`: expected, said in run.json
-        run_scenario(sc, folder, plots=False, progress=False, overwrite=True, loop=loop,
-                     fmus={k: Path(v) for k, v in fmus.items()})
-    return _summary(study, label, folder)
-
-
-def _summary(study: Study, label: str, folder) -> dict:
-    r = collect_run(study, label, folder)
-    if r["status"] != "completed":
-        raise RuntimeError(f"run {label} {r['status']}: {r['reason']}")
-    return {k: v for k, v in r.items() if k not in SIGNALS}
-
-
-def recover_run(folder: Path) -> dict | None:
-    """A run whose worker died after its last step: its summary read back from the folder."""
-    from . import results
-
-    meta = results.read_meta(folder)
-    if meta.get("status") != "completed":
-        return None
-    sc = meta["scenario"]
-    study = Study(**json.loads((Path(folder) / STUDY_FILE).read_text()))
-    return _summary(study, sc["name"].removeprefix("paper-"), folder)
-
-
-STUDY_FILE = "paper-study.json"
 
 
 def collect_run(study: Study, label: str, out: str | Path) -> dict:
@@ -245,23 +197,26 @@ SPREAD_MARK = "~"  # job label of repeat k of a configuration: f"{label}~{k}"
 
 def run_jobs(study: Study, configs: list[tuple[str, str, str | None, dict | None]], fmus: dict,
              root: Path, spread: int = 1) -> list:
-    """Coupled-run jobs (label, model, preset, parameters) in content-addressed folders under root:
-    the digest covers the study, the configuration and the FMU files' bytes. spread > 1: also
-    repeats 1 .. spread - 1 of each, perturbed at round-off level (labels `<label>~<k>`)."""
-    from . import executor
+    """Coupled-run jobs (label, model, preset, parameters) of orchestrator.jobs.scenario_job in
+    content-addressed folders under root (`<label>-<digest>`): the digest covers the configuration's
+    scenario and the FMU files' bytes. spread > 1: also repeats 1 .. spread - 1 of each, perturbed
+    at round-off level (orchestrator.run.perturbed; labels `<label>~<k>`)."""
+    from . import jobs
+    from .run import perturbed
 
-    fmus = {k: str(Path(v).resolve()) for k, v in fmus.items()}  # workers may start elsewhere
-    key = {"fmus": {k: executor.file_digest(v) for k, v in sorted(fmus.items())}}
-    jobs = []
+    digests: dict[str, str] = {}
+    out = []
     for (label, model, preset, parameters), k in ((c, k) for c in configs for k in range(max(spread, 1))):
-        kwargs = {"study": study, "label": label, "model": model, "preset": preset, "fmus": fmus,
-                  "parameters": parameters, **({"perturb": k} if k else {})}
-        job = executor.make_job(run_job, kwargs, f"{label}{SPREAD_MARK}{k}" if k else label, root, key=key,
-                                recover=recover_run, prefix=f"{label}-", unkeyed=("fmus",))
-        job.folder.mkdir(parents=True, exist_ok=True)
-        (job.folder / STUDY_FILE).write_text(json.dumps(asdict(study), default=_json))
-        jobs.append(job)
-    return jobs
+        sc = perturbed(scenario(study, label, model, preset, parameters), k)
+        out.append(jobs.job(sc, fmus, f"{label}{SPREAD_MARK}{k}" if k else label, root, digests, prefix=f"{label}-"))
+    return out
+
+
+def run_stats(value: dict) -> dict:
+    """Of a coupled run's job (orchestrator.jobs.summary): its status, pantograph 1's statistics
+    and the catenary's doStep time (us per step)."""
+    return {"status": value["status"], "stats": value["stats"]["pantograph1"],
+            "catenary_doStep_us": value["fmu_doStep_us"].get("catenary", float("nan"))}
 
 
 # --- analysis ----------------------------------------------------------------------------------
@@ -345,11 +300,16 @@ def default_jobs() -> int:
     return default_workers()
 
 
-def build_fmus(models, out: Path | None = None) -> dict[str, str]:
-    from fmus import build
+def build_fmus(models, out: Path | None = None, study: Study | None = None) -> dict[str, str]:
+    """{FMU name: path} of the study's coupled runs with these catenary models, built where missing
+    (orchestrator.jobs.fmus_for over their scenarios)."""
+    from . import jobs
 
-    from .run import fmu_dir
-    return {k: str(v) for k, v in build.ensure(fmu_names(models), out or fmu_dir()).items()}
+    study = study or Study()
+    fmus: dict[str, str] = {}
+    for f in jobs.fmus_for([scenario(study, m, m, None) for m in sorted(models)], out):
+        fmus.update(f)
+    return fmus
 
 
 def run_study(study: Study, out: str | Path, jobs: int | None = None, progress: bool = True,
@@ -366,7 +326,7 @@ def run_study(study: Study, out: str | Path, jobs: int | None = None, progress: 
     out.mkdir(parents=True, exist_ok=True)
     pending = []
     if coupled:
-        fmus = build_fmus({COUPLED_CONFIGS[c][0] for c in study.coupled_configs})
+        fmus = build_fmus({COUPLED_CONFIGS[c][0] for c in study.coupled_configs}, study=study)
         # the FE run is the longest: submit it first so it never waits for a free worker at the end
         configs = [(label, *COUPLED_CONFIGS[label], None)
                    for label in sorted(study.coupled_configs, key=lambda c: COUPLED_CONFIGS[c][0] != "fe")]
@@ -385,13 +345,13 @@ def run_study(study: Study, out: str | Path, jobs: int | None = None, progress: 
     for o in outcomes:
         if not o.ok:
             res["errors"].append({"label": o.job.label, "status": o.status, "reason": o.reason})
-        elif o.value["kind"] == "stiffness":
+        elif o.value.get("kind") == "stiffness":
             res["stiffness"].setdefault(o.value["label"], {})[o.value["force_N"]] = o.value
         elif SPREAD_MARK in o.job.label:
             label, k = o.job.label.split(SPREAD_MARK)
-            repeats.setdefault(label, {})[int(k)] = o.value["stats"]
+            repeats.setdefault(label, {})[int(k)] = run_stats(o.value)["stats"]
         else:
-            r = collect_run(study, o.value["label"], o.job.folder)
+            r = collect_run(study, o.job.label, o.job.folder)
             r["folder"] = str(o.job.folder)
             res["runs"][r["label"]] = r
     # keep the paper's order

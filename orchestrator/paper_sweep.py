@@ -46,7 +46,7 @@ import numpy as np
 
 from fmus import registry
 
-from . import executor, paper
+from . import executor, jobs, paper, steptime
 
 BUDGET_US = 500.0  # the paper's 0.5 ms real-time step (2 kHz HIL rig)
 NATIVE_SERIES = ("spans", "limit", "absorbing", "window")  # native build timed for these (a C build each, about 5 s)
@@ -161,11 +161,12 @@ def fmu_step_us(cfg: Config, fmus: dict, out: Path, study: paper.Study) -> float
     alone (the pool's runs share the cores, so their doStep
     times are not the FMU's)."""
     short = replace(study, lead_spans=1, analysis_spans=2)
+    sc = paper.scenario(short, cfg.label, cfg.model, cfg.preset, cfg.parameters())
     try:
-        r = paper.run_job(short, cfg.label, cfg.model, cfg.preset, fmus, str(out), cfg.parameters(), loop="master")
+        r = jobs.scenario_job(sc, str(out), fmus, loop="master")
     except RuntimeError:  # the run did not complete: no time to report
         return None
-    return r.get("catenary_doStep_us")
+    return r["fmu_doStep_us"].get("catenary")
 
 
 def native_step_us(cfg: Config, out: Path, line: str = "c270") -> dict:
@@ -176,9 +177,6 @@ def native_step_us(cfg: Config, out: Path, line: str = "c270") -> dict:
     state saved just before it). The modal shift's step index comes from the numba model, which
     shifts on the same step; the window's is the step on which contact point 1 passes a support
     (found by a first run of the FMU, reading contact[1].x and x_support)."""
-    from fmpy import extract, read_model_description
-    from fmpy.fmi2 import FMU2Slave
-
     from fmus import build
 
     try:
@@ -198,27 +196,13 @@ def native_step_us(cfg: Config, out: Path, line: str = "c270") -> dict:
         while m.n_shifts == 0 and k < 10_000:
             m.advance_steps(1)
             k += 1
-    md = read_model_description(str(path))
-    vr = {v.name: v.valueReference for v in md.modelVariables}
-    unz = extract(str(path), unzipdir=str((Path(out) / "unzipped").resolve()))  # an FMU's resource URI must be absolute
-    fmu = FMU2Slave(guid=md.guid, unzipDirectory=unz, modelIdentifier=md.coSimulation.modelIdentifier,
-                    instanceName=cfg.label)
-    h = 0.5e-3
-
-    def start():
-        fmu.setupExperiment(startTime=0.0)
-        fmu.enterInitializationMode()
-        fmu.exitInitializationMode()
-
+    fmu = steptime.open_fmu(path, name=cfg.label, unzip=Path(out) / "unzipped")
     try:
-        fmu.instantiate()
         if k is None:  # the first step on which contact point 1 passes a support
-            start()
-            ids = [vr["contact[1].x"], vr["x_support"]]
-            x, xs = fmu.getReal(ids)
+            x, xs = fmu.get(["contact[1].x", "x_support"])
             for i in range(1, 20_000):
-                fmu.doStep((i - 1) * h, h)
-                x_new, xs_new = fmu.getReal(ids)
+                fmu.advance()
+                x_new, xs_new = fmu.get(["contact[1].x", "x_support"])
                 if x < xs <= x_new:
                     k = i
                     break
@@ -226,24 +210,11 @@ def native_step_us(cfg: Config, out: Path, line: str = "c270") -> dict:
             else:
                 raise RuntimeError("contact point 1 passed no support in 10 s")
             fmu.reset()
-        start()
-        times = np.empty(max(k - 1, 1))
-        for i in range(k - 1):
-            t0 = time.perf_counter()
-            fmu.doStep(i * h, h)
-            times[i] = time.perf_counter() - t0
-        state = fmu.getFMUstate()
-        shift = np.inf
-        for _ in range(5):
-            fmu.setFMUstate(state)
-            t0 = time.perf_counter()
-            fmu.doStep((k - 1) * h, h)
-            shift = min(shift, time.perf_counter() - t0)
-        fmu.freeFMUstate(state)
-        fmu.terminate()
+        times = fmu.times(k - 1) if k > 1 else np.array([np.nan])
+        shift = fmu.from_state(5)
     finally:
-        fmu.freeInstance()
-    return {"native_median_us": 1e6 * float(np.median(times)), "native_shift_us": 1e6 * float(shift)}
+        fmu.close()
+    return {"native_median_us": 1e6 * float(np.median(times)), "native_shift_us": 1e6 * shift}
 
 
 STD_KEY = "std_N"  # the contact force's standard deviation (orchestrator.stats), compared beside the bands
@@ -267,11 +238,11 @@ def run_sweep(out: Path, jobs: int | None = None, configs: list[Config] | None =
         if replace(c, series="") not in seen:
             seen.add(replace(c, series=""))
             uniq.append(c)
-    fmus = paper.build_fmus({"fe"} | {c.model for c in uniq})
+    fmus = paper.build_fmus({"fe"} | {c.model for c in uniq}, study=study)
     configs_run = [("FEM", "fe", None, None)] + [(c.label, c.model, c.preset, c.parameters()) for c in uniq]
     outcomes = executor.execute(paper.run_jobs(study, configs_run, fmus, out / "runs"), workers=jobs,
                                 scheduler=scheduler, progress=progress, desc="sweep")
-    results = [o.value if o.ok else {"status": o.status, "reason": o.reason} for o in outcomes]
+    results = [paper.run_stats(o.value) if o.ok else {"status": o.status, "reason": o.reason} for o in outcomes]
     fe = results[0]
     if outcomes[0].status != "completed":
         raise RuntimeError(f"the FE reference run failed: {fe.get('reason')}")

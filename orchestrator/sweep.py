@@ -323,31 +323,6 @@ def plan(study: Study) -> list[Run]:
 
 # --- FMUs ------------------------------------------------------------------------------------
 
-def build_fmus(runs: list[Run], root: Path | None = None) -> list[dict[str, str]]:
-    """The FMU files of every run, built once here (not in the workers): one build folder for the
-    Python FMUs, one per distinct build of the native FMU (its model is fixed when it is built)."""
-    from .executor import digest
-    from .run import ensure_fmus, fmu_dir
-
-    root = Path(root or fmu_dir())
-    cache: dict[str, dict[str, str]] = {}
-    out = []
-    for r in runs:
-        sc = r.scenario
-        opts = {"catenary": sc.catenary_entry.build_options(sc),
-                "pantographs": [sc.pantograph_build_options(p) for p in range(1, len(sc.pantographs) + 1)]}
-        if any(opts["catenary"].values()) or any(opts["pantographs"]):  # a native build of the run's own
-            tag = "native-" + digest(build_fmus, opts)[:12]
-            folder = root / tag
-        else:
-            tag = sc.catenary_fmu_name
-            folder = root
-        if tag not in cache:
-            cache[tag] = {k: str(Path(v).resolve()) for k, v in ensure_fmus(sc, folder).items()}
-        out.append(cache[tag])
-    return out
-
-
 def check_parameters(study: Study, runs: list[Run], fmus: list[dict[str, str]]) -> None:
     """Every varied or set FMU parameter is declared by the FMU it is meant for (a parameter an FMU
     does not declare would be dropped with a warning in every run: the study would vary nothing)."""
@@ -378,39 +353,17 @@ def check_parameters(study: Study, runs: list[Run], fmus: list[dict[str, str]]) 
                                  f"parameters: {', '.join(sorted(n for n in declared(fmu) if '[' not in n))}")
 
 
-# --- the job ---------------------------------------------------------------------------------
-
-def scenario_job(scenario: dict, source: str, fmus: dict, folder: str) -> dict:
-    """One run of the study (in a worker): run the scenario into `folder`, return its stats.json."""
-    import warnings
-
-    from .run import run_scenario
-    from .scenario import from_dict
-
-    sc = from_dict(scenario, source)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # dropped parameters are recorded in run.json
-        res = run_scenario(sc, folder, plots=False, progress=False, overwrite=True, loop="fast",
-                           fmus={k: Path(v) for k, v in fmus.items()})
-    if not res.report.ok:
-        raise RuntimeError(f"the run {res.report.status}: {res.report.reason}")
-    return {"stats": res.stats, "wall_s": res.report.wall_s, "steps": res.report.steps}
-
+# --- the jobs --------------------------------------------------------------------------------
 
 def jobs_for(study: Study, runs: list[Run], fmus: list[dict[str, str]], out: Path) -> list:
-    from . import executor
+    """One orchestrator.jobs.scenario_job per run, in out/runs/<digest>/: keyed by the run's
+    scenario TOML and its name (the one thing the base's location gives the scenario), never by
+    where the FMU files and the base file lie (their content is the key)."""
+    from . import jobs
 
     digests: dict[str, str] = {}
-    jobs = []
-    for r, f in zip(runs, fmus):
-        key = {"fmus": {k: digests.setdefault(v, executor.file_digest(v)) for k, v in sorted(f.items())}}
-        label = f"run {r.index}"
-        key["name"] = r.scenario.name  # the one thing the base's location gives the scenario
-        # where the FMU files and the base file lie is no input: their content is (key, scenario)
-        jobs.append(executor.make_job(scenario_job, {"scenario": r.scenario_dict, "source": str(study.base),
-                                                     "fmus": f}, label, out / "runs", key=key,
-                                      unkeyed=("fmus", "source")))
-    return jobs
+    return [jobs.job(r.scenario_dict, f, f"run {r.index}", out / "runs", digests, key={"name": r.scenario.name},
+                     source=str(study.base)) for r, f in zip(runs, fmus)]
 
 
 # --- the table -------------------------------------------------------------------------------
@@ -467,17 +420,16 @@ def read_table(out: str | Path) -> list[dict]:
 def run_study(study: Study, out: str | Path, workers: int | None = None, scheduler: str | None = None,
               progress: bool = True, backend: str = "dask") -> dict:
     """Plan, build, run (orchestrator.executor) and tabulate the study into `out`."""
-    from . import executor
+    from . import executor, jobs
 
     out = Path(out)
     t0 = time.perf_counter()
     runs = plan(study)
-    fmus = build_fmus(runs)
+    fmus = jobs.fmus_for([r.scenario for r in runs])  # built here once, not in the workers
     check_parameters(study, runs, fmus)
     out.mkdir(parents=True, exist_ok=True)
-    jobs = jobs_for(study, runs, fmus, out)
-    outcomes = executor.execute(jobs, backend=backend, workers=workers, scheduler=scheduler, progress=progress,
-                                desc=study.name)
+    outcomes = executor.execute(jobs_for(study, runs, fmus, out), backend=backend, workers=workers,
+                                scheduler=scheduler, progress=progress, desc=study.name)
     table = rows(study, runs, outcomes)
     files = list(write_table(table, out))
     from . import sweep_plots

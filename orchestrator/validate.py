@@ -55,22 +55,6 @@ def rows_for(speed: int, st: dict, repeats: list[dict] = ()) -> list[dict]:
     return rows
 
 
-def speed_job(catenary: str, speed: int, folder: str, perturb: int = 0) -> dict:
-    """One speed (a job of orchestrator.executor, in a process of its own): its stats.json;
-    perturb = k > 0: repeat k perturbed at round-off level (orchestrator.run.perturbed)."""
-    import warnings
-
-    from .run import perturbed, run_scenario
-    from .scenario import load
-    sc = perturbed(load(f"en50318-{speed}").with_changes(catenary=catenary), perturb)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # dropped parameters are recorded in run.json
-        res = run_scenario(sc, Path(folder), progress=False, overwrite=True, loop="fast")
-    if not res.report.ok:
-        raise RuntimeError(f"EN 50318 run at {speed} km/h stopped: {res.report.reason}")
-    return res.stats
-
-
 def run_en50318(catenary: str = "fe", out: str | Path = Path("out/validate-en50318"), jobs: int = 2,
                 scheduler: str | None = None, spread: int = 1, progress: bool = False) -> dict:
     """Run EN 50318 at both speeds with the given catenary ('fe', 'fe-window', 'modal' or 'native'), `jobs` at a
@@ -83,26 +67,27 @@ def run_en50318(catenary: str = "fe", out: str | Path = Path("out/validate-en503
     Raises RuntimeError when a run does not complete.
     """
     from . import executor
-    from .run import ensure_fmus
+    from .jobs import fmus_for, scenario_job
+    from .run import perturbed
     from .scenario import load
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    # build once here, not in two processes at the same time
-    ensure_fmus(load("en50318-250").with_changes(catenary=catenary))
     folders = {v: out / f"{v}kmh" for v in SPEEDS}
     spread = max(int(spread), 1)
-    pending = [executor.Job(speed_job, {"catenary": catenary, "speed": v, "folder": str(folders[v])}, f"{v} km/h")
-               for v in SPEEDS]
-    pending += [executor.Job(speed_job, {"catenary": catenary, "speed": v, "perturb": k,
-                                         "folder": str(out / "spread" / f"{v}kmh-{k}")}, f"{v} km/h, repeat {k}")
-                for v in SPEEDS for k in range(1, spread)]
-    outcomes = executor.execute(pending, workers=min(jobs, len(pending)), scheduler=scheduler, progress=progress,
-                                desc="EN 50318")
+    # (speed, repeat k, folder, label): the nominal runs first, then the perturbed repeats
+    runs = [(v, 0, folders[v], f"{v} km/h") for v in SPEEDS]
+    runs += [(v, k, out / "spread" / f"{v}kmh-{k}", f"{v} km/h, repeat {k}") for v in SPEEDS for k in range(1, spread)]
+    scenarios = [perturbed(load(f"en50318-{v}").with_changes(catenary=catenary), k) for v, k, _, _ in runs]
+    fmus = fmus_for(scenarios)  # built once here, not in two processes at the same time
+    pending = [executor.Job(scenario_job, {"scenario": sc, "folder": str(folder), "fmus": f, "plots": None},
+                            label) for sc, f, (_, _, folder, label) in zip(scenarios, fmus, runs)]
+    outcomes = executor.execute(pending, workers=min(jobs, len(pending)), scheduler=scheduler,
+                                progress=progress, desc="EN 50318")
     failed = [o for o in outcomes if not o.ok]
     if failed:
         raise RuntimeError("; ".join(f"{o.job.label}: {o.reason}" for o in failed))
-    all_stats = {v: o.value for v, o in zip(SPEEDS, outcomes)}
-    repeats = {v: [o.value for o in outcomes[len(SPEEDS):] if o.job.kwargs["speed"] == v] for v in SPEEDS}
+    all_stats = {v: o.value["stats"] for (v, k, _, _), o in zip(runs, outcomes) if k == 0}
+    repeats = {v: [o.value["stats"] for (w, k, _, _), o in zip(runs, outcomes) if w == v and k] for v in SPEEDS}
     rows = [r for v in SPEEDS for r in rows_for(v, all_stats[v], repeats[v])]
     result = {"reference": "EN 50318:2002 (ranges as reported by independent codes)", "catenary": catenary,
               "rows": rows, "passed": all(r["ok"] for r in rows), "stats": {str(v): all_stats[v] for v in SPEEDS},

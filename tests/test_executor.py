@@ -88,7 +88,7 @@ def test_paper_jobs_are_data_and_sweep_is_dispatched_by_the_cli(tmp_path, capsys
     fmu.write_bytes(b"fmu bytes")
     jobs = paper.run_jobs(study, [("FEM", "fe", None, None), ("3s-75-115", "modal", "3s-75-115", None)],
                           {"catenary_fe": str(fmu)}, tmp_path / "runs")
-    assert [j.kwargs["label"] for j in jobs] == ["FEM", "3s-75-115"] and jobs[0].kwargs["model"] == "fe"
+    assert [j.label for j in jobs] == ["FEM", "3s-75-115"] and jobs[0].kwargs["scenario"].catenary_model == "fe"
     assert jobs[0].folder.name.startswith("FEM-") and jobs[0].folder.name.endswith(jobs[0].digest[:16])
     fmu.write_bytes(b"rebuilt fmu")  # another FMU is another input: another folder
     again = paper.run_jobs(study, [("FEM", "fe", None, None)], {"catenary_fe": str(fmu)}, tmp_path / "runs")

@@ -17,7 +17,7 @@ import signal
 import numpy as np
 import pytest
 
-from orchestrator import master, results, scenario, stats, sweep
+from orchestrator import jobs, master, results, scenario, stats
 from orchestrator.run import ensure_fmus, run_scenario
 
 
@@ -156,7 +156,7 @@ def test_a_study_runs_statistics_are_the_full_runs(tmp_path, fmus, coupling):
     run_scenario(sc, tmp_path / "m", plots=False, progress=False, fmus=fmus, loop="master")
     assert results.read_meta(tmp_path / "m")["recorded"] == "all"
     # the sweep's job, as a worker runs it: only the statistics' columns
-    job = sweep.scenario_job(sc.to_dict(), sc.source, {k: str(v) for k, v in fmus.items()}, str(tmp_path / "f"))
+    job = jobs.scenario_job(sc.to_dict(), str(tmp_path / "f"), {k: str(v) for k, v in fmus.items()}, source=sc.source)
     assert results.read_meta(tmp_path / "f")["recorded"] == "statistics"
     assert job["stats"]["pantograph1"]["mean_N"] > 100.0  # a pressed pantograph, not an empty table
     assert json.loads(json.dumps(job["stats"])) == json.loads((tmp_path / "m" / "stats.json").read_text())

@@ -46,12 +46,12 @@ def fake_sweep(monkeypatch, tmp_path):
         for i, (label, model, preset, params) in enumerate(jobs):
             f = 1.0 if model == "fe" else (1.005 if model == "modal" else 1.0 + 0.01 * i)
             stats = {k: v * f for k, v in REF.items()}
-            out.append(SimpleNamespace(ok=True, status="completed", reason="",
-                                       value={"status": "completed", "stats": stats,
-                                              "catenary_doStep_us": 50.0}))
+            out.append(SimpleNamespace(ok=True, status="completed", reason="",  # orchestrator.jobs.summary
+                                       value={"status": "completed", "stats": {"pantograph1": stats},
+                                              "fmu_doStep_us": {"catenary": 50.0}}))
         return out
 
-    monkeypatch.setattr(paper, "build_fmus", lambda models: asked.setdefault("models", set(models)) and {})
+    monkeypatch.setattr(paper, "build_fmus", lambda models, **kw: asked.setdefault("models", set(models)) and {})
     monkeypatch.setattr(paper, "run_jobs", run_jobs)
     monkeypatch.setattr(executor, "execute", execute)
     monkeypatch.setattr(ps, "kernel_step_us", lambda c, line: {"kernel_us": 20.0, "shift_us": 100.0, "stable": True})

@@ -23,7 +23,7 @@ import numpy as np
 import pytest
 
 from foreign_fmus import NOMINAL_MM, renamed_fmi3, their_pantograph, their_pantograph_fmi3
-from orchestrator import hil_coupling, master, portmap, results, scenario, sweep
+from orchestrator import hil_coupling, jobs, master, portmap, results, scenario
 from orchestrator.run import ensure_fmus, run_scenario
 
 MAP = {"strip[1].force": "F_contact",
@@ -122,8 +122,8 @@ def test_a_study_run_converts_as_the_full_run(tmp_path, fmus, theirs):
     m = results.read(tmp_path / "m")
     assert np.array_equal(fast["pantograph1.strip[1].force"], m["pantograph1.strip[1].force"])
     assert np.array_equal(fast["catenary.contact[1].z"], m["catenary.contact[1].z"]) and ref.ok
-    job = sweep.scenario_job(sc.to_dict(), sc.source, {k: str(v) for k, v in fmus.items()}, str(tmp_path / "f"))
-    ours = sweep.scenario_job(_scenario().to_dict(), "", {k: str(v) for k, v in fmus.items()}, str(tmp_path / "o"))
+    job = jobs.scenario_job(sc.to_dict(), str(tmp_path / "f"), {k: str(v) for k, v in fmus.items()}, source=sc.source)
+    ours = jobs.scenario_job(_scenario().to_dict(), str(tmp_path / "o"), {k: str(v) for k, v in fmus.items()})
     assert results.read_meta(tmp_path / "f")["recorded"] == "statistics"
     _close_stats(job["stats"], ours["stats"])
 
