@@ -1,8 +1,8 @@
 """The shape of the code, read from its syntax trees (ast), nothing imported: no import cycle
 between the modules of fmus/ and orchestrator/ (imports inside functions count: a lazy import
 hides a cycle, it does not remove it), the shared floor fmus/common imports nothing of fmus/
-outside itself (no arrow up into a model package or the registry), and no function is over
-100 lines."""
+outside itself (no arrow up into a model package or the registry), the orchestrator's layers
+import one way, and no function is over 100 lines."""
 
 from __future__ import annotations
 
@@ -112,6 +112,49 @@ def test_the_shared_floor_imports_nothing_above_it():
     up = [f"{m} -> {t} (line {line})" for m, ts in GRAPH.items() if m.startswith("fmus.common")
           for t, line in ts.items() if not t.startswith("fmus.common")]
     assert not up, "fmus/common imports from above it: " + "; ".join(up)
+
+
+# The orchestrator's layers (orchestrator/<layer>/) and the layers and top-level modules each may
+# import: results and statistics know nothing of a run, the co-simulation nothing of studies or
+# reports, reports read results only.
+LAYERS = {
+    "analysis": set(),
+    "cosim": {"analysis", "scenario"},
+    "reports": {"analysis", "scenario"},
+    "exports": {"analysis", "cosim", "scenario", "run"},
+    "study": {"analysis", "cosim", "reports", "scenario", "run"},
+}
+
+
+def layer(module: str) -> str | None:
+    """The layer of an orchestrator module (its folder under orchestrator/), or its own name for a
+    top-level one (scenario, run, cli); None outside the orchestrator."""
+    parts = module.split(".")
+    if parts[0] != "orchestrator" or len(parts) < 2:
+        return None
+    return parts[1]
+
+
+def layer_breaches(graph: dict[str, dict[str, int]]) -> list[str]:
+    out = []
+    for m, ts in graph.items():
+        own = layer(m)
+        if own not in LAYERS:
+            continue
+        for t, line in ts.items():
+            other = layer(t)
+            if other is not None and other != own and other not in LAYERS[own]:
+                out.append(f"{m} -> {t} (line {line}): {own} may import only {sorted(LAYERS[own]) or 'itself'}")
+    return out
+
+
+def test_the_layers_import_one_way():
+    crafted = {"orchestrator.analysis.stats": {"orchestrator.cosim.master": 3},
+               "orchestrator.reports.plots": {"orchestrator.analysis.stats": 5}}
+    assert layer_breaches(crafted) == ["orchestrator.analysis.stats -> orchestrator.cosim.master (line 3): "
+                                       "analysis may import only itself"]
+    found = layer_breaches(GRAPH)
+    assert not found, "imports against the layers: " + "; ".join(found)
 
 
 @pytest.mark.parametrize("package", PACKAGES)
