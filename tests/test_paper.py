@@ -179,7 +179,7 @@ def five_span_spread(table, runs_folder):
         raise RuntimeError(f"5-span repeats failed: {failed}")
     out = {c: [runs[c]["stats"]] for c in FIVE_SPAN}
     for o in outcomes:
-        out[o.job.label.split(paper.SPREAD_MARK)[0]].append(o.value["stats"])
+        out[o.job.label.split(paper.SPREAD_MARK)[0]].append(paper.run_stats(o.value)["stats"])
     return out
 
 
