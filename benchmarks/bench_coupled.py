@@ -24,7 +24,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from orchestrator import master
+from orchestrator.cosim import master
 from orchestrator.run import ensure_fmus
 from orchestrator.scenario import load
 

@@ -66,7 +66,7 @@ def bench_model(line, h, steps, repeats):
 
 def bench_fmu(steps, repeats):
     from fmus.build import ensure
-    from orchestrator import steptime
+    from orchestrator.cosim import steptime
 
     path = ensure(["catenary_fe"])["catenary_fe"]
     best = (np.inf, np.inf)

@@ -44,7 +44,7 @@ from fmus.catenary_fe_window.parameters import WindowParameters
 from fmus.common.line import preset as line_preset
 from fmus.pantograph_lumped.model import LumpedPantograph
 from fmus.pantograph_lumped.parameters import preset as pantograph_preset
-from orchestrator import stats
+from orchestrator.analysis import stats
 
 STEP = 0.5e-3
 # the native window's doStep as shares of the 0.5 ms budget: the board also runs the rig's I/O, the
@@ -79,7 +79,7 @@ def summary(run: dict, x_from: float, x_to: float) -> dict:
 
 
 def paper_geometry(line: str = "c270") -> dict:
-    from orchestrator.paper import Study
+    from orchestrator.study.paper import Study
     return Study(line=line).geometry()
 
 
@@ -125,7 +125,7 @@ def fmu_cost(name: str, steps: int, speed: float = 300 / 3.6) -> dict:
     set force / get z, vz around it as the master does: median, p99, max, and the largest on a step where the
     leading contact point crossed a support (where fe-window shifts)."""
     from fmus.build import ensure
-    from orchestrator import steptime
+    from orchestrator.cosim import steptime
 
     path = ensure([name])[name]
     with steptime.open_fmu(path, name="bench", step=STEP) as fmu:
@@ -302,7 +302,7 @@ def other_lines():
 
 def master_run(model: str, out) -> dict:
     """The paper's coupled run through the FMUs and the master (orchestrator.paper.scenario)."""
-    from orchestrator.paper import Study, scenario
+    from orchestrator.study.paper import Study, scenario
     from orchestrator.run import run_scenario
 
     res = run_scenario(scenario(Study(), model, model, None), out, progress=False)

@@ -70,7 +70,7 @@ def stock_copy(fmu: Path, dest: Path) -> Path:
 
 
 def timed(path: Path, steps: int, inputs: list[str], outputs: list[str], set_get: bool) -> float:
-    from orchestrator import steptime
+    from orchestrator.cosim import steptime
 
     with steptime.open_fmu(path, name="bench", step=BUDGET) as fmu:
         io = ({n: 0.0 for n in inputs}, outputs) if set_get else (None, None)

@@ -34,7 +34,9 @@ from pathlib import Path
 
 import numpy as np
 
-from orchestrator import ecos, master, scenario, ssp
+from orchestrator import scenario
+from orchestrator.cosim import master
+from orchestrator.exports import ecos, ssp
 from orchestrator.run import ensure_fmus
 
 

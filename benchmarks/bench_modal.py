@@ -80,7 +80,7 @@ def call_step_times(m: ModalCatenary, n: int) -> np.ndarray:
 
 def fmu_dostep_times(presets, n: int) -> dict[str, float]:
     from fmus.build import ensure
-    from orchestrator import steptime
+    from orchestrator.cosim import steptime
 
     path = ensure(["catenary_modal"], "build/fmus")["catenary_modal"]
     out = {}

@@ -79,7 +79,7 @@ def importer_times(exe: Path, unz: Path, h: float, n: int = N_STEPS, repeats: in
 
 def fmpy_times(fmu: Path, h: float, n: int = N_STEPS) -> float:
     """Mean time of FMU2Slave.doStep (one step per call) through fmpy."""
-    from orchestrator import steptime
+    from orchestrator.cosim import steptime
 
     with steptime.open_fmu(fmu, name="b", step=h) as s:
         s.advance(10)
@@ -95,7 +95,7 @@ def pythonfmu_times(preset: str, work: Path, n: int = 1000) -> float | None:
     except Exception as e:  # the pythonfmu FMU is the modal helper's; report, do not fail
         print(f"  (pythonfmu catenary_modal.fmu unavailable: {e})")
         return None
-    from orchestrator import steptime
+    from orchestrator.cosim import steptime
 
     with steptime.open_fmu(fmu, {"preset": preset}, name="p", step=BUDGET) as s:
         s.advance(10)

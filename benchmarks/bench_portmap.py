@@ -29,7 +29,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 from foreign_fmus import NOMINAL_MM, renamed_fmi3, their_pantograph  # noqa: E402
 
-from orchestrator import master, portmap, scenario  # noqa: E402
+from orchestrator import scenario  # noqa: E402
+from orchestrator.cosim import master, portmap  # noqa: E402
 from orchestrator.run import ensure_fmus  # noqa: E402
 
 MAP_KN = {"strip[1].force": "F_contact", "strip[1].z_wire": {"name": "wire_height", "offset": -NOMINAL_MM / 1000},

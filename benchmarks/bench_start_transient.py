@@ -19,9 +19,10 @@ from pathlib import Path
 
 import numpy as np
 
-from orchestrator import results, scenario
+from orchestrator import scenario
+from orchestrator.analysis import results
 from orchestrator.run import run_scenario
-from orchestrator.stats import lowpass, sampling_frequency
+from orchestrator.analysis.stats import lowpass, sampling_frequency
 
 
 def measure(sc, spans: int) -> dict:

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import sys
 
-from orchestrator.paper_sweep import BUDGET_US, default_configs, kernel_step_us
+from orchestrator.study.paper_sweep import BUDGET_US, default_configs, kernel_step_us
 
 
 def main() -> int:

@@ -58,7 +58,7 @@ def coupled(case: str) -> tuple[str, list[float]]:
     from fmus.catenary_modal.parameters import ModalParameters
     from fmus.pantograph_lumped.model import LumpedPantograph
     from fmus.pantograph_lumped.parameters import preset as pan_preset
-    from orchestrator import stats
+    from orchestrator.analysis import stats
 
     if case.startswith("FE"):
         line, params = fe_preset("c270")

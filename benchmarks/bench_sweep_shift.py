@@ -51,7 +51,7 @@ def run(args) -> dict:
     from fmus.catenary_modal.model import ModalCatenary
     from fmus.pantograph_lumped.model import LumpedPantograph
     from fmus.pantograph_lumped.parameters import preset as pan_preset
-    from orchestrator import stats
+    from orchestrator.analysis import stats
 
     p = params(preset, shift)
     m = ModalCatenary(p)

@@ -72,7 +72,7 @@ def cases(preset: str, five_spans: bool, line_spans: int = 20) -> dict[str, dict
 
 def run_case(label: str, preset: str, parameters: dict, fmus: dict, out: str) -> dict:
     """One coupled run through the master; signals over the analysis section, spectra, bands."""
-    from orchestrator import results, stats
+    from orchestrator.analysis import results, stats
     from orchestrator.run import run_scenario
     from orchestrator.scenario import Pantograph, Scenario
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import sys
 
-from . import stop
+from .cosim import stop
 
 # first of all, when this module is the program (the console script, python -m): a Ctrl-C from
 # here on is held, not lost and never a traceback (orchestrator/stop.py); a library import
@@ -29,15 +29,15 @@ HANDLERS = {
     "run": "orchestrator.run",
     "scenarios": "orchestrator.scenario",
     "stiffness": "fmus.catenary_modal.stiffness",
-    "validate": "orchestrator.validate",
-    "export-ssp": "orchestrator.ssp",
-    "compare": "orchestrator.plots",
-    "paper": "orchestrator.paper",
-    "line": "orchestrator.line_report",
-    "route": "orchestrator.route_report",
+    "validate": "orchestrator.study.validate",
+    "export-ssp": "orchestrator.exports.ssp",
+    "compare": "orchestrator.reports.plots",
+    "paper": "orchestrator.study.paper",
+    "line": "orchestrator.reports.line_report",
+    "route": "orchestrator.reports.route_report",
     "rt-bench": "orchestrator.rtbench",
-    "sweep": "orchestrator.sweep",
-    "hil": "orchestrator.hil",
+    "sweep": "orchestrator.study.sweep",
+    "hil": "orchestrator.study.hil",
 }
 
 
@@ -197,7 +197,7 @@ def _main(argv: list[str]) -> int:
     args = parser().parse_args(argv)
     name = HANDLERS[args.command]
     if args.command == "paper" and args.sweep:
-        name = "orchestrator.paper_sweep"
+        name = "orchestrator.study.paper_sweep"
     module = importlib.import_module(name)
     try:
         return int(module.main(args) or 0)

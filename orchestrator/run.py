@@ -15,7 +15,8 @@ import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
-from . import master, results, stats
+from .analysis import results, stats
+from .cosim import master
 from .scenario import Scenario, ScenarioError, check, check_out, load
 
 # where built FMUs go; relative to the working directory unless CATENARY_HIL_FMUS says otherwise
@@ -109,7 +110,7 @@ def run_scenario(scenario: Scenario, out: str | Path, realtime: bool = False, pl
     fmus = ensure_fmus(scenario) if fmus is None else fmus
     if scenario.rig is not None and master_kw.get("plan") is None:  # [rig]: the HIL rig inserted by the plan
         from fmus import build, registry
-        from .hil_coupling import with_rig
+        from .cosim.hil_coupling import with_rig
         rig = registry.one("rig").fmu
         if rig not in fmus:
             fmus = {**fmus, **build.ensure([rig], fmu_dir())}
@@ -135,7 +136,7 @@ def run_scenario(scenario: Scenario, out: str | Path, realtime: bool = False, pl
         (out / "stats.json").write_text(json.dumps(st, indent=2))
     files = []
     if (scenario.plots if plots is None else plots) and report.steps > 1:
-        from . import plots as plots_mod  # matplotlib only when plotting
+        from .reports import plots as plots_mod  # matplotlib only when plotting
         files = plots_mod.plot_run(out)
     return Outcome(report, st, out, files)
 

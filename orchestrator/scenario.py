@@ -73,7 +73,7 @@ from fmus import registry
 from fmus.common import ports
 from fmus.common.line import Line, LineError, from_table as line_from_table, load as load_line, presets as line_presets
 
-from . import schema
+from .analysis import schema
 
 FILTER_ORDER = 8  # orchestrator.stats.FILTER_ORDER (kept here so reading a scenario never imports scipy)
 
@@ -382,7 +382,7 @@ def _port_map(d: dict, kind: str, where: str, table: str) -> dict | None:
     """A `ports` sub-table (orchestrator.portmap); only beside `fmu`, the FMU it maps."""
     if "ports" not in d:
         return None
-    from .portmap import PortMapError, parse
+    from .cosim.portmap import PortMapError, parse
 
     if "fmu" not in d:
         raise ScenarioError(f"{where}: {table} maps our ports to the variables of an FMU of your own: give its "
@@ -551,7 +551,7 @@ def _check_fmu_files(s: Scenario, where: str) -> None:
 def _check_port_maps(s: Scenario, where: str) -> list[str]:
     """Every FMU of the scenario with a port map (or of FMI 3.0) bound to our ports; ScenarioError
     with one `error:` line per failure (port and rule) otherwise; the bindings' notes."""
-    from .portmap import PortMapError, check_file
+    from .cosim.portmap import PortMapError, check_file
 
     notes, errors = [], []
     roles = [("catenary", "[catenary]", s.catenary_fmu, s.catenary_ports, len(s.contacts()))]
@@ -688,7 +688,7 @@ def check_out(out: str | Path, option: str = "--out") -> Path:
     except OSError as e:
         raise ScenarioError(f"{option} = {str(out)!r}: cannot write results there ({e.strerror or e}); give a "
                             "writable folder") from None
-    from .results import RESULT_FILES  # pyarrow is loaded only by a command that writes results
+    from .analysis.results import RESULT_FILES  # pyarrow is loaded only by a command that writes results
 
     for name in RESULT_FILES:
         if (out / name).is_dir():

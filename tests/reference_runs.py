@@ -17,7 +17,8 @@ import hashlib
 
 import numpy as np
 
-from orchestrator import scenario, stats as stats_mod
+from orchestrator import scenario
+from orchestrator.analysis import stats as stats_mod
 
 SAMPLES = (0, 1, 1000, 5000, -1)
 EVERY = 40  # rows of the record kept in the clear (and the last one)

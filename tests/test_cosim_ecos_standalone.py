@@ -16,7 +16,10 @@ import numpy as np
 import pytest
 
 from fmus.common import ports
-from orchestrator import ecos, master, results, scenario, ssp
+from orchestrator import scenario
+from orchestrator.analysis import results
+from orchestrator.cosim import master
+from orchestrator.exports import ecos, ssp
 from orchestrator.run import ensure_fmus
 
 FORCE = ("pantograph1", "strip[1].force")

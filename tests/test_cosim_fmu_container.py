@@ -24,7 +24,10 @@ import pytest
 from fmpy import read_model_description, simulate_fmu
 from fmpy.validation import validate_fmu
 
-from orchestrator import master, results, scenario, ssp
+from orchestrator import scenario
+from orchestrator.analysis import results
+from orchestrator.cosim import master
+from orchestrator.exports import ssp
 from orchestrator.run import ensure_fmus
 from orchestrator.scenario import START_SPANS
 

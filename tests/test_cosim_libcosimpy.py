@@ -15,7 +15,10 @@ from libcosimpy.CosimExecution import CosimExecution
 from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
 from libcosimpy.CosimObserver import CosimObserver
 
-from orchestrator import master, results, scenario, ssp
+from orchestrator import scenario
+from orchestrator.analysis import results
+from orchestrator.cosim import master
+from orchestrator.exports import ssp
 from orchestrator.run import ensure_fmus
 
 

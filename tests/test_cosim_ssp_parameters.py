@@ -14,7 +14,10 @@ import numpy as np
 import pytest
 from fmpy import read_model_description
 
-from orchestrator import ecos, master, results, scenario, ssp
+from orchestrator import scenario
+from orchestrator.analysis import results
+from orchestrator.cosim import master
+from orchestrator.exports import ecos, ssp
 from orchestrator.run import ensure_fmus
 
 SPEED_KMH = 250.0

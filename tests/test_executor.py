@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 import executor_jobs as J
-from orchestrator import executor as ex
+from orchestrator.study import executor as ex
 
 
 def _jobs(root: Path, functions=(J.square, J.square, J.refuse, J.die, J.square)):
@@ -81,7 +81,8 @@ def test_paper_jobs_are_data_and_sweep_is_dispatched_by_the_cli(tmp_path, capsys
     import subprocess
     import sys
 
-    from orchestrator import cli, paper
+    from orchestrator import cli
+    from orchestrator.study import paper
 
     study = paper.Study()
     fmu = tmp_path / "x.fmu"
@@ -96,5 +97,5 @@ def test_paper_jobs_are_data_and_sweep_is_dispatched_by_the_cli(tmp_path, capsys
     # `paper --sweep` goes to orchestrator.paper_sweep from the CLI; orchestrator.paper does not import it
     assert cli.main(["paper", "--sweep", "--jobs", "0"]) == 2
     assert "paper --sweep: --jobs = 0" in capsys.readouterr().err
-    code = "import sys, orchestrator.paper; sys.exit('orchestrator.paper_sweep' in sys.modules)"
+    code = "import sys, orchestrator.study.paper; sys.exit('orchestrator.study.paper_sweep' in sys.modules)"
     assert subprocess.run([sys.executable, "-c", code]).returncode == 0

@@ -5,7 +5,7 @@ spans). Every row of the standard's ranges must hold at both speeds (issue 4).""
 
 import pytest
 
-from orchestrator.validate import run_en50318, table
+from orchestrator.study.validate import run_en50318, table
 
 
 @pytest.fixture(scope="module")

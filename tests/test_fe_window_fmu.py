@@ -142,7 +142,7 @@ def test_recommended_window_agrees_with_the_full_fe_on_a_coupled_run():
     to 0.1 %), start 2 spans in, statistics over spans 4-10. Measured differences of the default window
     (7 spans, 3 ahead) to the full FE: mean -0.03 %, std -0.06 %, 0-2 Hz -0.90 %, 7-18 Hz -0.06 %,
     max and min 0.00 %. Bounds: 0.25 % on mean, std, 7-18 Hz, max, min; 1.5 % on 0-2 Hz."""
-    from orchestrator.stats import force_stats
+    from orchestrator.analysis.stats import force_stats
 
     line = preset("c270").with_overrides(n_spans=16)
     fe = FEParameters(element_length=1.0)

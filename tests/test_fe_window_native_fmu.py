@@ -287,7 +287,7 @@ def test_a_set_value_the_build_fixed_is_refused_with_the_rebuild_command(unzippe
 # --- coupled through the master ------------------------------------------------------------------
 
 def test_master_run_with_fe_window_native_gives_the_fe_window_force(tmp_path):
-    from orchestrator import results
+    from orchestrator.analysis import results
     from orchestrator.run import run_scenario
     from orchestrator.scenario import Pantograph, Scenario
 

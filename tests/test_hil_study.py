@@ -9,7 +9,8 @@ from pathlib import Path
 
 import pytest
 
-from orchestrator import cli, hil, scenario
+from orchestrator import cli, scenario
+from orchestrator.study import hil
 
 SPAN = 57.0
 
@@ -139,7 +140,7 @@ def test_rig_routes_splice_the_direct_links():
     """Spliced by the routes, the direct coupling of a two-strip pantograph on contacts 3 and 4 becomes
     the rig's links of rig_connections (renumbered): what a master keeping links as data inserts."""
     from fmus.common import ports
-    from orchestrator.hil_coupling import rig_routes
+    from orchestrator.cosim.hil_coupling import rig_routes
     routes, added = rig_routes([3, 4])
     direct = [lk for lk, _, _ in routes]
     assert ("catenary", "contact[3].z", "pantograph", "strip[1].z_wire") in direct
@@ -157,7 +158,8 @@ def test_a_scenario_with_a_rig_table_runs_the_rig_inside_the_master(tmp_path):
     """`catenary-hil run` on a scenario with [rig]: the master runs the plan with the rig inserted
     after the catenary, each spliced link recorded on both sides: the catenary gets the rig's
     measured force, the pantograph the rig's shoe as its wire, the rig the pantograph's force."""
-    from orchestrator import results, run
+    from orchestrator import run
+    from orchestrator.analysis import results
     sc = _sc(actuator_frequency=60.0, ramp_time=0.0, identify=True)
     sc.x_end_m = 114.0 + 0.2 * SPAN
     sc.analysis_from_m, sc.analysis_to_m = 114.0 + 0.05 * SPAN, 114.0 + 0.2 * SPAN

@@ -127,7 +127,7 @@ def test_sweep_varies_the_line_of_a_scenario_that_names_its_line():
     the run's error std and seed, passed to the FMUs as its TOML text."""
     from pathlib import Path
 
-    from orchestrator import sweep
+    from orchestrator.study import sweep
 
     study = sweep.load(Path(__file__).parents[1] / "orchestrator/studies/en50318-tolerances.toml")
     runs = sweep.plan(study)

@@ -86,7 +86,7 @@ def coupled(**kw):
 
 @pytest.fixture(scope="module")
 def spectra():
-    from orchestrator.stats import band_rms
+    from orchestrator.analysis.stats import band_rms
 
     bands = {"0-2": (0.0, 2.0), "4-5": (3.98 * 10 ** -0.05, 5.01 * 10 ** 0.05), "7-18": (7.0, 18.0)}
     out = {}

@@ -21,7 +21,10 @@ def test_libcosimpy_runs_native_catenary_with_pantograph_like_our_master(tmp_pat
     from libcosimpy.CosimObserver import CosimObserver
 
     from fmus.build import ensure
-    from orchestrator import master, results, scenario, ssp
+    from orchestrator import scenario
+    from orchestrator.analysis import results
+    from orchestrator.cosim import master
+    from orchestrator.exports import ssp
 
     fmus = ensure(["pantograph_lumped"], tmp_path_factory.getbasetemp() / "pantograph")
     fmus["catenary_modal_native"] = native_fmu(tmp_path_factory)
@@ -63,7 +66,9 @@ def test_our_master_gives_the_same_run_with_catenary_native_or_modal(tmp_path_fa
     """`--catenary native` switches FMUs, not results: the coupled run with the pantograph is the
     same with the native and the pythonfmu modal catenary (Gauss-Seidel, one span and a half)."""
     from fmus.build import ensure
-    from orchestrator import master, results, scenario
+    from orchestrator import scenario
+    from orchestrator.analysis import results
+    from orchestrator.cosim import master
 
     base = tmp_path_factory.getbasetemp()
     fmus = ensure(["pantograph_lumped"], base / "pantograph")

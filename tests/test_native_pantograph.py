@@ -27,7 +27,8 @@ from fmus.common.native.codegen import PLATFORMS
 from fmus.pantograph_lumped.fmu import PantographLumped
 from fmus.pantograph_lumped.native import build as pb
 from fmus.pantograph_lumped.parameters import preset
-from orchestrator import master, results
+from orchestrator.analysis import results
+from orchestrator.cosim import master
 from orchestrator.run import ensure_fmus
 from orchestrator.scenario import load
 

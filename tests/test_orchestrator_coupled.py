@@ -10,7 +10,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from orchestrator import cli, master, results, scenario, stats
+from orchestrator import cli, scenario
+from orchestrator.analysis import results, stats
+from orchestrator.cosim import master
 from orchestrator.run import ensure_fmus, fmu_dir
 from test_orchestrator_doubles import build
 

@@ -17,7 +17,10 @@ import signal
 import numpy as np
 import pytest
 
-from orchestrator import jobs, master, results, scenario, stats
+from orchestrator import scenario
+from orchestrator.analysis import results, stats
+from orchestrator.cosim import master
+from orchestrator.study import jobs
 from orchestrator.run import ensure_fmus, run_scenario
 
 

@@ -13,7 +13,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from orchestrator import coupling, master, results, scenario, session, stats
+from orchestrator import scenario
+from orchestrator.analysis import results, stats
+from orchestrator.cosim import coupling, master, session
 from test_orchestrator_doubles import build, long_scenario
 
 F0 = 120.0  # the spring pantograph's uplift (N)
@@ -456,7 +458,7 @@ def test_a_file_size_limit_stops_the_run_cleanly(tmp_path):
 import resource, signal, sys
 sys.path.insert(0, {str(Path(__file__).parent)!r})
 from pathlib import Path
-from orchestrator import master, session
+from orchestrator.cosim import master, session
 from test_orchestrator_master import _scenario
 signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # the write then fails with EFBIG instead of killing
 sc = _scenario("rigid_wire", duration=2.0)

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from orchestrator import results
+from orchestrator.analysis import results
 from orchestrator.run import run_scenario
 
 from reference_runs import column_sha256, rows, scenarios, stat_items
@@ -82,7 +82,7 @@ def test_spread_repeats_differ_in_their_last_bits_and_give_each_statistic_its_ra
     perturbation reaches the dynamics."""
     import numpy as np
 
-    from orchestrator import stats
+    from orchestrator.analysis import stats
     from orchestrator.run import SPREAD_DIR, perturbed
 
     sc = scenarios()["default"]

@@ -3,7 +3,7 @@ The full runs are the FE catenary's test (tests/test_fe_*); here the comparison 
 
 import pytest
 
-from orchestrator import validate
+from orchestrator.study import validate
 
 
 def _stats(**over):

@@ -24,7 +24,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from orchestrator import paper
+from orchestrator.study import paper
 
 L = 57.0
 DROPPERS = tuple(4.5 + 6.0 * i for i in range(9))
@@ -165,7 +165,7 @@ REPEATS = 2  # perturbed repeats of each 5-span run (orchestrator.run.perturbed)
 def five_span_spread(table, runs_folder):
     """{label: [statistics of the nominal run and of each repeat perturbed at round-off level]} of
     the two 5-span configurations (the nominal runs are the table's, read back)."""
-    from orchestrator import executor
+    from orchestrator.study import executor
 
     _, runs = table
     study = paper.Study(coupled_configs=DYNAMIC)

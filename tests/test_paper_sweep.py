@@ -10,7 +10,7 @@ from types import SimpleNamespace
 
 import pytest
 
-from orchestrator import executor, paper, paper_sweep as ps
+from orchestrator.study import executor, paper, paper_sweep as ps
 
 WINDOW = [(5, 2, 0.25), (7, 3, 0.25), (7, 3, 0.5)]
 REF = {"rms_0_2_N": 15.0, "rms_7_18_N": 20.0, "rms_0_20_N": 25.0, "std_N": 30.0}

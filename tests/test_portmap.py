@@ -23,7 +23,10 @@ import numpy as np
 import pytest
 
 from foreign_fmus import NOMINAL_MM, renamed_fmi3, their_pantograph, their_pantograph_fmi3
-from orchestrator import hil_coupling, jobs, master, portmap, results, scenario
+from orchestrator import scenario
+from orchestrator.analysis import results
+from orchestrator.cosim import hil_coupling, master, portmap
+from orchestrator.study import jobs
 from orchestrator.run import ensure_fmus, run_scenario
 
 MAP = {"strip[1].force": "F_contact",

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from orchestrator import results
+from orchestrator.analysis import results
 from test_orchestrator_doubles import long_scenario
 
 sys.path.insert(0, str(Path(__file__).parent))
@@ -57,7 +57,9 @@ SCRIPT = """
 import json, resource, sys
 sys.path.insert(0, {tests!r})
 from pathlib import Path
-from orchestrator import master, results, scenario, session
+from orchestrator import scenario
+from orchestrator.analysis import results
+from orchestrator.cosim import master, session
 sc = scenario.load({toml!r})
 for fmu in (sc.catenary_fmu, sc.pantographs[0].fmu):  # unpacked before the limit
     session.PROCESS_UNZIP_CACHE.folder(fmu)

@@ -19,7 +19,9 @@ SCRIPT = r"""
 import json, resource, sys, tempfile
 from pathlib import Path
 import numpy as np
-from orchestrator import master, results, scenario, stats
+from orchestrator import scenario
+from orchestrator.analysis import results, stats
+from orchestrator.cosim import master
 from orchestrator.run import ensure_fmus
 
 def peak_mb():

@@ -11,7 +11,9 @@ import json
 import numpy as np
 import pytest
 
-from orchestrator import master, results, rtbench
+from orchestrator import rtbench
+from orchestrator.analysis import results
+from orchestrator.cosim import master
 from orchestrator.run import ensure_fmus
 from fmus.pantograph_lumped.parameters import preset
 

@@ -22,7 +22,9 @@ from fmus.catenary_modal.model import ModalCatenary
 from fmus.catenary_modal.parameters import ModalParameters
 from fmus.common.line import preset as line_preset
 from fmus.pantograph_lumped.parameters import preset as pantograph_preset
-from orchestrator import master, results, scenario
+from orchestrator import scenario
+from orchestrator.analysis import results
+from orchestrator.cosim import master
 from orchestrator.run import run_scenario
 
 sys.path.insert(0, str(Path(__file__).parent))

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from orchestrator import stats
+from orchestrator.analysis import stats
 
 FS = 2000.0  # the master's 0.5 ms communication step
 
@@ -149,7 +149,7 @@ def test_a_bad_filter_order_is_refused(order):
 def test_the_results_schema_names_columns_and_finds_a_pantographs_signals():
     import doctest
 
-    from orchestrator import schema
+    from orchestrator.analysis import schema
     assert doctest.testmod(schema).failed == 0
     meta = {"contacts": [{"k": 1, "pantograph": 1, "strip": 1}, {"k": 2, "pantograph": 1, "strip": 2},
                          {"k": 3, "pantograph": 2, "strip": 1}],

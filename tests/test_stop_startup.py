@@ -16,7 +16,7 @@ from pathlib import Path
 import pytest
 
 from fmus import build
-from orchestrator import results
+from orchestrator.analysis import results
 
 
 X_END = 114.0 + 200 * 57.0  # m: 200 spans of c270 at 300 km/h, 273,600 steps
@@ -97,7 +97,7 @@ def test_the_process_handler_holds_a_signal_in_an_fmu_call_and_aborts_on_a_secon
     """The handler's rules, called as the interpreter would: held in an FMU call (an exception there
     would corrupt a pythonfmu instance), held once outside one when the command holds signals for
     its loop, raised at the second; a later loop stops before its first step."""
-    from orchestrator import stop
+    from orchestrator.cosim import stop
 
     in_fmu = {"__name__": "fmpy.fmi1"}  # a frame of fmpy's funnel of every FMI call
     exec("import sys\ndef _call(h, s): return h(s, sys._getframe())", in_fmu)
@@ -147,7 +147,7 @@ import json, signal, sys
 sys.path.insert(0, {str(Path(__file__).parent)!r})
 from fmpy import extract
 from fmu_instance import Instance
-from orchestrator import stop
+from orchestrator.cosim import stop
 inst = Instance(extract({str(fmu)!r}))
 inst.init()
 seen = {{"fmu code, held": 0, "fmu code, not held": 0, "elsewhere, held": 0, "elsewhere, not held": 0}}

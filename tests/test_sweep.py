@@ -18,7 +18,9 @@ from pathlib import Path
 
 import pytest
 
-from orchestrator import cli, envelope, results, sweep
+from orchestrator import cli
+from orchestrator.analysis import envelope, results
+from orchestrator.study import sweep
 
 SPEEDS = [200.0, 250.0, 300.0, 350.0]
 QUICK = f'''

@@ -99,7 +99,7 @@ def scenario(name: str | None = None, seconds: float | None = None):
 def catenary_fmu(sc) -> Path:
     """The scenario's native catenary FMU, built (or reused) for its build options (orchestrator.run)."""
     from fmus import build
-    from ..master import MasterError
+    from ..cosim.master import MasterError
     from ..run import build_options, fmu_dir
     if sc.catenary_fmu:
         return Path(sc.catenary_fmu)
@@ -138,7 +138,7 @@ def _unpack(fmu_path: Path, unzip: Path):
 def _parameter_lines(prefix: str, variables: dict, role: str, fmu_name: str, params: dict) -> list[str]:
     """`[prefix]real|integer|boolean|string VR VALUE` of the parameters to set (master.settable_parameters:
     a constant of the build that holds the value already is left out)."""
-    from ..master import settable_parameters
+    from ..cosim.master import settable_parameters
     lines = []
     for name, value in settable_parameters(variables, role, fmu_name, params).items():
         v = variables[name]
@@ -154,7 +154,7 @@ def write_input(sc, fmu_path: Path, work: Path, steps: int, realtime: bool = Tru
                 cpu: int | None = None, priority: int = DEFAULT_PRIORITY, pantograph: Path | None = None) -> Path:
     """The runner's input file for scenario sc (one pantograph) with the catenary FMU at fmu_path and
     the native pantograph FMU at `pantograph` (default: pantograph_fmu(sc))."""
-    from ..master import MasterError
+    from ..cosim.master import MasterError
     if len(sc.pantographs) != 1:
         raise RtBenchError(f"scenario {sc.name!r}: the runner couples one pantograph, the scenario has "
                            f"{len(sc.pantographs)}")
@@ -330,7 +330,7 @@ def table(res: dict) -> str:
 
 def main(args) -> int:
     """`catenary-hil rt-bench [--seconds S] [--out DIR] [--scenario NAME]`."""
-    from ..master import MasterError
+    from ..cosim.master import MasterError
     from ..scenario import ScenarioError, check_out
     if not (args.seconds > 0 and np.isfinite(args.seconds)):
         print(f"error: --seconds = {args.seconds!r} must be a positive number of seconds", file=sys.stderr)

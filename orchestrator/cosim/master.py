@@ -44,11 +44,12 @@ import numpy as np
 from fmpy.fmi1 import FMICallException
 
 from fmus.common import ports
-from . import portmap, results as results_mod, schema
+from ..analysis import results as results_mod, schema
+from . import portmap
 from .clock import NoClock, Progress, RealTimeClock
 from .coupling import Exchange, NonFinite, Plan, plan_for, start as start_exchange
 from .recorder import Recorder
-from .scenario import Scenario, check
+from ..scenario import Scenario, check
 from .session import Instance, Session, SessionError, describe, status_name
 from .stepper import Stepper, kernels
 from .stop import StopRequest

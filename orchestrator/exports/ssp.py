@@ -39,10 +39,10 @@ from fmpy import read_model_description
 
 from fmus import registry
 from fmus.common import ports
-from . import schema
-from .coupling import plan_for
-from .master import settable_parameters
-from .scenario import Scenario, ScenarioError, check, load
+from ..analysis import schema
+from ..cosim.coupling import plan_for
+from ..cosim.master import settable_parameters
+from ..scenario import Scenario, ScenarioError, check, load
 
 SSD = "http://ssp-standard.org/SSP1/SystemStructureDescription"
 SSC = "http://ssp-standard.org/SSP1/SystemStructureCommon"
@@ -69,7 +69,7 @@ def native_scenario(sc: Scenario, out: Path | None = None) -> Scenario:
     (`fmu = PATH`) stays as it is unless pythonfmu made it. ScenarioError (one line) for a catenary
     model without a native build or a given pythonfmu FMU."""
     from fmus import build
-    from .run import fmu_dir
+    from ..run import fmu_dir
     words = native_catenaries()
     if sc.catenary_fmu:
         if _python_fmu(Path(sc.catenary_fmu)):
@@ -214,7 +214,7 @@ def export(sc: Scenario, fmus: dict[str, Path], path: str | Path, initial_inputs
     check(sc)
     initial = None
     if initial_inputs:
-        from .master import initial_values
+        from ..cosim.master import initial_values
         initial = initial_values(sc, fmus)
     text, comps, _ = system_structure(sc, fmus, initial)
     path = Path(path)
@@ -228,7 +228,7 @@ def export(sc: Scenario, fmus: dict[str, Path], path: str | Path, initial_inputs
 
 def main(args) -> int:
     """`catenary-hil export-ssp SCENARIO [--catenary] [--native] [--out FILE]`."""
-    from .run import ensure_fmus
+    from ..run import ensure_fmus
     try:
         sc = load(args.scenario).with_changes(catenary=args.catenary)
         check(sc)

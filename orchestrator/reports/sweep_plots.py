@@ -71,7 +71,7 @@ def in_start_transient(row: dict) -> bool:
 
 def _transient_failures(ax, table, stat, failed) -> None:
     """Ring and name the runs that fail a limit with their analysis section in the start transient."""
-    from .envelope import SPEED
+    from ..analysis.envelope import SPEED
     hits = [r for r in table if r.get(stat) is not None and failed(r) and in_start_transient(r)]
     if hits:
         ax.plot([float(r[SPEED]) for r in hits], [r[stat] for r in hits], "o", mfc="none", mec="C1", ms=10,
@@ -83,7 +83,7 @@ def _limits(ax, study, table, stat) -> None:
     acceptance = getattr(study, "acceptance", None)
     if acceptance is None:
         return
-    from .envelope import SPEED, criteria, fm_limit
+    from ..analysis.envelope import SPEED, criteria, fm_limit
     c = criteria(acceptance)
     p = f"pantograph{c['pantograph']}."
     v = np.array(sorted({float(r[SPEED]) for r in table}))

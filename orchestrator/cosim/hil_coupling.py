@@ -28,9 +28,10 @@ from fmpy.fmi1 import FMICallException
 from fmus import registry
 from fmus.common import ports
 from fmus.common.timestep import step_count
-from . import master, results, schema
+from ..analysis import results, schema
+from . import master
 from .coupling import Link, Plan, plan_for
-from .scenario import Scenario, ScenarioError
+from ..scenario import Scenario, ScenarioError
 from .session import Session
 
 RIG = "rig"

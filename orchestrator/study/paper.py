@@ -40,7 +40,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import stats as stats_mod
+from ..analysis import stats as stats_mod
 
 # --- the paper's configurations and numbers ----------------------------------------------------
 
@@ -128,7 +128,7 @@ class Study:
 
 def scenario(study: Study, label: str, model: str, preset: str | None, parameters: dict | None = None):
     """The coupled run of one configuration as an orchestrator Scenario (built in code)."""
-    from .scenario import Pantograph, Scenario
+    from ..scenario import Pantograph, Scenario
 
     g = study.geometry()
     return Scenario(
@@ -170,7 +170,7 @@ def stiffness_job(study: Study, label: str, model: str, preset: str | None, forc
 def collect_run(study: Study, label: str, out: str | Path) -> dict:
     """A finished run read back from its folder (results, run.json): the analysis-section signals,
     the statistics (orchestrator.stats.analyse) and the timings."""
-    from . import results, schema
+    from ..analysis import results, schema
 
     meta = results.read_meta(out)
     if meta.get("status") != "completed":
@@ -202,7 +202,7 @@ def run_jobs(study: Study, configs: list[tuple[str, str, str | None, dict | None
     scenario and the FMU files' bytes. spread > 1: also repeats 1 .. spread - 1 of each, perturbed
     at round-off level (orchestrator.run.perturbed; labels `<label>~<k>`)."""
     from . import jobs
-    from .run import perturbed
+    from ..run import perturbed
 
     digests: dict[str, str] = {}
     out = []
@@ -370,7 +370,7 @@ def _json(o):
 
 def write_outputs(study: Study, res: dict, out: Path) -> list[Path]:
     """Table 3 (markdown, JSON), paper.json and the four figures."""
-    from . import paper_plots
+    from ..reports import paper_plots
 
     out = Path(out)
     files = []
@@ -402,7 +402,7 @@ def main(args) -> int:
     if jobs is not None and jobs < 1:
         print(f"catenary-hil paper: --jobs = {jobs}: at least one worker is needed", file=sys.stderr)
         return 2
-    from .scenario import ScenarioError, check_out
+    from ..scenario import ScenarioError, check_out
     try:
         out = check_out(out)
     except ScenarioError as e:

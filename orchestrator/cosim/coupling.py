@@ -37,7 +37,7 @@ import numpy as np
 
 from fmus.common import ports
 
-from . import schema
+from ..analysis import schema
 
 SCHEMES = ("gauss-seidel", "jacobi")
 

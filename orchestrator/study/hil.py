@@ -51,10 +51,10 @@ from pathlib import Path
 
 import numpy as np
 
-from . import stats
-from .hil_coupling import (HilError, Record, catenary_alone, check_rig, check_sample_rate, couple,
+from ..analysis import stats
+from ..cosim.hil_coupling import (HilError, Record, catenary_alone, check_rig, check_sample_rate, couple,
                            pantograph_on_rig)
-from .scenario import Scenario, ScenarioError, check, check_out, load
+from ..scenario import Scenario, ScenarioError, check, check_out, load
 
 CASES = ("ideal", "uncompensated", "compensated")
 COMPENSATION = ("predictor", "inverse", "inertia_compensation")

@@ -9,7 +9,7 @@ with a NaN or infinite value (coupling.NonFinite) before it is written.
 
 from __future__ import annotations
 
-from . import schema
+from ..analysis import schema
 
 KINDS = ("Real", "Integer", "Boolean")
 

@@ -29,7 +29,7 @@ def fmus_for(scenarios, root: str | Path | None = None, rig: bool = False) -> li
     `rig`: the HIL rig's FMU too (fmus/registry.py role "rig"), for studies that insert it."""
     from fmus import build, registry
 
-    from .run import ensure_fmus, fmu_dir
+    from ..run import ensure_fmus, fmu_dir
 
     root = Path(root or fmu_dir())
     built: dict[str, dict[str, str]] = {}  # one build per distinct set of FMU names and options
@@ -51,7 +51,7 @@ def fmus_for(scenarios, root: str | Path | None = None, rig: bool = False) -> li
 def summary(folder: str | Path) -> dict:
     """What a study keeps of a run, read from its folder: {status, reason, stats (stats.json),
     wall_s, steps, per_step_us, fmu_doStep_us {role: us}} (run.json's timing)."""
-    from . import results
+    from ..analysis import results
 
     meta = results.read_meta(folder)
     timing = meta.get("timing", {})
@@ -73,8 +73,8 @@ def scenario_job(scenario, folder: str, fmus: dict | None = None, source: str = 
     None: built here); `loop`: "fast" records the statistics' columns, "master" every port;
     `plots`: None draws them where the scenario asks. Returns summary(folder); RuntimeError when
     the run did not complete."""
-    from .run import run_scenario
-    from .scenario import Scenario, from_dict
+    from ..run import run_scenario
+    from ..scenario import Scenario, from_dict
 
     sc = scenario if isinstance(scenario, Scenario) else from_dict(scenario, source)
     with warnings.catch_warnings():

@@ -46,7 +46,8 @@ import numpy as np
 
 from fmus import registry
 
-from . import executor, jobs, paper, steptime
+from ..cosim import steptime
+from . import executor, jobs, paper
 
 BUDGET_US = 500.0  # the paper's 0.5 ms real-time step (2 kHz HIL rig)
 NATIVE_SERIES = ("spans", "limit", "absorbing", "window")  # native build timed for these (a C build each, about 5 s)
@@ -423,7 +424,7 @@ def main(args) -> int:
     if jobs is not None and jobs < 1:
         print(f"catenary-hil paper --sweep: --jobs = {jobs}: at least one worker is needed", file=sys.stderr)
         return 2
-    from .scenario import ScenarioError, check_out
+    from ..scenario import ScenarioError, check_out
     try:
         out = check_out(Path(getattr(args, "out", None) or "out/paper") / "sweep")
     except ScenarioError as e:

@@ -68,8 +68,8 @@ def run_en50318(catenary: str = "fe", out: str | Path = Path("out/validate-en503
     """
     from . import executor
     from .jobs import fmus_for, scenario_job
-    from .run import perturbed
-    from .scenario import load
+    from ..run import perturbed
+    from ..scenario import load
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     folders = {v: out / f"{v}kmh" for v in SPEEDS}
@@ -146,7 +146,7 @@ def main(args) -> int:
     if args.reference != "en50318":
         print(f"error: unknown acceptance test {args.reference!r}; known: en50318", file=sys.stderr)
         return 2
-    from .scenario import ScenarioError, check_out
+    from ..scenario import ScenarioError, check_out
     try:
         spread = 1 if getattr(args, "spread", None) is None else args.spread
         if spread < 1:

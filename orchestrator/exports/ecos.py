@@ -143,7 +143,7 @@ def run(ssp_path: Path, step_s: float, n_steps: int, signals: list[str], paramet
         out = Path(d) / "out.npz"
         spec.write_text(json.dumps({"ssp": str(Path(ssp_path).resolve()), "step_s": step_s, "n_steps": int(n_steps),
                                     "signals": list(signals), "parameter_set": parameter_set, "out": str(out)}))
-        r = subprocess.run([sys.executable, "-m", "orchestrator.ecos", str(spec)], env=environment(),
+        r = subprocess.run([sys.executable, "-m", "orchestrator.exports.ecos", str(spec)], env=environment(),
                            capture_output=True, text=True)
         if r.returncode != 0 or not out.is_file():
             raise EcosError(f"Ecos run of {ssp_path} failed (exit {r.returncode}): {r.stderr.strip()[-2000:]}")

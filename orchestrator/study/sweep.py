@@ -170,7 +170,7 @@ class Study:
 
 
 def _base_path(base, where: Path) -> Path:
-    from .scenario import shipped
+    from ..scenario import shipped
 
     if not isinstance(base, str) or not base:
         raise StudyError(f"{where}: base = {base!r} must name a shipped scenario or a scenario file")
@@ -226,7 +226,7 @@ def load(path: str | Path) -> Study:
     for k in fixed:
         parse_key(k)
     if "acceptance" in d:
-        from .envelope import SPEED, EnvelopeError, criteria
+        from ..analysis.envelope import SPEED, EnvelopeError, criteria
         try:
             criteria(d["acceptance"])
         except EnvelopeError as e:
@@ -293,7 +293,7 @@ class Run:
 
 def plan(study: Study) -> list[Run]:
     """Every run of the study with its scenario, built and checked; StudyError on the first bad key."""
-    from .scenario import ScenarioError, check, from_dict
+    from ..scenario import ScenarioError, check, from_dict
 
     mc = draws(study)
     grid_points = list(itertools.product(*study.grid.values())) if study.grid else [()]
@@ -432,11 +432,11 @@ def run_study(study: Study, out: str | Path, workers: int | None = None, schedul
                                 scheduler=scheduler, progress=progress, desc=study.name)
     table = rows(study, runs, outcomes)
     files = list(write_table(table, out))
-    from . import sweep_plots
+    from ..reports import sweep_plots
     files += sweep_plots.plot_all(study, table, out / "plots")
     envelope = None
     if study.acceptance is not None or "run.speed_kmh" in study.grid:
-        from . import envelope as envelope_mod
+        from ..analysis import envelope as envelope_mod
         try:
             envelope = envelope_mod.evaluate(study, table, out)
         except envelope_mod.EnvelopeError as e:
@@ -456,7 +456,7 @@ def run_study(study: Study, out: str | Path, workers: int | None = None, schedul
 
 def main(args) -> int:
     from .executor import ExecutorError
-    from .scenario import ScenarioError, check_out
+    from ..scenario import ScenarioError, check_out
 
     try:
         study = load(args.study)

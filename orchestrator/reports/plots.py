@@ -14,7 +14,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from . import results, schema, stats  # noqa: E402
+from ..analysis import results, schema, stats  # noqa: E402
 
 
 def _fs(data):

@@ -1,0 +1,1 @@
+"""The co-simulation: FMU instances, the coupling plan, the stepping loop, pacing, stop signals, port maps."""

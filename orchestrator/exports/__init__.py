@@ -1,0 +1,1 @@
+"""Exports to third-party engines: the SSP file and Ecos."""
