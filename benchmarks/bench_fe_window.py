@@ -1,10 +1,10 @@
 """The FE moving window against the full FE: accuracy on the paper's run and the kernel's cost.
 
 Accuracy: the paper's coupled run (C270, 3mass-hs pantograph, 300 km/h, start two spans in, two
-lead-in spans, twelve analysis spans: orchestrator/paper.py's Study) with the pantograph and
+lead-in spans, twelve analysis spans: orchestrator/study/paper.py's Study) with the pantograph and
 catenary models coupled directly in Python, Gauss-Seidel as the master does (catenary first with
 the pantograph's last force, then the pantograph against the wire at the step's end). For the
-full FE (catenary_fe) and each window: contact force statistics (orchestrator.stats: mean, std,
+full FE (catenary_fe) and each window: contact force statistics (orchestrator.analysis.stats: mean, std,
 max/min of the 20 Hz filtered force, banded r.m.s. 0-2, 7-18, 0-20 Hz), max uplift at a support,
 and the window's difference to the full FE in percent.
 
@@ -44,7 +44,7 @@ from fmus.catenary_fe_window.parameters import WindowParameters
 from fmus.common.line import preset as line_preset
 from fmus.pantograph_lumped.model import LumpedPantograph
 from fmus.pantograph_lumped.parameters import preset as pantograph_preset
-from orchestrator import stats
+from orchestrator.analysis import stats
 
 STEP = 0.5e-3
 # the native window's doStep as shares of the 0.5 ms budget: the board also runs the rig's I/O, the
@@ -79,7 +79,7 @@ def summary(run: dict, x_from: float, x_to: float) -> dict:
 
 
 def paper_geometry(line: str = "c270") -> dict:
-    from orchestrator.paper import Study
+    from orchestrator.study.paper import Study
     return Study(line=line).geometry()
 
 
@@ -124,34 +124,15 @@ def fmu_cost(name: str, steps: int, speed: float = 300 / 3.6) -> dict:
     """Wall time of each doStep (0.5 ms) of FMU `name` through fmpy on C270 at `speed` from two spans in, with
     set force / get z, vz around it as the master does: median, p99, max, and the largest on a step where the
     leading contact point crossed a support (where fe-window shifts)."""
-    from fmpy import extract, read_model_description
-    from fmpy.fmi2 import FMU2Slave
-
     from fmus.build import ensure
+    from orchestrator.cosim import steptime
+
     path = ensure([name])[name]
-    unzip = extract(str(path))
-    md = read_model_description(unzip)
-    vr = {v.name: v.valueReference for v in md.modelVariables}
-    fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzip, modelIdentifier=md.coSimulation.modelIdentifier,
-                    instanceName="bench")
-    fmu.instantiate()
-    fmu.setupExperiment(startTime=0.0)
-    fmu.enterInitializationMode()
-    fmu.exitInitializationMode()
-    t_sim, x0, L = 0.0, 2 * 57.0, 57.0
-    dt = np.empty(steps)
-    shift = np.zeros(steps, dtype=bool)
-    pc = time.perf_counter
-    for i in range(steps):
-        t = pc()
-        fmu.setReal([vr["contact[1].force"]], [120.0])
-        fmu.doStep(currentCommunicationPoint=t_sim, communicationStepSize=STEP)
-        fmu.getReal([vr["contact[1].z"], vr["contact[1].vz"]])
-        dt[i] = pc() - t
-        shift[i] = math.floor((x0 + speed * (t_sim + STEP)) / L) != math.floor((x0 + speed * t_sim) / L)
-        t_sim += STEP
-    fmu.terminate()
-    fmu.freeInstance()
+    with steptime.open_fmu(path, name="bench", step=STEP) as fmu:
+        dt = fmu.times(steps, {"contact[1].force": 120.0}, ["contact[1].z", "contact[1].vz"])
+    x0, L = 2 * 57.0, 57.0
+    t_sim = np.arange(steps) * STEP
+    shift = np.floor((x0 + speed * (t_sim + STEP)) / L) != np.floor((x0 + speed * t_sim) / L)
     ms = dt * 1e3
     return {"median_ms": float(np.median(ms)), "p99_ms": float(np.percentile(ms, 99)), "max_ms": float(ms.max()),
             "shift_max_ms": float(ms[shift].max()) if shift.any() else float("nan"), "shift_steps": int(shift.sum())}
@@ -320,8 +301,8 @@ def other_lines():
 
 
 def master_run(model: str, out) -> dict:
-    """The paper's coupled run through the FMUs and the master (orchestrator.paper.scenario)."""
-    from orchestrator.paper import Study, scenario
+    """The paper's coupled run through the FMUs and the master (orchestrator.study.paper.scenario)."""
+    from orchestrator.study.paper import Study, scenario
     from orchestrator.run import run_scenario
 
     res = run_scenario(scenario(Study(), model, model, None), out, progress=False)

@@ -1,5 +1,5 @@
 """Per-step cost of one coupled system in the master's one loop and in Ecos, measured in one run:
-the master (orchestrator.master: its compiled loop, orchestrator.stepper) recording every port to
+the master (orchestrator.cosim.master: its compiled loop, orchestrator.cosim.stepper) recording every port to
 disk, recording a study's columns (record="statistics", what `sweep`, `paper` and `validate` runs
 write), and without a results folder; Ecos (ecospy, stepping the exported SSP, nothing read back).
 
@@ -40,7 +40,9 @@ from pathlib import Path
 
 import numpy as np
 
-from orchestrator import ecos, master, scenario, ssp
+from orchestrator import scenario
+from orchestrator.cosim import master
+from orchestrator.exports import ecos, ssp
 from orchestrator.run import ensure_fmus
 
 

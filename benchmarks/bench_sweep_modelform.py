@@ -4,7 +4,7 @@ measures the model-form differences that more coordinates cannot remove.
 Plain-model coupled runs (no FMU, no master; the master's Gauss-Seidel order: the catenary steps
 with the force of time t, the pantograph with the wire of t + h) of the paper study's case: C270,
 3-mass pantograph, 300 km/h, analysis over 6 spans after 2 lead-in spans, 0.5 ms. Banded r.m.s. of
-the contact force (orchestrator.stats) for:
+the contact force (orchestrator.analysis.stats) for:
 
   FE                 the FE catenary as it is (fmus.catenary_fe), the reference;
   FE no clamps       the same without dropper clamp masses (the modal model has none);
@@ -58,7 +58,7 @@ def coupled(case: str) -> tuple[str, list[float]]:
     from fmus.catenary_modal.parameters import ModalParameters
     from fmus.pantograph_lumped.model import LumpedPantograph
     from fmus.pantograph_lumped.parameters import preset as pan_preset
-    from orchestrator import stats
+    from orchestrator.analysis import stats
 
     if case.startswith("FE"):
         line, params = fe_preset("c270")

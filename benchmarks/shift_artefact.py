@@ -46,7 +46,7 @@ BANDS = {"0-2 Hz": (0.0, 2.0), "4-5 Hz": (3.98 * 10 ** -0.05, 5.01 * 10 ** 0.05)
 
 
 def geometry(span: float = 57.0, start_spans: int = 2, lead_spans: int = 2, analysis_spans: int = 12) -> dict:
-    """The paper study's run (orchestrator/paper.py): start, analysis section and end (m)."""
+    """The paper study's run (orchestrator/study/paper.py): start, analysis section and end (m)."""
     x0 = start_spans * span
     a = x0 + lead_spans * span
     return {"x_start_m": x0, "x_from_m": a, "x_to_m": a + analysis_spans * span}
@@ -72,7 +72,7 @@ def cases(preset: str, five_spans: bool, line_spans: int = 20) -> dict[str, dict
 
 def run_case(label: str, preset: str, parameters: dict, fmus: dict, out: str) -> dict:
     """One coupled run through the master; signals over the analysis section, spectra, bands."""
-    from orchestrator import results, stats
+    from orchestrator.analysis import results, stats
     from orchestrator.run import run_scenario
     from orchestrator.scenario import Pantograph, Scenario
 

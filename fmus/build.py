@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 import sys
 from contextlib import contextmanager
 from pathlib import Path
@@ -39,6 +40,12 @@ except ImportError:  # not POSIX: builds are not serialised between processes
     fcntl = None
 
 DEFAULT_OUT = "build/fmus"
+
+
+def fmu_dir() -> Path:
+    """Where a run builds and finds its FMUs: $CATENARY_HIL_FMUS, else DEFAULT_OUT (relative to the
+    current folder)."""
+    return Path(os.environ.get("CATENARY_HIL_FMUS", DEFAULT_OUT))
 STAMP_VERSION = "1"  # bump when the build procedure changes what an FMU contains
 # the FMI 2.0 platform folders a native FMU can carry binaries for
 ALL_PLATFORMS = ("darwin64", "linux64", "win64")

@@ -127,7 +127,7 @@ def _pantograph_native_options(sc, p: int | None = 1) -> dict:
 
 
 def _rig_native_options(sc, rig: dict | None = None) -> dict:
-    """The rig's parameters as the run sets them (orchestrator.hil_coupling.rig_settings): the
+    """The rig's parameters as the run sets them (orchestrator.cosim.hil_coupling.rig_settings): the
     native rig's build fixes every one but n_strips."""
     return {"overrides": dict(rig or {})}
 

@@ -22,7 +22,11 @@ import fmpy
 import numpy as np
 import pytest
 
-from orchestrator import ecos, master, results, scenario, ssp
+from fmus.common import ports
+from orchestrator import scenario
+from orchestrator.analysis import results
+from orchestrator.cosim import master
+from orchestrator.exports import ecos, ssp
 from orchestrator.run import ensure_fmus
 
 FORCE = ("pantograph1", "strip[1].force")

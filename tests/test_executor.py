@@ -1,4 +1,4 @@
-"""The one executor of many runs (orchestrator.executor): jobs as data, a failed or crashed job
+"""The one executor of many runs (orchestrator.study.executor): jobs as data, a failed or crashed job
 recorded with its reason while the others go on, content-addressed folders that a restarted study
 skips, the same jobs on the local process backend and on a Dask local cluster."""
 
@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 import executor_jobs as J
-from orchestrator import executor as ex
+from orchestrator.study import executor as ex
 
 
 def _jobs(root: Path, functions=(J.square, J.square, J.refuse, J.die, J.square)):
@@ -81,20 +81,21 @@ def test_paper_jobs_are_data_and_sweep_is_dispatched_by_the_cli(tmp_path, capsys
     import subprocess
     import sys
 
-    from orchestrator import cli, paper
+    from orchestrator import cli
+    from orchestrator.study import paper
 
     study = paper.Study()
     fmu = tmp_path / "x.fmu"
     fmu.write_bytes(b"fmu bytes")
     jobs = paper.run_jobs(study, [("FEM", "fe", None, None), ("3s-75-115", "modal", "3s-75-115", None)],
                           {"catenary_fe": str(fmu)}, tmp_path / "runs")
-    assert [j.kwargs["label"] for j in jobs] == ["FEM", "3s-75-115"] and jobs[0].kwargs["model"] == "fe"
+    assert [j.label for j in jobs] == ["FEM", "3s-75-115"] and jobs[0].kwargs["scenario"].catenary_model == "fe"
     assert jobs[0].folder.name.startswith("FEM-") and jobs[0].folder.name.endswith(jobs[0].digest[:16])
     fmu.write_bytes(b"rebuilt fmu")  # another FMU is another input: another folder
     again = paper.run_jobs(study, [("FEM", "fe", None, None)], {"catenary_fe": str(fmu)}, tmp_path / "runs")
     assert again[0].folder != jobs[0].folder
-    # `paper --sweep` goes to orchestrator.paper_sweep from the CLI; orchestrator.paper does not import it
+    # `paper --sweep` goes to orchestrator.study.paper_sweep from the CLI; orchestrator.study.paper does not import it
     assert cli.main(["paper", "--sweep", "--jobs", "0"]) == 2
     assert "paper --sweep: --jobs = 0" in capsys.readouterr().err
-    code = "import sys, orchestrator.paper; sys.exit('orchestrator.paper_sweep' in sys.modules)"
+    code = "import sys, orchestrator.study.paper; sys.exit('orchestrator.study.paper_sweep' in sys.modules)"
     assert subprocess.run([sys.executable, "-c", code]).returncode == 0

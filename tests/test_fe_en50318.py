@@ -1,11 +1,11 @@
 """The EN 50318:2002 acceptance test of the FE reference catenary, through the project's own
-validation (orchestrator.validate.run_en50318: the shipped en50318-250/-300 scenarios, the FE and
+validation (orchestrator.study.validate.run_en50318: the shipped en50318-250/-300 scenarios, the FE and
 pantograph FMUs coupled by the master, contact force low-pass filtered at 20 Hz over the central
 spans). Every row of the standard's ranges must hold at both speeds (issue 4)."""
 
 import pytest
 
-from orchestrator.validate import run_en50318, table
+from orchestrator.study.validate import run_en50318, table
 
 
 @pytest.fixture(scope="module")

@@ -26,8 +26,9 @@ from fmus import registry
 from fmus.common.native.codegen import NativeBuildError
 from fmus.hil_rig.fmu import HilRigFmu
 from fmus.hil_rig.native import build as rb
-from orchestrator import cli, hil, scenario
-from orchestrator.hil_coupling import RUNAWAY
+from orchestrator import cli, scenario
+from orchestrator.study import hil
+from orchestrator.cosim.hil_coupling import RUNAWAY
 
 from fmu_instance import Instance
 

@@ -1,9 +1,9 @@
-"""The EN 50318 verdicts (orchestrator.validate): each statistic against its range at its speed.
+"""The EN 50318 verdicts (orchestrator.study.validate): each statistic against its range at its speed.
 The full runs are the FE catenary's test (tests/test_fe_*); here the comparison itself."""
 
 import pytest
 
-from orchestrator import validate
+from orchestrator.study import validate
 
 
 def _stats(**over):

@@ -1,5 +1,5 @@
 """The reference paper's findings (Facchinetti, Gasparetto, Bruni 2013, section 4), checked on our
-models through `orchestrator.paper` (issue 6).
+models through `orchestrator.study.paper` (issue 6).
 
 Static (Figure 4, sec. 4.1): FE and the Table 2 presets at 100 and 200 N, sampled at the supports,
 at every dropper and half-way between droppers (55 points a span instead of the command's 115:
@@ -24,7 +24,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from orchestrator import paper
+from orchestrator.study import paper
 
 L = 57.0
 DROPPERS = tuple(4.5 + 6.0 * i for i in range(9))
@@ -165,7 +165,7 @@ REPEATS = 2  # perturbed repeats of each 5-span run (orchestrator.run.perturbed)
 def five_span_spread(table, runs_folder):
     """{label: [statistics of the nominal run and of each repeat perturbed at round-off level]} of
     the two 5-span configurations (the nominal runs are the table's, read back)."""
-    from orchestrator import executor
+    from orchestrator.study import executor
 
     _, runs = table
     study = paper.Study(coupled_configs=DYNAMIC)
@@ -179,7 +179,7 @@ def five_span_spread(table, runs_folder):
         raise RuntimeError(f"5-span repeats failed: {failed}")
     out = {c: [runs[c]["stats"]] for c in FIVE_SPAN}
     for o in outcomes:
-        out[o.job.label.split(paper.SPREAD_MARK)[0]].append(o.value["stats"])
+        out[o.job.label.split(paper.SPREAD_MARK)[0]].append(paper.run_stats(o.value)["stats"])
     return out
 
 

@@ -1,4 +1,4 @@
-"""Any tool's FMU in the loop (orchestrator/portmap.py): FMUs this project did not generate from
+"""Any tool's FMU in the loop (orchestrator/cosim/portmap.py): FMUs this project did not generate from
 its port table, behind a port map, against our own FMUs.
 
 - Parity: a pythonfmu pantograph (tests/foreign_fmus.py) whose ports are named otherwise and
@@ -26,7 +26,10 @@ import numpy as np
 import pytest
 
 from foreign_fmus import NOMINAL_MM, renamed_fmi3, their_pantograph, their_pantograph_fmi3
-from orchestrator import hil_coupling, master, portmap, results, scenario, sweep
+from orchestrator import scenario
+from orchestrator.analysis import results
+from orchestrator.cosim import hil_coupling, master, portmap
+from orchestrator.study import jobs
 from orchestrator.run import ensure_fmus, run_scenario
 
 MAP = {"strip[1].force": "F_contact",
@@ -125,8 +128,8 @@ def test_a_study_run_converts_as_the_full_run(tmp_path, fmus, theirs):
     m = results.read(tmp_path / "m")
     assert np.array_equal(fast["pantograph1.strip[1].force"], m["pantograph1.strip[1].force"])
     assert np.array_equal(fast["catenary.contact[1].z"], m["catenary.contact[1].z"]) and ref.ok
-    job = sweep.scenario_job(sc.to_dict(), sc.source, {k: str(v) for k, v in fmus.items()}, str(tmp_path / "f"))
-    ours = sweep.scenario_job(_scenario().to_dict(), "", {k: str(v) for k, v in fmus.items()}, str(tmp_path / "o"))
+    job = jobs.scenario_job(sc.to_dict(), str(tmp_path / "f"), {k: str(v) for k, v in fmus.items()}, source=sc.source)
+    ours = jobs.scenario_job(_scenario().to_dict(), str(tmp_path / "o"), {k: str(v) for k, v in fmus.items()})
     assert results.read_meta(tmp_path / "f")["recorded"] == "statistics"
     _close_stats(job["stats"], ours["stats"])
 
@@ -328,7 +331,7 @@ def test_the_hil_study_and_its_open_loop_give_ours_with_their_pantograph(fmus, t
     """`hil` and `hil --open-loop`: the three cases and an open-loop iteration through the rig on their
     pantograph (kN, mm from the rail, downward wire velocity) are our pantograph's to round-off."""
     from fmus import build
-    from orchestrator import hil
+    from orchestrator.study import hil
     from orchestrator.run import fmu_dir
 
     all_fmus = {**fmus, **build.ensure(["hil_rig"], fmu_dir())}
@@ -428,7 +431,7 @@ def test_export_ssp_writes_their_names_and_units_and_ecos_runs_it_as_our_master(
     import re
     import zipfile
 
-    from orchestrator import ecos, ssp
+    from orchestrator.exports import ecos, ssp
 
     sc = _scenario("jacobi", seconds=0.5, pantograph=theirs, ports=MAP)
     path = ssp.export(sc, fmus, tmp_path / "mapped.ssp")

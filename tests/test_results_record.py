@@ -10,7 +10,7 @@ import numpy as np
 import pyarrow as pa
 import pytest
 
-from orchestrator import results
+from orchestrator.analysis import results
 
 COLUMNS = ["time", "x_train", "catenary.contact[1].force", "pantograph1.strip[1].in_contact"]
 UNITS = ["s", "m", "N", ""]

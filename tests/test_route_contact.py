@@ -15,9 +15,10 @@ import numpy as np
 import pytest
 
 from fmus.common import ports, route
-from orchestrator import master, schema, stats
-from orchestrator.coupling import plan_for
-from orchestrator.hil_coupling import rig_plan
+from orchestrator.analysis import schema, stats
+from orchestrator.cosim import master
+from orchestrator.cosim.coupling import plan_for
+from orchestrator.cosim.hil_coupling import rig_plan
 from orchestrator.scenario import load as load_scenario
 
 WIRE2 = {"contact[1].z2", "contact[1].vz2", "contact[1].force2"}
@@ -228,7 +229,8 @@ x_to_m = 400.0
 def test_a_results_folder_gives_the_same_statistics_one_pantograph_at_a_time_and_its_plots(tmp_path):
     """stats.of_folder reads the wire-2 and support columns it needs; the plots of a run on a route
     draw (the overlaps, the section ends, each wire)."""
-    from orchestrator import plots, results
+    from orchestrator.analysis import results
+    from orchestrator.reports import plots
 
     data, meta, _ = _crafted()
     columns = list(data)
@@ -323,7 +325,7 @@ def test_through_the_master_both_wires_carry_the_penalty_forces(two_wires, monke
     """The pantograph (en50318, at rest on two rigid wires 1 mm apart) holds the rest split: forces
     add up to the uplift and differ by k_contact * 1 mm; the catenary's force2 input is the
     pantograph's force2 output of each sample; stats.json adds the force on each wire."""
-    from orchestrator import results
+    from orchestrator.analysis import results
     from orchestrator.run import run_scenario
 
     sc = _two_wire_run(two_wires, {"preset": "en50318"}, monkeypatch)
@@ -366,7 +368,7 @@ def test_through_the_command_a_single_wire_pantograph_on_a_route_is_one_error_li
 def test_an_ssp_export_on_a_route_holds_the_second_wires_connections_or_is_refused(two_wires, monkeypatch):
     from test_orchestrator_doubles import build
 
-    from orchestrator import ssp
+    from orchestrator.exports import ssp
     from orchestrator.run import ensure_fmus
 
     sc = _two_wire_run(two_wires, {"preset": "en50318"}, monkeypatch)
@@ -387,7 +389,7 @@ def test_rt_bench_refuses_a_route_with_overlaps_naming_the_second_wire(tmp_path)
 
 
 def test_another_tools_pantograph_may_map_the_second_wire_by_its_port_map():
-    from orchestrator import portmap
+    from orchestrator.cosim import portmap
 
     entries = portmap.parse({"strip[1].z_wire2": "z_other", "strip[1].vz_wire2": "vz_other",
                              "strip[1].force2": "F_other"}, "pantograph", "[pantograph.ports]")

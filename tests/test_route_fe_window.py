@@ -15,7 +15,7 @@ from fmus.catenary_fe_window.route_model import FERouteWindowCatenary
 from fmus.common import route as R
 from fmus.pantograph_lumped.model import LumpedPantograph
 from fmus.pantograph_lumped.parameters import preset as pantograph_preset
-from orchestrator.stats import force_stats
+from orchestrator.analysis.stats import force_stats
 
 V, H = 300 / 3.6, 0.5e-3
 X0, X1 = 500.0, 800.0  # section A's last spans, overlap AB, section B's first

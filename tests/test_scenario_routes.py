@@ -97,7 +97,7 @@ def test_the_reference_route_runs_with_the_fe_through_the_master_over_an_overlap
     import numpy as np
 
     from fmus.common.ports import MAX_WIRE_HEIGHT
-    from orchestrator import results
+    from orchestrator.analysis import results
     from orchestrator.run import run_scenario
 
     d = S.load("en50318-route").to_dict()

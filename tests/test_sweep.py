@@ -1,4 +1,4 @@
-"""`catenary-hil sweep` (orchestrator.sweep, orchestrator.envelope): key paths into the scenario,
+"""`catenary-hil sweep` (orchestrator.study.sweep, orchestrator.analysis.envelope): key paths into the scenario,
 seeded Monte Carlo draws, every bad key refused before anything runs, and real studies of the
 EN 50318 case over a short section (FE catenary, 1.2-2.2 s simulated a run): the runs table with
 one row per run and the contact force spreading with speed, a study killed in a subprocess and
@@ -18,7 +18,9 @@ from pathlib import Path
 
 import pytest
 
-from orchestrator import cli, envelope, results, sweep
+from orchestrator import cli
+from orchestrator.analysis import envelope, results
+from orchestrator.study import sweep
 
 SPEEDS = [200.0, 250.0, 300.0, 350.0]
 QUICK = f'''

@@ -300,7 +300,7 @@ def pantograph_wire2_ports() -> list[Port]:
 
 # The optional second-wire links, as (catenary port field, pantograph port field, direction): a
 # catenary and a pantograph that both declare them are linked by the master; one side without them
-# on a route with overlaps is refused (orchestrator/coupling.py second_wire).
+# on a route with overlaps is refused (orchestrator/cosim/coupling.py second_wire).
 WIRE2_LINKS = (("z2", "z_wire2", "to_pantograph"), ("vz2", "vz_wire2", "to_pantograph"),
                ("force2", "force2", "to_catenary"))
 

@@ -8,7 +8,7 @@ then diagnostics outputs per actuator (`actuator[s].command`, the D/A value; `ac
 
 Initialisation puts every actuator at rest with its shoe at the `strip[s].z_wire` input, its cell
 carrying `start_force` when the importer set it (the co-simulation master initialises the rig
-before the pantograph, so orchestrator/hil_coupling.py gives it the pantograph's force at rest and
+before the pantograph, so orchestrator/cosim/hil_coupling.py gives it the pantograph's force at rest and
 the catenary's first step is loaded), else the `contact[s].force` input. With `identify` it first
 identifies its actuators (model.identify_servo) and compensates with what it found
 (`identified.*` outputs). Each doStep is a whole number of rig samples (the communication step

@@ -9,7 +9,7 @@
  * catenary, `pan_real|pan_integer|pan_boolean VR VALUE` for the pantograph, set in file order),
  * the period, the number of steps, the CPU and priority to ask for, and the output files.
  *
- * Coupling (as orchestrator/master.py, Gauss-Seidel, catenary first): the catenary steps t -> t+h
+ * Coupling (as orchestrator/cosim/master.py, Gauss-Seidel, catenary first): the catenary steps t -> t+h
  * holding the strip forces of time t, then the pantograph steps holding the wire height of time t+h
  * (its extrapolate_wire = false, set by the input file), and its forces go back to the catenary.
  * At initialisation the catenary starts unloaded, the pantograph at static equilibrium on the wire

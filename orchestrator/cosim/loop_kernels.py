@@ -7,7 +7,7 @@ fmi3GetBoolean) is passed as an integer address with its instance pointer and ca
 intrinsics that cast the address to the C function type; nothing in the loop depends on where a
 library was loaded, so one compiled loop serves every FMU, every plan and every process.
 
-What one step does is a program (orchestrator.stepper builds it from the coupling plan, the scheme
+What one step does is a program (orchestrator.cosim.stepper builds it from the coupling plan, the scheme
 and the recorder): rows (op, arg) of SET block, DO_STEP fmu, GET block (checked finite), READ block
 (a recorded read), COPY block (a checked block's values from the slots `src` names), REC (the
 recording's clock starts) and ROW (one row of `out`: the step's end time, then pool[rec_slot],

@@ -6,7 +6,7 @@ their FMUs are unpacked to. The only module of the master that talks to fmpy.
 - `Instance` is one FMU instance: model description, typed get/set of groups of variables
   without allocation (`Block`), doStep, the FMU's last log messages. It keeps the wall time spent
   in doStep and in get/set, so the loop that calls it carries no timing of its own.
-- An FMU behind a port map (orchestrator.portmap.bind) is opened with its binding: its variables
+- An FMU behind a port map (orchestrator.cosim.portmap.bind) is opened with its binding: its variables
   by our port names, FMI 2.0 types and SI units, each Real converted on get and set. An FMI 3.0
   FMU (`Instance3`, fmpy's FMU3Slave) is always opened so: Float64 as Real, Int32 as Integer.
 - Log messages reach the instance that logged them through the component environment the
@@ -186,7 +186,7 @@ class Block:
 
 class Instance:
     """One FMI 2.0 FMU instance of a session (`role` is its instance name). With a `binding`
-    (orchestrator.portmap) its variables are those of the binding, by our port names."""
+    (orchestrator.cosim.portmap) its variables are those of the binding, by our port names."""
 
     fmi3 = False
 
@@ -350,14 +350,14 @@ class Session:
 
     def open(self, role: str, path: Path, binding=None) -> Instance:
         """Load FMU file `path` as instance `role` (not yet instantiated), through `binding`
-        (orchestrator.portmap.bind) when given; an FMI 3.0 FMU needs one."""
+        (orchestrator.cosim.portmap.bind) when given; an FMI 3.0 FMU needs one."""
         if role in self.instances:
             raise SessionError(f"{role}: this session has an instance of that name already")
         md = describe(role, path)
         fmi3 = md.fmiVersion.startswith("3")
         if fmi3 and binding is None:
             raise SessionError(f"{role}: {path} is an FMI 3.0 FMU: it is opened through a port binding "
-                               "(orchestrator.portmap.bind)")
+                               "(orchestrator.cosim.portmap.bind)")
         try:
             inst = (Instance3 if fmi3 else Instance)(role, path, self.unzip.folder(path), md, binding)
         except Exception as e:  # fmpy raises a bare Exception for a shared library missing or not loading

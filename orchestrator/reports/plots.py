@@ -16,7 +16,7 @@ import numpy as np  # noqa: E402
 
 from fmus.common import ports  # noqa: E402
 
-from . import results, schema, stats  # noqa: E402
+from ..analysis import results, schema, stats  # noqa: E402
 
 
 def _fs(data):

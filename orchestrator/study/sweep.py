@@ -1,6 +1,6 @@
 """`catenary-hil sweep STUDY.toml [--scheduler ADDRESS] [--out DIR]`: a design study, a family of
 coupled runs made from one base scenario by changing some of its keys, run on Dask
-(orchestrator.executor: a local cluster on the cores there are, or the running cluster at
+(orchestrator.study.executor: a local cluster on the cores there are, or the running cluster at
 ADDRESS), with one table of results and plots of every statistic against every varied value.
 
 Study file:
@@ -21,7 +21,7 @@ Study file:
     "pantograph[1].parameters.static_force" = { distribution = "normal", mean = 120.0, std = 5.0 }
 
     [acceptance]                         # optional: the acceptance envelope of a speed sweep
-    system = "AC"                        # (orchestrator.envelope)
+    system = "AC"                        # (orchestrator.analysis.envelope)
     uplift_limit_mm = 120.0
 
 A key is a dotted path into the scenario's TOML layout (orchestrator.scenario): tables by name,
@@ -170,7 +170,7 @@ class Study:
 
 
 def _base_path(base, where: Path) -> Path:
-    from .scenario import shipped
+    from ..scenario import shipped
 
     if not isinstance(base, str) or not base:
         raise StudyError(f"{where}: base = {base!r} must name a shipped scenario or a scenario file")
@@ -226,7 +226,7 @@ def load(path: str | Path) -> Study:
     for k in fixed:
         parse_key(k)
     if "acceptance" in d:
-        from .envelope import SPEED, EnvelopeError, criteria
+        from ..analysis.envelope import SPEED, EnvelopeError, criteria
         try:
             criteria(d["acceptance"])
         except EnvelopeError as e:
@@ -293,7 +293,7 @@ class Run:
 
 def plan(study: Study) -> list[Run]:
     """Every run of the study with its scenario, built and checked; StudyError on the first bad key."""
-    from .scenario import ScenarioError, check, from_dict
+    from ..scenario import ScenarioError, check, from_dict
 
     mc = draws(study)
     grid_points = list(itertools.product(*study.grid.values())) if study.grid else [()]
@@ -322,31 +322,6 @@ def plan(study: Study) -> list[Run]:
 
 
 # --- FMUs ------------------------------------------------------------------------------------
-
-def build_fmus(runs: list[Run], root: Path | None = None) -> list[dict[str, str]]:
-    """The FMU files of every run, built once here (not in the workers): one build folder for the
-    Python FMUs, one per distinct build of the native FMU (its model is fixed when it is built)."""
-    from .executor import digest
-    from .run import ensure_fmus, fmu_dir
-
-    root = Path(root or fmu_dir())
-    cache: dict[str, dict[str, str]] = {}
-    out = []
-    for r in runs:
-        sc = r.scenario
-        opts = {"catenary": sc.catenary_entry.build_options(sc),
-                "pantographs": [sc.pantograph_build_options(p) for p in range(1, len(sc.pantographs) + 1)]}
-        if any(opts["catenary"].values()) or any(opts["pantographs"]):  # a native build of the run's own
-            tag = "native-" + digest(build_fmus, opts)[:12]
-            folder = root / tag
-        else:
-            tag = sc.catenary_fmu_name
-            folder = root
-        if tag not in cache:
-            cache[tag] = {k: str(Path(v).resolve()) for k, v in ensure_fmus(sc, folder).items()}
-        out.append(cache[tag])
-    return out
-
 
 def check_parameters(study: Study, runs: list[Run], fmus: list[dict[str, str]]) -> None:
     """Every varied or set FMU parameter is declared by the FMU it is meant for (a parameter an FMU
@@ -378,56 +353,17 @@ def check_parameters(study: Study, runs: list[Run], fmus: list[dict[str, str]]) 
                                  f"parameters: {', '.join(sorted(n for n in declared(fmu) if '[' not in n))}")
 
 
-# --- the job ---------------------------------------------------------------------------------
-
-def own_fmus(sc) -> dict[str, str]:
-    """The user's own FMU files a scenario names (`fmu = PATH`, with a port map or without), by role,
-    as absolute paths: a worker in another folder finds them."""
-    files = {"catenary": sc.catenary_fmu} if sc.catenary_fmu else {}
-    files.update({f"pantograph{p}": pan.fmu for p, pan in enumerate(sc.pantographs, 1) if pan.fmu})
-    return {role: str(Path(f).resolve()) for role, f in files.items()}
-
-
-def scenario_job(scenario: dict, source: str, fmus: dict, folder: str, files: dict | None = None) -> dict:
-    """One run of the study (in a worker): run the scenario into `folder`, return its stats.json.
-    `files`: own_fmus() of the scenario, where the master finds them."""
-    import warnings
-
-    from .run import run_scenario
-    from .scenario import from_dict
-
-    sc = from_dict(scenario, source)
-    for role, path in (files or {}).items():
-        if role == "catenary":
-            sc.catenary_fmu = path
-        else:
-            sc.pantographs[int(role.removeprefix("pantograph")) - 1].fmu = path
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # dropped parameters are recorded in run.json
-        res = run_scenario(sc, folder, plots=False, progress=False, overwrite=True, loop="fast",
-                           fmus={k: Path(v) for k, v in fmus.items()})
-    if not res.report.ok:
-        raise RuntimeError(f"the run {res.report.status}: {res.report.reason}")
-    return {"stats": res.stats, "wall_s": res.report.wall_s, "steps": res.report.steps}
-
+# --- the jobs --------------------------------------------------------------------------------
 
 def jobs_for(study: Study, runs: list[Run], fmus: list[dict[str, str]], out: Path) -> list:
-    from . import executor
+    """One orchestrator.study.jobs.scenario_job per run, in out/runs/<digest>/: keyed by the run's
+    scenario TOML and its name (the one thing the base's location gives the scenario), never by
+    where the FMU files and the base file lie (their content is the key)."""
+    from . import jobs
 
     digests: dict[str, str] = {}
-    jobs = []
-    for r, f in zip(runs, fmus):
-        key = {"fmus": {k: digests.setdefault(v, executor.file_digest(v)) for k, v in sorted(f.items())}}
-        own = own_fmus(r.scenario)
-        if own:  # the user's own FMU files: their content too
-            key["own_fmus"] = {k: digests.setdefault(v, executor.file_digest(v)) for k, v in sorted(own.items())}
-        label = f"run {r.index}"
-        key["name"] = r.scenario.name  # the one thing the base's location gives the scenario
-        # where the FMU files and the base file lie is no input: their content is (key, scenario)
-        jobs.append(executor.make_job(scenario_job, {"scenario": r.scenario_dict, "source": str(study.base),
-                                                     "fmus": f, "files": own}, label, out / "runs", key=key,
-                                      unkeyed=("fmus", "source", "files")))
-    return jobs
+    return [jobs.job(r.scenario_dict, f, f"run {r.index}", out / "runs", digests, key={"name": r.scenario.name},
+                     source=str(study.base), files=jobs.own_fmus(r.scenario)) for r, f in zip(runs, fmus)]
 
 
 # --- the table -------------------------------------------------------------------------------
@@ -483,25 +419,24 @@ def read_table(out: str | Path) -> list[dict]:
 
 def run_study(study: Study, out: str | Path, workers: int | None = None, scheduler: str | None = None,
               progress: bool = True, backend: str = "dask") -> dict:
-    """Plan, build, run (orchestrator.executor) and tabulate the study into `out`."""
-    from . import executor
+    """Plan, build, run (orchestrator.study.executor) and tabulate the study into `out`."""
+    from . import executor, jobs
 
     out = Path(out)
     t0 = time.perf_counter()
     runs = plan(study)
-    fmus = build_fmus(runs)
+    fmus = jobs.fmus_for([r.scenario for r in runs])  # built here once, not in the workers
     check_parameters(study, runs, fmus)
     out.mkdir(parents=True, exist_ok=True)
-    jobs = jobs_for(study, runs, fmus, out)
-    outcomes = executor.execute(jobs, backend=backend, workers=workers, scheduler=scheduler, progress=progress,
-                                desc=study.name)
+    outcomes = executor.execute(jobs_for(study, runs, fmus, out), backend=backend, workers=workers,
+                                scheduler=scheduler, progress=progress, desc=study.name)
     table = rows(study, runs, outcomes)
     files = list(write_table(table, out))
-    from . import sweep_plots
+    from ..reports import sweep_plots
     files += sweep_plots.plot_all(study, table, out / "plots")
     envelope = None
     if study.acceptance is not None or "run.speed_kmh" in study.grid:
-        from . import envelope as envelope_mod
+        from ..analysis import envelope as envelope_mod
         try:
             envelope = envelope_mod.evaluate(study, table, out)
         except envelope_mod.EnvelopeError as e:
@@ -521,7 +456,7 @@ def run_study(study: Study, out: str | Path, workers: int | None = None, schedul
 
 def main(args) -> int:
     from .executor import ExecutorError
-    from .scenario import ScenarioError, check_out
+    from ..scenario import ScenarioError, check_out
 
     try:
         study = load(args.study)

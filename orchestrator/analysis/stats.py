@@ -404,7 +404,7 @@ def _section_stats(sig: schema.Signals, fs: float, mask: np.ndarray, order: int)
 
 
 def analyse(data, meta: dict, order: int = FILTER_ORDER) -> dict:
-    """Statistics of a run (data: orchestrator.results.read or read_columns, with at least the
+    """Statistics of a run (data: orchestrator.analysis.results.read or read_columns, with at least the
     columns of schema.columns_for_statistics; meta: read_meta): the stats.json content.
 
     Per pantograph p (keys 'pantograph1', ...): its contact force is the sum of its strips'

@@ -44,12 +44,13 @@ import numpy as np
 from fmpy.fmi1 import FMICallException
 
 from fmus.common import ports
-from . import portmap, results as results_mod, schema
+from ..analysis import results as results_mod, schema
+from . import portmap
 from .clock import NoClock, Progress, RealTimeClock
 from .coupling import (Exchange, NonFinite, Plan, SecondWireMissing, plan_for, second_wire, start as start_exchange,
                        wire2_ports)
 from .recorder import Recorder, recorded_ports
-from .scenario import Scenario, check
+from ..scenario import Scenario, check
 from .session import Instance, Session, SessionError, describe, status_name
 from .stepper import Stepper, kernels
 from .stop import StopRequest
@@ -211,7 +212,7 @@ def _open(session: Session, paths: dict[str, Path], params: dict[str, dict], sc:
           notes: list | None = None) -> dict[str, Instance]:
     """Load every FMU and check its ports and the scenario's parameters, before any is instantiated.
     A catenary or pantograph with a port map (or of FMI 3.0) is bound to our ports first
-    (orchestrator.portmap), every failure one line, before any FMU is loaded."""
+    (orchestrator.cosim.portmap), every failure one line, before any FMU is loaded."""
     bindings = port_bindings(paths, sc, notes if notes is not None else [])
     try:
         insts = {role: session.open(role, path, bindings.get(role)) for role, path in paths.items()}

@@ -3,7 +3,7 @@
 Ecos's library needs oneTBB (the `tbb` package) on the dynamic loader's path, which a running
 process cannot change for itself: `run()` starts a child Python with LD_LIBRARY_PATH holding the
 folder of `libtbb.so.12` (found from the `tbb` distribution's file list) and returns what the child
-recorded. The child initialises the simulation with the SSP's parameter set (orchestrator.ssp
+recorded. The child initialises the simulation with the SSP's parameter set (orchestrator.exports.ssp
 names every component's set the same, so that one name applies them all), steps it at the
 communication step and reads the requested variables (`instance::variable`) after every step, or,
 with `signals` empty, steps without reading (for timing).
@@ -108,7 +108,7 @@ def read_csv(path: Path) -> dict[str, np.ndarray]:
 
 def with_components(ssp_path: Path, out: Path, components: list[tuple[str, Path]],
                     connections: list[tuple[str, str, str, str]]) -> Path:
-    """A copy of an SSP from orchestrator.ssp with more components (instance name, FMU file: its
+    """A copy of an SSP from orchestrator.exports.ssp with more components (instance name, FMU file: its
     inputs and outputs as connectors, no parameter set) and more plain connections (start element,
     output, end element, input)."""
     import zipfile
@@ -147,7 +147,7 @@ def run(ssp_path: Path, step_s: float, n_steps: int, signals: list[str], paramet
         out = Path(d) / "out.npz"
         spec.write_text(json.dumps({"ssp": str(Path(ssp_path).resolve()), "step_s": step_s, "n_steps": int(n_steps),
                                     "signals": list(signals), "parameter_set": parameter_set, "out": str(out)}))
-        r = subprocess.run([sys.executable, "-m", "orchestrator.ecos", str(spec)], env=environment(),
+        r = subprocess.run([sys.executable, "-m", "orchestrator.exports.ecos", str(spec)], env=environment(),
                            capture_output=True, text=True)
         if r.returncode != 0 or not out.is_file():
             raise EcosError(f"Ecos run of {ssp_path} failed (exit {r.returncode}): {r.stderr.strip()[-2000:]}")

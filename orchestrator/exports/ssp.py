@@ -19,7 +19,7 @@ built for its preset and parameters (fmus.build, constants of that build), so an
 loads libpython (the standalone `ecos` binary) runs it; the master's run of that same scenario is its
 reference.
 
-An FMU of another tool behind a port map (orchestrator.portmap: `[pantograph.ports]`,
+An FMU of another tool behind a port map (orchestrator.cosim.portmap: `[pantograph.ports]`,
 `[catenary.ports]`) is written as the master binds it: its connectors and parameters by their own
 names, the parameters in their units, the master's settings it has no port for left out (said as a
 note), and each connection whose two ends differ in unit, offset or sign given as an SSP
@@ -46,10 +46,10 @@ from fmpy import read_model_description
 
 from fmus import registry
 from fmus.common import ports
-from . import schema
-from .coupling import plan_for
-from .master import MasterError, second_wire_plan, settable_parameters
-from .scenario import Scenario, ScenarioError, check, load
+from ..analysis import schema
+from ..cosim.coupling import plan_for
+from ..cosim.master import MasterError, second_wire_plan, settable_parameters
+from ..scenario import Scenario, ScenarioError, check, load
 
 SSD = "http://ssp-standard.org/SSP1/SystemStructureDescription"
 SSC = "http://ssp-standard.org/SSP1/SystemStructureCommon"
@@ -76,7 +76,7 @@ def native_scenario(sc: Scenario, out: Path | None = None) -> Scenario:
     (`fmu = PATH`) stays as it is unless pythonfmu made it. ScenarioError (one line) for a catenary
     model without a native build or a given pythonfmu FMU."""
     from fmus import build
-    from .run import fmu_dir
+    from ..run import fmu_dir
     words = native_catenaries()
     if sc.catenary_fmu:
         if _python_fmu(Path(sc.catenary_fmu)):
@@ -122,7 +122,7 @@ def check_exportable(sc: Scenario) -> None:
 
 def _bindings(sc: Scenario, comps: list[dict]) -> dict:
     """{component: portmap.Binding} of the FMUs behind a port map, as the master binds them."""
-    from .master import port_bindings
+    from ..cosim.master import port_bindings
     return port_bindings({c["name"]: c["fmu"] for c in comps}, sc, [])
 
 
@@ -238,7 +238,7 @@ def system_structure(sc: Scenario, fmus: dict[str, Path], initial: dict | None =
         params = c["params"]
         if c["name"] in bindings:  # the master's settings their FMU has a port for, in their units
             from types import SimpleNamespace
-            from .master import bound_parameters
+            from ..cosim.master import bound_parameters
             c["notes"] = []
             params = bound_parameters(SimpleNamespace(role=c["name"], vars=vars_, path=Path(c["fmu"])), params, sc,
                                       c["notes"])
@@ -282,7 +282,7 @@ def export(sc: Scenario, fmus: dict[str, Path], path: str | Path, initial_inputs
     check_exportable(sc)
     initial = None
     if initial_inputs:
-        from .master import initial_values
+        from ..cosim.master import initial_values
         initial = initial_values(sc, fmus)
     text, comps, _ = system_structure(sc, fmus, initial)
     path = Path(path)
@@ -296,7 +296,7 @@ def export(sc: Scenario, fmus: dict[str, Path], path: str | Path, initial_inputs
 
 def main(args) -> int:
     """`catenary-hil export-ssp SCENARIO [--catenary] [--native] [--out FILE]`."""
-    from .run import ensure_fmus
+    from ..run import ensure_fmus
     try:
         sc = load(args.scenario).with_changes(catenary=args.catenary)
         check(sc)

@@ -12,10 +12,10 @@ What it runs (modified C270 line, 3-mass pantograph, 300 km/h, as the paper's se
   fmpy) for FE, 3s-75-115, 3s-50-135,
   5s-75-115-TUM, 5s-75-115-TMS (and 5s-50-135, which the paper dropped after Figure 4): contact
   point displacement along four spans, 1/3-octave band r.m.s. spectra of displacement and force,
-  banded r.m.s. of the force in 0-2, 7-18 and 0-20 Hz (orchestrator.stats: r.m.s. of the zero-phase
+  banded r.m.s. of the force in 0-2, 7-18 and 0-20 Hz (orchestrator.analysis.stats: r.m.s. of the zero-phase
   band-pass filtered force) and the percentage to FE, each row beside the paper's own value.
 
-Every static profile and every coupled run is an independent job of orchestrator.executor: as many
+Every static profile and every coupled run is an independent job of orchestrator.study.executor: as many
 at a time as there are cores (--jobs), each in a fresh worker process of its own (or on a Dask
 cluster, --scheduler), with a progress bar over the jobs. The FMUs are built once, before. Each job
 has a content-addressed folder (the digest of the study, the configuration and the FMU files), so
@@ -35,13 +35,12 @@ from __future__ import annotations
 import json
 import sys
 import time
-import warnings
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
 
-from . import stats as stats_mod
+from ..analysis import stats as stats_mod
 
 # --- the paper's configurations and numbers ----------------------------------------------------
 
@@ -129,7 +128,7 @@ class Study:
 
 def scenario(study: Study, label: str, model: str, preset: str | None, parameters: dict | None = None):
     """The coupled run of one configuration as an orchestrator Scenario (built in code)."""
-    from .scenario import Pantograph, Scenario
+    from ..scenario import Pantograph, Scenario
 
     g = study.geometry()
     return Scenario(
@@ -142,13 +141,7 @@ def scenario(study: Study, label: str, model: str, preset: str | None, parameter
         analysis_from_m=g["x_from_m"], analysis_to_m=g["x_to_m"], plots=False)
 
 
-def fmu_names(models) -> list[str]:
-    from fmus import registry
-    return (sorted({registry.fmu_name("catenary", m) for m in models})
-            + [registry.fmu_name("pantograph", registry.DEFAULT_PANTOGRAPH)])
-
-
-# --- jobs (top-level functions: they run in worker processes, orchestrator.executor) ------------
+# --- jobs (top-level functions: they run in worker processes, orchestrator.study.executor) ------------
 
 def stiffness_job(study: Study, label: str, model: str, preset: str | None, force: float,
                   folder: str | None = None) -> dict:
@@ -174,51 +167,10 @@ def stiffness_job(study: Study, label: str, model: str, preset: str | None, forc
             "slack_s_m": slack_x, "wall_s": time.perf_counter() - t0}
 
 
-SIGNALS = ("x_m", "z_m", "force_N")  # read back from the run folder, not carried in the job's record
-
-
-def run_job(study: Study, label: str, model: str, preset: str | None, fmus: dict, folder: str,
-            parameters: dict | None = None, loop: str = "fast", perturb: int = 0) -> dict:
-    """One coupled run into `folder`, recording the statistics' columns (or `loop` = "master": every
-    port); returns its statistics and timings (the signals stay in the folder: `collect_run`).
-    `perturb` = k > 0: repeat k of the run perturbed at round-off level (orchestrator.run.perturbed).
-    Raises RuntimeError when the run did not complete."""
-    from .run import perturbed, run_scenario
-
-    sc = perturbed(scenario(study, label, model, preset, parameters), perturb)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # e.g. the FE FMU does not declare `preset`: expected, said in run.json
-        run_scenario(sc, folder, plots=False, progress=False, overwrite=True, loop=loop,
-                     fmus={k: Path(v) for k, v in fmus.items()})
-    return _summary(study, label, folder)
-
-
-def _summary(study: Study, label: str, folder) -> dict:
-    r = collect_run(study, label, folder)
-    if r["status"] != "completed":
-        raise RuntimeError(f"run {label} {r['status']}: {r['reason']}")
-    return {k: v for k, v in r.items() if k not in SIGNALS}
-
-
-def recover_run(folder: Path) -> dict | None:
-    """A run whose worker died after its last step: its summary read back from the folder."""
-    from . import results
-
-    meta = results.read_meta(folder)
-    if meta.get("status") != "completed":
-        return None
-    sc = meta["scenario"]
-    study = Study(**json.loads((Path(folder) / STUDY_FILE).read_text()))
-    return _summary(study, sc["name"].removeprefix("paper-"), folder)
-
-
-STUDY_FILE = "paper-study.json"
-
-
 def collect_run(study: Study, label: str, out: str | Path) -> dict:
     """A finished run read back from its folder (results, run.json): the analysis-section signals,
-    the statistics (orchestrator.stats.analyse) and the timings."""
-    from . import results, schema
+    the statistics (orchestrator.analysis.stats.analyse) and the timings."""
+    from ..analysis import results, schema
 
     meta = results.read_meta(out)
     if meta.get("status") != "completed":
@@ -245,23 +197,26 @@ SPREAD_MARK = "~"  # job label of repeat k of a configuration: f"{label}~{k}"
 
 def run_jobs(study: Study, configs: list[tuple[str, str, str | None, dict | None]], fmus: dict,
              root: Path, spread: int = 1) -> list:
-    """Coupled-run jobs (label, model, preset, parameters) in content-addressed folders under root:
-    the digest covers the study, the configuration and the FMU files' bytes. spread > 1: also
-    repeats 1 .. spread - 1 of each, perturbed at round-off level (labels `<label>~<k>`)."""
-    from . import executor
+    """Coupled-run jobs (label, model, preset, parameters) of orchestrator.study.jobs.scenario_job in
+    content-addressed folders under root (`<label>-<digest>`): the digest covers the configuration's
+    scenario and the FMU files' bytes. spread > 1: also repeats 1 .. spread - 1 of each, perturbed
+    at round-off level (orchestrator.run.perturbed; labels `<label>~<k>`)."""
+    from . import jobs
+    from ..run import perturbed
 
-    fmus = {k: str(Path(v).resolve()) for k, v in fmus.items()}  # workers may start elsewhere
-    key = {"fmus": {k: executor.file_digest(v) for k, v in sorted(fmus.items())}}
-    jobs = []
+    digests: dict[str, str] = {}
+    out = []
     for (label, model, preset, parameters), k in ((c, k) for c in configs for k in range(max(spread, 1))):
-        kwargs = {"study": study, "label": label, "model": model, "preset": preset, "fmus": fmus,
-                  "parameters": parameters, **({"perturb": k} if k else {})}
-        job = executor.make_job(run_job, kwargs, f"{label}{SPREAD_MARK}{k}" if k else label, root, key=key,
-                                recover=recover_run, prefix=f"{label}-", unkeyed=("fmus",))
-        job.folder.mkdir(parents=True, exist_ok=True)
-        (job.folder / STUDY_FILE).write_text(json.dumps(asdict(study), default=_json))
-        jobs.append(job)
-    return jobs
+        sc = perturbed(scenario(study, label, model, preset, parameters), k)
+        out.append(jobs.job(sc, fmus, f"{label}{SPREAD_MARK}{k}" if k else label, root, digests, prefix=f"{label}-"))
+    return out
+
+
+def run_stats(value: dict) -> dict:
+    """Of a coupled run's job (orchestrator.study.jobs.summary): its status, pantograph 1's statistics
+    and the catenary's doStep time (us per step)."""
+    return {"status": value["status"], "stats": value["stats"]["pantograph1"],
+            "catenary_doStep_us": value["fmu_doStep_us"].get("catenary", float("nan"))}
 
 
 # --- analysis ----------------------------------------------------------------------------------
@@ -310,7 +265,7 @@ def table3_markdown(rows: list[dict], study: Study, spreads: dict | None = None)
              f"{study.line} line, {study.pantograph} pantograph, {study.speed_kmh:g} km/h; analysis section "
              f"{g['x_from_m']:.0f} - {g['x_to_m']:.0f} m ({study.analysis_spans} spans) after {study.lead_spans} "
              f"lead-in spans; reference: our FE catenary. Banded r.m.s. = r.m.s. of the zero-phase Butterworth "
-             f"band-pass filtered force fluctuation (orchestrator.stats). Paper: Facchinetti et al. 2013, Table 3.",
+             f"band-pass filtered force fluctuation (orchestrator.analysis.stats). Paper: Facchinetti et al. 2013, Table 3.",
              "",
              "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     def spread(r, k, fmt):
@@ -345,17 +300,22 @@ def default_jobs() -> int:
     return default_workers()
 
 
-def build_fmus(models, out: Path | None = None) -> dict[str, str]:
-    from fmus import build
+def build_fmus(models, out: Path | None = None, study: Study | None = None) -> dict[str, str]:
+    """{FMU name: path} of the study's coupled runs with these catenary models, built where missing
+    (orchestrator.study.jobs.fmus_for over their scenarios)."""
+    from . import jobs
 
-    from .run import fmu_dir
-    return {k: str(v) for k, v in build.ensure(fmu_names(models), out or fmu_dir()).items()}
+    study = study or Study()
+    fmus: dict[str, str] = {}
+    for f in jobs.fmus_for([scenario(study, m, m, None) for m in sorted(models)], out):
+        fmus.update(f)
+    return fmus
 
 
 def run_study(study: Study, out: str | Path, jobs: int | None = None, progress: bool = True,
               stiffness: bool = True, coupled: bool = True, backend: str = "local",
               scheduler: str | None = None, spread: int = 1) -> dict:
-    """Run the study's jobs into `out` (orchestrator.executor: `jobs` workers, local processes or
+    """Run the study's jobs into `out` (orchestrator.study.executor: `jobs` workers, local processes or
     Dask); return {'stiffness': {label: {force: result}}, 'runs': {label: result}, 'errors': [...]}.
     Jobs completed in `out` before (same study, same FMUs) are read back, not run again.
     spread > 1: each coupled run also repeated spread - 1 times perturbed at round-off level; their
@@ -366,7 +326,7 @@ def run_study(study: Study, out: str | Path, jobs: int | None = None, progress: 
     out.mkdir(parents=True, exist_ok=True)
     pending = []
     if coupled:
-        fmus = build_fmus({COUPLED_CONFIGS[c][0] for c in study.coupled_configs})
+        fmus = build_fmus({COUPLED_CONFIGS[c][0] for c in study.coupled_configs}, study=study)
         # the FE run is the longest: submit it first so it never waits for a free worker at the end
         configs = [(label, *COUPLED_CONFIGS[label], None)
                    for label in sorted(study.coupled_configs, key=lambda c: COUPLED_CONFIGS[c][0] != "fe")]
@@ -385,13 +345,13 @@ def run_study(study: Study, out: str | Path, jobs: int | None = None, progress: 
     for o in outcomes:
         if not o.ok:
             res["errors"].append({"label": o.job.label, "status": o.status, "reason": o.reason})
-        elif o.value["kind"] == "stiffness":
+        elif o.value.get("kind") == "stiffness":
             res["stiffness"].setdefault(o.value["label"], {})[o.value["force_N"]] = o.value
         elif SPREAD_MARK in o.job.label:
             label, k = o.job.label.split(SPREAD_MARK)
-            repeats.setdefault(label, {})[int(k)] = o.value["stats"]
+            repeats.setdefault(label, {})[int(k)] = run_stats(o.value)["stats"]
         else:
-            r = collect_run(study, o.value["label"], o.job.folder)
+            r = collect_run(study, o.job.label, o.job.folder)
             r["folder"] = str(o.job.folder)
             res["runs"][r["label"]] = r
     # keep the paper's order
@@ -410,7 +370,7 @@ def _json(o):
 
 def write_outputs(study: Study, res: dict, out: Path) -> list[Path]:
     """Table 3 (markdown, JSON), paper.json and the four figures."""
-    from . import paper_plots
+    from ..reports import paper_plots
 
     out = Path(out)
     files = []
@@ -442,7 +402,7 @@ def main(args) -> int:
     if jobs is not None and jobs < 1:
         print(f"catenary-hil paper: --jobs = {jobs}: at least one worker is needed", file=sys.stderr)
         return 2
-    from .scenario import ScenarioError, check_out
+    from ..scenario import ScenarioError, check_out
     try:
         out = check_out(out)
     except ScenarioError as e:

@@ -1,7 +1,7 @@
 """Results of a run, streamed to disk while it goes: a columnar record, its CSV export and run.json.
 
 - `DIR/results.arrows`: the record, an Arrow IPC stream (pyarrow) of float64 columns, one record
-  batch per flush. Columns (orchestrator.schema): `time` (s) first, `x_train` (m), then every
+  batch per flush. Columns (orchestrator.analysis.schema): `time` (s) first, `x_train` (m), then every
   recorded port as `<role>.<port>`; each field carries its unit in its metadata. A stream is
   readable up to its last complete batch, so a run killed outright (SIGKILL, power) keeps
   everything flushed before.

@@ -1,9 +1,9 @@
 """What a run records: one row per recorded communication step, read from the FMUs' ports.
 
-Columns (orchestrator.schema): `time`, `x_train`, then per FMU in the plan's order every input
+Columns (orchestrator.analysis.schema): `time`, `x_train`, then per FMU in the plan's order every input
 and output of type Real, Integer or Boolean (Real first), except the indexed ports past the active
 ones; `only` keeps a subset (a study's statistics columns). The stepping loop
-(orchestrator.stepper) reads them after the step, one FMI get per FMU and type, and refuses a row
+(orchestrator.cosim.stepper) reads them after the step, one FMI get per FMU and type, and refuses a row
 with a NaN or infinite value (coupling.NonFinite) before it is written. An input the loop sets is
 recorded as it was set (an FMU returns an input as set; behind a port map it is read back), one it
 never sets (the speed) is read with the row at t = 0.
@@ -11,13 +11,13 @@ never sets (the speed) is read with the row at t = 0.
 
 from __future__ import annotations
 
-from . import schema
+from ..analysis import schema
 
 KINDS = ("Real", "Integer", "Boolean")
 
 
 def recorded_ports(instance, n_contacts: int, n_strips: int) -> list[str]:
-    # by the master's names: our port names for an FMU behind a port map (orchestrator.portmap)
+    # by the master's names: our port names for an FMU behind a port map (orchestrator.cosim.portmap)
     return [n for n, v in instance.vars.items() if v.causality in ("input", "output") and v.type in KINDS
             and schema.is_active(n, n_contacts, n_strips)]
 

@@ -34,8 +34,8 @@ hardware-like 3mass-hw) ideal and on the compensated rig; `--open-loop N` the pa
 HILS (section 1): the wire of the numerical run played to the pantograph on the rig, the force it
 gives fed to the catenary offline, and again, N times.
 
-The coupling (`couple`, orchestrator/hil_coupling.py): the co-simulation master
-(orchestrator/master.py), Gauss-Seidel at the scenario's step, catenary first; with the rig the
+The coupling (`couple`, orchestrator/cosim/hil_coupling.py): the co-simulation master
+(orchestrator/cosim/master.py), Gauss-Seidel at the scenario's step, catenary first; with the rig the
 master runs the scenario's plan with the rig inserted after the catenary (`Plan.insert`), spliced
 into the catenary-pantograph links by `fmus.common.ports.rig_connections()`: order catenary, rig,
 pantograph, the master knowing the rig by its ports alone.
@@ -52,11 +52,10 @@ from pathlib import Path
 
 import numpy as np
 
-from fmus import registry
-from . import stats
-from .hil_coupling import (HilError, Record, catenary_alone, check_pantograph, check_rig, check_sample_rate, couple,
-                           pantograph_on_rig, rig_model)
-from .scenario import Scenario, ScenarioError, check, check_out, load
+from ..analysis import stats
+from ..cosim.hil_coupling import (HilError, Record, catenary_alone, check_pantograph, check_rig, check_sample_rate,
+                                  couple, pantograph_on_rig, rig_model)
+from ..scenario import Scenario, ScenarioError, check, check_out, load
 
 CASES = ("ideal", "uncompensated", "compensated")
 COMPENSATION = ("predictor", "inverse", "inertia_compensation")
@@ -343,11 +342,9 @@ def rig_table(sc: Scenario, rig_file: str | None) -> dict:
 
 
 def ensure_fmus(sc: Scenario) -> dict[str, Path]:
-    from .run import ensure_fmus as ensure_run, fmu_dir
-    from fmus import build
-    paths = ensure_run(sc)
-    paths.update({k: Path(p) for k, p in build.ensure([rig_model(sc).fmu], fmu_dir()).items()})
-    return paths
+    """The scenario's FMU files and the rig's (orchestrator.study.jobs.fmus_for)."""
+    from .jobs import fmus_for
+    return {k: Path(p) for k, p in fmus_for([sc], rig=True)[0].items()}
 
 
 def plot(result: dict, path: Path, title: str) -> Path:

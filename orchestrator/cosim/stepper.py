@@ -1,6 +1,6 @@
 """The master's stepping core: the coupling program and the recorder compiled into one numba loop.
 
-`Stepper(exchange, scheme, recorder, reads)` lays the started system out as arrays (orchestrator.loop_kernels):
+`Stepper(exchange, scheme, recorder, reads)` lays the started system out as arrays (orchestrator.cosim.loop_kernels):
 per FMU the addresses of its FMI get/set/doStep functions (fmpy's loaded functions) and its
 instance; per block (the linked outputs of an FMU, its forward and feedback inputs, each recorded
 read) its value references and, for a port map, its unit conversion; the scheme as a program

@@ -2,7 +2,7 @@
 halves of the open loop.
 
 `couple(scenario, fmus, rig)` runs one pantograph against the catenary through the co-simulation
-master (orchestrator.master.run): directly (rig None), or with the hil_rig FMU spliced into the
+master (orchestrator.cosim.master.run): directly (rig None), or with the hil_rig FMU spliced into the
 catenary-pantograph links by `rig_plan` (Plan.insert with `rig_routes`, derived from
 fmus.common.ports.rig_connections(), plus the two links the rig adds: x_train in, the lateral
 contact position out). The master steps catenary, rig, pantograph Gauss-Seidel and knows nothing
@@ -11,7 +11,7 @@ The rig FMU is the scenario's `[rig] model` (fmus/registry.py): the pythonfmu ri
 rig built for the rig parameters of the run (`rig_fmu`; one build per distinct table, cached).
 `catenary_alone` and `pantograph_on_rig` are the open loop's halves (a recorded force played to
 the catenary, a recorded wire to the pantograph on the rig), through the master's FMU sessions.
-orchestrator/hil.py is the study.
+orchestrator/study/hil.py is the study.
 """
 
 from __future__ import annotations
@@ -30,9 +30,10 @@ from fmpy.fmi1 import FMICallException
 from fmus import registry
 from fmus.common import ports
 from fmus.common.timestep import step_count
-from . import master, results, schema
+from ..analysis import results, schema
+from . import master
 from .coupling import Link, Plan, plan_for
-from .scenario import Scenario, ScenarioError
+from ..scenario import Scenario, ScenarioError
 from .session import Session
 
 RIG = "rig"
@@ -107,9 +108,8 @@ def rig_fmu(sc: Scenario, fmus: dict[str, Path], rig: dict) -> Path:
     if not m.is_native:
         return Path(fmus[m.fmu])
     from fmus import build
-    from .run import fmu_dir
     try:
-        return build.ensure([m.fmu], fmu_dir(), m.build_options(sc, rig_settings(sc, rig)))[m.fmu]
+        return build.ensure([m.fmu], build.fmu_dir(), m.build_options(sc, rig_settings(sc, rig)))[m.fmu]
     except build.BuildError as e:
         raise ScenarioError(f"[rig] model = {m.word!r}: cannot build {m.fmu}: {e}") from None
 

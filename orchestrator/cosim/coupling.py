@@ -41,7 +41,7 @@ import numpy as np
 
 from fmus.common import ports
 
-from . import schema
+from ..analysis import schema
 
 SCHEMES = ("gauss-seidel", "jacobi")
 
@@ -257,7 +257,7 @@ def program(name: str, plan: Plan) -> list[tuple[str, str, str]]:
     """One communication step of scheme `name` as (op, role, block) in order: ("set", role,
     "forward" | "feedback") sends those inputs of role from their sources' newest outputs,
     ("step", role, "") steps it t -> t+h, ("get", role, "outputs") reads and checks its linked
-    outputs. orchestrator.stepper runs it compiled."""
+    outputs. orchestrator.cosim.stepper runs it compiled."""
     has_out = {r for r in plan.order if plan.outputs_of(r)}
     fwd = {r for r in plan.order if any(plan.before(lk.source, r) for lk in plan.inputs_of(r))}
     back = {r for r in plan.order if any(not plan.before(lk.source, r) for lk in plan.inputs_of(r))}
