@@ -333,112 +333,95 @@ def master_run(model: str, out) -> dict:
     return st
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--sweep", action="store_true", help="window spans / spans ahead / element length sweep")
-    ap.add_argument("--master", action="store_true", help="the paper run through the FMUs (fe and fe-window)")
-    ap.add_argument("--reflection", action="store_true", help="wave packet at a window end, dashpot scales")
-    ap.add_argument("--section-end", action="store_true", help="a section end ahead of the run; EN 50318 starts")
-    ap.add_argument("--two-pantographs", action="store_true", help="two pantographs in one window (master)")
-    ap.add_argument("--native", action="store_true", help="the C step core (src/fewin.c) against the numba kernel")
-    ap.add_argument("--fmu", action="store_true", help="doStep through fmpy per step (fe-window and fe)")
-    ap.add_argument("--native-fmu", action="store_true",
-                    help="catenary_fe_window_native: doStep from the C importer (and through fmpy)")
-    ap.add_argument("--instructions", action="store_true",
-                    help="with --native-fmu: instructions per doStep counted by valgrind's callgrind")
-    ap.add_argument("--lines", action="store_true", help="the recommended window on other lines")
-    ap.add_argument("--spans", type=int, default=WindowParameters.window_spans)
-    ap.add_argument("--ahead", type=int, default=WindowParameters.spans_ahead)
-    ap.add_argument("--element", type=float, default=0.25)
-    ap.add_argument("--steps", type=int, default=4000)
-    ap.add_argument("--repeats", type=int, default=3)
-    ap.add_argument("--json", default=None)
-    a = ap.parse_args(argv)
-    if a.master:
-        import tempfile
-        from pathlib import Path
-        with tempfile.TemporaryDirectory() as tmp:
-            r = {m: master_run(m, Path(tmp) / m) for m in ("fe", "fe-window")}
-        print("paper run through the master (Gauss-Seidel, FMUs), fe-window in % to fe:")
-        for k in KEYS + ("doStep_us",):
-            print(f"  {k:<14} fe {r['fe'].get(k, float('nan')):10.3f}  fe-window {r['fe-window'].get(k, float('nan')):10.3f}"
-                  f"  {100 * (r['fe-window'].get(k, float('nan')) / r['fe'].get(k, float('nan')) - 1):+7.2f} %")
-        if a.json:
-            with open(a.json, "w") as f:
-                json.dump(r, f, indent=1)
-        return 0
-    if a.reflection:
-        reflection()
-        return 0
-    if a.section_end:
-        section_end()
-        return 0
-    if a.two_pantographs:
-        two_pantographs()
-        return 0
-    if a.native:
-        import tempfile
+def master_report(a) -> None:
+    """The paper run through the master for fe and fe-window, fe-window in % to fe (--master)."""
+    import tempfile
+    from pathlib import Path
+    with tempfile.TemporaryDirectory() as tmp:
+        r = {m: master_run(m, Path(tmp) / m) for m in ("fe", "fe-window")}
+    print("paper run through the master (Gauss-Seidel, FMUs), fe-window in % to fe:")
+    for k in KEYS + ("doStep_us",):
+        print(f"  {k:<14} fe {r['fe'].get(k, float('nan')):10.3f}  fe-window {r['fe-window'].get(k, float('nan')):10.3f}"
+              f"  {100 * (r['fe-window'].get(k, float('nan')) / r['fe'].get(k, float('nan')) - 1):+7.2f} %")
+    if a.json:
+        with open(a.json, "w") as f:
+            json.dump(r, f, indent=1)
 
-        from fmus.catenary_fe_window.native.binding import NativeWindow, compile_library, load_library
-        with tempfile.TemporaryDirectory() as tmp:
-            lib = load_library(compile_library(tmp))
-            w = WindowParameters(window_spans=a.spans, spans_ahead=a.ahead)
-            m = FEWindowCatenary(line_preset("c270"), FEParameters(element_length=a.element), w, x_start=114.0,
-                                 speed=300 / 3.6)
-            c = NativeWindow(m, lib)
-            best = {"C": math.inf, "numba": math.inf}
-            for _ in range(a.repeats):
-                for name, obj in (("C", c), ("numba", m)):
-                    t = time.process_time()
-                    obj.advance(a.steps * STEP, 300 / 3.6, [150.0])
-                    best[name] = min(best[name], (time.process_time() - t) / a.steps * 1e3)
-        print(f"window {a.spans}/{a.ahead}, {a.element:g} m, {m.system.n} dofs, {a.steps} steps x {a.repeats}: C core "
-              f"{best['C']:.4f} ms/step ({best['C'] / 0.5:.3f} of 0.5 ms), numba kernel {best['numba']:.4f} ms/step "
-              f"({best['numba'] / 0.5:.3f}); shifts {m.shifts}")
-        return 0
-    if a.native_fmu:
-        import os
-        import shutil
-        c = native_fmu_cost(a.spans, a.ahead, a.element, a.steps, instructions=a.instructions)
-        print(f"catenary_fe_window_native, window {a.spans}/{a.ahead}, {a.element:g} m, {c['dofs']} dofs, C importer "
-              f"(wall, {a.steps} steps of 0.5 ms): median {c['median_ms']:.4f} ms ({c['median_ms'] / 0.5:.3f} of "
-              f"0.5 ms), p99 {c['p99_ms']:.4f} ms ({c['p99_ms'] / 0.5:.3f}), max {c['max_ms']:.4f} ms "
-              f"({c['max_ms'] / 0.5:.3f}); a shifting step alone {c['shift_ms']:.4f} ms ({c['shift_ms'] / 0.5:.3f}); "
-              f"allocations in doStep {c['allocations']}")
-        goals = {"median": (c["median_ms"], GOALS["median"]), "p99": (c["p99_ms"], GOALS["p99"]),
-                 "max": (c["max_ms"], GOALS["max"]), "shifting step": (c["shift_ms"], GOALS["max"])}
-        print("  against the goals (share of 0.5 ms): " + ", ".join(
-            f"{k} {v / 0.5:.3f} {'<=' if v / 0.5 <= g else '>'} {g:g}" for k, (v, g) in goals.items())
-              + f" (load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores: p99 and max are the machine's "
-                "while other processes share its cores)")
-        if a.instructions:
-            print(f"  instructions inside fmi2DoStep (callgrind): {c['instructions_per_step']:,.0f} per step, "
-                  f"{c['instructions_shift_step']:,.0f} on a shifting step")
-        elif shutil.which("valgrind"):
-            print("  (--instructions counts the instructions per doStep with callgrind, independent of the load)")
-        f = fmu_cost("catenary_fe_window_native", a.steps)
-        print(f"catenary_fe_window_native doStep through fmpy (wall, {a.steps} steps, {f['shift_steps']} support "
-              f"crossings): median {f['median_ms']:.4f} ms ({f['median_ms'] / 0.5:.3f} of 0.5 ms), p99 "
-              f"{f['p99_ms']:.4f}, max {f['max_ms']:.4f}, largest at a crossing {f['shift_max_ms']:.4f} ms")
-        return 0
-    if a.fmu:
-        for name in ("catenary_fe_window", "catenary_fe"):
-            c = fmu_cost(name, a.steps)
-            print(f"{name} doStep through fmpy (wall, {a.steps} steps, {c['shift_steps']} support crossings): median "
-                  f"{c['median_ms']:.4f} ms ({c['median_ms'] / 0.5:.3f} of 0.5 ms), p99 {c['p99_ms']:.4f}, max "
-                  f"{c['max_ms']:.4f}, largest at a crossing {c['shift_max_ms']:.4f} ms")
-        return 0
-    if a.lines:
+
+def native_core_report(a) -> None:
+    """The C step core (src/fewin.c) against the numba kernel, CPU time per step (--native)."""
+    import tempfile
+
+    from fmus.catenary_fe_window.native.binding import NativeWindow, compile_library, load_library
+    with tempfile.TemporaryDirectory() as tmp:
+        lib = load_library(compile_library(tmp))
         w = WindowParameters(window_spans=a.spans, spans_ahead=a.ahead)
-        fe = FEParameters(element_length=a.element)
-        for label, line, v, x0, xa, xb, xe in other_lines():
-            g = {"x_start_m": x0, "x_from_m": xa, "x_to_m": xb, "x_end_m": xe}
-            ref, _ = run_case(line, fe, None, v, g)
-            st, _ = run_case(line, fe, w, v, g)
-            d = pct(st, ref)
-            print(f"{label}: full FE " + ", ".join(f"{k} {ref[k]:.2f}" for k in KEYS))
-            print(f"  window {a.spans}/{a.ahead} in % to the full FE: " + ", ".join(f"{k} {d[k]:+.2f}" for k in KEYS))
-        return 0
+        m = FEWindowCatenary(line_preset("c270"), FEParameters(element_length=a.element), w, x_start=114.0,
+                             speed=300 / 3.6)
+        c = NativeWindow(m, lib)
+        best = {"C": math.inf, "numba": math.inf}
+        for _ in range(a.repeats):
+            for name, obj in (("C", c), ("numba", m)):
+                t = time.process_time()
+                obj.advance(a.steps * STEP, 300 / 3.6, [150.0])
+                best[name] = min(best[name], (time.process_time() - t) / a.steps * 1e3)
+    print(f"window {a.spans}/{a.ahead}, {a.element:g} m, {m.system.n} dofs, {a.steps} steps x {a.repeats}: C core "
+          f"{best['C']:.4f} ms/step ({best['C'] / 0.5:.3f} of 0.5 ms), numba kernel {best['numba']:.4f} ms/step "
+          f"({best['numba'] / 0.5:.3f}); shifts {m.shifts}")
+
+
+def native_fmu_report(a) -> None:
+    """catenary_fe_window_native: doStep from the C importer and through fmpy, against the goals (--native-fmu)."""
+    import os
+    import shutil
+    c = native_fmu_cost(a.spans, a.ahead, a.element, a.steps, instructions=a.instructions)
+    print(f"catenary_fe_window_native, window {a.spans}/{a.ahead}, {a.element:g} m, {c['dofs']} dofs, C importer "
+          f"(wall, {a.steps} steps of 0.5 ms): median {c['median_ms']:.4f} ms ({c['median_ms'] / 0.5:.3f} of "
+          f"0.5 ms), p99 {c['p99_ms']:.4f} ms ({c['p99_ms'] / 0.5:.3f}), max {c['max_ms']:.4f} ms "
+          f"({c['max_ms'] / 0.5:.3f}); a shifting step alone {c['shift_ms']:.4f} ms ({c['shift_ms'] / 0.5:.3f}); "
+          f"allocations in doStep {c['allocations']}")
+    goals = {"median": (c["median_ms"], GOALS["median"]), "p99": (c["p99_ms"], GOALS["p99"]),
+             "max": (c["max_ms"], GOALS["max"]), "shifting step": (c["shift_ms"], GOALS["max"])}
+    print("  against the goals (share of 0.5 ms): " + ", ".join(
+        f"{k} {v / 0.5:.3f} {'<=' if v / 0.5 <= g else '>'} {g:g}" for k, (v, g) in goals.items())
+          + f" (load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores: p99 and max are the machine's "
+            "while other processes share its cores)")
+    if a.instructions:
+        print(f"  instructions inside fmi2DoStep (callgrind): {c['instructions_per_step']:,.0f} per step, "
+              f"{c['instructions_shift_step']:,.0f} on a shifting step")
+    elif shutil.which("valgrind"):
+        print("  (--instructions counts the instructions per doStep with callgrind, independent of the load)")
+    f = fmu_cost("catenary_fe_window_native", a.steps)
+    print(f"catenary_fe_window_native doStep through fmpy (wall, {a.steps} steps, {f['shift_steps']} support "
+          f"crossings): median {f['median_ms']:.4f} ms ({f['median_ms'] / 0.5:.3f} of 0.5 ms), p99 "
+          f"{f['p99_ms']:.4f}, max {f['max_ms']:.4f}, largest at a crossing {f['shift_max_ms']:.4f} ms")
+
+
+def fmu_report(a) -> None:
+    """doStep through fmpy per step of the fe-window and fe FMUs (--fmu)."""
+    for name in ("catenary_fe_window", "catenary_fe"):
+        c = fmu_cost(name, a.steps)
+        print(f"{name} doStep through fmpy (wall, {a.steps} steps, {c['shift_steps']} support crossings): median "
+              f"{c['median_ms']:.4f} ms ({c['median_ms'] / 0.5:.3f} of 0.5 ms), p99 {c['p99_ms']:.4f}, max "
+              f"{c['max_ms']:.4f}, largest at a crossing {c['shift_max_ms']:.4f} ms")
+
+
+def lines_report(a) -> None:
+    """The window against the full FE on lines it was not chosen on (--lines)."""
+    w = WindowParameters(window_spans=a.spans, spans_ahead=a.ahead)
+    fe = FEParameters(element_length=a.element)
+    for label, line, v, x0, xa, xb, xe in other_lines():
+        g = {"x_start_m": x0, "x_from_m": xa, "x_to_m": xb, "x_end_m": xe}
+        ref, _ = run_case(line, fe, None, v, g)
+        st, _ = run_case(line, fe, w, v, g)
+        d = pct(st, ref)
+        print(f"{label}: full FE " + ", ".join(f"{k} {ref[k]:.2f}" for k in KEYS))
+        print(f"  window {a.spans}/{a.ahead} in % to the full FE: " + ", ".join(f"{k} {d[k]:+.2f}" for k in KEYS))
+
+
+def window_sweep(a) -> None:
+    """The paper run on windows against the full FE at the same element length (the default report): SWEEP
+    with --sweep, else the window of --spans, --ahead, --element."""
     line = line_preset("c270")
     speed = 300 / 3.6
     g = paper_geometry()
@@ -464,6 +447,34 @@ def main(argv=None) -> int:
     if a.json:
         with open(a.json, "w") as f:
             json.dump({"reference": {str(k): v for k, v in refs.items()}, "windows": results}, f, indent=1)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--sweep", action="store_true", help="window spans / spans ahead / element length sweep")
+    ap.add_argument("--master", action="store_true", help="the paper run through the FMUs (fe and fe-window)")
+    ap.add_argument("--reflection", action="store_true", help="wave packet at a window end, dashpot scales")
+    ap.add_argument("--section-end", action="store_true", help="a section end ahead of the run; EN 50318 starts")
+    ap.add_argument("--two-pantographs", action="store_true", help="two pantographs in one window (master)")
+    ap.add_argument("--native", action="store_true", help="the C step core (src/fewin.c) against the numba kernel")
+    ap.add_argument("--fmu", action="store_true", help="doStep through fmpy per step (fe-window and fe)")
+    ap.add_argument("--native-fmu", action="store_true",
+                    help="catenary_fe_window_native: doStep from the C importer (and through fmpy)")
+    ap.add_argument("--instructions", action="store_true",
+                    help="with --native-fmu: instructions per doStep counted by valgrind's callgrind")
+    ap.add_argument("--lines", action="store_true", help="the recommended window on other lines")
+    ap.add_argument("--spans", type=int, default=WindowParameters.window_spans)
+    ap.add_argument("--ahead", type=int, default=WindowParameters.spans_ahead)
+    ap.add_argument("--element", type=float, default=0.25)
+    ap.add_argument("--steps", type=int, default=4000)
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--json", default=None)
+    a = ap.parse_args(argv)
+    reports = {"master": master_report, "reflection": lambda a: reflection(), "section_end": lambda a: section_end(),
+               "two_pantographs": lambda a: two_pantographs(), "native": native_core_report,
+               "native_fmu": native_fmu_report, "fmu": fmu_report, "lines": lines_report}
+    chosen = [report for flag, report in reports.items() if getattr(a, flag)]  # the first flag given, as before
+    (chosen[0] if chosen else window_sweep)(a)
     return 0
 
 
