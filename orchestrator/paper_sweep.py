@@ -360,8 +360,7 @@ def markdown(res: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-# About 80 lines of matplotlib calls, one panel after the other (errors per band, then cost);
-# splitting the panels would only pass the same axes and series around.
+# long function: matplotlib calls, one panel after the other, on the same axes and series
 def plot(res: dict, path: Path) -> Path:
     """One panel per series: |error| per band (left, log) and time per step (right, log) against
     what the series varies; the 2 % goal and the 0.5 ms budget drawn on their axes."""

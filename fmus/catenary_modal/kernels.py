@@ -168,9 +168,7 @@ def _woodbury(f, lo, n, minv, u, w, small):
         f[lo + i] -= minv[lo + i] * acc
 
 
-# The whole semi-implicit Euler step in one numba function of about 80 lines: the stepping loop is
-# the hot path, and the stages (contact loads, droppers, suspensions, update, shift check) share
-# its locals; the C twin (native/src/catenary_modal_step.c) mirrors it stage by stage.
+# long function: a numba kernel, the hot loop whose stages share its locals (the C twin mirrors it)
 @njit(cache=True)
 def advance(n_steps, h, speed, n_contacts, offsets, forces, lead_offset,
             q, v, xs, counters,

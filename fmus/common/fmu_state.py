@@ -160,8 +160,6 @@ def identity(data: bytes) -> tuple[str, str]:
     return r.text("the model identifier"), r.text("the build identity")
 
 
-# One function of about 80 lines: the parse reads the format field by field, each check beside the
-# field it guards, so the order of the checks is the order of the bytes.
 def decode(data: bytes, ports, model_identifier: str, build: str) -> Snapshot:
     """Parse and check serialised bytes; a `Snapshot`, or StateError naming what is wrong."""
     data = bytes(data)
@@ -192,6 +190,18 @@ def decode(data: bytes, ports, model_identifier: str, build: str) -> Snapshot:
     (n,) = r.unpack("I", "the port count")
     if n != len(ports):
         raise StateError(f"the state holds {n} port values, this FMU has {len(ports)} ports")
+    values = _port_values(r, ports)
+    flags = list(r.take(len(ports), "the importer-set flags"))
+    if any(f > 1 for f in flags):
+        raise StateError("an importer-set flag is not 0 or 1")
+    model = _model_entries(r)
+    if r.pos != r.end:
+        raise StateError(f"{r.end - r.pos} bytes left over after the last entry")
+    return Snapshot(FSM_CODES[fsm_code], None if math.isnan(t) else t, t0, values, [bool(f) for f in flags], model)
+
+
+def _port_values(r: _Reader, ports) -> list:
+    """The port values of a state, in port order, each read as its port's type."""
     values = []
     for p in ports:
         what = f"the value of {p.name}"
@@ -210,9 +220,12 @@ def decode(data: bytes, ports, model_identifier: str, build: str) -> Snapshot:
                 values.append(r.take(m, what).decode("utf-8"))
             except UnicodeDecodeError:
                 raise StateError(f"{p.name}: the string is not UTF-8") from None
-    flags = list(r.take(len(ports), "the importer-set flags"))
-    if any(f > 1 for f in flags):
-        raise StateError("an importer-set flag is not 0 or 1")
+    return values
+
+
+def _model_entries(r: _Reader) -> dict | None:
+    """The model part of a state: {name: float, int, bool or array}, or None when the state has none.
+    An array's size is checked against the bytes left before anything is allocated."""
     (count,) = r.unpack("I", "the model entry count")
     model = None
     if count != 0xFFFFFFFF:
@@ -242,9 +255,7 @@ def decode(data: bytes, ports, model_identifier: str, build: str) -> Snapshot:
                 model[name] = np.frombuffer(r.take(size, name), dtype=dt).reshape(shape).copy()
             else:
                 raise StateError(f"model entry {name!r}: kind {kind} is not 0..3")
-    if r.pos != r.end:
-        raise StateError(f"{r.end - r.pos} bytes left over after the last entry")
-    return Snapshot(FSM_CODES[fsm_code], None if math.isnan(t) else t, t0, values, [bool(f) for f in flags], model)
+    return model
 
 
 # ---- reachability: a restored state must be one the model could have reached -------------------

@@ -387,6 +387,7 @@ class SectionDesign:
         return sag_profile(self.messenger_x, self.messenger_z, m.mass_per_length * GRAVITY / m.tension, x)
 
 
+# long function: the statics in their order, contact wire, then messenger and stitches on its reactions
 def design(section: Section) -> SectionDesign:
     """The string design of one section from its own geometry (module docstring)."""
     line = section.line
