@@ -171,6 +171,7 @@ def native_fmu_cost(spans: int, ahead: int, element: float, steps: int, repeats:
     import zipfile
 
     from fmus.catenary_fe_window.native import build as nb
+    from fmus.common.compiler import host_compiler
     from fmus.common.native import codegen
 
     speed, L = 300 / 3.6, 57.0
@@ -185,8 +186,7 @@ def native_fmu_cost(spans: int, ahead: int, element: float, steps: int, repeats:
         with zipfile.ZipFile(fmu) as z:
             z.extractall(unz)
         exe = tmp / "importer"
-        cc = codegen.system_compiler()
-        cmd = [cc] if cc else codegen.zig_command() + ["-target", "x86_64-linux-gnu"]
+        cmd = host_compiler()
         subprocess.run(cmd + ["-std=c99", "-O2", f"-I{codegen.fmi_headers_dir()}", str(root / "tests/c/importer.c"),
                               "-o", str(exe), "-ldl"], check=True)
         proc = subprocess.run(["/usr/bin/env", "-i", str(exe), str(unz), repr(steps * STEP), repr(STEP), str(repeats)],

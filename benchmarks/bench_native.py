@@ -33,6 +33,7 @@ import numpy as np
 from fmus.catenary_modal.assembly import assemble, stability_bound
 from fmus.catenary_modal.native import build as nb
 from fmus.catenary_modal.parameters import PRESETS
+from fmus.common.compiler import host_compiler
 
 BUDGET = 0.5e-3
 ROOT = Path(__file__).resolve().parents[1]
@@ -43,8 +44,7 @@ SPEED = 300 / 3.6  # the ports' start value of `speed`
 
 def compile_importer(work: Path) -> Path:
     exe = work / "importer"
-    cc = nb.system_compiler()
-    cmd = [cc] if cc else nb.zig_command() + ["-target", "x86_64-linux-gnu"]
+    cmd = host_compiler()
     subprocess.run(cmd + ["-std=c99", "-O2", f"-I{nb.fmi_headers_dir()}", str(IMPORTER), "-o", str(exe), "-ldl"],
                    check=True)
     return exe

@@ -31,6 +31,8 @@ import textwrap
 import zipfile
 from pathlib import Path
 
+from fmus.common.compiler import host_compiler
+
 ROOT = Path(__file__).resolve().parents[1]
 NOMINAL_MM = 5300.0  # their wire height origin: the rail; ours is the nominal contact wire height
 
@@ -352,7 +354,7 @@ def their_pantograph_fmi3(out: Path) -> Path:
     src = work / "their_pantograph3.c"
     src.write_text(_C3 + "\n/* not implemented: fmi3Error */\n" + stubs)
     lib = work / "binaries" / "x86_64-linux" / "their_pantograph3.so"
-    subprocess.run(["gcc", "-shared", "-fPIC", "-O2", "-std=c99", "-o", str(lib), str(src), "-lm"], check=True)
+    subprocess.run([*host_compiler(), "-shared", "-fPIC", "-O2", "-std=c99", "-o", str(lib), str(src), "-lm"], check=True)
     fmu = out / "their_pantograph3.fmu"
     with zipfile.ZipFile(fmu, "w", zipfile.ZIP_DEFLATED) as z:
         z.writestr("modelDescription.xml", _XML3)

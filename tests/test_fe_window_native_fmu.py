@@ -24,6 +24,7 @@ from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
 
+from fmus.common.compiler import host_compiler
 from fmus.common.fe.parameters import FEParameters
 from fmus.catenary_fe_window.model import FEWindowCatenary
 from fmus.catenary_fe_window.native import build as native
@@ -110,8 +111,7 @@ def test_c_importer_without_python_steps_without_allocating_and_gives_fmpys_numb
     from fmus.common.native import codegen
 
     exe = tmp_path / "importer"
-    cc = codegen.system_compiler()
-    cmd = [cc] if cc else codegen.zig_command() + ["-target", "x86_64-linux-gnu"]
+    cmd = host_compiler()
     subprocess.run(cmd + ["-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", f"-I{codegen.fmi_headers_dir()}",
                           str(Path(__file__).resolve().parent / "c" / "importer.c"), "-o", str(exe), "-ldl"],
                    check=True, capture_output=True)

@@ -27,6 +27,7 @@ import numpy as np
 import pytest
 from fmpy import extract, simulate_fmu
 
+from fmus.common.compiler import host_compiler
 from fmus import build
 
 PYTHONFMU = [n for n, b in build.REGISTRY.items() if isinstance(b, build.PythonFmu) and b.missing() is None]
@@ -114,11 +115,9 @@ def test_instantiate_refuses_a_foreign_resource_location_and_a_wrong_guid(unzipp
 def _compile_host(tmp_path) -> Path:
     import fmpy
 
-    cc = shutil.which("gcc") or shutil.which("cc")
-    if cc is None:
-        pytest.skip("no C compiler")
+    cc = host_compiler()
     exe = tmp_path / "plain_host"
-    subprocess.run([cc, "-O1", f"-I{Path(fmpy.__file__).parent / 'c-code'}", str(PLAIN_HOST), "-o", str(exe), "-ldl"],
+    subprocess.run([*cc, "-O1", f"-I{Path(fmpy.__file__).parent / 'c-code'}", str(PLAIN_HOST), "-o", str(exe), "-ldl"],
                    check=True, capture_output=True, text=True)
     needed = subprocess.run(["ldd", str(exe)], capture_output=True, text=True).stdout
     assert "libpython" not in needed, needed

@@ -29,6 +29,7 @@ from fmus.catenary_fe.fmu import CatenaryFE
 from fmus.catenary_fe_window.fmu import CatenaryFEWindow
 from fmus.pantograph_lumped.fmu import PantographLumped
 from fmus.common import fmu_state
+from fmus.common.compiler import zig_compiler
 from fmus.common.fmi import REFUSED_STATE
 from fmus.common.fmu_build import GUARD_TARGET, INNER_LIB, elf_version_needs
 from fmus.common.ports import MAX_SUBSTEPS
@@ -528,7 +529,7 @@ def _glibc(versions):
                default=(0,))
 
 
-@pytest.mark.skipif(os.environ.get("CATENARY_HIL_CC", "zig") != "zig", reason="guard built with another compiler")
+@pytest.mark.skipif(zig_compiler(GUARD_TARGET) is None, reason="the guard is built for glibc 2.17 with zig (the ziglang package)")
 @pytest.mark.parametrize("name", NAMES)
 def test_guard_needs_glibc_2_17_at_most(fmus, tmp_path, name):
     assert GUARD_TARGET.endswith("2.17")

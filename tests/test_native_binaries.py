@@ -21,6 +21,7 @@ import fmpy
 import numpy as np
 import pytest
 
+from fmus.common.compiler import host_compiler
 from fmus.catenary_modal.native import build as nb
 
 from test_native_fmu import native_fmu  # noqa: E402  (one build per session)
@@ -44,8 +45,7 @@ def unzipped(fmu_path, tmp_path_factory):
 @pytest.fixture(scope="module")
 def importer(tmp_path_factory):
     exe = tmp_path_factory.mktemp("importer") / "importer"
-    cc = nb.system_compiler()
-    cmd = ([cc] if cc else nb.zig_command() + ["-target", "x86_64-linux-gnu"])
+    cmd = host_compiler()
     subprocess.run(cmd + ["-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", f"-I{nb.fmi_headers_dir()}", str(IMPORTER),
                           "-o", str(exe), "-ldl"], check=True, capture_output=True)
     return exe
@@ -106,8 +106,6 @@ def test_fmpy_compile_rebuilds_from_the_sources(fmu_path, tmp_path):
 def test_system_compiler_build_gives_the_same_numbers(tmp_path, fmu_path):
     """The shipped linux64 binary comes from zig (against glibc 2.17); the system compiler (gcc
     here) builds the same sources to the same numbers: plain IEEE arithmetic, no fused multiply-add."""
-    if nb.system_compiler() is None:
-        pytest.skip("no system C compiler")
     fmu = nb.build(tmp_path, platforms=("linux64",), use_system_compiler=True)
     with zipfile.ZipFile(fmu) as z:
         names = z.namelist()
@@ -140,8 +138,7 @@ def test_sources_are_complete_and_compile_with_strict_warnings(unzipped, tmp_pat
     src = unzipped / "sources"
     files = {p.name for p in src.iterdir()}
     assert set(nb.C_SOURCES) | set(nb.C_HEADERS) | set(nb.FMI_HEADERS) | {"config.h"} <= files
-    cc = nb.system_compiler()
-    cmd = ([cc] if cc else nb.zig_command() + ["-target", "x86_64-linux-gnu"])
+    cmd = host_compiler()
     out = tmp_path / "x.so"
     proc = subprocess.run(cmd + nb.CFLAGS + ["-fPIC", "-fvisibility=hidden", f"-I{src}"] +
                           [str(src / f) for f in nb.C_SOURCES] + ["-o", str(out), "-lm"], capture_output=True, text=True)
@@ -151,20 +148,20 @@ def test_sources_are_complete_and_compile_with_strict_warnings(unzipped, tmp_pat
 def test_default_experiment_is_clean_under_address_and_undefined_behaviour_sanitizers(unzipped, tmp_path):
     """The sources and the importer built with -fsanitize=address,undefined: the default experiment,
     state get/set and the repeated first step run without a report (any report aborts the run)."""
-    cc = nb.system_compiler()
+    cc = host_compiler()
     probe = tmp_path / "probe.c"
     probe.write_text("int main(void) { return 0; }\n")
-    if not cc or subprocess.run([cc, "-fsanitize=address,undefined", str(probe), "-o", str(tmp_path / "probe")],
+    if subprocess.run([*cc, "-fsanitize=address,undefined", str(probe), "-o", str(tmp_path / "probe")],
                                 capture_output=True).returncode != 0:
         pytest.skip("no C compiler with the address/undefined-behaviour sanitizer runtimes here")
     d = tmp_path / "fmu"
     shutil.copytree(unzipped, d)
     san = ["-g", "-O1", "-fsanitize=address,undefined", "-fno-sanitize-recover=all"]
     src = d / "sources"
-    subprocess.run([cc, "-std=c99", "-fPIC", "-shared", *san, f"-I{src}", *[str(src / f) for f in nb.C_SOURCES],
+    subprocess.run([*cc, "-std=c99", "-fPIC", "-shared", *san, f"-I{src}", *[str(src / f) for f in nb.C_SOURCES],
                     "-o", str(d / "binaries" / "linux64" / "catenary_modal_native.so"), "-lm"], check=True)
     exe = tmp_path / "importer"
-    subprocess.run([cc, "-std=c99", *san, "-DIMPORTER_NO_INTERPOSE", f"-I{nb.fmi_headers_dir()}", str(IMPORTER),
+    subprocess.run([*cc, "-std=c99", *san, "-DIMPORTER_NO_INTERPOSE", f"-I{nb.fmi_headers_dir()}", str(IMPORTER),
                     "-o", str(exe), "-ldl"], check=True)
     proc = subprocess.run([str(exe), str(d), "3.0", "0.0005", "20"], capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr[-4000:]
@@ -177,7 +174,7 @@ def test_sources_link_into_one_binary_with_another_fmu(unzipped, tmp_path):
     """A HIL tool may compile source-code FMUs together: with FMI2_FUNCTION_PREFIX the FMI functions
     are renamed and every other external name is catmod_*, so an object defining the usual names
     (model_start, res_load, fmi2DoStep ...) links next to it, and the prefixed FMU runs."""
-    cc = nb.system_compiler() or " ".join(nb.zig_command())
+    cc = host_compiler()
     src = unzipped / "sources"
     other = tmp_path / "other_fmu.c"
     other.write_text("int model_bind(void) { return 1; }\nint model_start(void) { return 2; }\n"
@@ -189,7 +186,7 @@ def test_sources_link_into_one_binary_with_another_fmu(unzipped, tmp_path):
                     'int main(void) { printf("%s %d %d\\n", catenary_modal_native_fmi2GetVersion(), fmi2DoStep(), '
                     'model_start()); return 0; }\n')
     exe = tmp_path / "both"
-    cmd = cc.split() + ["-std=c99", "-O1", "-Wall", "-Werror", "-DFMI2_FUNCTION_PREFIX=catenary_modal_native_",
+    cmd = cc + ["-std=c99", "-O1", "-Wall", "-Werror", "-DFMI2_FUNCTION_PREFIX=catenary_modal_native_",
                         f"-I{src}", *[str(src / f) for f in nb.C_SOURCES], str(other), str(main), "-o", str(exe), "-lm"]
     proc = subprocess.run(cmd, capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr

@@ -22,6 +22,7 @@ import numpy as np
 import pytest
 from fmpy.model_description import read_model_description
 
+from fmus.common.compiler import host_compiler, zig_compiler
 from fmus.catenary_modal.native import build as nb
 from fmus.common.native import codegen
 
@@ -73,8 +74,7 @@ def test_embedded_build_equals_the_resource_build_bit_for_bit(embedded, tmp_path
 def test_the_c_importer_runs_the_embedded_fmu_without_files_or_allocation_in_the_step(embedded, tmp_path, unzipped_ref):
     fmu, d = embedded
     exe = tmp_path / "importer"
-    cc = codegen.system_compiler()
-    cmd = [cc] if cc else codegen.zig_command() + ["-target", "x86_64-linux-gnu"]
+    cmd = host_compiler()
     subprocess.run(cmd + ["-std=c99", "-O2", f"-I{codegen.fmi_headers_dir()}", str(IMPORTER), "-o", str(exe), "-ldl"],
                    check=True, capture_output=True)
     got, err = run_importer(exe, d, 1.0, 1e-3)
@@ -99,14 +99,12 @@ def unzipped_ref(tmp_path_factory):
 
 
 def test_step_object_references_no_file_heap_or_printf_function(embedded, tmp_path):
-    cc = codegen.system_compiler()
-    if cc is None:
-        pytest.skip("no system C compiler")
+    cc = host_compiler()
     src = embedded[1] / "sources"
     objs = {}
     for f in sorted(src.glob("*.c")):
         obj = tmp_path / (f.stem + ".o")
-        proc = subprocess.run([cc, *STRICT, "-fPIC", f"-I{src}", "-c", str(f), "-o", str(obj)], capture_output=True,
+        proc = subprocess.run([*cc, *STRICT, "-fPIC", f"-I{src}", "-c", str(f), "-o", str(obj)], capture_output=True,
                               text=True)
         assert proc.returncode == 0, f"{f.name}:\n{proc.stderr}"
         objs[f.stem] = undefined(obj)
@@ -119,12 +117,12 @@ def test_step_object_references_no_file_heap_or_printf_function(embedded, tmp_pa
 
 
 def test_sources_compile_for_aarch64_linux_with_zig(embedded, tmp_path):
-    zig = codegen.zig_command()
+    zig = zig_compiler("aarch64-linux-gnu")
     if zig is None:
         pytest.fail("the ziglang package is part of the build requirements")
     src = embedded[1] / "sources"
     out = tmp_path / "catenary_modal_native.so"
-    proc = subprocess.run(zig + ["-target", "aarch64-linux-gnu", *STRICT, "-ffp-contract=off", "-shared", "-fPIC",
+    proc = subprocess.run(zig + [*STRICT, "-ffp-contract=off", "-shared", "-fPIC",
                                  f"-I{src}", *map(str, sorted(src.glob("*.c"))), "-o", str(out), "-lm"],
                           capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr

@@ -18,6 +18,7 @@ import pytest
 from fmpy.fmi3 import FMU3Slave
 from fmpy.model_description import read_model_description
 
+from fmus.common.compiler import host_compiler
 from fmus.catenary_modal.native import build as nb
 from fmus.catenary_modal.parameters import modal_catenary_ports
 
@@ -107,8 +108,7 @@ def test_c_fmi3_importer_in_an_empty_environment_gives_the_fmi2_numbers_without_
     build: its CSV is that of the FMI 2.0 importer on the FMI 2.0 build byte for byte, and
     fmi3DoStep neither allocates nor opens a file (instantiation does: the count works)."""
     exe3 = tmp_path / "importer3"
-    cc = nb.system_compiler()
-    cmd = ([cc] if cc else nb.zig_command() + ["-target", "x86_64-linux-gnu"])
+    cmd = host_compiler()
     subprocess.run(cmd + ["-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", f"-I{nb.fmi_headers_dir()}",
                           str(IMPORTER3), "-o", str(exe3), "-ldl"], check=True, capture_output=True)
     md = read_model_description(str(fmu3))

@@ -22,6 +22,7 @@ import pytest
 from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
 
+from fmus.common.compiler import host_compiler
 from fmus import build as registry
 from fmus.common.native.codegen import PLATFORMS
 from fmus.pantograph_lumped.fmu import PantographLumped
@@ -384,8 +385,7 @@ def test_cross_platform_build_glibc_2_17_and_the_sources(tmp_path):
         versions = glibc_versions(d / "binaries" / "linux64" / "pantograph_lumped_native.so")
         assert versions and max(versions) <= (2, 17), sorted(versions)
     src = d / "sources"
-    cc = pb.codegen.system_compiler()
-    cmd = [cc] if cc else pb.codegen.zig_command() + ["-target", "x86_64-linux-gnu"]
+    cmd = host_compiler()
     files = [str(src / f) for f in pb.codegen.LAYER_SOURCES + pb.MODEL_SOURCES]
     lib = d / "binaries" / "linux64" / "pantograph_lumped_native.so"
     proc = subprocess.run(cmd + pb.codegen.CFLAGS + ["-fPIC", "-fvisibility=hidden", f"-I{src}"] + files +

@@ -16,8 +16,8 @@
    pythonfmu's exit-time use of freed memory cannot abort the importer, instantiate's arguments
    are checked (this build's GUID, its resources), and a host without Python gets the build's
    libpython (guard_config.h: the GUID, the slave module and `python_facts()`)
-   (compiler: $CATENARY_HIL_CC, else the ziglang package targeting glibc 2.17, else gcc/cc/clang;
-   with none, a warning and the bare pythonfmu binary); the model's README.md goes in
+   (compiler: fmus.common.compiler.shipped_compiler, zig targeting glibc 2.17, else the host's
+   compiler; with none, a warning and the bare pythonfmu binary); the model's README.md goes in
    ``documentation/``;
 5. moves the FMU into place atomically (a reader never sees half an FMU).
 
@@ -37,6 +37,8 @@ import sys
 import tempfile
 import zipfile
 from pathlib import Path
+
+from .compiler import CompilerError, shipped_compiler
 
 COMMON_DIR = Path(__file__).resolve().parent
 GUARD_SOURCE = COMMON_DIR / "fmi2_guard.c"
@@ -139,22 +141,12 @@ GUARD_TARGET = "x86_64-linux-gnu.2.17"
 
 
 def _compiler() -> list[str] | None:
-    """The C compiler for the guard: $CATENARY_HIL_CC ('zig' for the ziglang package), else ziglang
-    targeting glibc 2.17 (GUARD_TARGET), else the system's gcc/cc/clang (the guard then needs the
-    build machine's glibc); None when there is none."""
-    zig = [sys.executable, "-m", "ziglang", "cc", "-target", GUARD_TARGET]
-    want = os.environ.get("CATENARY_HIL_CC")
-    if want:
-        return zig if want == "zig" else want.split()
+    """The C compiler for the guard: zig targeting glibc 2.17 (GUARD_TARGET), else the host's (the
+    guard then needs the build machine's glibc); None when there is none."""
     try:
-        import ziglang  # noqa: F401  (Python package shipping a C compiler)
-        return zig
-    except ImportError:
-        pass
-    for cc in ("gcc", "cc", "clang"):
-        if shutil.which(cc):
-            return [cc]
-    return None
+        return shipped_compiler(GUARD_TARGET)
+    except CompilerError:
+        return None
 
 
 def elf_version_needs(path) -> dict[str, set[str]]:
@@ -261,7 +253,7 @@ def _postprocess(fmu: Path, model_dir: Path, work: Path) -> bool:
     if guard is None:
         import warnings
 
-        warnings.warn(f"{fmu.name}: no C compiler for the FMI guard layer (gcc, cc, clang or the ziglang "
+        warnings.warn(f"{fmu.name}: no C compiler for the FMI guard layer (CC, gcc, cc or the ziglang "
                       f"package); the FMU reports model errors only in its log and as fmi2Discard from doStep")
     readme = model_dir / "README.md"
     tmp = fmu.with_suffix(".fmu.tmp")

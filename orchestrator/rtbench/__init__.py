@@ -3,9 +3,9 @@
 The runner (runner.c; no Python in the loop) loads the native catenary FMU and the native pantograph
 FMU (`pantograph_lumped_native`, built for the scenario's preset and parameters) with dlopen and
 drives both through the FMI 2.0 API only, with absolute deadlines on CLOCK_MONOTONIC. This module
-builds the runner with the system C compiler, writes its input (the FMUs' value references and the
-scenario's parameters from the model descriptions, less the constants each build fixes), runs it
-and reduces its per-step samples:
+builds the runner with the host's C compiler (fmus.common.compiler), writes its input (the FMUs'
+value references and the scenario's parameters from the model descriptions, less the constants each
+build fixes), runs it and reduces its per-step samples:
 
 - `wakeup_us`: time from a step's release (its place on the 0.5 ms grid) to the thread running;
 - `compute_us`: time from waking to the end of the step (both doSteps and their gets/sets);
@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import json
 import os
-import platform
 import shutil
 import subprocess
 import sys
@@ -34,6 +33,7 @@ import numpy as np
 
 from fmus import registry
 from fmus.common import ports
+from fmus.common.compiler import CompilerError, host_compiler
 
 SOURCES = ("runner.c",)
 HEADERS = ()
@@ -59,14 +59,10 @@ def _fmi_headers() -> Path:
 
 def build(work: Path) -> Path:
     """Compile the runner into work/rt_runner (strict warnings as errors)."""
-    cc = shutil.which(os.environ.get("CC", "cc")) or shutil.which("gcc")
-    if cc is not None:
-        compiler = [cc]
-    else:  # zig's clang (the ziglang package, a dependency) for the glibc of this machine
-        import importlib.util
-        if importlib.util.find_spec("ziglang") is None:
-            raise RtBenchError("no C compiler found (cc / gcc, CC, or the ziglang package)")
-        compiler = [sys.executable, "-m", "ziglang", "cc", "-target", f"{platform.machine()}-linux-gnu"]
+    try:
+        compiler = host_compiler()
+    except CompilerError as e:
+        raise RtBenchError(str(e)) from None
     work = Path(work)
     work.mkdir(parents=True, exist_ok=True)
     src = resources.files("orchestrator.rtbench")
