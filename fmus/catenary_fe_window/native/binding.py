@@ -1,7 +1,7 @@
 """ctypes binding of the C step core (src/fewin.c) to an `FEWindowCatenary`'s assembled arrays.
 
-`compile_library(out_dir)` builds src/fewin.c into a shared library with the C compiler in
-$CATENARY_HIL_CC, else gcc, cc or clang (C99, warnings are errors). `NativeWindow(model, lib)`
+`compile_library(out_dir)` builds src/fewin.c into a shared library with the host's C compiler
+(fmus.common.compiler: $CC, else gcc, cc or zig; C99, warnings are errors). `NativeWindow(model, lib)`
 points the C structs at the model's step data (the assembly's span blocks of M, beta K_wires and c,
 its twisted factor of K_eff, the dropper influence and static design; nothing recomputed here) and
 allocates the C side's state
@@ -12,15 +12,15 @@ then steps on its own, so the two can be compared step by step.
 from __future__ import annotations
 
 import ctypes
-import os
-import shutil
 import subprocess
 from pathlib import Path
 
 import numpy as np
 
+from ...common.compiler import CompilerError, host_compiler
+from ...common.ports import MAX_CONTACTS
+
 SRC = Path(__file__).resolve().parent / "src"
-MAX_CONTACTS = 4
 P = ctypes.c_void_p
 I64 = ctypes.c_int64
 F = ctypes.c_double
@@ -52,17 +52,14 @@ class Fewin(ctypes.Structure):
                [("xc", F * MAX_CONTACTS), ("nonfinite", I64)]
 
 
-def _compiler() -> str:
-    for cc in (os.environ.get("CATENARY_HIL_CC"), "gcc", "cc", "clang"):
-        if cc and shutil.which(cc):
-            return cc
-    raise NativeBuildError("no C compiler: set CATENARY_HIL_CC or install gcc, cc or clang")
-
-
 def compile_library(out_dir) -> Path:
     out = Path(out_dir) / "libfewin.so"
     out.parent.mkdir(parents=True, exist_ok=True)
-    cmd = [_compiler(), "-std=c99", "-O3", "-Wall", "-Wextra", "-Werror", "-pedantic", "-fPIC", "-shared",
+    try:
+        cc = host_compiler()
+    except CompilerError as e:
+        raise NativeBuildError(str(e)) from None
+    cmd = [*cc, "-std=c99", "-O3", "-Wall", "-Wextra", "-Werror", "-pedantic", "-fPIC", "-shared",
            str(SRC / "fewin.c"), "-o", str(out), "-lm"]
     res = subprocess.run(cmd, capture_output=True, text=True)
     if res.returncode != 0:

@@ -38,9 +38,10 @@ import numpy as np
 from ...common.line import Line, LineError, preset as line_preset, presets as line_presets
 from ...common.native import codegen
 from ...common.native.codegen import (CFLAGS, FMI_HEADERS, LAYER_HEADERS, LAYER_SOURCES, PLATFORMS,  # noqa: F401
-                                      NativeBuildError, fmi_headers_dir, system_compiler, zig_command)
+                                      NativeBuildError, fmi_headers_dir)
 from ...common.ports import LINE_OVERRIDES, MAX_CONTACTS, Port
 from ..assembly import absorbing_layers, assemble, stability_bound
+from ..fmu import CatenaryModal
 from ..parameters import ALIASES, DEFAULT_PRESET, ModalParameterError, ModalParameters, modal_catenary_ports
 
 HERE = Path(__file__).resolve().parent
@@ -54,7 +55,7 @@ STEPDATA_FILE = "catenary_modal.bin"
 PREFIX = "catmod_"
 REBUILD_HINT = "catenary-hil build --only catenary_modal_native --set"
 RUNTIME = ("n_contacts", "x_start", "step") + tuple(f"contact[{k}].offset" for k in range(1, MAX_CONTACTS + 1))
-EXPERIMENT = {"startTime": 0.0, "stopTime": 3.0, "stepSize": 0.5e-3}  # the pythonfmu FMU's default experiment
+EXPERIMENT = codegen.experiment_of(CatenaryModal)
 STEP_MIN = 1e-6  # s: one 0.5 ms communication step (the paper's 2 kHz) takes at most 500 internal steps
 POSITION_MAX = 1e7  # m: 10 000 km of line; positions keep a resolution of 2 nm (1 ulp)
 PORTED_SHIFTS = ("tum", "tms")  # what the C step implements: the paper's shift forward of one window

@@ -27,7 +27,6 @@ import os
 import re
 import shutil
 import subprocess
-import sys
 import tempfile
 import zipfile
 from dataclasses import dataclass, field
@@ -36,9 +35,10 @@ from xml.sax.saxutils import escape
 
 import numpy as np
 
+from ..compiler import CompilerError, host_compiler, shipped_compiler, zig_compiler
 from ..fmu_build import BuildError
 from .. import ports as _ports
-from ..ports import OUTPUT_BOUNDS, Port, fmi_initial, fmi_variability
+from ..ports import OUTPUT_BOUNDS, Port, base_unit, fmi_initial, fmi_variability
 from . import stepdata
 
 HERE = Path(__file__).resolve().parent
@@ -56,10 +56,6 @@ PLATFORMS = {"linux64": (GLIBC_TARGET, ".so"), "win64": ("x86_64-windows-gnu", "
              "darwin64": ("x86_64-macos", ".dylib")}
 CFLAGS = ["-std=c99", "-O2", "-ffp-contract=off", "-Wall", "-Wextra", "-Wpedantic", "-Werror", "-shared"]
 UNBOUNDED = float(np.finfo(float).max)
-# SI base-unit exponents (kg, m, s) of the units the ports use
-BASE_UNITS = {"m": (0, 1, 0), "s": (0, 0, 1), "m/s": (0, 1, -1), "N": (1, 1, -2), "kg/m": (1, -1, 0),
-              "N.m2": (1, 3, -2), "N/m": (1, 0, -2), "1/s": (0, 0, -1), "1/m": (0, -1, 0), "kg": (1, 0, 0),
-              "N.s/m": (1, 0, -1), "N.s2/m2": (1, -1, 0)}
 
 
 class NativeBuildError(BuildError):
@@ -282,10 +278,11 @@ def _fmt(port: Port, value) -> str:
 
 
 def _unit_xml(unit: str) -> str:
-    exps = BASE_UNITS.get(unit)
-    if exps is None:
-        raise NativeBuildError(f"unit {unit!r}: its SI base units are not known; add it to codegen.BASE_UNITS")
-    attrs = " ".join(f'{k}="{e}"' for k, e in zip(("kg", "m", "s"), exps) if e)
+    try:
+        exps = base_unit(unit)
+    except ValueError as e:
+        raise NativeBuildError(f"{e} (ports.UNIT_SYMBOLS)") from None
+    attrs = " ".join(f'{k}="{e}"' for k, e in exps.items())
     return f'    <Unit name="{escape(unit)}"><BaseUnit {attrs}/></Unit>'
 
 
@@ -303,6 +300,13 @@ def _units(model: NativeModel, extra: tuple[str, ...] = ()) -> list[str]:
         if unit not in units:
             units.append(unit)
     return ['  <UnitDefinitions>', *[_unit_xml(u) for u in units], '  </UnitDefinitions>']
+
+
+def experiment_of(slave) -> dict:
+    """The default experiment of a pythonfmu slave class (its `default_experiment`) as NativeModel.experiment:
+    a native build runs the experiment of its pythonfmu twin."""
+    exp = slave.default_experiment
+    return {"startTime": exp.start_time, "stopTime": exp.stop_time, "stepSize": exp.step_size}
 
 
 def _experiment(model: NativeModel) -> str:
@@ -424,27 +428,11 @@ def fmi_headers_dir() -> Path:
     return Path(fmpy.__file__).resolve().parent / "c-code"
 
 
-def zig_command() -> list[str] | None:
-    try:
-        import ziglang  # noqa: F401  (a Python package shipping clang/zig cc)
-    except ImportError:
-        return None
-    return [sys.executable, "-m", "ziglang", "cc"]
-
-
-def system_compiler() -> str | None:
-    for cc in ("gcc", "cc", "clang"):
-        path = shutil.which(cc)
-        if path:
-            return path
-    return None
-
-
 def compile_commands(src: Path, files: list[str], identifier: str, work: Path, platforms, use_system: bool = False,
                      extra_flags: tuple[str, ...] = ()) -> dict:
-    """{platform: (command, output path)} compiling `files` of `src`. linux64: zig against glibc 2.17
-    when the ziglang package is there (the system compiler when use_system or without zig)."""
-    zig = zig_command()
+    """{platform: (command, output path)} compiling `files` of `src` (fmus.common.compiler): linux64
+    with zig against glibc 2.17, else the host compiler (always with use_system); win64 and darwin64
+    with zig."""
     cmds = {}
     for plat in platforms:
         target, suffix = PLATFORMS[plat]
@@ -454,15 +442,15 @@ def compile_commands(src: Path, files: list[str], identifier: str, work: Path, p
         flags = CFLAGS + list(extra_flags) + [f"-I{src}"] + (["-fPIC", "-fvisibility=hidden"] if plat != "win64" else [])
         paths = [str(src / f) for f in files]
         libm = ["-lm"] if plat == "linux64" else []
-        cc = system_compiler() if plat == "linux64" and (use_system or zig is None) else None
-        if cc:
-            cmd = [cc] + flags + paths + ["-o", str(out)] + libm
-        elif zig is None:
+        try:
+            cc = ((host_compiler() if use_system else shipped_compiler(target)) if plat == "linux64"
+                  else zig_compiler(target))
+        except CompilerError as e:
+            raise NativeBuildError(f"cannot build the {plat} binary: {e}") from None
+        if cc is None:
             raise NativeBuildError(f"cannot build the {plat} binary: no C compiler for target {target} "
                                    f"(install the 'ziglang' package)")
-        else:
-            cmd = zig + ["-target", target] + flags + paths + ["-o", str(out)] + libm
-        cmds[plat] = (cmd, out)
+        cmds[plat] = (cc + flags + paths + ["-o", str(out)] + libm, out)
     return cmds
 
 
