@@ -31,7 +31,7 @@ from dataclasses import dataclass, field
 from fmus.common import ports
 
 KINDS = ("catenary", "pantograph")
-_BASE = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
+_BASE = ports.BASE_UNITS
 # FMI 3.0 types the master exchanges, as the FMI 2.0 type of our port
 _FMI3_TYPES = {"Float64": "Real", "Int32": "Integer", "Boolean": "Boolean", "String": "String"}
 
@@ -186,9 +186,7 @@ def unit_of(md, v) -> tuple[str, dict | None, float, float]:
 
 
 def _si(unit: str) -> dict[str, int]:
-    from fmus.common.fmi import base_unit  # the one table of our ports' unit symbols
-
-    return base_unit(unit) if unit else {}
+    return ports.base_unit(unit) if unit else {}
 
 
 def _dimension(exps: dict) -> str:

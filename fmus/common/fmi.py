@@ -103,7 +103,6 @@ or a call in the wrong state does not.
 from __future__ import annotations
 
 import math
-import re
 from typing import Any, ClassVar
 
 import numpy as np
@@ -112,7 +111,7 @@ from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Status, Fmi2Variabil
 from pythonfmu.variables import Boolean, Integer, Real, String
 
 from . import fmu_state
-from .ports import MIN_STEP, Port, fmi_initial, fmi_variability
+from .ports import MIN_STEP, Port, base_unit, fmi_initial, fmi_variability
 from .timestep import step_count as _step_count
 
 __all__ = ["PortSlave", "FmuError", "step_count", "check_step", "REFUSED_STATE"]
@@ -513,29 +512,6 @@ class PortSlave(Fmi2Slave):
             for p in calculated:
                 SubElement(node, "Unknown", {"index": str(index[p.name])})
         return root
-
-
-# SI base-unit exponents of the unit symbols the ports use (FMI 2.0 BaseUnit: kg, m, s, A, K, mol, cd, rad)
-_SYMBOLS = {"kg": {"kg": 1}, "m": {"m": 1}, "s": {"s": 1}, "N": {"kg": 1, "m": 1, "s": -2},
-            "Hz": {"s": -1}, "Pa": {"kg": 1, "m": -1, "s": -2}, "J": {"kg": 1, "m": 2, "s": -2},
-            "W": {"kg": 1, "m": 2, "s": -3}, "rad": {"rad": 1}}
-
-
-def base_unit(unit: str) -> dict[str, int]:
-    """SI base-unit exponents of a unit written as in the ports ("N.s2/m2", "1/s", "kg/m")."""
-    num, _, den = unit.partition("/")
-    exps: dict[str, int] = {}
-    for part, sign in ((num, 1), (den, -1)):
-        for tok in filter(None, part.split(".")):
-            if tok == "1":
-                continue
-            m = re.fullmatch(r"([A-Za-z]+)(\d*)", tok)
-            if not m or m.group(1) not in _SYMBOLS:
-                raise ValueError(f"unit {unit!r}: symbol {tok!r} is not one of {', '.join(_SYMBOLS)}")
-            power = int(m.group(2) or 1) * sign
-            for base, e in _SYMBOLS[m.group(1)].items():
-                exps[base] = exps.get(base, 0) + e * power
-    return {k: e for k, e in exps.items() if e}
 
 
 def _scalar_kind(v) -> str:

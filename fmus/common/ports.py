@@ -22,6 +22,7 @@ Conventions (SI, upward positive):
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 
 import numpy as np
@@ -315,3 +316,29 @@ def fmi_initial(port: Port) -> str | None:
     if port.causality == "input":
         return None
     return port.initial or "exact"
+
+
+# SI base-unit exponents of the unit symbols the ports use, in FMI's BaseUnit attribute order
+# (kg, m, s, A, K, mol, cd, rad): the one unit table of the pythonfmu and the native model descriptions
+BASE_UNITS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
+UNIT_SYMBOLS = {"kg": {"kg": 1}, "m": {"m": 1}, "s": {"s": 1}, "N": {"kg": 1, "m": 1, "s": -2},
+                "Hz": {"s": -1}, "Pa": {"kg": 1, "m": -1, "s": -2}, "J": {"kg": 1, "m": 2, "s": -2},
+                "W": {"kg": 1, "m": 2, "s": -3}, "rad": {"rad": 1}}
+
+
+def base_unit(unit: str) -> dict[str, int]:
+    """SI base-unit exponents of a unit written as in the ports ("N.s2/m2", "1/s", "kg/m"), the
+    non-zero ones in BASE_UNITS order; ValueError naming the unit and the unknown symbol."""
+    num, _, den = unit.partition("/")
+    exps: dict[str, int] = {}
+    for part, sign in ((num, 1), (den, -1)):
+        for tok in filter(None, part.split(".")):
+            if tok == "1":
+                continue
+            m = re.fullmatch(r"([A-Za-z]+)(\d*)", tok)
+            if not m or m.group(1) not in UNIT_SYMBOLS:
+                raise ValueError(f"unit {unit!r}: symbol {tok!r} is not one of {', '.join(UNIT_SYMBOLS)}")
+            power = int(m.group(2) or 1) * sign
+            for base, e in UNIT_SYMBOLS[m.group(1)].items():
+                exps[base] = exps.get(base, 0) + e * power
+    return {k: exps[k] for k in BASE_UNITS if exps.get(k)}

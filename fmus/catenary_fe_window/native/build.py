@@ -31,6 +31,7 @@ from ...common.native import codegen
 from ...common.native.codegen import PLATFORMS, NativeBuildError
 from ...common.ports import LINE_OVERRIDES, MAX_CONTACTS, Port, catenary_ports
 from ..assembly import WindowAssemblyError, assemble_window
+from ..fmu import CatenaryFEWindow
 from ..model import TRAILING_MARGIN_SPANS
 from ..parameters import WindowParameterError, preset as window_preset
 
@@ -43,7 +44,7 @@ STEPDATA_FILE = "catenary_fe_window.bin"
 PREFIX = "catfew_"
 REBUILD_HINT = "catenary-hil build --only catenary_fe_window_native --set"
 RUNTIME = ("n_contacts", "x_start", "step") + tuple(f"contact[{k}].offset" for k in range(1, MAX_CONTACTS + 1))
-EXPERIMENT = {"startTime": 0.0, "stopTime": 5.0, "stepSize": 0.5e-3}  # the pythonfmu FMU's default experiment
+EXPERIMENT = codegen.experiment_of(CatenaryFEWindow)
 POSITION_MAX = 1e7  # m
 # the banded products vectorise at -O3 (0.11 -> 0.075 ms per step, native/README.md)
 EXTRA_CFLAGS = ("-O3",)

@@ -27,6 +27,7 @@ import numpy as np
 from ...common.native import codegen
 from ...common.native.codegen import PLATFORMS, NativeBuildError
 from ...common.ports import MAX_STRIPS, MIN_STEP, Port
+from ..fmu import PantographLumped
 from ..parameters import DEFAULT_PRESET, PRESETS, PantographParameterError, PantographParameters, preset as make_preset
 
 HERE = Path(__file__).resolve().parent
@@ -38,7 +39,7 @@ STEPDATA_FILE = "pantograph_lumped.bin"
 PREFIX = "panlum_"
 REBUILD_HINT = "catenary-hil build --only pantograph_lumped_native --set"
 RUNTIME = ("n_strips", "step", "extrapolate_wire")
-EXPERIMENT = {"startTime": 0.0, "stopTime": 2.0, "stepSize": 0.5e-3}  # the pythonfmu FMU's default experiment
+EXPERIMENT = codegen.experiment_of(PantographLumped)
 
 
 def pantograph_ports() -> list[Port]:
