@@ -3,7 +3,7 @@
  *
  *   importer UNZIPDIR STOP_TIME COMM_STEP [FIRST_STEP_REPEATS]
  *
- * Variables come from modelDescription.xml (outputs, Real and Integer). On stderr it reports
+ * Variables come from modelDescription.xml (the outputs, fmi2_host.h). On stderr it reports
  * the number of malloc/calloc/realloc/fopen calls made while fmi2DoStep ran (real-time check:
  * this executable interposes those functions, counting them when `counting` is set) and the
  * wall time of one fmi2DoStep in microseconds: mean, median, 99th percentile and largest.
@@ -17,9 +17,7 @@
 #include <string.h>
 #include <time.h>
 
-#include "fmi2Functions.h"
-
-#include "importer_common.h"
+#include "fmi2_host.h"
 
 static void logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status status, fmi2String category,
                    fmi2String message, ...) {
@@ -27,24 +25,9 @@ static void logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status sta
     fprintf(stderr, "[%s] %s %d: %s\n", category, name, (int)status, message);
 }
 
-#define MAXV 256
-static char names[MAXV][64];
-static fmi2ValueReference vrs[MAXV];
-static int is_int[MAXV];
-static int nvars = 0;
-
-#define CHECK(call)                                                    \
-    do {                                                               \
-        fmi2Status s_ = (call);                                        \
-        if (s_ > fmi2Warning) {                                        \
-            fprintf(stderr, "%s failed with status %d\n", #call, s_);  \
-            return 2;                                                  \
-        }                                                              \
-    } while (0)
-
 int main(int argc, char **argv) {
-    char path[4096], guid[128], uri[4200], buf[64];
-    char *md, *p;
+    char path[4096], guid[128], uri[4200];
+    char *md;
     void *lib;
     double stop, h, t;
     int repeat = 0, i;
@@ -60,6 +43,7 @@ int main(int argc, char **argv) {
     fmi2DoStepTYPE *dostep;
     fmi2GetRealTYPE *getr;
     fmi2GetIntegerTYPE *geti;
+    fmi2GetBooleanTYPE *getb;
     fmi2TerminateTYPE *term;
     fmi2ResetTYPE *reset;
     fmi2GetFMUstateTYPE *getst;
@@ -81,26 +65,9 @@ int main(int argc, char **argv) {
         return 1;
     }
     if (attr(md, md + strlen(md), "guid", guid, sizeof(guid))) return 1;
-    for (p = strstr(md, "<ScalarVariable"); p && nvars < MAXV; p = strstr(p + 1, "<ScalarVariable")) {
-        const char *end = strstr(p, "</ScalarVariable>");
-        char caus[32];
-        if (!end || attr(p, end, "causality", caus, sizeof(caus)) || strcmp(caus, "output")) continue;
-        attr(p, end, "name", names[nvars], sizeof(names[nvars]));
-        attr(p, end, "valueReference", buf, sizeof(buf));
-        vrs[nvars] = (fmi2ValueReference)strtoul(buf, NULL, 10);
-        is_int[nvars] = strstr(p, "<Integer") && strstr(p, "<Integer") < end;
-        nvars++;
-    }
-    {
-        char ident[128];
-        if (attr(md, md + strlen(md), "modelIdentifier", ident, sizeof(ident))) return 1;
-        snprintf(path, sizeof(path), "%s/binaries/linux64/%s.so", argv[1], ident);
-    }
-    lib = dlopen(path, RTLD_NOW | RTLD_LOCAL);
-    if (!lib) {
-        fprintf(stderr, "dlopen failed: %s\n", dlerror());
-        return 1;
-    }
+    read_outputs(md);
+    lib = open_binary(argv[1], md);
+    if (!lib) return 1;
     *(void **)&inst = dlsym(lib, "fmi2Instantiate");
     *(void **)&freei = dlsym(lib, "fmi2FreeInstance");
     *(void **)&setup = dlsym(lib, "fmi2SetupExperiment");
@@ -109,13 +76,14 @@ int main(int argc, char **argv) {
     *(void **)&dostep = dlsym(lib, "fmi2DoStep");
     *(void **)&getr = dlsym(lib, "fmi2GetReal");
     *(void **)&geti = dlsym(lib, "fmi2GetInteger");
+    *(void **)&getb = dlsym(lib, "fmi2GetBoolean");
     *(void **)&term = dlsym(lib, "fmi2Terminate");
     *(void **)&reset = dlsym(lib, "fmi2Reset");
     *(void **)&getst = dlsym(lib, "fmi2GetFMUstate");
     *(void **)&setst = dlsym(lib, "fmi2SetFMUstate");
     *(void **)&freest = dlsym(lib, "fmi2FreeFMUstate");
-    if (!inst || !freei || !setup || !enter || !exitm || !dostep || !getr || !geti || !term || !reset || !getst ||
-        !setst || !freest) {
+    if (!inst || !freei || !setup || !enter || !exitm || !dostep || !getr || !geti || !getb || !term || !reset ||
+        !getst || !setst || !freest) {
         fprintf(stderr, "the binary lacks FMI 2.0 functions\n");
         return 1;
     }
@@ -129,9 +97,7 @@ int main(int argc, char **argv) {
         fprintf(stderr, "fmi2Instantiate failed\n");
         return 2;
     }
-    printf("time");
-    for (i = 0; i < nvars; i++) printf(",%s", names[i]);
-    printf("\n");
+    print_header();
     n_total = (long)(stop / h + 0.5);
     times = malloc(sizeof(double) * (size_t)(n_total + 1 + repeat));
     CHECK(setup(c, fmi2False, 0.0, 0.0, fmi2True, stop));
@@ -142,19 +108,7 @@ int main(int argc, char **argv) {
         for (k = 0; k <= n_total; k++) {
             struct timespec a, b;
             t = k * h;
-            printf("%.17g", t);
-            for (i = 0; i < nvars; i++) {
-                if (is_int[i]) {
-                    fmi2Integer v;
-                    CHECK(geti(c, &vrs[i], 1, &v));
-                    printf(",%d", (int)v);
-                } else {
-                    fmi2Real v;
-                    CHECK(getr(c, &vrs[i], 1, &v));
-                    printf(",%.17g", v);
-                }
-            }
-            printf("\n");
+            if (print_row(c, t, getr, geti, getb)) return 2;
             if (k == n_total) break;
             clock_gettime(CLOCK_MONOTONIC, &a);
             counting = 1;

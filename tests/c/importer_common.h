@@ -1,6 +1,6 @@
-/* What the two C importers (importer.c: FMI 2.0, importer3.c: FMI 3.0) share: the interposed
- * allocation and file functions that count calls while a step runs, and the small helpers that
- * read modelDescription.xml and the step times. Included once, by each importer. */
+/* What the C hosts (importer.c and plain_host.c: FMI 2.0, through fmi2_host.h; importer3.c: FMI 3.0)
+ * share: the interposed allocation and file functions that count calls while a step runs, and the
+ * small helpers that read modelDescription.xml and the step times. Included once, by each host. */
 #ifndef IMPORTER_COMMON_H
 #define IMPORTER_COMMON_H
 
