@@ -1,6 +1,6 @@
 """Speed of the FE reference catenary: time per 0.5 ms step and real-time factor.
 
-Cases (issue 4): the EN 50318 line (10 spans) at 0.25 m and 0.5 m elements, and a 20-span section
+Cases: the EN 50318 line (10 spans) at 0.25 m and 0.5 m elements, and a 20-span section
 of it at 0.25 m. Each case runs a 120 N force at 300 km/h (droppers slacken, so the active-set
 correction is part of the cost) and measures, best of several repeats (the machine is shared):
   kernel   one call advancing many steps (the numba kernel alone),

@@ -1,4 +1,4 @@
-"""Why the modal catenary does not converge to the FE catenary as Nc and Nm grow (issue 6 sweep):
+"""Why the modal catenary does not converge to the FE catenary as Nc and Nm grow (the paper sweep):
 measures the model-form differences that more coordinates cannot remove.
 
 Plain-model coupled runs (no FMU, no master; the master's Gauss-Seidel order: the catenary steps

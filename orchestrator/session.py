@@ -1,5 +1,8 @@
 """FMU sessions: the FMU instances of one run, their log messages, their callbacks and the folders
-their FMUs are unpacked to. The only module of the master that talks to fmpy.
+their FMUs are unpacked to. The module of the master that opens FMUs with fmpy and calls them
+through it; the stepping loop (orchestrator/stepper.py) calls the same instances' FMI functions by
+the addresses fmpy loaded (`FMU2Slave._functions`, a private attribute), and other modules use fmpy
+only to read model descriptions, unpack FMUs and catch its FMICallException.
 
 - `Session` opens FMU files as `Instance`s (one fmpy FMU2Slave or FMU3Slave each) with callbacks of its own,
   and frees every instance it opened when it closes (a `with` block).
@@ -13,7 +16,7 @@ their FMUs are unpacked to. The only module of the master that talks to fmpy.
   session gives each instance. Warnings are shown to the user as Python warnings (`FmuWarning`)
   and kept; errors are carried by the exception they cause.
 
-Every call goes through fmpy's public API (`FMU2Slave.fmi2GetReal`, `FMU3Slave.fmi3GetFloat64`
+Every call made here goes through fmpy's public API (`FMU2Slave.fmi2GetReal`, `FMU3Slave.fmi3GetFloat64`
 and kin), which raises `FMICallException` (function and status) on a status above warning.
 """
 

@@ -4,11 +4,12 @@ Runs the shipped scenarios en50318-250 and en50318-300 (the reference catenary o
 the 2-mass reference pantograph, contact force filtered at 20 Hz over the central analysis spans)
 with the chosen catenary FMU, and compares each statistic with the standard's range of accepted
 results. Writes DIR/validation.json, DIR/validation.md and the runs (with their plots) under
-DIR/<speed>kmh/. The FE catenary must pass every row (exit code 1 otherwise); for the modal
-models a miss is a finding, reported with a note, exit code 0.
+DIR/<speed>kmh/. The FE catenary must pass every row (exit code 1 otherwise); for the real-time
+catenaries (the other catenary words of fmus/registry.py) a miss is a finding, reported with a note,
+exit code 0.
 
 The ranges are those reported for EN 50318:2002 by independent codes (the standard's text was not
-at hand), see issue 4 and fmus/common/line.py:en50318.
+at hand), see fmus/common/line.py:en50318.
 """
 
 from __future__ import annotations
@@ -73,7 +74,7 @@ def speed_job(catenary: str, speed: int, folder: str, perturb: int = 0) -> dict:
 
 def run_en50318(catenary: str = "fe", out: str | Path = Path("out/validate-en50318"), jobs: int = 2,
                 scheduler: str | None = None, spread: int = 1, progress: bool = False) -> dict:
-    """Run EN 50318 at both speeds with the given catenary ('fe', 'fe-window', 'modal' or 'native'), `jobs` at a
+    """Run EN 50318 at both speeds with the given catenary (a word of registry.words("catenary")), `jobs` at a
     time (orchestrator.executor; on the Dask cluster at `scheduler` when given). spread > 1: each
     speed also repeated spread - 1 times perturbed at round-off level (into out/spread/<speed>kmh-<k>/),
     and each row carries its spread. progress: a progress bar over the runs.
@@ -157,7 +158,7 @@ def markdown(result: dict) -> str:
 
 
 def main(args) -> int:
-    """`catenary-hil validate en50318 [--catenary fe|fe-window|modal|native] [--out DIR]`."""
+    """`catenary-hil validate en50318 [--catenary WORD] [--out DIR]` (WORD: registry.words("catenary"))."""
     if args.reference != "en50318":
         print(f"error: unknown acceptance test {args.reference!r}; known: en50318", file=sys.stderr)
         return 2

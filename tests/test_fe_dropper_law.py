@@ -1,5 +1,5 @@
-"""FE catenary with a tabulated dropper law (issue 4: "bilinear, or a tabulated force-elongation
-curve where one is given"): the bilinear law written as a table gives the same run; a two-slope
+"""FE catenary with a tabulated dropper law (bilinear, or a tabulated force-elongation
+curve where one is given): the bilinear law written as a table gives the same run; a two-slope
 table keeps the static design (the tensions are set by the weights), and the nonlinear static
 solution satisfies equilibrium with every dropper on its own segment of the law."""
 

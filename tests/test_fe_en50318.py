@@ -1,7 +1,7 @@
 """The EN 50318:2002 acceptance test of the FE reference catenary, through the project's own
 validation (orchestrator.validate.run_en50318: the shipped en50318-250/-300 scenarios, the FE and
 pantograph FMUs coupled by the master, contact force low-pass filtered at 20 Hz over the central
-spans). Every row of the standard's ranges must hold at both speeds (issue 4)."""
+spans). Every row of the standard's ranges must hold at both speeds."""
 
 import pytest
 

@@ -1,5 +1,5 @@
 """The reference paper's findings (Facchinetti, Gasparetto, Bruni 2013, section 4), checked on our
-models through `orchestrator.paper` (issue 6).
+models through `orchestrator.paper`.
 
 Static (Figure 4, sec. 4.1): FE and the Table 2 presets at 100 and 200 N, sampled at the supports,
 at every dropper and half-way between droppers (55 points a span instead of the command's 115:

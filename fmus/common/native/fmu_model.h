@@ -1,4 +1,5 @@
-/* The model interface of the generic FMI layer (fmi2_layer.c): what a native model fills in.
+/* The model interface of the version-neutral core (fmu_core.c, under the FMI 2.0 and 3.0 front
+ * ends fmi2_layer.c and fmi3_layer.c): the nine functions a native model implements.
  *
  * A native FMU is this layer, one model (a few C files that never see an FMI type) and a
  * generated config.h (fmus/common/native/codegen.py, from the port table in
@@ -13,10 +14,10 @@
  * The layer owns the values of the variables (FmuValues: start values, range checks, get/set by
  * value reference, constants fixed by the build) and the instance (call order, time, logging,
  * FMU state). The model owns its step data view and its own state (e.g. modal coordinates) and
- * implements the functions below. Memory: the layer allocates model_bytes() once in
- * fmi2Instantiate through the importer's callbacks; model_advance() and model_outputs() never
- * allocate, open files, log or format text (they return an error code that model_explain(),
- * outside the step path, turns into a message). */
+ * implements the functions below. Memory: the core allocates model_bytes() once at instantiation
+ * through the importer's callbacks; model_advance() never allocates, opens files, logs or formats
+ * text (it returns an error code that model_explain(), outside the step path, turns into a
+ * message). */
 #ifndef CATHIL_FMU_MODEL_H
 #define CATHIL_FMU_MODEL_H
 
