@@ -1,8 +1,8 @@
 """Port tables of the catenary-hil FMUs: declared once, used by every FMU and by the master.
 
-A port is an FMI 2.0 scalar variable: name, causality, type, unit, start, description. The two
-catenaries (modal, FE, and the native build of the modal one) expose exactly
-`catenary_ports()` plus their own model-specific parameters; the pantograph exposes
+A port is an FMI 2.0 scalar variable: name, causality, type, unit, start, description. Every
+catenary (the catenary models of fmus/registry.py, pythonfmu and native) exposes exactly
+`catenary_ports()` plus its own model-specific parameters; every pantograph exposes
 `pantograph_ports()`. The master couples FMUs by these names only.
 
 Conventions (SI, upward positive):
