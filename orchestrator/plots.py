@@ -1,6 +1,7 @@
 """Plots of runs (PNG): contact force and contact point displacement against position, 1/3-octave
 band r.m.s. spectra (paper Figures 5-7), and the comparison of several result folders
-(`catenary-hil compare`). The only module that imports matplotlib (Agg backend, no display).
+(`catenary-hil compare`), with matplotlib (Agg backend, no display); the co-simulation modules never
+import it, run.py loads this module only when a run plots.
 """
 
 from __future__ import annotations
