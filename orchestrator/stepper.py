@@ -60,7 +60,7 @@ class Failure:
 
 
 class Stepper:
-    # long function: the layout's declaration, each array built from the slots assigned just before it
+    # long function: one pass over the blocks, each array built from the slots assigned just before it
     def __init__(self, exchange: coupling.Exchange, scheme: str, recorder, reads: bool = True):
         self.k = kernels()
         self.instances = exchange.instances
