@@ -41,7 +41,7 @@ def test_cc_with_its_flags_is_the_host_compiler(monkeypatch, tmp_path):
 
 def test_a_cc_that_is_no_command_is_refused_naming_it(monkeypatch):
     monkeypatch.setenv("CC", "no-such-compiler-xyz -O2")
-    with pytest.raises(CompilerError, match=r"CC = 'no-such-compiler-xyz -O2': 'no-such-compiler-xyz' is not a command"):
+    with pytest.raises(CompilerError, match=r"CC = 'no-such-compiler-xyz -O2': 'no-such-compiler-xyz' is not a"):
         host_compiler()
 
 

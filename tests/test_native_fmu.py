@@ -190,7 +190,7 @@ def test_resource_round_trip_equals_the_assembly_entry_by_entry(unzipped):
     assert data["shift_ct"].shape == (115, 115) and not np.allclose(data["shift_ct"], np.eye(115))
 
 
-def test_resource_format_rules(tmp_path):
+def test_resource_format_rules(tmp_path, unzipped):
     arrays = {"a": np.arange(6.0).reshape(2, 3), "n": np.int64(7), "s": "text", "x": np.float64(2.5)}
     back = stepdata.read(stepdata.write(tmp_path / "r.bin", arrays))
     assert np.array_equal(back["a"], arrays["a"]) and back["a"].dtype == np.float64
@@ -204,10 +204,12 @@ def test_resource_format_rules(tmp_path):
         stepdata.write(tmp_path / "bad.bin", {"a": np.array([np.nan])})
     with pytest.raises(stepdata.StepDataError, match="at most"):
         stepdata.write(tmp_path / "many.bin", {f"a{i}": np.float64(i) for i in range(stepdata.MAX_ARRAYS + 1)})
-    # the limit is the C reader's
+    # the limit and the version are the C reader's: config.h gives it stepdata.py's, stepdata.h no number
+    config = (Path(unzipped) / "sources" / "config.h").read_text()
+    assert f"#define CFG_SD_MAX_ARRAYS {stepdata.MAX_ARRAYS}\n" in config
+    assert f"#define CFG_SD_FORMAT_VERSION {stepdata.FORMAT_VERSION}u\n" in config
     header = (Path(stepdata.__file__).parent / "stepdata.h").read_text()
-    assert f"#define SD_MAX_ARRAYS {stepdata.MAX_ARRAYS} " in header
-    assert f"#define SD_FORMAT_VERSION {stepdata.FORMAT_VERSION}u" in header
+    assert "#define SD_FORMAT_VERSION CFG_SD_FORMAT_VERSION" in header and "CATHILSD" not in header
 
 
 def test_instantiate_refuses_a_resource_of_another_version_or_build(unzipped, tmp_path):

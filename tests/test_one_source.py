@@ -7,7 +7,8 @@ pythonfmu slave classes), read here from what each build writes, without compili
   limit) and in the `step` description of both model descriptions;
 - the C structs of the FE window's step core have ports.MAX_CONTACTS contact slots, on the ctypes
   side and in src/fewin.h;
-- a native build's default experiment is its pythonfmu twin's.
+- a native build's default experiment is its pythonfmu twin's;
+- the step data format's constants (magic, version, sizes) reach the C reader through config.h.
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ from fmus.catenary_fe_window.fmu import CatenaryFEWindow
 from fmus.catenary_modal.fmu import CatenaryModal
 from fmus.catenary_modal.native import build as modal_native
 from fmus.common import ports
-from fmus.common.native import codegen
+from fmus.common.native import codegen, stepdata
 from fmus.pantograph_lumped.fmu import PantographLumped
 from fmus.pantograph_lumped.native import build as pantograph_native
 
@@ -105,3 +106,18 @@ def test_a_native_build_runs_the_default_experiment_of_its_pythonfmu_twin(slave,
     d = slave.default_experiment
     assert (exp["startTime"], exp["stopTime"], exp["stepSize"]) == (d.start_time, d.stop_time, d.step_size)
     assert exp["stepSize"] == ports.DEFAULT_STEP and exp["stopTime"] > exp["startTime"]
+
+
+def test_the_step_data_reader_takes_the_writers_format_constants():
+    config = codegen.config_h(modal_native.model(), embedded=False)
+    for name, value in stepdata.c_constants().items():
+        assert f"#define CFG_SD_{name} {value}\n" in config, name
+    c = stepdata.c_constants()
+    assert stepdata.ENTRY.format.startswith(f"<{c['NAME_BYTES']}s")  # an entry starts with its name field
+    assert (c["HEADER_SIZE"], c["ENTRY_SIZE"]) == (f"{stepdata.HEADER.size}u", f"{stepdata.ENTRY.size}u")
+    here = ROOT / "fmus" / "common" / "native"
+    for f in ("stepdata.h", "stepdata.c"):
+        text = (here / f).read_text()
+        assert "CATHILSD" not in text, f
+        assert not re.search(r"#define SD_(?!FNV_)\w+ \d", text), f  # no number of its own but the FNV-1a basis
+        assert not re.search(r"#define (HEADER|ENTRY)_SIZE \d", text), f

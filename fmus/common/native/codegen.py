@@ -163,6 +163,8 @@ def config_h(model: NativeModel, embedded: bool) -> str:
            f"#define CFG_STEP {step_field}",
            "/* the bounds of fmus/common/ports.py (CFG_MAX_SUBSTEPS: internal steps one doStep may ask for) */",
            *[f"#define CFG_{name} {getattr(_ports, name)!r}" for name in PORT_CONSTANTS],
+           "/* the step data format of stepdata.py, which stepdata.c reads */",
+           *[f"#define CFG_SD_{name} {value}" for name, value in stepdata.c_constants().items()],
            f"#define CFG_N_VARS {len(model.ports)}", ""]
     for typ in ("Real", "Integer", "Boolean"):
         struct, ctype, _ = _STRUCTS[typ]

@@ -1,11 +1,11 @@
-/* Reader of the step data (format version 3, little-endian; see stepdata.py). */
+/* Reader of the step data (little-endian, the format and version of stepdata.py). */
 #include "stepdata.h"
 
 #include <stdio.h>
 #include <string.h>
 
-#define HEADER_SIZE 24u
-#define ENTRY_SIZE 104u
+#define HEADER_SIZE CFG_SD_HEADER_SIZE
+#define ENTRY_SIZE CFG_SD_ENTRY_SIZE
 
 static uint32_t rd_u32(const unsigned char *p) {
     return (uint32_t)p[0] | ((uint32_t)p[1] << 8) | ((uint32_t)p[2] << 16) | ((uint32_t)p[3] << 24);
@@ -45,7 +45,7 @@ int CFG_PREFIX(sd_index)(StepData *sd, const void *blob, size_t size, const char
                  (unsigned long)size, HEADER_SIZE);
         return -1;
     }
-    if (memcmp(p, "CATHILSD", 8) != 0) {
+    if (memcmp(p, CFG_SD_MAGIC, 8) != 0) {
         snprintf(err, errlen, "%s: not catenary-hil step data (bad magic)", where);
         return -1;
     }

@@ -10,10 +10,11 @@
 
 #include "config.h"
 
-#define SD_FORMAT_VERSION 4u
-#define SD_MAX_ARRAYS 256 /* stepdata.MAX_ARRAYS: the builder refuses more */
-#define SD_MAX_NDIM 4
-#define SD_NAME_BYTES 48
+/* the format's constants, from stepdata.py through config.h (stepdata.c_constants) */
+#define SD_FORMAT_VERSION CFG_SD_FORMAT_VERSION
+#define SD_MAX_ARRAYS CFG_SD_MAX_ARRAYS /* the builder refuses more */
+#define SD_MAX_NDIM CFG_SD_MAX_NDIM
+#define SD_NAME_BYTES CFG_SD_NAME_BYTES
 
 typedef struct {
     char name[SD_NAME_BYTES];

@@ -36,15 +36,23 @@ from pathlib import Path
 import numpy as np
 
 MAGIC = b"CATHILSD"
-FORMAT_VERSION = 4  # stepdata.h SD_FORMAT_VERSION
+FORMAT_VERSION = 4
 SPELLING_SEPARATOR = "\x1f"  # between the spellings of `accept:<name>` (fmu_core.c names_constant)
 HEADER = struct.Struct("<8sIIQ")
 ENTRY = struct.Struct("<48sBB6x4qQQ")
 ENTRY_SIZE = ENTRY.size  # 104
 MAX_NDIM = 4
-MAX_ARRAYS = 256  # SD_MAX_ARRAYS of stepdata.h: what the C reader indexes
-NAME_BYTES = 47
+MAX_ARRAYS = 256  # what the C reader indexes
+NAME_BYTES = 47  # the longest array name; its field has one byte more, for the NUL
 DTYPES = {b"f"[0]: np.dtype("<f8"), b"i"[0]: np.dtype("<i8"), b"u"[0]: np.dtype("u1")}
+
+
+def c_constants() -> dict[str, str]:
+    """The format's constants as C text, which config.h gives stepdata.c and stepdata.h as
+    CFG_SD_<NAME> (codegen.config_h): the reader and this writer hold each of them once, here."""
+    return {"MAGIC": '"' + MAGIC.decode("ascii") + '"', "FORMAT_VERSION": f"{FORMAT_VERSION}u",
+            "MAX_ARRAYS": str(MAX_ARRAYS), "MAX_NDIM": str(MAX_NDIM), "NAME_BYTES": str(NAME_BYTES + 1),
+            "HEADER_SIZE": f"{HEADER.size}u", "ENTRY_SIZE": f"{ENTRY.size}u"}
 
 
 class StepDataError(ValueError):
