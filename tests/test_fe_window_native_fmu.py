@@ -24,11 +24,11 @@ from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
 
-from fmus.common.compiler import host_compiler
 from fmus.common.fe.parameters import FEParameters
 from fmus.catenary_fe_window.model import FEWindowCatenary
 from fmus.catenary_fe_window.native import build as native
 from fmus.catenary_fe_window.parameters import WindowParameters
+from fmus.common.compiler import host_compiler
 from fmus.common.line import preset
 
 from fmu_instance import Instance

@@ -17,7 +17,6 @@ from __future__ import annotations
 import csv
 import json
 import os
-import shutil
 import subprocess
 import sys
 import textwrap
@@ -27,8 +26,8 @@ import numpy as np
 import pytest
 from fmpy import extract, simulate_fmu
 
-from fmus.common.compiler import host_compiler
 from fmus import build
+from fmus.common.compiler import host_compiler
 
 PYTHONFMU = [n for n, b in build.REGISTRY.items() if isinstance(b, build.PythonFmu) and b.missing() is None]
 PLAIN_HOST = Path(__file__).resolve().parent / "c" / "plain_host.c"

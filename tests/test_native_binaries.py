@@ -21,8 +21,8 @@ import fmpy
 import numpy as np
 import pytest
 
-from fmus.common.compiler import host_compiler
 from fmus.catenary_modal.native import build as nb
+from fmus.common.compiler import host_compiler
 
 from test_native_fmu import native_fmu  # noqa: E402  (one build per session)
 

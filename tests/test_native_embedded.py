@@ -22,8 +22,8 @@ import numpy as np
 import pytest
 from fmpy.model_description import read_model_description
 
-from fmus.common.compiler import host_compiler, zig_compiler
 from fmus.catenary_modal.native import build as nb
+from fmus.common.compiler import host_compiler, zig_compiler
 from fmus.common.native import codegen
 
 from test_native_binaries import IMPORTER, run_importer  # noqa: E402

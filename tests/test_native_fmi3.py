@@ -18,9 +18,9 @@ import pytest
 from fmpy.fmi3 import FMU3Slave
 from fmpy.model_description import read_model_description
 
-from fmus.common.compiler import host_compiler
 from fmus.catenary_modal.native import build as nb
 from fmus.catenary_modal.parameters import modal_catenary_ports
+from fmus.common.compiler import host_compiler
 
 from test_native_binaries import importer  # noqa: E402,F401  (the FMI 2.0 C importer)
 from test_native_fmu import native_fmu  # noqa: E402  (one build per session)

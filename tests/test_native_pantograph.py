@@ -22,8 +22,8 @@ import pytest
 from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
 
-from fmus.common.compiler import host_compiler
 from fmus import build as registry
+from fmus.common.compiler import host_compiler
 from fmus.common.native.codegen import PLATFORMS
 from fmus.pantograph_lumped.fmu import PantographLumped
 from fmus.pantograph_lumped.native import build as pb
