@@ -387,18 +387,33 @@ class SectionDesign:
         return sag_profile(self.messenger_x, self.messenger_z, m.mass_per_length * GRAVITY / m.tension, x)
 
 
-# long function: the statics in their order, contact wire, then messenger and stitches on its reactions
 def design(section: Section) -> SectionDesign:
     """The string design of one section from its own geometry (module docstring)."""
     line = section.line
     sx, xd = section.support_x, section.dropper_x()
-    ns, nd = sx.size, xd.size
+    off = np.asarray(section.height_offset, dtype=float)
+    zc = section.design_height(xd)
+    where = f"section {section.name!r} (line {line.name!r})"
+    steady, tension = _contact_wire(section, where)
+    net = _MessengerNetwork(section, tension)
+    length, k = _dropper_lengths(section, net.upper - zc, tension, net.on_stitch, where)
+    return SectionDesign(section=section, support_x=sx, contact_support_height=off.copy(),
+                         messenger_support_height=off + np.asarray(section.encumbrance), dropper_x=xd,
+                         contact_height=zc, upper_height=net.upper, messenger_height=net.messenger_at,
+                         dropper_tension=tension, dropper_length=length, dropper_k=k, steady_arm_force=steady,
+                         messenger_support_force=net.r_m, messenger_x=net.messenger_x, messenger_z=net.messenger_z,
+                         stitches=net.stitches())
+
+
+def _contact_wire(section: Section, where: str) -> tuple[np.ndarray, np.ndarray]:
+    """(steady-arm forces, dropper tensions): the contact wire held at every hanger at its design
+    height; the reactions are those forces. RouteError if a dropper would have to push."""
+    line = section.line
+    sx, xd = section.support_x, section.dropper_x()
+    ns = sx.size
     off = np.asarray(section.height_offset, dtype=float)
     zc = section.design_height(xd)
     mc = section.per_dropper("contact_clamp_mass")
-    mm = section.per_dropper("messenger_clamp_mass")
-
-    # contact wire: held at every hanger; reactions are the steady-arm forces and the dropper tensions
     xn = np.concatenate([sx, xd])
     order = np.argsort(xn, kind="stable")
     cw = line.contact_wire
@@ -408,52 +423,84 @@ def design(section: Section) -> SectionDesign:
     _, reaction = string_network(xn.size, [(np.arange(xn.size), xn[order], cw.tension, cw.mass_per_length)],
                                  loads[order], nodes, np.concatenate([off, zc]))
     steady, tension = reaction[:ns], reaction[ns:]
-    where = f"section {section.name!r} (line {line.name!r})"
     if np.any(tension <= 0):
         bad = int(np.argmin(tension))
         raise RouteError(f"{where}: the dropper at x = {xd[bad]:.3f} m would need a compressive static force "
                          f"({tension[bad]:.1f} N) to hold the contact wire's design height; droppers cannot push")
+    return steady, tension
 
-    # messenger and stitch wires: one string network
-    stitched = section.stitched_droppers()
-    on_stitch = np.zeros(nd, dtype=bool)
-    for idx in stitched:
-        on_stitch[idx] = True
-    clamp_x = []
-    if section.stitch is not None:
-        for k in section.stitch.supports:
-            clamp_x += [sx[k] - 0.5 * section.stitch.length, sx[k] + 0.5 * section.stitch.length]
-    mx = np.concatenate([sx, xd[~on_stitch], np.asarray(clamp_x, dtype=float)])
-    m_order = np.argsort(mx, kind="stable")
-    n_m = mx.size
-    n_nodes = n_m + int(on_stitch.sum())
-    load = np.zeros(n_nodes)
-    p = tension + mm * GRAVITY
-    load[ns:ns + int((~on_stitch).sum())] = p[~on_stitch]  # the messenger's own droppers
-    # global nodes: the messenger's (supports, its droppers, stitch clamps), then each stitch wire's droppers
-    strings = [(m_order, mx[m_order], line.messenger.tension, line.messenger.mass_per_length)]
-    upper_node = np.empty(nd, dtype=np.int64)
-    upper_node[~on_stitch] = ns + np.arange(int((~on_stitch).sum()))
-    next_node = n_m
-    stitch_nodes = []
-    n_free = int((~on_stitch).sum())
-    for s_i, idx in enumerate(stitched):
-        ca, cb = ns + n_free + 2 * s_i, ns + n_free + 2 * s_i + 1
-        own = np.arange(next_node, next_node + idx.size)
-        next_node += idx.size
-        upper_node[idx] = own
-        load[own] = p[idx]
-        nodes_s = np.concatenate([[ca], own, [cb]])
-        x_s = np.concatenate([[mx[ca]], xd[idx], [mx[cb]]])
-        strings.append((nodes_s, x_s, section.stitch.tension, section.stitch.mass_per_length))
-        stitch_nodes.append((nodes_s, x_s))
-    z, r_m = string_network(n_nodes, strings, load, np.arange(ns), off + np.asarray(section.encumbrance))
-    upper = z[upper_node]
-    messenger_x, messenger_z = mx[m_order], z[m_order]
-    mline = line.messenger
-    messenger_at = sag_profile(messenger_x, messenger_z, mline.mass_per_length * GRAVITY / mline.tension, xd)
 
-    stretched = upper - zc
+class _MessengerNetwork:
+    """The messenger and the stitch wires as one string network, hung at the supports and loaded by
+    the dropper tensions and the messenger clamps: its heights, support reactions and, per stitch
+    wire, its nodes and positions."""
+
+    def __init__(self, section: Section, tension: np.ndarray):
+        line = section.line
+        self.section = section
+        sx, xd = section.support_x, section.dropper_x()
+        ns, nd = sx.size, xd.size
+        off = np.asarray(section.height_offset, dtype=float)
+        mm = section.per_dropper("messenger_clamp_mass")
+        self.stitched = stitched = section.stitched_droppers()
+        self.on_stitch = on_stitch = np.zeros(nd, dtype=bool)
+        for idx in stitched:
+            on_stitch[idx] = True
+        clamp_x = []
+        if section.stitch is not None:
+            for k in section.stitch.supports:
+                clamp_x += [sx[k] - 0.5 * section.stitch.length, sx[k] + 0.5 * section.stitch.length]
+        mx = np.concatenate([sx, xd[~on_stitch], np.asarray(clamp_x, dtype=float)])
+        m_order = np.argsort(mx, kind="stable")
+        n_m = mx.size
+        n_nodes = n_m + int(on_stitch.sum())
+        load = np.zeros(n_nodes)
+        p = tension + mm * GRAVITY
+        load[ns:ns + int((~on_stitch).sum())] = p[~on_stitch]  # the messenger's own droppers
+        # global nodes: the messenger's (supports, its droppers, stitch clamps), then each stitch wire's droppers
+        strings = [(m_order, mx[m_order], line.messenger.tension, line.messenger.mass_per_length)]
+        upper_node = np.empty(nd, dtype=np.int64)
+        upper_node[~on_stitch] = ns + np.arange(int((~on_stitch).sum()))
+        next_node = n_m
+        self.stitch_nodes = []
+        n_free = int((~on_stitch).sum())
+        for s_i, idx in enumerate(stitched):
+            ca, cb = ns + n_free + 2 * s_i, ns + n_free + 2 * s_i + 1
+            own = np.arange(next_node, next_node + idx.size)
+            next_node += idx.size
+            upper_node[idx] = own
+            load[own] = p[idx]
+            nodes_s = np.concatenate([[ca], own, [cb]])
+            x_s = np.concatenate([[mx[ca]], xd[idx], [mx[cb]]])
+            strings.append((nodes_s, x_s, section.stitch.tension, section.stitch.mass_per_length))
+            self.stitch_nodes.append((nodes_s, x_s))
+        support_z = off + np.asarray(section.encumbrance)
+        self.z, self.r_m = string_network(n_nodes, strings, load, np.arange(ns), support_z)
+        self.upper = self.z[upper_node]
+        self.messenger_x, self.messenger_z = mx[m_order], self.z[m_order]
+        mline = line.messenger
+        self.messenger_at = sag_profile(self.messenger_x, self.messenger_z,
+                                        mline.mass_per_length * GRAVITY / mline.tension, xd)
+
+    def stitches(self) -> tuple[StitchDesign, ...]:
+        """Each stitch wire's design: its nodes' heights and the pull at its two clamps."""
+        section, z = self.section, self.z
+        out = []
+        for s_i, ((nodes_s, x_s), idx) in enumerate(zip(self.stitch_nodes, self.stitched)):
+            zs = z[nodes_s]
+            T, w = section.stitch.tension, section.stitch.mass_per_length * GRAVITY
+            l0, l1 = x_s[1] - x_s[0], x_s[-1] - x_s[-2]
+            pull = np.array([-(T * (zs[1] - zs[0]) / l0 - 0.5 * w * l0), -(T * (zs[-2] - zs[-1]) / l1 - 0.5 * w * l1)])
+            out.append(StitchDesign(support=section.stitch.supports[s_i], x=x_s, z=zs, droppers=idx,
+                                    clamp_force=pull))
+        return tuple(out)
+
+
+def _dropper_lengths(section: Section, stretched: np.ndarray, tension: np.ndarray, on_stitch: np.ndarray,
+                     where: str) -> tuple[np.ndarray, np.ndarray]:
+    """(unstretched lengths, stiffnesses) of the droppers stretched to `stretched` under `tension`;
+    RouteError if a wire above sags below the contact wire."""
+    line, xd = section.line, section.dropper_x()
     if line.dropper_stiffness is not None:
         length = stretched - tension / section.per_dropper("dropper_stiffness")
     else:
@@ -465,20 +512,7 @@ def design(section: Section) -> SectionDesign:
                          "the encumbrance or the tension")
     k = (section.per_dropper("dropper_stiffness") if line.dropper_stiffness is not None
          else section.per_dropper("dropper_axial_stiffness") / length)
-    stitches = []
-    for s_i, ((nodes_s, x_s), idx) in enumerate(zip(stitch_nodes, stitched)):
-        zs = z[nodes_s]
-        T, w = section.stitch.tension, section.stitch.mass_per_length * GRAVITY
-        l0, l1 = x_s[1] - x_s[0], x_s[-1] - x_s[-2]
-        pull = np.array([-(T * (zs[1] - zs[0]) / l0 - 0.5 * w * l0), -(T * (zs[-2] - zs[-1]) / l1 - 0.5 * w * l1)])
-        stitches.append(StitchDesign(support=section.stitch.supports[s_i], x=x_s, z=zs, droppers=idx,
-                                     clamp_force=pull))
-    return SectionDesign(section=section, support_x=sx, contact_support_height=off.copy(),
-                         messenger_support_height=off + np.asarray(section.encumbrance), dropper_x=xd,
-                         contact_height=zc, upper_height=upper, messenger_height=messenger_at,
-                         dropper_tension=tension, dropper_length=length, dropper_k=k, steady_arm_force=steady,
-                         messenger_support_force=r_m, messenger_x=messenger_x, messenger_z=messenger_z,
-                         stitches=tuple(stitches))
+    return length, k
 
 
 def handover(a: SectionDesign, b: SectionDesign, points: int = 4001) -> tuple[float, float] | None:
