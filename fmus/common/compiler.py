@@ -23,6 +23,8 @@ import sys
 from importlib.util import find_spec
 
 HOST_COMPILERS = ("gcc", "cc")
+# The oldest glibc the shipped linux64 binaries (the guard, the native FMUs) need: RHEL 7, Ubuntu 14.04
+GLIBC_TARGET = "x86_64-linux-gnu.2.17"
 
 
 class CompilerError(RuntimeError):

@@ -38,7 +38,7 @@ import tempfile
 import zipfile
 from pathlib import Path
 
-from .compiler import CompilerError, shipped_compiler
+from .compiler import GLIBC_TARGET, CompilerError, shipped_compiler
 
 COMMON_DIR = Path(__file__).resolve().parent
 GUARD_SOURCE = COMMON_DIR / "fmi2_guard.c"
@@ -135,9 +135,9 @@ from {package}.{model}.{module} import {cls}
 '''
 
 
-# The guard is built against glibc 2.17 (RHEL 7, Ubuntu 14.04 and later), so it adds nothing newer
-# to what an FMU needs; zig (the ziglang package) can target a glibc version, a system gcc cannot.
-GUARD_TARGET = "x86_64-linux-gnu.2.17"
+# The guard is built against glibc 2.17, so it adds nothing newer to what an FMU needs; zig (the
+# ziglang package) can target a glibc version, a system gcc cannot.
+GUARD_TARGET = GLIBC_TARGET
 
 
 def _compiler() -> list[str] | None:

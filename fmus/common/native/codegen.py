@@ -38,7 +38,7 @@ from xml.sax.saxutils import escape
 
 import numpy as np
 
-from ..compiler import CompilerError, host_compiler, shipped_compiler, zig_compiler
+from ..compiler import GLIBC_TARGET, CompilerError, host_compiler, shipped_compiler, zig_compiler
 from ..fmu_build import BuildError
 from .. import ports as _ports
 from ..ports import OUTPUT_BOUNDS, Port, base_unit, fmi_initial, fmi_variability
@@ -53,7 +53,6 @@ LAYER_SOURCES_3 = ("fmi3_layer.c", "fmu_core.c", "stepdata.c")
 FMI_HEADERS_3 = ("fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h")
 PLATFORM_FOLDERS_3 = {"linux64": "x86_64-linux", "win64": "x86_64-windows", "darwin64": "x86_64-darwin"}
 EMBEDDED_SOURCE = "stepdata_embedded.c"
-GLIBC_TARGET = "x86_64-linux-gnu.2.17"  # the oldest glibc the shipped linux64 binary needs
 # FMI 2.0 platform folder -> (zig target, shared library suffix)
 PLATFORMS = {"linux64": (GLIBC_TARGET, ".so"), "win64": ("x86_64-windows-gnu", ".dll"),
              "darwin64": ("x86_64-macos", ".dylib")}
