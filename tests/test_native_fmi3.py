@@ -20,6 +20,7 @@ from fmpy.model_description import read_model_description
 
 from fmus.catenary_modal.native import build as nb
 from fmus.catenary_modal.parameters import modal_catenary_ports
+from fmus.common.compiler import host_compiler
 
 from test_native_binaries import importer  # noqa: E402,F401  (the FMI 2.0 C importer)
 from test_native_fmu import native_fmu  # noqa: E402  (one build per session)
@@ -107,8 +108,7 @@ def test_c_fmi3_importer_in_an_empty_environment_gives_the_fmi2_numbers_without_
     build: its CSV is that of the FMI 2.0 importer on the FMI 2.0 build byte for byte, and
     fmi3DoStep neither allocates nor opens a file (instantiation does: the count works)."""
     exe3 = tmp_path / "importer3"
-    cc = nb.system_compiler()
-    cmd = ([cc] if cc else nb.zig_command() + ["-target", "x86_64-linux-gnu"])
+    cmd = host_compiler()
     subprocess.run(cmd + ["-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", f"-I{nb.fmi_headers_dir()}",
                           str(IMPORTER3), "-o", str(exe3), "-ldl"], check=True, capture_output=True)
     md = read_model_description(str(fmu3))

@@ -23,6 +23,7 @@ import pytest
 from fmpy import read_model_description
 
 from fmus import registry
+from fmus.common import compiler
 from fmus.common.native.codegen import NativeBuildError
 from fmus.hil_rig.fmu import HilRigFmu
 from fmus.hil_rig.native import build as rb
@@ -246,7 +247,7 @@ def test_the_linux64_binary_needs_no_python_and_glibc_2_17_at_most(tmp_path_fact
     so = unzip(native_rig(tmp_path_factory), tmp_path / "u") / "binaries" / "linux64" / "hil_rig_native.so"
     data = so.read_bytes()
     assert b"_Py_" not in data and b"libpython" not in data
-    if shutil.which("readelf") is None or rb.codegen.zig_command() is None:
+    if shutil.which("readelf") is None or compiler.zig_compiler() is None:
         pytest.skip("readelf or zig missing")
     from test_native_binaries import glibc_versions
     versions = glibc_versions(so)
@@ -260,7 +261,7 @@ def test_cross_platform_build_and_the_sources_compile_alone(tmp_path):
     import subprocess
 
     from fmus.common.native.codegen import PLATFORMS
-    if rb.codegen.zig_command() is None:
+    if compiler.zig_compiler() is None:
         pytest.skip("the ziglang package is not installed")
     fmu = rb.build(tmp_path / "all", overrides=COMPENSATED, platforms=tuple(PLATFORMS))
     d = unzip(fmu, tmp_path / "u")

@@ -32,6 +32,7 @@ from ...common.native.codegen import PLATFORMS, NativeBuildError
 from ...common.native.spec import NativeSpec
 from ...common.ports import LINE_OVERRIDES, MAX_CONTACTS, Port, catenary_ports
 from ..assembly import WindowAssemblyError, assemble_window
+from ..fmu import CatenaryFEWindow
 from ..model import TRAILING_MARGIN_SPANS
 from ..parameters import WindowParameterError, preset as window_preset
 
@@ -40,7 +41,7 @@ SPEC = NativeSpec(identifier="catenary_fe_window_native", folder=HERE, sources=(
                   stepdata_file="catenary_fe_window.bin", prefix="catfew_",
                   runtime=("n_contacts", "x_start", "step") + tuple(f"contact[{k}].offset"
                                                                     for k in range(1, MAX_CONTACTS + 1)),
-                  experiment={"startTime": 0.0, "stopTime": 5.0, "stepSize": 0.5e-3})  # the pythonfmu FMU's experiment
+                  experiment=codegen.experiment_of(CatenaryFEWindow))
 SRC_DIR = HERE / "src"
 MODEL_SOURCES = tuple(f for f in SPEC.sources if f.endswith(".c"))
 MODEL_HEADERS = tuple(f for f in SPEC.sources if f.endswith(".h"))

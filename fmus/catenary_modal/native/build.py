@@ -38,10 +38,11 @@ import numpy as np
 from ...common.line import Line, LineError, preset as line_preset, presets as line_presets
 from ...common.native import codegen
 from ...common.native.codegen import (CFLAGS, FMI_HEADERS, LAYER_HEADERS, LAYER_SOURCES, PLATFORMS,  # noqa: F401
-                                      NativeBuildError, fmi_headers_dir, system_compiler, zig_command)
+                                      NativeBuildError, fmi_headers_dir)
 from ...common.native.spec import NativeSpec
 from ...common.ports import LINE_OVERRIDES, MAX_CONTACTS, Port
 from ..assembly import absorbing_layers, assemble, stability_bound
+from ..fmu import CatenaryModal
 from ..parameters import ALIASES, DEFAULT_PRESET, ModalParameterError, ModalParameters, modal_catenary_ports
 
 HERE = Path(__file__).resolve().parent
@@ -50,7 +51,7 @@ SPEC = NativeSpec(identifier="catenary_modal_native", folder=HERE,
                   stepdata_file="catenary_modal.bin", prefix="catmod_",
                   runtime=("n_contacts", "x_start", "step") + tuple(f"contact[{k}].offset"
                                                                     for k in range(1, MAX_CONTACTS + 1)),
-                  experiment={"startTime": 0.0, "stopTime": 3.0, "stepSize": 0.5e-3})  # the pythonfmu FMU's experiment
+                  experiment=codegen.experiment_of(CatenaryModal))
 SRC_DIR = HERE / "src"
 MODEL_SOURCES = tuple(f for f in SPEC.sources if f.endswith(".c"))
 MODEL_HEADERS = tuple(f for f in SPEC.sources if f.endswith(".h"))

@@ -30,12 +30,13 @@ from ...common.native import codegen
 from ...common.native.codegen import PLATFORMS, NativeBuildError
 from ...common.native.spec import NativeSpec, port_ranges
 from ...common.ports import MAX_STRIPS, Port
+from ..fmu import OVERRIDES, HilRigFmu
 from ..parameters import RigParameterError, RigParameters
 
 HERE = Path(__file__).resolve().parent
 SPEC = NativeSpec(identifier="hil_rig_native", folder=HERE, sources=("hil_rig.c", "hil_rig_step.c", "hil_rig.h"),
                   stepdata_file="hil_rig.bin", prefix="hilrig_", runtime=("n_strips",),
-                  experiment={"startTime": 0.0, "stopTime": 1.0, "stepSize": 0.5e-3})  # the pythonfmu FMU's experiment
+                  experiment=codegen.experiment_of(HilRigFmu))
 MODEL_IDENTIFIER = SPEC.identifier
 MODEL_SOURCES = tuple(f for f in SPEC.sources if f.endswith(".c"))
 IDENTIFIED = ("frequency", "frequency_std", "damping", "damping_std", "delay", "delay_std")
@@ -43,16 +44,12 @@ IDENTIFIED = ("frequency", "frequency_std", "damping", "damping_std", "delay", "
 
 def rig_ports() -> list[Port]:
     """The pythonfmu FMU's ports, in value-reference order."""
-    from ..fmu import HilRigFmu
-
     return list(HilRigFmu.PORTS)
 
 
 def parameters(overrides: dict | None = None, port_list: list[Port] | None = None) -> RigParameters:
     """The RigParameters of a build with `overrides` {parameter port: value}, read as the pythonfmu
     FMU reads the parameters an importer set. NativeBuildError naming the parameter, value and rule."""
-    from ..fmu import OVERRIDES
-
     port_list = port_list if port_list is not None else rig_ports()
     overrides = dict(overrides or {})
     value = codegen.parameter_values(port_list, overrides, "HIL rig")

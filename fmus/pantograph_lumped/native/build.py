@@ -28,6 +28,7 @@ from ...common.native import codegen
 from ...common.native.codegen import PLATFORMS, NativeBuildError
 from ...common.native.spec import NativeSpec, port_ranges
 from ...common.ports import MAX_STRIPS, MIN_STEP, Port
+from ..fmu import PantographLumped
 from ..parameters import DEFAULT_PRESET, PRESETS, PantographParameterError, PantographParameters, preset as make_preset
 
 HERE = Path(__file__).resolve().parent
@@ -35,7 +36,7 @@ SPEC = NativeSpec(identifier="pantograph_lumped_native", folder=HERE,
                   sources=("pantograph_lumped.c", "pantograph_lumped_step.c", "pantograph_lumped.h"),
                   stepdata_file="pantograph_lumped.bin", prefix="panlum_",
                   runtime=("n_strips", "step", "extrapolate_wire"),
-                  experiment={"startTime": 0.0, "stopTime": 2.0, "stepSize": 0.5e-3})  # the pythonfmu FMU's experiment
+                  experiment=codegen.experiment_of(PantographLumped))
 MODEL_IDENTIFIER = SPEC.identifier
 MODEL_SOURCES = tuple(f for f in SPEC.sources if f.endswith(".c"))
 RUNTIME = SPEC.runtime
@@ -43,8 +44,6 @@ RUNTIME = SPEC.runtime
 
 def pantograph_ports() -> list[Port]:
     """The pythonfmu FMU's ports, in value-reference order."""
-    from ..fmu import PantographLumped
-
     return list(PantographLumped.PORTS)
 
 
