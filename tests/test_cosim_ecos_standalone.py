@@ -22,7 +22,7 @@ import fmpy
 import numpy as np
 import pytest
 
-from fmus.common import ports
+from fmus.common import compiler, ports
 from orchestrator import scenario
 from orchestrator.analysis import results
 from orchestrator.cosim import master
@@ -60,7 +60,7 @@ def probe_library(tmp_path_factory):
     """residual_probe.c as a shared object (strict warnings as errors)."""
     d = tmp_path_factory.mktemp("probe")
     lib = d / "residual_probe.so"
-    subprocess.run(["gcc", "-shared", "-fPIC", "-O2", "-std=c99", "-Wall", "-Wextra", "-Werror",
+    subprocess.run(compiler.host_compiler() + ["-shared", "-fPIC", "-O2", "-std=c99", "-Wall", "-Wextra", "-Werror",
                     f"-I{Path(fmpy.__file__).parent / 'c-code'}", "-o", str(lib), str(PROBE_C), "-lm"], check=True)
     return lib
 

@@ -92,7 +92,7 @@ def test_the_reader_counts_lines_and_finds_the_marker_above_decorators():
 
 FILES = python_files()
 # parser() of orchestrator/cli.py is 114 lines; strict, so the mark fails once it is 100 or fewer
-_KNOWN = {"orchestrator/cli.py": pytest.mark.xfail(strict=True, reason="orchestrator/cli.py parser() is 114 lines")}
+_KNOWN: dict = {}  # path -> a pytest mark, for a file whose rule is known to fail
 
 
 @pytest.mark.parametrize("path", [pytest.param(f, id=str(f.relative_to(ROOT)),

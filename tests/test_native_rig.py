@@ -269,8 +269,7 @@ def test_cross_platform_build_and_the_sources_compile_alone(tmp_path):
     for plat in PLATFORMS:
         assert (d / "binaries" / plat / f"hil_rig_native{suffix[plat]}").stat().st_size > 1000, plat
     src = d / "sources"
-    cc = rb.codegen.system_compiler()
-    cmd = [cc] if cc else rb.codegen.zig_command() + ["-target", "x86_64-linux-gnu"]
+    cmd = compiler.host_compiler()
     lib = d / "binaries" / "linux64" / "hil_rig_native.so"
     files = [str(src / f) for f in rb.codegen.LAYER_SOURCES + rb.MODEL_SOURCES]
     proc = subprocess.run(cmd + rb.codegen.CFLAGS + ["-fPIC", "-fvisibility=hidden", f"-I{src}"] + files +

@@ -52,6 +52,8 @@ from pathlib import Path
 
 import numpy as np
 
+from fmus import registry
+
 from ..analysis import stats
 from ..cosim.hil_coupling import (HilError, Record, catenary_alone, check_pantograph, check_rig, check_sample_rate,
                                   couple, pantograph_on_rig, rig_model)

@@ -40,6 +40,7 @@ SPEC = NativeSpec(identifier="pantograph_lumped_native", folder=HERE,
 MODEL_IDENTIFIER = SPEC.identifier
 MODEL_SOURCES = tuple(f for f in SPEC.sources if f.endswith(".c"))
 RUNTIME = SPEC.runtime
+EXPERIMENT = SPEC.experiment
 
 
 def pantograph_ports() -> list[Port]:
