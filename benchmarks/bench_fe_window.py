@@ -14,6 +14,7 @@ per step (what the FMU's doStep does); best of several repeats, as a fraction of
 
     python benchmarks/bench_fe_window.py                      # recommended window vs the full FE, cost
     python benchmarks/bench_fe_window.py --sweep              # window spans / ahead / element length
+    python benchmarks/bench_fe_window.py --convergence        # element length x spans against the 0.25 m full FE
     python benchmarks/bench_fe_window.py --master             # the paper run through the FMUs and the master
     python benchmarks/bench_fe_window.py --lines              # other lines (not used to choose the window)
     python benchmarks/bench_fe_window.py --fmu                # doStep through fmpy, per step (fe-window and fe)
@@ -308,6 +309,57 @@ SWEEP = [  # (window_spans, spans_ahead, element_length)
 ]
 
 
+CONVERGENCE_ELEMENTS = (0.25, 0.33, 0.5, 1.0)  # m
+CONVERGENCE_WINDOWS = ((7, 3), (7, 2), (6, 3), (6, 2), (5, 2))  # (window_spans, spans_ahead)
+BANDS = ("std_N", "rms_0_2_N", "rms_7_18_N", "rms_0_20_N")
+# The window's discretisation keeps every band within CONVERGENCE_BOUND_PCT of the full FE at its 0.25 m
+# reference elements on any run; the sweep is one run (the paper's), so on it the window and the full FE at the
+# same element length must each stay within half that, the other half the margin for other lines and speeds.
+CONVERGENCE_BOUND_PCT = 1.0
+CONVERGENCE_SAFETY = 2.0
+
+
+def convergence(elements=CONVERGENCE_ELEMENTS, windows=CONVERGENCE_WINDOWS, json_path=None) -> dict:
+    """Paper run: the full FE at 0.25 m (the FE's own element length, the reference) against the full FE and
+    every window at each element length; the cheapest window (fewest dofs) whose every band (std, 0-2, 7-18,
+    0-20 Hz r.m.s.), and the full FE's at its element length, are within CONVERGENCE_BOUND_PCT /
+    CONVERGENCE_SAFETY of the reference."""
+    line, speed, g = line_preset("c270"), 300 / 3.6, paper_geometry()
+    ref, t = run_case(line, FEParameters(element_length=0.25), None, speed, g)
+    print(f"full FE, 0.25 m elements (reference, {t:.0f} s): " + ", ".join(f"{k} {ref[k]:.3f}" for k in KEYS))
+    head = f"{'model':>14} {'elem':>5} {'dofs':>6}  " + " ".join(f"{k.removesuffix('_N'):>10}" for k in KEYS)
+    print(head + "   worst band (% to the full FE at 0.25 m)")
+    rows, fe_worst = {}, {0.25: 0.0}
+    for h in elements:
+        fe = FEParameters(element_length=h)
+        cases = ([("full FE", None)] if h != 0.25 else []) + [
+            (f"window {ns}/{na}", WindowParameters(window_spans=ns, spans_ahead=na)) for ns, na in windows]
+        for label, w in cases:
+            st, _ = run_case(line, fe, w, speed, g)
+            d = pct(st, ref)
+            if w is None:
+                dofs = FECatenary(line, fe, x_start=g["x_start_m"], speed=speed).system.n
+            else:
+                dofs = FEWindowCatenary(line, fe, w, x_start=g["x_start_m"], speed=speed).system.n
+            worst = max(abs(d[k]) for k in BANDS)
+            if w is None:
+                fe_worst[h] = worst
+            rows[f"{label} {h:g} m"] = {"element_length": h, "dofs": dofs, "pct_to_fe_025": d, "worst_band_pct": worst,
+                                        "window": None if w is None else [w.window_spans, w.spans_ahead]}
+            print(f"{label:>14} {h:>5g} {dofs:>6}  " + " ".join(f"{d[k]:>+9.2f}%" for k in KEYS) + f"   {worst:.2f} %",
+                  flush=True)
+    limit = CONVERGENCE_BOUND_PCT / CONVERGENCE_SAFETY
+    ok = sorted((r["dofs"], r["worst_band_pct"], k) for k, r in rows.items()
+                if r["window"] and r["worst_band_pct"] <= limit and fe_worst[r["element_length"]] <= limit)
+    print(f"cheapest window with it and the full FE at its element length within {limit:g} % in every band "
+          f"({CONVERGENCE_BOUND_PCT:g} % / safety {CONVERGENCE_SAFETY:g}): "
+          + (f"{ok[0][2]} ({ok[0][0]} dofs, worst band {ok[0][1]:.2f} %)" if ok else "none"))
+    if json_path:
+        with open(json_path, "w") as f:
+            json.dump({"reference": ref, "rows": rows, "choice": ok[0][2] if ok else None}, f, indent=1)
+    return rows
+
+
 def other_lines():
     """Lines the window was not chosen on: (label, line, speed m/s, start, analysis from, to, end)."""
     en = line_preset("en50318")
@@ -336,6 +388,8 @@ def master_run(model: str, out) -> dict:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sweep", action="store_true", help="window spans / spans ahead / element length sweep")
+    ap.add_argument("--convergence", action="store_true",
+                    help="element length (0.25, 0.33, 0.5 m) x window spans / ahead against the 0.25 m full FE")
     ap.add_argument("--master", action="store_true", help="the paper run through the FMUs (fe and fe-window)")
     ap.add_argument("--reflection", action="store_true", help="wave packet at a window end, dashpot scales")
     ap.add_argument("--section-end", action="store_true", help="a section end ahead of the run; EN 50318 starts")
@@ -366,6 +420,9 @@ def main(argv=None) -> int:
         if a.json:
             with open(a.json, "w") as f:
                 json.dump(r, f, indent=1)
+        return 0
+    if a.convergence:
+        convergence(json_path=a.json)
         return 0
     if a.reflection:
         reflection()

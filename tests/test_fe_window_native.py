@@ -30,15 +30,18 @@ def lib(tmp_path_factory):
         raise
 
 
-@pytest.mark.parametrize("fe, window", [
-    (FEParameters(element_length=1.0), WindowParameters(window_spans=5, spans_ahead=2)),
+@pytest.mark.parametrize("fe, window, room", [
+    (FEParameters(element_length=1.0), WindowParameters(window_spans=5, spans_ahead=2), 0),
     (FEParameters(element_length=1.0, dropper_curve=((0.0, 0.0), (0.002, 150.0), (0.01, 1100.0))),
-     WindowParameters(window_spans=4, spans_ahead=1, window_ends="pinned")),
+     WindowParameters(window_spans=4, spans_ahead=1, window_ends="pinned"), 0),
+    # the state slides by its pointers at a shift (room for every shift, or for one: copied back every other)
+    (FEParameters(element_length=1.0), WindowParameters(window_spans=5, spans_ahead=2), 4),
+    (FEParameters(element_length=1.0), WindowParameters(window_spans=5, spans_ahead=2), 1),
 ])
-def test_c_core_steps_as_the_numba_kernel(lib, fe, window):
+def test_c_core_steps_as_the_numba_kernel(lib, fe, window, room):
     line = preset("c270").with_overrides(n_spans=9)
     m = FEWindowCatenary(line, fe, window, n_contacts=2, offsets=[0.0, -0.8], x_start=1.0, speed=V)
-    c = NativeWindow(m, lib)
+    c = NativeWindow(m, lib, room=room)
     configs, slack = set(), 0
     zmax = vmax = 0.0
     n = int((8 * L - 2.0) / V / 5e-3)
@@ -59,7 +62,9 @@ def test_c_core_steps_as_the_numba_kernel(lib, fe, window):
     assert slack > 0
     if window.window_ends == "absorbing":
         assert configs == {(True, False), (False, False), (False, True)}
-    np.testing.assert_allclose(c.u, m.u, rtol=0, atol=1e-10 * np.abs(m.u).max())
+    np.testing.assert_allclose(c.state()[0], m.u, rtol=0, atol=1e-10 * np.abs(m.u).max())
+    if room:
+        assert c.m.slide == (4 if room == 4 else 1)
     np.testing.assert_array_equal(c.seg, m.seg)
 
 

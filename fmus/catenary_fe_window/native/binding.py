@@ -49,7 +49,8 @@ class Fewin(ctypes.Structure):
                 ("time", F), ("x_train", F), ("speed", F), ("forces", F * MAX_CONTACTS)] + \
                [(name, P) for name in ("u", "v", "acc", "seg", "zs_w", "zs_t", "T0", "e0", "seg0", "rhs", "p", "q",
                                        "wA", "wg", "widx")] + \
-               [("xc", F * MAX_CONTACTS), ("nonfinite", I64)]
+               [("xc", F * MAX_CONTACTS), ("nonfinite", I64)] + \
+               [(name, P) for name in ("u0", "v0", "acc0")] + [("room", I64), ("slide", I64)]
 
 
 def _compiler() -> str:
@@ -84,7 +85,9 @@ def load_library(path) -> ctypes.CDLL:
 class NativeWindow:
     """The C core on the step data of `model` (an FEWindowCatenary), starting from its current state."""
 
-    def __init__(self, model, lib: ctypes.CDLL):
+    def __init__(self, model, lib: ctypes.CDLL, room: int = 0):
+        """room: spans the state may slide through before a shift copies it back (fewin.h); 0: every shift
+        copies."""
         self.lib, self.model = lib, model
         sysw, w = model.system, model.window
         keep = []  # every array the C side points at stays alive with this object
@@ -127,7 +130,8 @@ class NativeWindow:
         m.offsets[:model.n_contacts] = list(model.offsets)
         m.off_max = float(model.offsets.max())
         n, nn, nd = d.n, d.nn, d.nd
-        self.u, self.v, self.acc = model.u.copy(), model.v.copy(), model.acc.copy()
+        slack = room * 4 * d.nps
+        self.u, self.v, self.acc = (np.concatenate([a, np.zeros(slack)]) for a in (model.u, model.v, model.acc))
         self.seg = model.seg.astype(np.int64).copy()
         self._work = {name: np.zeros(size, dtype=t) for name, size, t in (
             ("zs_w", nn, np.float64), ("zs_t", nn, np.float64), ("T0", nd, np.float64), ("e0", nd, np.float64),
@@ -135,6 +139,7 @@ class NativeWindow:
             ("wA", nd * nd, np.float64), ("wg", nd, np.float64), ("widx", nd, np.int64))}
         for name in ("u", "v", "acc", "seg"):
             setattr(m, name, getattr(self, name).ctypes.data)
+        m.u0, m.v0, m.acc0, m.room, m.slide = m.u, m.v, m.acc, room, 0
         for name, a in self._work.items():
             setattr(m, name, a.ctypes.data)
         m.time, m.x_train, m.speed = model.time, model.x_train, model.speed
@@ -155,6 +160,12 @@ class NativeWindow:
         self.lib.fewin_contact_outputs(ctypes.byref(self.m), self._z, self._vz)
         k = self.m.n_contacts
         return np.array(self._z[:k]), np.array(self._vz[:k])
+
+    def state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The window's u, v, acc (copies), wherever they have slid to."""
+        k = (self.m.u - self.m.u0) // 8
+        n = self.m.d.n
+        return tuple(a[k:k + n].copy() for a in (self.u, self.v, self.acc))
 
     @property
     def s0(self) -> int:

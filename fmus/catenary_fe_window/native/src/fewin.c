@@ -379,13 +379,37 @@ int64_t fewin_start_span(const Fewin *m, double x_lead) {
     return s;
 }
 
+void fewin_slide_reset(Fewin *m, int keep) {
+    if (m->room <= 0) return;
+    if (keep && m->u != m->u0)
+        for (int64_t i = 0; i < m->d.n; i++) { /* forward: the source lies after the target */
+            m->u0[i] = m->u[i];
+            m->v0[i] = m->v[i];
+            m->acc0[i] = m->acc[i];
+        }
+    m->u = m->u0;
+    m->v = m->v0;
+    m->acc = m->acc0;
+    m->slide = 0;
+}
+
 void fewin_shift(Fewin *m) {
     const FewinData *d = &m->d;
     int64_t k = 4 * d->nps, n = d->n, nd = d->nd, kd = d->ndps;
-    for (int64_t i = 0; i < n - k; i++) {
-        m->u[i] = m->u[i + k];
-        m->v[i] = m->v[i + k];
-        m->acc[i] = m->acc[i + k];
+    if (m->room > 0) {
+        /* the state moves by its pointers; only the entering span is written (at rest). Once the room is
+         * used up the state is copied back to the start, the cost every shift had without room */
+        if (m->slide >= m->room) fewin_slide_reset(m, 1);
+        m->u += k;
+        m->v += k;
+        m->acc += k;
+        m->slide++;
+    } else {
+        for (int64_t i = 0; i < n - k; i++) {
+            m->u[i] = m->u[i + k];
+            m->v[i] = m->v[i + k];
+            m->acc[i] = m->acc[i + k];
+        }
     }
     for (int64_t i = n - k; i < n; i++) m->u[i] = m->v[i] = m->acc[i] = 0.0;
     fewin_place(m, m->s0 + 1);

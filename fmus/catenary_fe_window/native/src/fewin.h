@@ -66,6 +66,11 @@ typedef struct {
     int64_t *widx;       /* (nd) */
     double xc[FEWIN_MAX_CONTACTS];
     int64_t nonfinite; /* the last fewin_advance left a displacement that is not finite */
+    /* u, v, acc slide through u0, v0, acc0 (n + room * 4 nps values each): a shift moves the pointers one
+     * span on and writes only the entering span; after room shifts the state is copied back to the start.
+     * room 0: u, v, acc hold n values and every shift copies the state. */
+    double *u0, *v0, *acc0;
+    int64_t room, slide; /* spans of room, spans the pointers have moved */
 } Fewin;
 
 /* Window whose first span is s0: static slices and end configuration (state untouched). */
@@ -74,6 +79,9 @@ void fewin_place(Fewin *m, int64_t s0);
 int64_t fewin_start_span(const Fewin *m, double x_lead);
 /* Move the window one span forward: the state moves back by one span, a span at rest enters. */
 void fewin_shift(Fewin *m);
+/* Point u, v, acc at the start of u0, v0, acc0 (room > 0), the window's state copied there from u, v, acc
+ * when `keep`. */
+void fewin_slide_reset(Fewin *m, int keep);
 /* Advance n_sub internal steps with speed and forces (n_contacts values) held; shifts where the
  * leading contact point crosses a support. Returns the steps whose dropper iterations did not
  * converge; sets nonfinite when the displacements are no longer finite. Inputs are checked by the caller. */

@@ -2,6 +2,13 @@
  * the binding of the step core (fewin.c) to the step data the Python assembly wrote
  * (fmus/catenary_fe_window/native/build.py), its start, outputs, saved state and messages.
  * No FMI type. model_advance is the step path: no allocation, file or text. */
+#if defined(__linux__) || defined(__APPLE__)
+#define _POSIX_C_SOURCE 200112L /* mlock, sysconf */
+#include <sys/mman.h>
+#include <unistd.h>
+#define FEWIN_MLOCK 1
+#endif
+
 #include "fewin.h"
 #include "fmu_model.h"
 
@@ -20,7 +27,14 @@ typedef struct {
     Fewin w;
     double room;            /* m, largest spread of the contact points (trailing margin of the window) */
     double x_start_default; /* m, where a negative x_start puts the train (two spans into the line) */
+    size_t bytes;           /* of this model's memory, Model and work */
+    unsigned sink;          /* the bytes read when the step data are brought into the cache */
 } Model;
+
+/* spans the state may slide before it is copied back (fewin.h): every shift of a run on sections up to
+ * this many spans longer than the window */
+#define SLIDE_SPANS 64
+#define ALIGN 64 /* bytes: every work array starts on a cache line */
 
 static const char *CONFIG_TAGS[4] = {"c0:", "c1:", "c2:", "c3:"};
 
@@ -49,16 +63,77 @@ static int read_sizes(FewinData *d, const StepData *sd, char *err, size_t errlen
     return 0;
 }
 
-/* doubles of state and work: u, v, acc, rhs, p, q (n), zs_w, zs_t (nn), seg, T0, e0, seg0, wg, widx (nd), wA (nd^2) */
-static size_t work_words(const FewinData *d) {
-    return 6u * (size_t)d->n + 2u * (size_t)d->nn + 6u * (size_t)d->nd + (size_t)d->nd * (size_t)d->nd;
+static int64_t slide_spans(const FewinData *d) { return d->max_start_span < SLIDE_SPANS ? d->max_start_span : SLIDE_SPANS; }
+
+/* doubles of an array of n values rounded up to whole cache lines */
+static size_t line_words(int64_t n) { return ((size_t)n + ALIGN / 8u - 1u) / (ALIGN / 8u) * (ALIGN / 8u); }
+
+/* doubles of state and work, each array on its own cache lines: u0, v0, acc0 (n + slide room), rhs, p, q (n),
+ * zs_w, zs_t (nn), T0, e0, wg, seg, seg0, widx (nd), wA (nd^2) */
+static size_t work_words(const FewinData *d, int64_t room) {
+    return 3u * line_words(d->n + room * 4 * d->nps) + 3u * line_words(d->n) + 2u * line_words(d->nn) +
+           6u * line_words(d->nd) + line_words(d->nd * d->nd);
 }
 
 size_t CFG_PREFIX(model_bytes)(const StepData *sd, char *err, size_t errlen) {
     FewinData d;
+    int64_t mss;
     memset(&d, 0, sizeof(d));
-    if (read_sizes(&d, sd, err, errlen)) return 0;
-    return round8(sizeof(Model)) + work_words(&d) * 8u;
+    if (read_sizes(&d, sd, err, errlen) || sd_int(sd, "max_start_span", 0, 100000, &mss, err, errlen)) return 0;
+    d.max_start_span = mss;
+    return round8(sizeof(Model)) + ALIGN + work_words(&d, slide_spans(&d)) * 8u;
+}
+
+#ifdef FEWIN_MLOCK
+/* keep [p, p + bytes) in memory (no page-out, no fault later) where the process may lock that much; else as is */
+static void lock_range(const void *p, size_t bytes) {
+    const long page = sysconf(_SC_PAGESIZE);
+    uintptr_t a = (uintptr_t)p, b = a + bytes;
+    if (page <= 0 || bytes == 0) return;
+    a -= a % (uintptr_t)page;
+    (void)mlock((const void *)a, (size_t)(b - a));
+}
+#else
+static void lock_range(const void *p, size_t bytes) {
+    (void)p;
+    (void)bytes;
+}
+#endif
+
+/* Read one byte of every cache line of [p, p + bytes) (the step data): their pages are mapped and they are in
+ * the cache when the first step runs; locked in memory too when `lock`. */
+static unsigned touch(const void *p, size_t bytes, int lock) {
+    const unsigned char *b = (const unsigned char *)p;
+    unsigned s = 0;
+    size_t i;
+    if (!p || bytes == 0) return 0;
+    if (lock) lock_range(p, bytes);
+    for (i = 0; i < bytes; i += ALIGN) s += b[i];
+    return s + b[bytes - 1];
+}
+
+/* Bring everything a step reads into memory and cache: the model's memory written through (its pages
+ * faulted in now, not in a step) and locked where allowed, and every step-data array of every end
+ * configuration read (int64 arrays read as doubles of the same bytes). */
+static void prefault(Model *m, int lock) {
+    const FewinData *d = &m->w.d;
+    const size_t n = (size_t)d->n, nd = (size_t)d->nd, nn = (size_t)d->nn, w6 = FEWIN_BW + 1, F = sizeof(double),
+                 I = sizeof(int64_t), nfull = (size_t)(d->max_start_span * d->nps) + nn;
+    unsigned s = 0;
+    int c;
+    if (lock) lock_range(m, m->bytes);
+    s += touch(d->xn, nn * F, lock) + touch(d->kj, nd * F, lock) + touch(d->drop_c, nd * I, lock) +
+         touch(d->drop_m, nd * I, lock) + touch(d->zs_w_full, nfull * F, lock) + touch(d->zs_t_full, nfull * F, lock);
+    for (c = 0; c < 4; c++) {
+        const size_t rb = (size_t)d->rb_n[c];
+        if (!d->rb_M[c]) continue;
+        s += touch(d->rb_M[c], w6 * rb * F, lock) + touch(d->rb_K[c], w6 * rb * F, lock) + touch(d->rb_c[c], rb * F, lock) +
+             touch(d->tw_L[c], w6 * n * F, lock) + touch(d->tw_iface[c], 125 * F, lock) + touch(d->Z[c], nd * n * F, lock) +
+             touch(d->G[c], nd * nd * F, lock) + touch(d->dw[c], nn * I, lock) + touch(d->dt[c], nn * I, lock) +
+             touch(d->z_lo[c], nd * I, lock) + touch(d->z_hi[c], nd * I, lock) +
+             touch(d->rb_span[c], n / (size_t)(4 * d->nps) * I, lock);
+    }
+    m->sink = s;
 }
 
 static int bind_config(FewinData *d, const StepData *sd, int c, char *err, size_t errlen) {
@@ -186,22 +261,34 @@ int CFG_PREFIX(model_bind)(void *mem, const StepData *sd, char *err, size_t errl
             return -1;
         }
     }
-    w = (double *)(void *)((char *)mem + round8(sizeof(Model)));
-    m->w.u = w;
-    m->w.v = m->w.u + d->n;
-    m->w.acc = m->w.v + d->n;
-    m->w.rhs = m->w.acc + d->n;
-    m->w.p = m->w.rhs + d->n;
-    m->w.q = m->w.p + d->n;
-    m->w.zs_w = m->w.q + d->n;
-    m->w.zs_t = m->w.zs_w + d->nn;
-    m->w.T0 = m->w.zs_t + d->nn;
-    m->w.e0 = m->w.T0 + d->nd;
-    m->w.wg = m->w.e0 + d->nd;
-    m->w.wA = m->w.wg + d->nd;
-    m->w.seg = (int64_t *)(void *)(m->w.wA + (size_t)d->nd * (size_t)d->nd);
-    m->w.seg0 = m->w.seg + d->nd;
-    m->w.widx = m->w.seg0 + d->nd;
+    {
+        const int64_t room = slide_spans(d);
+        const size_t ns = line_words(d->n + room * 4 * d->nps), n1 = line_words(d->n), nn1 = line_words(d->nn),
+                     nd1 = line_words(d->nd);
+        uintptr_t a = (uintptr_t)((char *)mem + round8(sizeof(Model)));
+        a += (ALIGN - a % ALIGN) % ALIGN;
+        w = (double *)(void *)a;
+        m->bytes = round8(sizeof(Model)) + ALIGN + work_words(d, room) * 8u;
+        memset(w, 0, work_words(d, room) * 8u); /* every page of the work memory faulted in here */
+        m->w.room = room;
+        m->w.u0 = w;
+        m->w.v0 = m->w.u0 + ns;
+        m->w.acc0 = m->w.v0 + ns;
+        m->w.rhs = m->w.acc0 + ns;
+        m->w.p = m->w.rhs + n1;
+        m->w.q = m->w.p + n1;
+        m->w.zs_w = m->w.q + n1;
+        m->w.zs_t = m->w.zs_w + nn1;
+        m->w.T0 = m->w.zs_t + nn1;
+        m->w.e0 = m->w.T0 + nd1;
+        m->w.wg = m->w.e0 + nd1;
+        m->w.wA = m->w.wg + nd1;
+        m->w.seg = (int64_t *)(void *)(m->w.wA + line_words(d->nd * d->nd));
+        m->w.seg0 = m->w.seg + nd1;
+        m->w.widx = m->w.seg0 + nd1;
+        fewin_slide_reset(&m->w, 0);
+    }
+    prefault(m, 1);
     return 0;
 }
 
@@ -266,6 +353,7 @@ int CFG_PREFIX(model_start)(void *model, FmuValues *v, char *err, size_t errlen)
             return -1;
         }
     }
+    fewin_slide_reset(w, 0);
     memset(w->u, 0, (size_t)d->n * sizeof(double));
     memset(w->v, 0, (size_t)d->n * sizeof(double));
     memset(w->acc, 0, (size_t)d->n * sizeof(double));
@@ -284,6 +372,7 @@ int CFG_PREFIX(model_start)(void *model, FmuValues *v, char *err, size_t errlen)
     fewin_place(w, fewin_start_span(w, x0 + hi));
     for (k = 0; k < d->nd; k++) w->seg[k] = w->seg0[k];
     outputs(m, v);
+    prefault(m, 0); /* the step data back in the cache for the first step */
     return 0;
 }
 
@@ -457,6 +546,7 @@ void CFG_PREFIX(model_state_load)(void *model, const double *in) {
     const size_t n = (size_t)w->d.n;
     int64_t k;
     fewin_place(w, (int64_t)in[0]);
+    fewin_slide_reset(w, 0);
     w->shifts = (int64_t)in[1];
     w->unconverged = (int64_t)in[2];
     w->time = in[3];
