@@ -41,7 +41,7 @@ import numpy as np
 from fmus.catenary_fe.model import FECatenary
 from fmus.common.fe.parameters import FEParameters
 from fmus.catenary_fe_window.model import FEWindowCatenary
-from fmus.catenary_fe_window.parameters import WindowParameters
+from fmus.catenary_fe_window.parameters import ELEMENT_LENGTH, WindowParameters
 from fmus.common.line import preset as line_preset
 from fmus.pantograph_lumped.model import LumpedPantograph
 from fmus.pantograph_lumped.parameters import preset as pantograph_preset
@@ -403,7 +403,7 @@ def main(argv=None) -> int:
     ap.add_argument("--lines", action="store_true", help="the recommended window on other lines")
     ap.add_argument("--spans", type=int, default=WindowParameters.window_spans)
     ap.add_argument("--ahead", type=int, default=WindowParameters.spans_ahead)
-    ap.add_argument("--element", type=float, default=0.25)
+    ap.add_argument("--element", type=float, default=ELEMENT_LENGTH)
     ap.add_argument("--steps", type=int, default=4000)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--json", default=None)

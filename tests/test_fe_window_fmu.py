@@ -159,6 +159,32 @@ def test_recommended_window_agrees_with_the_full_fe_on_a_coupled_run():
     assert abs(d["rms_0_2_N"]) < 0.015, d
 
 
+def test_the_windows_default_element_length_is_converged_to_the_full_fe():
+    """The paper run (C270, 20 spans, 3mass-hs, 300 km/h, 114 -> 912 m, statistics over 228 - 912 m): the
+    default window (7 spans, 3 ahead, ELEMENT_LENGTH = 0.5 m) and the full FE at 0.5 m, each against the full
+    FE at its 0.25 m, in std and the 0-2, 7-18, 0-20 Hz r.m.s. Measured (bench_fe_window.py --convergence):
+    window +0.17 / +0.23 / +0.00 / +0.17 %, full FE +0.21 / +0.05 / +0.29 / +0.21 %. Bound: half the
+    window's 1 % goal in every band (the other half the margin for runs the choice was not made on), the
+    rule ELEMENT_LENGTH was chosen by; the halving from 0.5 to 0.25 m moves the FE less than the bound."""
+    from fmus.catenary_fe_window.parameters import ELEMENT_LENGTH, default_fe
+    from orchestrator.stats import force_stats
+
+    line = preset("c270")
+    assert default_fe().element_length == ELEMENT_LENGTH == 0.5
+    assert FEWindowCatenary("c270").params.element_length == ELEMENT_LENGTH
+    stats = {}
+    for name, cat in (("fe 0.25", FECatenary(line, FEParameters(element_length=0.25), x_start=2 * L, speed=V)),
+                      ("fe 0.5", FECatenary(line, FEParameters(element_length=0.5), x_start=2 * L, speed=V)),
+                      ("window", FEWindowCatenary(line, None, WindowParameters(), x_start=2 * L, speed=V))):
+        force, x = coupled_force(cat, 16 * L)
+        stats[name] = force_stats(force, 1 / H, (x >= 4 * L) & (x <= 16 * L)).as_dict()
+    assert cat.params.element_length == ELEMENT_LENGTH and cat.shifts >= 10
+    for name in ("window", "fe 0.5"):
+        d = {k: 100 * (stats[name][k] / stats["fe 0.25"][k] - 1) for k in ("std_N", "rms_0_2_N", "rms_7_18_N",
+                                                                            "rms_0_20_N")}
+        assert max(abs(v) for v in d.values()) <= 0.5, (name, d)
+
+
 def test_scenario_word_fe_window_runs_through_the_master(tmp_path, fmu):
     from orchestrator.run import run_scenario
     from orchestrator.scenario import Pantograph, Scenario

@@ -26,14 +26,14 @@ from ..common.fe.slave import FESlave
 from ..common.fmi import PortSlave
 from ..common.ports import Port, catenary_ports
 from .model import FEWindowCatenary
-from .parameters import WindowParameters, preset as window_preset
+from .parameters import ELEMENT_LENGTH, WindowParameters, preset as window_preset
 
 WINDOW_PORTS = [
     Port("window_spans", "parameter", "Integer", "", WindowParameters.window_spans,
          "whole spans in the moving window, 3..7"),
     Port("spans_ahead", "parameter", "Integer", "", WindowParameters.spans_ahead,
          "whole spans of the window ahead of the span holding the leading contact point, 0..window_spans - 1"),
-    Port("element_length", "parameter", "Real", "m", 0.25,
+    Port("element_length", "parameter", "Real", "m", ELEMENT_LENGTH,
          "largest Hermite beam element (nodes snap to supports and droppers); overrides the preset when set"),
     Port("n_spans", "parameter", "Integer", "", 20,
          "spans in the tension section (its ends are the line's own); overrides the line preset when set"),

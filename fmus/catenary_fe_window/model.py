@@ -42,7 +42,7 @@ from ..common.line import Line
 from ..common.numba_cache import load_kernels
 from ..common.ports import MAX_CONTACTS, contact
 from .assembly import NDOF_NODE, WindowSystem, assemble_window
-from .parameters import WindowParameters, preset as window_preset
+from .parameters import WindowParameters, default_fe, preset as window_preset
 
 
 # whole spans of window every trailing contact point keeps behind itself (the sweep: 1.5 spans and more
@@ -74,7 +74,7 @@ class FEWindowCatenary(ContactOutputs):
             line, fe_p, win_p = window_preset(line)
             fe = fe_p if fe is None else fe
             window = win_p if window is None else window
-        fe = FEParameters() if fe is None else fe
+        fe = default_fe() if fe is None else fe
         window = WindowParameters() if window is None else window
         self.line, self.params, self.window = line, fe, window
         if isinstance(n_contacts, bool) or int(n_contacts) != n_contacts or not 1 <= n_contacts <= MAX_CONTACTS:

@@ -10,7 +10,7 @@ section's own.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 from ..common.fe.parameters import (MAX_MEMORY, FEParameterError, FEParameters, about, check_dofs, mesh_dofs,
                                     mesh_what, preset as fe_preset)
@@ -18,6 +18,10 @@ from ..common.line import Line
 
 MIN_SPANS, MAX_SPANS = 3, 7
 WINDOW_ENDS = ("absorbing", "pinned")
+# m, the window's largest beam element unless set: the cheapest discretisation whose every band (std, 0-2,
+# 7-18, 0-20 Hz), and the full FE's at that element length, stay within 0.5 % of the full FE at its 0.25 m
+# on the paper run (benchmarks/bench_fe_window.py --convergence; README.md of this folder)
+ELEMENT_LENGTH = 0.5
 
 
 class WindowParameterError(ValueError):
@@ -101,8 +105,17 @@ WINDOW_ASSUMPTIONS = {
 }
 
 
+def default_fe(fe: FEParameters | None = None) -> FEParameters:
+    """The FE settings of a window: `fe` (the FE defaults if None) with the window's ELEMENT_LENGTH."""
+    fe = FEParameters() if fe is None else fe
+    sources = dict(fe.sources)
+    sources["element_length"] = (f"{ELEMENT_LENGTH:g} m (the window's default: within 0.25 % of the full FE at 0.25 m "
+                                 "in every band of the paper run, benchmarks/bench_fe_window.py --convergence)")
+    return replace(fe, element_length=ELEMENT_LENGTH, sources=sources)
+
+
 def preset(name: str) -> tuple[Line, FEParameters, WindowParameters]:
     """(line, FE parameters, window parameters) of a named preset: the FE preset's line and
-    discretisation with the default window."""
+    settings with the window's element length (ELEMENT_LENGTH) and the default window."""
     line, fe = fe_preset(name)
-    return line, fe, WindowParameters(sources=dict(WINDOW_ASSUMPTIONS))
+    return line, default_fe(fe), WindowParameters(sources=dict(WINDOW_ASSUMPTIONS))
