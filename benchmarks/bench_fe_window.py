@@ -21,6 +21,8 @@ per step (what the FMU's doStep does); best of several repeats, as a fraction of
     python benchmarks/bench_fe_window.py --native             # the C step core against the numba kernel
     python benchmarks/bench_fe_window.py --native-fmu         # the native FMU: doStep from the C importer, fmpy
     python benchmarks/bench_fe_window.py --native-fmu --instructions   # and its instructions per doStep
+    python benchmarks/bench_fe_window.py --native-fmu --rt    # the same under SCHED_FIFO on one pinned core
+    python benchmarks/bench_fe_window.py --limits             # the step's floor: bytes / bandwidth, flops / rate
     python benchmarks/bench_fe_window.py --reflection         # wave packet at a window end, dashpot scales
     python benchmarks/bench_fe_window.py --section-end        # a section end ahead (12 vs 16 spans), EN 50318 starts
     python benchmarks/bench_fe_window.py --two-pantographs    # two pantographs in one window, through the master
@@ -32,6 +34,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -158,14 +161,28 @@ def fmu_cost(name: str, steps: int, speed: float = 300 / 3.6) -> dict:
             "shift_max_ms": float(ms[shift].max()) if shift.any() else float("nan"), "shift_steps": int(shift.sum())}
 
 
+def rt_prefix() -> list[str]:
+    """`chrt -f 80 taskset -c 1` where this system lets us run so (SCHED_FIFO on one pinned core, as a HIL
+    board's step runs: the other processes' time slices no longer preempt it), else []."""
+    import shutil
+    import subprocess
+    cmd = ["chrt", "-f", "80"] + (["taskset", "-c", str(max(0, (os.cpu_count() or 1) - 1))] if shutil.which("taskset")
+                                  else [])
+    if not shutil.which("chrt") or subprocess.run(cmd + ["true"], capture_output=True).returncode != 0:
+        return []
+    return cmd
+
+
 def native_fmu_cost(spans: int, ahead: int, element: float, steps: int, repeats: int = 200,
-                    instructions: bool = False) -> dict:
+                    instructions: bool = False, runs: int = 1, rt: bool = False) -> dict:
     """catenary_fe_window_native on C270 (0.5 ms step), doStep wall time from the C importer (tests/c/importer.c,
     dlopen, empty environment, no Python): median, p99, max over `steps` steps of the default experiment and the
     median of `repeats` repetitions of a first step that shifts the window (x_start a quarter of a step's travel
     before the shift point); also the allocations counted inside fmi2DoStep. With `instructions`, the
     instructions executed inside fmi2DoStep counted by valgrind's callgrind (independent of the machine's load):
-    per regular step (1000 steps) and per shifting step (100 repetitions of the first step)."""
+    per regular step (1000 steps) and per shifting step (100 repetitions of the first step). `runs` runs of the
+    importer on the one build: each figure is the median over the runs (each run's in "runs", with the load
+    average before it); `rt`: the importer under rt_prefix() (refused when the system does not permit it)."""
     import re
     import subprocess
     import tempfile
@@ -190,8 +207,14 @@ def native_fmu_cost(spans: int, ahead: int, element: float, steps: int, repeats:
         cmd = [cc] if cc else codegen.zig_command() + ["-target", "x86_64-linux-gnu"]
         subprocess.run(cmd + ["-std=c99", "-O2", f"-I{codegen.fmi_headers_dir()}", str(root / "tests/c/importer.c"),
                               "-o", str(exe), "-ldl"], check=True)
-        proc = subprocess.run(["/usr/bin/env", "-i", str(exe), str(unz), repr(steps * STEP), repr(STEP), str(repeats)],
-                              capture_output=True, text=True, check=True)
+        prefix = rt_prefix() if rt else []
+        if rt and not prefix:
+            raise SystemExit("error: --rt: chrt -f 80 is not permitted here (SCHED_FIFO needs CAP_SYS_NICE)")
+        procs, loads = [], []
+        for _ in range(runs):
+            loads.append(os.getloadavg()[0])
+            procs.append(subprocess.run(prefix + ["/usr/bin/env", "-i", str(exe), str(unz), repr(steps * STEP),
+                                                  repr(STEP), str(repeats)], capture_output=True, text=True, check=True))
         n = int(nb.model(overrides=over).arrays["n"])
         counts = {}
         if instructions:
@@ -205,12 +228,122 @@ def native_fmu_cost(spans: int, ahead: int, element: float, steps: int, repeats:
             counts = {"instructions_per_step": (collected(1000 * STEP, 0) - one) / 999,
                       "instructions_shift_step": (collected(STEP, 100) - one) / 100}
 
-    def grab(label):
+    def grab(proc, label):
         return float(re.search(label + r": ([0-9.]+)", proc.stderr).group(1)) * 1e-3
 
-    return {"dofs": n, "median_ms": grab("median us per fmi2DoStep"), "p99_ms": grab("p99 us per fmi2DoStep"),
-            "max_ms": grab("max us per fmi2DoStep"), "shift_ms": grab("first step median us"),
-            "allocations": int(re.search(r"calls during fmi2DoStep: (\d+)", proc.stderr).group(1)), **counts}
+    each = [{"load": load, "median_ms": grab(p, "median us per fmi2DoStep"), "p99_ms": grab(p, "p99 us per fmi2DoStep"),
+             "max_ms": grab(p, "max us per fmi2DoStep"), "shift_ms": grab(p, "first step median us"),
+             "allocations": int(re.search(r"calls during fmi2DoStep: (\d+)", p.stderr).group(1))}
+            for p, load in zip(procs, loads)]
+    med = {k: float(np.median([e[k] for e in each])) for k in ("load", "median_ms", "p99_ms", "max_ms", "shift_ms")}
+    return {"dofs": n, **med, "allocations": max(e["allocations"] for e in each), "runs": each, "rt": prefix, **counts}
+
+
+LIMITS_C = r"""
+/* Read bandwidth over a buffer of B bytes (best of R passes), the rate of independent multiplies and adds
+ * (32 lanes of x = x c + d, no FMA), and the latency of one dependent chain y = d b - l y (a multiply and a
+ * subtraction, the triangular solve's chain). */
+#define _POSIX_C_SOURCE 200112L
+#include <stdio.h>
+#include <stdlib.h>
+#include <time.h>
+static double now(void) { struct timespec t; clock_gettime(CLOCK_MONOTONIC, &t); return t.tv_sec + 1e-9 * t.tv_nsec; }
+int main(int argc, char **argv) {
+    size_t bytes = (size_t)atof(argv[1]), n = bytes / 8, i;
+    int reps = atoi(argv[2]), r;
+    double *a = NULL, best = 1e30, s[8] = {0};
+    if (argc < 3 || posix_memalign((void **)&a, 64, n * 8)) return 1;
+    for (i = 0; i < n; i++) a[i] = 1e-3 * (double)(i % 97);
+    for (r = 0; r < reps; r++) {
+        double t = now();
+        for (i = 0; i + 8 <= n; i += 8) {
+            s[0] += a[i]; s[1] += a[i + 1]; s[2] += a[i + 2]; s[3] += a[i + 3];
+            s[4] += a[i + 4]; s[5] += a[i + 5]; s[6] += a[i + 6]; s[7] += a[i + 7];
+        }
+        t = now() - t;
+        if (t < best) best = t;
+    }
+    printf("read_GBps %.3f\n", (double)bytes / best * 1e-9);
+    {
+        double x[32], c = 0.999999, d = 1e-7, tb = 1e30;
+        long k, K = 1000000;
+        for (i = 0; i < 32; i++) x[i] = 1.0 + (double)i;
+        for (r = 0; r < 5; r++) {
+            double t = now();
+            for (k = 0; k < K; k++)
+                for (i = 0; i < 32; i++) x[i] = x[i] * c + d;
+            t = now() - t;
+            if (t < tb) tb = t;
+        }
+        for (i = 1; i < 32; i++) x[0] += x[i];
+        printf("gflops %.3f\n", 2.0 * 32 * (double)K / tb * 1e-9);
+        s[0] += x[0];
+    }
+    {
+        volatile double lv = 0.5, dv = 1.0, bv = 0.25;
+        double l = lv, dd = dv, b = bv, y = 0.1, tb = 1e30;
+        long k, K = 10000000;
+        for (r = 0; r < 3; r++) {
+            double t = now();
+            for (k = 0; k < K; k++) y = dd * b - l * y;
+            t = now() - t;
+            if (t < tb) tb = t;
+        }
+        printf("chain_ns %.4f\n", tb / (double)K * 1e9);
+        s[0] += y;
+    }
+    fprintf(stderr, "%g\n", s[0] + s[1] + s[2] + s[3] + s[4] + s[5] + s[6] + s[7]);
+    return 0;
+}
+"""
+
+
+def step_traffic(spans: int, ahead: int, element: float) -> dict:
+    """What one regular step of src/fewin.c must move and compute (no dropper slack, one contact point), counted
+    from its loops on the build's step data: doubles read or written per step and distinct bytes (the working
+    set), flops in the vectorised loops and rows of the solve's two dependent chains.
+      prepare p, q:  read u, v, acc, write p, q (5 n);         13 flops per dof
+      M p + K q + c q: read p, q, write rhs (3 n), blocks 13 rb_n; 45 flops per dof
+      twisted solve: rhs read and written twice (4 n), L twice (12 n); 22 flops per dof in 2 x n / 2 chained rows
+      update: read rhs, u, v, acc, write u, v, acc (7 n);       11 flops per dof"""
+    from fmus.catenary_fe_window.native import build as nb
+
+    over = {"window_spans": spans, "spans_ahead": ahead, "element_length": element}
+    arr = nb.model(overrides=over).arrays
+    n = int(arr["n"])
+    rb = max(int(np.asarray(arr[k]).size) for k in arr if k.endswith("rb_c"))
+    doubles = 5 * n + 3 * n + 13 * rb + 4 * n + 12 * n + 7 * n
+    working = (6 * n + 13 * rb + 6 * n) * 8
+    return {"dofs": n, "rb_n": rb, "bytes_moved": 8 * doubles, "working_set_bytes": working,
+            "flops_vector": (13 + 45 + 11) * n, "flops_chain": 22 * n, "chain_rows": n}  # two chains of n / 2, twice
+
+
+def limits(spans: int, ahead: int, element: float, runs: int = 5) -> dict:
+    """The floor of one step on this core: bytes moved over the read bandwidth measured at the step's working-set
+    size (best of `runs` runs of LIMITS_C, so the least disturbed), vectorised flops over the measured rate, and
+    the solve's chains (n / 2 rows per chain, forward and backward) at the measured chain latency."""
+    import subprocess
+    import tempfile
+
+    from fmus.common.native import codegen
+    t = step_traffic(spans, ahead, element)
+    with tempfile.TemporaryDirectory(prefix="bench-fewin-limits-") as tmp:
+        src, exe = Path(tmp) / "limits.c", Path(tmp) / "limits"
+        src.write_text(LIMITS_C)
+        cc = codegen.system_compiler() or "cc"
+        subprocess.run([cc, "-std=c99", "-O3", "-mavx2", "-ffp-contract=off", str(src), "-o", str(exe)], check=True)
+        best = {"read_GBps": 0.0, "gflops": 0.0, "chain_ns": math.inf}
+        for _ in range(runs):
+            out = subprocess.run([str(exe), str(t["working_set_bytes"]), "400"], capture_output=True, text=True,
+                                 check=True).stdout
+            for line in out.splitlines():
+                k, v = line.split()
+                best[k] = min(best[k], float(v)) if k == "chain_ns" else max(best[k], float(v))
+    t_mem = t["bytes_moved"] / (best["read_GBps"] * 1e9) * 1e3
+    t_vec = t["flops_vector"] / (best["gflops"] * 1e9) * 1e3
+    t_chain = t["chain_rows"] * best["chain_ns"] * 1e-6  # n / 2 rows x 2 passes
+    return {**t, **best, "memory_ms": t_mem, "vector_ms": t_vec, "chain_ms": t_chain,
+            "floor_ms": max(t_mem, t_vec + t_chain)}
 
 
 def pulse_response(cat, n: int) -> np.ndarray:
@@ -400,6 +533,12 @@ def main(argv=None) -> int:
                     help="catenary_fe_window_native: doStep from the C importer (and through fmpy)")
     ap.add_argument("--instructions", action="store_true",
                     help="with --native-fmu: instructions per doStep counted by valgrind's callgrind")
+    ap.add_argument("--rt", action="store_true",
+                    help="with --native-fmu: the C importer under SCHED_FIFO 80 on one pinned core (chrt, taskset)")
+    ap.add_argument("--runs", type=int, default=1,
+                    help="with --native-fmu: runs of the C importer on one build; each figure the median of the runs")
+    ap.add_argument("--limits", action="store_true",
+                    help="the step's floor: bytes moved over the measured bandwidth, flops over the measured rate")
     ap.add_argument("--lines", action="store_true", help="the recommended window on other lines")
     ap.add_argument("--spans", type=int, default=WindowParameters.window_spans)
     ap.add_argument("--ahead", type=int, default=WindowParameters.spans_ahead)
@@ -453,12 +592,30 @@ def main(argv=None) -> int:
               f"{best['C']:.4f} ms/step ({best['C'] / 0.5:.3f} of 0.5 ms), numba kernel {best['numba']:.4f} ms/step "
               f"({best['numba'] / 0.5:.3f}); shifts {m.shifts}")
         return 0
+    if a.limits:
+        lim = limits(a.spans, a.ahead, a.element)
+        print(f"window {a.spans}/{a.ahead}, {a.element:g} m, {lim['dofs']} dofs: a regular step moves "
+              f"{lim['bytes_moved'] / 1e6:.2f} MB through a working set of {lim['working_set_bytes'] / 1e6:.2f} MB, "
+              f"{lim['flops_vector'] / 1e3:.0f}k vectorisable flops and two dependent chains of {lim['dofs'] // 2} rows "
+              "(forward and backward)")
+        print(f"  measured here (best of 5): read bandwidth {lim['read_GBps']:.1f} GB/s at that working set, "
+              f"{lim['gflops']:.1f} GFLOP/s (multiplies and adds, no FMA), {lim['chain_ns']:.2f} ns per chained row")
+        print(f"  floor: memory {lim['memory_ms'] * 1e3:.1f} us, vector flops {lim['vector_ms'] * 1e3:.1f} us + chains "
+              f"{lim['chain_ms'] * 1e3:.1f} us = {(lim['vector_ms'] + lim['chain_ms']) * 1e3:.1f} us; the step's floor "
+              f"{lim['floor_ms'] * 1e3:.1f} us ({lim['floor_ms'] / 0.5:.3f} of 0.5 ms) (load average "
+              f"{os.getloadavg()[0]:.1f})")
+        return 0
     if a.native_fmu:
-        import os
         import shutil
-        c = native_fmu_cost(a.spans, a.ahead, a.element, a.steps, instructions=a.instructions)
+        c = native_fmu_cost(a.spans, a.ahead, a.element, a.steps, instructions=a.instructions, runs=a.runs, rt=a.rt)
+        if a.runs > 1:
+            for i, e in enumerate(c["runs"]):
+                print(f"  run {i + 1} (load {e['load']:.1f}): median {e['median_ms'] / 0.5:.3f}, p99 "
+                      f"{e['p99_ms'] / 0.5:.3f}, max {e['max_ms'] / 0.5:.3f}, shifting step {e['shift_ms'] / 0.5:.3f}")
         print(f"catenary_fe_window_native, window {a.spans}/{a.ahead}, {a.element:g} m, {c['dofs']} dofs, C importer "
-              f"(wall, {a.steps} steps of 0.5 ms): median {c['median_ms']:.4f} ms ({c['median_ms'] / 0.5:.3f} of "
+              f"{'under ' + ' '.join(c['rt']) + ' ' if c['rt'] else ''}"
+              f"(wall, {a.steps} steps of 0.5 ms{f', medians of {a.runs} runs' if a.runs > 1 else ''}): "
+              f"median {c['median_ms']:.4f} ms ({c['median_ms'] / 0.5:.3f} of "
               f"0.5 ms), p99 {c['p99_ms']:.4f} ms ({c['p99_ms'] / 0.5:.3f}), max {c['max_ms']:.4f} ms "
               f"({c['max_ms'] / 0.5:.3f}); a shifting step alone {c['shift_ms']:.4f} ms ({c['shift_ms'] / 0.5:.3f}); "
               f"allocations in doStep {c['allocations']}")
@@ -466,8 +623,8 @@ def main(argv=None) -> int:
                  "max": (c["max_ms"], GOALS["max"]), "shifting step": (c["shift_ms"], GOALS["max"])}
         print("  against the goals (share of 0.5 ms): " + ", ".join(
             f"{k} {v / 0.5:.3f} {'<=' if v / 0.5 <= g else '>'} {g:g}" for k, (v, g) in goals.items())
-              + f" (load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores: p99 and max are the machine's "
-                "while other processes share its cores)")
+              + f" (load average {c['load']:.1f} on {os.cpu_count()} cores before the run: p99 and max are the "
+                "machine's while other processes share its cores)")
         if a.instructions:
             print(f"  instructions inside fmi2DoStep (callgrind): {c['instructions_per_step']:,.0f} per step, "
                   f"{c['instructions_shift_step']:,.0f} on a shifting step")
