@@ -355,6 +355,21 @@ static int64_t kernel(Fewin *m, int64_t n_steps, double dx_step) {
 static int64_t kernel(Fewin *m, int64_t n_steps, double dx_step) { return kernel_baseline(m, n_steps, dx_step); }
 #endif
 
+void fewin_warm(Fewin *m, int64_t n_steps) {
+    const FewinData *d = &m->d;
+    double forces[FEWIN_MAX_CONTACTS];
+    int64_t k;
+    for (k = 0; k < FEWIN_MAX_CONTACTS; k++) {
+        forces[k] = m->forces[k];
+        m->forces[k] = 0.0;
+    }
+    (void)kernel(m, n_steps, 0.0);
+    for (k = 0; k < d->n; k++) m->u[k] = m->v[k] = m->acc[k] = 0.0;
+    for (k = 0; k < d->nd; k++) m->seg[k] = m->seg0[k];
+    for (k = 0; k < FEWIN_MAX_CONTACTS; k++) m->forces[k] = forces[k];
+    m->nonfinite = 0;
+}
+
 void fewin_place(Fewin *m, int64_t s0) {
     const FewinData *d = &m->d;
     int64_t a = s0 * d->nps, b = s0 * d->ndps;

@@ -86,6 +86,10 @@ void fewin_slide_reset(Fewin *m, int keep);
  * leading contact point crosses a support. Returns the steps whose dropper iterations did not
  * converge; sets nonfinite when the displacements are no longer finite. Inputs are checked by the caller. */
 int64_t fewin_advance(Fewin *m, int64_t n_sub, double speed, const double *forces);
+/* Run n_steps internal steps at rest (no force, no speed) and leave the window at rest (u = v = acc = 0,
+ * segments static, counters and clock unchanged): the step's code and data are loaded, its branches seen,
+ * before the first real step. For initialisation, with the window placed and its state at rest. */
+void fewin_warm(Fewin *m, int64_t n_steps);
 /* Contact-wire height and its rate under the moving contact points (z, vz: n_contacts values). */
 void fewin_contact_outputs(const Fewin *m, double *z, double *vz);
 

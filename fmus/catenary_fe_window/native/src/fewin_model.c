@@ -35,6 +35,9 @@ typedef struct {
  * this many spans longer than the window */
 #define SLIDE_SPANS 64
 #define ALIGN 64 /* bytes: every work array starts on a cache line */
+/* steps at rest in initialisation (2.5 ms at 0.5 m elements): without them the first ~50 real steps ran 1.5 - 1.7
+ * times slower than the later ones (measured from the C importer under SCHED_FIFO), with 4 still ~25 steps */
+#define WARM_STEPS 100
 
 static const char *CONFIG_TAGS[4] = {"c0:", "c1:", "c2:", "c3:"};
 
@@ -371,8 +374,8 @@ int CFG_PREFIX(model_start)(void *model, FmuValues *v, char *err, size_t errlen)
     w->unconverged = 0;
     fewin_place(w, fewin_start_span(w, x0 + hi));
     for (k = 0; k < d->nd; k++) w->seg[k] = w->seg0[k];
+    fewin_warm(w, WARM_STEPS); /* the step's code loaded and its data in the cache for the first step */
     outputs(m, v);
-    prefault(m, 0); /* the step data back in the cache for the first step */
     return 0;
 }
 
