@@ -13,7 +13,7 @@ import pytest
 from fmus.common.fe.parameters import FEParameters
 from fmus.catenary_fe_window.model import FEWindowCatenary
 from fmus.catenary_fe_window.native.binding import NativeBuildError, NativeWindow, compile_library, load_library
-from fmus.catenary_fe_window.parameters import WindowParameters
+from fmus.catenary_fe_window.parameters import WindowParameters, default_fe
 from fmus.common.line import preset
 
 V = 300 / 3.6
@@ -30,16 +30,18 @@ def lib(tmp_path_factory):
         raise
 
 
-@pytest.mark.parametrize("fe, window, room", [
-    (FEParameters(element_length=1.0), WindowParameters(window_spans=5, spans_ahead=2), 0),
+@pytest.mark.parametrize("fe, window, room, spans", [
+    (FEParameters(element_length=1.0), WindowParameters(window_spans=5, spans_ahead=2), 0, 9),
     (FEParameters(element_length=1.0, dropper_curve=((0.0, 0.0), (0.002, 150.0), (0.01, 1100.0))),
-     WindowParameters(window_spans=4, spans_ahead=1, window_ends="pinned"), 0),
+     WindowParameters(window_spans=4, spans_ahead=1, window_ends="pinned"), 0, 9),
     # the state slides by its pointers at a shift (room for every shift, or for one: copied back every other)
-    (FEParameters(element_length=1.0), WindowParameters(window_spans=5, spans_ahead=2), 4),
-    (FEParameters(element_length=1.0), WindowParameters(window_spans=5, spans_ahead=2), 1),
+    (FEParameters(element_length=1.0), WindowParameters(window_spans=5, spans_ahead=2), 4, 9),
+    (FEParameters(element_length=1.0), WindowParameters(window_spans=5, spans_ahead=2), 1, 9),
+    # the default window and element length (7 spans, 3 ahead, 0.5 m)
+    (default_fe(), WindowParameters(), 4, 11),
 ])
-def test_c_core_steps_as_the_numba_kernel(lib, fe, window, room):
-    line = preset("c270").with_overrides(n_spans=9)
+def test_c_core_steps_as_the_numba_kernel(lib, fe, window, room, spans):
+    line = preset("c270").with_overrides(n_spans=spans)
     m = FEWindowCatenary(line, fe, window, n_contacts=2, offsets=[0.0, -0.8], x_start=1.0, speed=V)
     c = NativeWindow(m, lib, room=room)
     configs, slack = set(), 0
@@ -64,7 +66,7 @@ def test_c_core_steps_as_the_numba_kernel(lib, fe, window, room):
         assert configs == {(True, False), (False, False), (False, True)}
     np.testing.assert_allclose(c.state()[0], m.u, rtol=0, atol=1e-10 * np.abs(m.u).max())
     if room:
-        assert c.m.slide == (4 if room == 4 else 1)
+        assert c.m.slide == (c.shifts if room >= c.shifts else 1)
     np.testing.assert_array_equal(c.seg, m.seg)
 
 
