@@ -115,9 +115,9 @@ static unsigned touch(const void *p, size_t bytes, int lock) {
     return s + b[bytes - 1];
 }
 
-/* Bring everything a step reads into memory and cache: the model's memory written through (its pages
- * faulted in now, not in a step) and locked where allowed, and every step-data array of every end
- * configuration read (int64 arrays read as doubles of the same bytes). */
+/* Keep everything a step reads in memory: the model's memory (written through by model_bind, so its pages
+ * are mapped) and every step-data array of every end configuration, each read once (its pages mapped now,
+ * not in a step) and locked where the process may (`lock`). */
 static void prefault(Model *m, int lock) {
     const FewinData *d = &m->w.d;
     const size_t n = (size_t)d->n, nd = (size_t)d->nd, nn = (size_t)d->nn, w6 = FEWIN_BW + 1, F = sizeof(double),
