@@ -242,7 +242,8 @@ def native_fmu_cost(spans: int, ahead: int, element: float, steps: int, repeats:
 LIMITS_C = r"""
 /* Read bandwidth over a buffer of B bytes (best of R passes), the rate of independent multiplies and adds
  * (32 lanes of x = x c + d, no FMA), and the latency of one dependent chain y = d b - l y (a multiply and a
- * subtraction, the triangular solve's chain). */
+ * subtraction, the triangular solve's chain); each the best of many passes of about a millisecond, so that
+ * passes another process interrupted do not count. */
 #define _POSIX_C_SOURCE 200112L
 #include <stdio.h>
 #include <stdlib.h>
@@ -266,9 +267,9 @@ int main(int argc, char **argv) {
     printf("read_GBps %.3f\n", (double)bytes / best * 1e-9);
     {
         double x[32], c = 0.999999, d = 1e-7, tb = 1e30;
-        long k, K = 1000000;
+        long k, K = 100000;
         for (i = 0; i < 32; i++) x[i] = 1.0 + (double)i;
-        for (r = 0; r < 5; r++) {
+        for (r = 0; r < 50; r++) {
             double t = now();
             for (k = 0; k < K; k++)
                 for (i = 0; i < 32; i++) x[i] = x[i] * c + d;
@@ -282,8 +283,8 @@ int main(int argc, char **argv) {
     {
         volatile double lv = 0.5, dv = 1.0, bv = 0.25;
         double l = lv, dd = dv, b = bv, y = 0.1, tb = 1e30;
-        long k, K = 10000000;
-        for (r = 0; r < 3; r++) {
+        long k, K = 500000;
+        for (r = 0; r < 50; r++) {
             double t = now();
             for (k = 0; k < K; k++) y = dd * b - l * y;
             t = now() - t;
@@ -602,7 +603,8 @@ def main(argv=None) -> int:
               f"{lim['gflops']:.1f} GFLOP/s (multiplies and adds, no FMA), {lim['chain_ns']:.2f} ns per chained row")
         print(f"  floor: memory {lim['memory_ms'] * 1e3:.1f} us, vector flops {lim['vector_ms'] * 1e3:.1f} us + chains "
               f"{lim['chain_ms'] * 1e3:.1f} us = {(lim['vector_ms'] + lim['chain_ms']) * 1e3:.1f} us; the step's floor "
-              f"{lim['floor_ms'] * 1e3:.1f} us ({lim['floor_ms'] / 0.5:.3f} of 0.5 ms) (load average "
+              f"{lim['floor_ms'] * 1e3:.1f} us ({lim['floor_ms'] / 0.5:.3f} of 0.5 ms), memory and compute overlapping; "
+              f"{(lim['memory_ms'] + lim['vector_ms'] + lim['chain_ms']) * 1e3:.1f} us if they did not (load average "
               f"{os.getloadavg()[0]:.1f})")
         return 0
     if a.native_fmu:
