@@ -9,7 +9,7 @@ assembly.SpanBlocks), the factor of K_eff from both ends
 law, and the whole section's static design (profile, dropper tensions, elongations, law
 segments). The C model (`src/fewin_model.c` over the step core `src/fewin.c`, a port of the numba
 kernels) only steps: banded products and the two-chain triangular solves, the slack-dropper active set, the
-shift as a copy.
+shift (the state's pointers moved one span, the entering span at rest).
 
 Parameters fixed by the build: the line and its overrides, n_spans, window_spans, spans_ahead,
 element_length and newmark_gamma shape the matrices, so they are constants of the build
