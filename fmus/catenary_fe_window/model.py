@@ -63,7 +63,8 @@ class FEWindowCatenary(ContactOutputs):
     """FE catenary on a window of whole spans that moves with the train.
 
     line: a Line or a preset name ('en50318', 'c270'); with a name, the FE preset's settings unless given.
-    fe: FEParameters (element length, step, Newmark constants, dropper law).
+    fe: FEParameters (element length, step, Newmark constants, dropper law); None: the FE defaults with the
+        window's element length (parameters.ELEMENT_LENGTH).
     window: WindowParameters (window_spans, spans_ahead, window ends).
     n_contacts, offsets, x_start, speed: as FECatenary.
     """
