@@ -14,12 +14,15 @@ per step (what the FMU's doStep does); best of several repeats, as a fraction of
 
     python benchmarks/bench_fe_window.py                      # recommended window vs the full FE, cost
     python benchmarks/bench_fe_window.py --sweep              # window spans / ahead / element length
+    python benchmarks/bench_fe_window.py --convergence        # element length x spans against the 0.25 m full FE
     python benchmarks/bench_fe_window.py --master             # the paper run through the FMUs and the master
     python benchmarks/bench_fe_window.py --lines              # other lines (not used to choose the window)
     python benchmarks/bench_fe_window.py --fmu                # doStep through fmpy, per step (fe-window and fe)
     python benchmarks/bench_fe_window.py --native             # the C step core against the numba kernel
     python benchmarks/bench_fe_window.py --native-fmu         # the native FMU: doStep from the C importer, fmpy
     python benchmarks/bench_fe_window.py --native-fmu --instructions   # and its instructions per doStep
+    python benchmarks/bench_fe_window.py --native-fmu --rt    # the same under SCHED_FIFO on one pinned core
+    python benchmarks/bench_fe_window.py --limits             # the step's floor: bytes / bandwidth, flops / rate
     python benchmarks/bench_fe_window.py --reflection         # wave packet at a window end, dashpot scales
     python benchmarks/bench_fe_window.py --section-end        # a section end ahead (12 vs 16 spans), EN 50318 starts
     python benchmarks/bench_fe_window.py --two-pantographs    # two pantographs in one window, through the master
@@ -31,6 +34,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -40,7 +44,7 @@ import numpy as np
 from fmus.catenary_fe.model import FECatenary
 from fmus.common.fe.parameters import FEParameters
 from fmus.catenary_fe_window.model import FEWindowCatenary
-from fmus.catenary_fe_window.parameters import WindowParameters
+from fmus.catenary_fe_window.parameters import ELEMENT_LENGTH, WindowParameters
 from fmus.common.line import preset as line_preset
 from fmus.pantograph_lumped.model import LumpedPantograph
 from fmus.pantograph_lumped.parameters import preset as pantograph_preset
@@ -138,14 +142,28 @@ def fmu_cost(name: str, steps: int, speed: float = 300 / 3.6) -> dict:
             "shift_max_ms": float(ms[shift].max()) if shift.any() else float("nan"), "shift_steps": int(shift.sum())}
 
 
+def rt_prefix() -> list[str]:
+    """`chrt -f 80 taskset -c 1` where this system lets us run so (SCHED_FIFO on one pinned core, as a HIL
+    board's step runs: the other processes' time slices no longer preempt it), else []."""
+    import shutil
+    import subprocess
+    cmd = ["chrt", "-f", "80"] + (["taskset", "-c", str(max(0, (os.cpu_count() or 1) - 1))] if shutil.which("taskset")
+                                  else [])
+    if not shutil.which("chrt") or subprocess.run(cmd + ["true"], capture_output=True).returncode != 0:
+        return []
+    return cmd
+
+
 def native_fmu_cost(spans: int, ahead: int, element: float, steps: int, repeats: int = 200,
-                    instructions: bool = False) -> dict:
+                    instructions: bool = False, runs: int = 1, rt: bool = False) -> dict:
     """catenary_fe_window_native on C270 (0.5 ms step), doStep wall time from the C importer (tests/c/importer.c,
     dlopen, empty environment, no Python): median, p99, max over `steps` steps of the default experiment and the
     median of `repeats` repetitions of a first step that shifts the window (x_start a quarter of a step's travel
     before the shift point); also the allocations counted inside fmi2DoStep. With `instructions`, the
     instructions executed inside fmi2DoStep counted by valgrind's callgrind (independent of the machine's load):
-    per regular step (1000 steps) and per shifting step (100 repetitions of the first step)."""
+    per regular step (1000 steps) and per shifting step (100 repetitions of the first step). `runs` runs of the
+    importer on the one build: each figure is the median over the runs (each run's in "runs", with the load
+    average before it); `rt`: the importer under rt_prefix() (refused when the system does not permit it)."""
     import re
     import subprocess
     import tempfile
@@ -170,8 +188,14 @@ def native_fmu_cost(spans: int, ahead: int, element: float, steps: int, repeats:
         cmd = host_compiler()
         subprocess.run(cmd + ["-std=c99", "-O2", f"-I{codegen.fmi_headers_dir()}", str(root / "tests/c/importer.c"),
                               "-o", str(exe), "-ldl"], check=True)
-        proc = subprocess.run(["/usr/bin/env", "-i", str(exe), str(unz), repr(steps * STEP), repr(STEP), str(repeats)],
-                              capture_output=True, text=True, check=True)
+        prefix = rt_prefix() if rt else []
+        if rt and not prefix:
+            raise SystemExit("error: --rt: chrt -f 80 is not permitted here (SCHED_FIFO needs CAP_SYS_NICE)")
+        procs, loads = [], []
+        for _ in range(runs):
+            loads.append(os.getloadavg()[0])
+            procs.append(subprocess.run(prefix + ["/usr/bin/env", "-i", str(exe), str(unz), repr(steps * STEP),
+                                                  repr(STEP), str(repeats)], capture_output=True, text=True, check=True))
         n = int(nb.model(overrides=over).arrays["n"])
         counts = {}
         if instructions:
@@ -185,12 +209,122 @@ def native_fmu_cost(spans: int, ahead: int, element: float, steps: int, repeats:
             counts = {"instructions_per_step": (collected(1000 * STEP, 0) - one) / 999,
                       "instructions_shift_step": (collected(STEP, 100) - one) / 100}
 
-    def grab(label):
+    def grab(proc, label):
         return float(re.search(label + r": ([0-9.]+)", proc.stderr).group(1)) * 1e-3
 
-    return {"dofs": n, "median_ms": grab("median us per fmi2DoStep"), "p99_ms": grab("p99 us per fmi2DoStep"),
-            "max_ms": grab("max us per fmi2DoStep"), "shift_ms": grab("first step median us"),
-            "allocations": int(re.search(r"calls during fmi2DoStep: (\d+)", proc.stderr).group(1)), **counts}
+    each = [{"load": load, "median_ms": grab(p, "median us per fmi2DoStep"), "p99_ms": grab(p, "p99 us per fmi2DoStep"),
+             "max_ms": grab(p, "max us per fmi2DoStep"), "shift_ms": grab(p, "first step median us"),
+             "allocations": int(re.search(r"calls during fmi2DoStep: (\d+)", p.stderr).group(1))}
+            for p, load in zip(procs, loads)]
+    med = {k: float(np.median([e[k] for e in each])) for k in ("load", "median_ms", "p99_ms", "max_ms", "shift_ms")}
+    return {"dofs": n, **med, "allocations": max(e["allocations"] for e in each), "runs": each, "rt": prefix, **counts}
+
+
+LIMITS_C = r"""
+/* Read bandwidth over a buffer of B bytes (best of R passes), the rate of independent multiplies and adds
+ * (32 lanes of x = x c + d, no FMA), and the latency of one dependent chain y = d b - l y (a multiply and a
+ * subtraction, the triangular solve's chain); each the best of many passes of about a millisecond, so that
+ * passes another process interrupted do not count. */
+#define _POSIX_C_SOURCE 200112L
+#include <stdio.h>
+#include <stdlib.h>
+#include <time.h>
+static double now(void) { struct timespec t; clock_gettime(CLOCK_MONOTONIC, &t); return t.tv_sec + 1e-9 * t.tv_nsec; }
+int main(int argc, char **argv) {
+    size_t bytes = (size_t)atof(argv[1]), n = bytes / 8, i;
+    int reps = atoi(argv[2]), r;
+    double *a = NULL, best = 1e30, s[8] = {0};
+    if (argc < 3 || posix_memalign((void **)&a, 64, n * 8)) return 1;
+    for (i = 0; i < n; i++) a[i] = 1e-3 * (double)(i % 97);
+    for (r = 0; r < reps; r++) {
+        double t = now();
+        for (i = 0; i + 8 <= n; i += 8) {
+            s[0] += a[i]; s[1] += a[i + 1]; s[2] += a[i + 2]; s[3] += a[i + 3];
+            s[4] += a[i + 4]; s[5] += a[i + 5]; s[6] += a[i + 6]; s[7] += a[i + 7];
+        }
+        t = now() - t;
+        if (t < best) best = t;
+    }
+    printf("read_GBps %.3f\n", (double)bytes / best * 1e-9);
+    {
+        double x[32], c = 0.999999, d = 1e-7, tb = 1e30;
+        long k, K = 100000;
+        for (i = 0; i < 32; i++) x[i] = 1.0 + (double)i;
+        for (r = 0; r < 50; r++) {
+            double t = now();
+            for (k = 0; k < K; k++)
+                for (i = 0; i < 32; i++) x[i] = x[i] * c + d;
+            t = now() - t;
+            if (t < tb) tb = t;
+        }
+        for (i = 1; i < 32; i++) x[0] += x[i];
+        printf("gflops %.3f\n", 2.0 * 32 * (double)K / tb * 1e-9);
+        s[0] += x[0];
+    }
+    {
+        volatile double lv = 0.5, dv = 1.0, bv = 0.25;
+        double l = lv, dd = dv, b = bv, y = 0.1, tb = 1e30;
+        long k, K = 500000;
+        for (r = 0; r < 50; r++) {
+            double t = now();
+            for (k = 0; k < K; k++) y = dd * b - l * y;
+            t = now() - t;
+            if (t < tb) tb = t;
+        }
+        printf("chain_ns %.4f\n", tb / (double)K * 1e9);
+        s[0] += y;
+    }
+    fprintf(stderr, "%g\n", s[0] + s[1] + s[2] + s[3] + s[4] + s[5] + s[6] + s[7]);
+    return 0;
+}
+"""
+
+
+def step_traffic(spans: int, ahead: int, element: float) -> dict:
+    """What one regular step of src/fewin.c must move and compute (no dropper slack, one contact point), counted
+    from its loops on the build's step data: doubles read or written per step and distinct bytes (the working
+    set), flops in the vectorised loops and rows of the solve's two dependent chains.
+      prepare p, q:  read u, v, acc, write p, q (5 n);         13 flops per dof
+      M p + K q + c q: read p, q, write rhs (3 n), blocks 13 rb_n; 45 flops per dof
+      twisted solve: rhs read and written twice (4 n), L twice (12 n); 22 flops per dof in 2 x n / 2 chained rows
+      update: read rhs, u, v, acc, write u, v, acc (7 n);       11 flops per dof"""
+    from fmus.catenary_fe_window.native import build as nb
+
+    over = {"window_spans": spans, "spans_ahead": ahead, "element_length": element}
+    arr = nb.model(overrides=over).arrays
+    n = int(arr["n"])
+    rb = max(int(np.asarray(arr[k]).size) for k in arr if k.endswith("rb_c"))
+    doubles = 5 * n + 3 * n + 13 * rb + 4 * n + 12 * n + 7 * n
+    working = (6 * n + 13 * rb + 6 * n) * 8
+    return {"dofs": n, "rb_n": rb, "bytes_moved": 8 * doubles, "working_set_bytes": working,
+            "flops_vector": (13 + 45 + 11) * n, "flops_chain": 22 * n, "chain_rows": n}  # two chains of n / 2, twice
+
+
+def limits(spans: int, ahead: int, element: float, runs: int = 5) -> dict:
+    """The floor of one step on this core: bytes moved over the read bandwidth measured at the step's working-set
+    size (best of `runs` runs of LIMITS_C, so the least disturbed), vectorised flops over the measured rate, and
+    the solve's chains (n / 2 rows per chain, forward and backward) at the measured chain latency."""
+    import subprocess
+    import tempfile
+
+    from fmus.common.compiler import host_compiler
+    t = step_traffic(spans, ahead, element)
+    with tempfile.TemporaryDirectory(prefix="bench-fewin-limits-") as tmp:
+        src, exe = Path(tmp) / "limits.c", Path(tmp) / "limits"
+        src.write_text(LIMITS_C)
+        subprocess.run(host_compiler() + ["-std=c99", "-O3", "-mavx2", "-ffp-contract=off", str(src), "-o", str(exe)], check=True)
+        best = {"read_GBps": 0.0, "gflops": 0.0, "chain_ns": math.inf}
+        for _ in range(runs):
+            out = subprocess.run([str(exe), str(t["working_set_bytes"]), "400"], capture_output=True, text=True,
+                                 check=True).stdout
+            for line in out.splitlines():
+                k, v = line.split()
+                best[k] = min(best[k], float(v)) if k == "chain_ns" else max(best[k], float(v))
+    t_mem = t["bytes_moved"] / (best["read_GBps"] * 1e9) * 1e3
+    t_vec = t["flops_vector"] / (best["gflops"] * 1e9) * 1e3
+    t_chain = t["chain_rows"] * best["chain_ns"] * 1e-6  # n / 2 rows x 2 passes
+    return {**t, **best, "memory_ms": t_mem, "vector_ms": t_vec, "chain_ms": t_chain,
+            "floor_ms": max(t_mem, t_vec + t_chain)}
 
 
 def pulse_response(cat, n: int) -> np.ndarray:
@@ -289,6 +423,57 @@ SWEEP = [  # (window_spans, spans_ahead, element_length)
 ]
 
 
+CONVERGENCE_ELEMENTS = (0.25, 0.33, 0.5, 1.0)  # m
+CONVERGENCE_WINDOWS = ((7, 3), (7, 2), (6, 3), (6, 2), (5, 2))  # (window_spans, spans_ahead)
+BANDS = ("std_N", "rms_0_2_N", "rms_7_18_N", "rms_0_20_N")
+# The window's discretisation keeps every band within CONVERGENCE_BOUND_PCT of the full FE at its 0.25 m
+# reference elements on any run; the sweep is one run (the paper's), so on it the window and the full FE at the
+# same element length must each stay within half that, the other half the margin for other lines and speeds.
+CONVERGENCE_BOUND_PCT = 1.0
+CONVERGENCE_SAFETY = 2.0
+
+
+def convergence(elements=CONVERGENCE_ELEMENTS, windows=CONVERGENCE_WINDOWS, json_path=None) -> dict:
+    """Paper run: the full FE at 0.25 m (the FE's own element length, the reference) against the full FE and
+    every window at each element length; the cheapest window (fewest dofs) whose every band (std, 0-2, 7-18,
+    0-20 Hz r.m.s.), and the full FE's at its element length, are within CONVERGENCE_BOUND_PCT /
+    CONVERGENCE_SAFETY of the reference."""
+    line, speed, g = line_preset("c270"), 300 / 3.6, paper_geometry()
+    ref, t = run_case(line, FEParameters(element_length=0.25), None, speed, g)
+    print(f"full FE, 0.25 m elements (reference, {t:.0f} s): " + ", ".join(f"{k} {ref[k]:.3f}" for k in KEYS))
+    head = f"{'model':>14} {'elem':>5} {'dofs':>6}  " + " ".join(f"{k.removesuffix('_N'):>10}" for k in KEYS)
+    print(head + "   worst band (% to the full FE at 0.25 m)")
+    rows, fe_worst = {}, {0.25: 0.0}
+    for h in elements:
+        fe = FEParameters(element_length=h)
+        cases = ([("full FE", None)] if h != 0.25 else []) + [
+            (f"window {ns}/{na}", WindowParameters(window_spans=ns, spans_ahead=na)) for ns, na in windows]
+        for label, w in cases:
+            st, _ = run_case(line, fe, w, speed, g)
+            d = pct(st, ref)
+            if w is None:
+                dofs = FECatenary(line, fe, x_start=g["x_start_m"], speed=speed).system.n
+            else:
+                dofs = FEWindowCatenary(line, fe, w, x_start=g["x_start_m"], speed=speed).system.n
+            worst = max(abs(d[k]) for k in BANDS)
+            if w is None:
+                fe_worst[h] = worst
+            rows[f"{label} {h:g} m"] = {"element_length": h, "dofs": dofs, "pct_to_fe_025": d, "worst_band_pct": worst,
+                                        "window": None if w is None else [w.window_spans, w.spans_ahead]}
+            print(f"{label:>14} {h:>5g} {dofs:>6}  " + " ".join(f"{d[k]:>+9.2f}%" for k in KEYS) + f"   {worst:.2f} %",
+                  flush=True)
+    limit = CONVERGENCE_BOUND_PCT / CONVERGENCE_SAFETY
+    ok = sorted((r["dofs"], r["worst_band_pct"], k) for k, r in rows.items()
+                if r["window"] and r["worst_band_pct"] <= limit and fe_worst[r["element_length"]] <= limit)
+    print(f"cheapest window with it and the full FE at its element length within {limit:g} % in every band "
+          f"({CONVERGENCE_BOUND_PCT:g} % / safety {CONVERGENCE_SAFETY:g}): "
+          + (f"{ok[0][2]} ({ok[0][0]} dofs, worst band {ok[0][1]:.2f} %)" if ok else "none"))
+    if json_path:
+        with open(json_path, "w") as f:
+            json.dump({"reference": ref, "rows": rows, "choice": ok[0][2] if ok else None}, f, indent=1)
+    return rows
+
+
 def other_lines():
     """Lines the window was not chosen on: (label, line, speed m/s, start, analysis from, to, end)."""
     en = line_preset("en50318")
@@ -353,11 +538,16 @@ def native_core_report(a) -> None:
 
 def native_fmu_report(a) -> None:
     """catenary_fe_window_native: doStep from the C importer and through fmpy, against the goals (--native-fmu)."""
-    import os
     import shutil
-    c = native_fmu_cost(a.spans, a.ahead, a.element, a.steps, instructions=a.instructions)
+    c = native_fmu_cost(a.spans, a.ahead, a.element, a.steps, instructions=a.instructions, runs=a.runs, rt=a.rt)
+    if a.runs > 1:
+        for i, e in enumerate(c["runs"]):
+            print(f"  run {i + 1} (load {e['load']:.1f}): median {e['median_ms'] / 0.5:.3f}, p99 "
+                  f"{e['p99_ms'] / 0.5:.3f}, max {e['max_ms'] / 0.5:.3f}, shifting step {e['shift_ms'] / 0.5:.3f}")
     print(f"catenary_fe_window_native, window {a.spans}/{a.ahead}, {a.element:g} m, {c['dofs']} dofs, C importer "
-          f"(wall, {a.steps} steps of 0.5 ms): median {c['median_ms']:.4f} ms ({c['median_ms'] / 0.5:.3f} of "
+          f"{'under ' + ' '.join(c['rt']) + ' ' if c['rt'] else ''}"
+          f"(wall, {a.steps} steps of 0.5 ms{f', medians of {a.runs} runs' if a.runs > 1 else ''}): "
+          f"median {c['median_ms']:.4f} ms ({c['median_ms'] / 0.5:.3f} of "
           f"0.5 ms), p99 {c['p99_ms']:.4f} ms ({c['p99_ms'] / 0.5:.3f}), max {c['max_ms']:.4f} ms "
           f"({c['max_ms'] / 0.5:.3f}); a shifting step alone {c['shift_ms']:.4f} ms ({c['shift_ms'] / 0.5:.3f}); "
           f"allocations in doStep {c['allocations']}")
@@ -365,8 +555,8 @@ def native_fmu_report(a) -> None:
              "max": (c["max_ms"], GOALS["max"]), "shifting step": (c["shift_ms"], GOALS["max"])}
     print("  against the goals (share of 0.5 ms): " + ", ".join(
         f"{k} {v / 0.5:.3f} {'<=' if v / 0.5 <= g else '>'} {g:g}" for k, (v, g) in goals.items())
-          + f" (load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores: p99 and max are the machine's "
-            "while other processes share its cores)")
+          + f" (load average {c['load']:.1f} on {os.cpu_count()} cores before the run: p99 and max are the "
+            "machine's while other processes share its cores)")
     if a.instructions:
         print(f"  instructions inside fmi2DoStep (callgrind): {c['instructions_per_step']:,.0f} per step, "
               f"{c['instructions_shift_step']:,.0f} on a shifting step")
@@ -376,6 +566,22 @@ def native_fmu_report(a) -> None:
     print(f"catenary_fe_window_native doStep through fmpy (wall, {a.steps} steps, {f['shift_steps']} support "
           f"crossings): median {f['median_ms']:.4f} ms ({f['median_ms'] / 0.5:.3f} of 0.5 ms), p99 "
           f"{f['p99_ms']:.4f}, max {f['max_ms']:.4f}, largest at a crossing {f['shift_max_ms']:.4f} ms")
+
+
+def limits_report(a) -> None:
+    """The step's floor: bytes moved over the measured bandwidth, flops over the measured rate (--limits)."""
+    lim = limits(a.spans, a.ahead, a.element)
+    print(f"window {a.spans}/{a.ahead}, {a.element:g} m, {lim['dofs']} dofs: a regular step moves "
+          f"{lim['bytes_moved'] / 1e6:.2f} MB through a working set of {lim['working_set_bytes'] / 1e6:.2f} MB, "
+          f"{lim['flops_vector'] / 1e3:.0f}k vectorisable flops and two dependent chains of {lim['dofs'] // 2} rows "
+          "(forward and backward)")
+    print(f"  measured here (best of 5): read bandwidth {lim['read_GBps']:.1f} GB/s at that working set, "
+          f"{lim['gflops']:.1f} GFLOP/s (multiplies and adds, no FMA), {lim['chain_ns']:.2f} ns per chained row")
+    print(f"  floor: memory {lim['memory_ms'] * 1e3:.1f} us, vector flops {lim['vector_ms'] * 1e3:.1f} us + chains "
+          f"{lim['chain_ms'] * 1e3:.1f} us = {(lim['vector_ms'] + lim['chain_ms']) * 1e3:.1f} us; the step's floor "
+          f"{lim['floor_ms'] * 1e3:.1f} us ({lim['floor_ms'] / 0.5:.3f} of 0.5 ms), memory and compute overlapping; "
+          f"{(lim['memory_ms'] + lim['vector_ms'] + lim['chain_ms']) * 1e3:.1f} us if they did not (load average "
+          f"{os.getloadavg()[0]:.1f})")
 
 
 def fmu_report(a) -> None:
@@ -433,6 +639,8 @@ def window_sweep(a) -> None:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sweep", action="store_true", help="window spans / spans ahead / element length sweep")
+    ap.add_argument("--convergence", action="store_true",
+                    help="element length (0.25, 0.33, 0.5 m) x window spans / ahead against the 0.25 m full FE")
     ap.add_argument("--master", action="store_true", help="the paper run through the FMUs (fe and fe-window)")
     ap.add_argument("--reflection", action="store_true", help="wave packet at a window end, dashpot scales")
     ap.add_argument("--section-end", action="store_true", help="a section end ahead of the run; EN 50318 starts")
@@ -443,17 +651,23 @@ def main(argv=None) -> int:
                     help="catenary_fe_window_native: doStep from the C importer (and through fmpy)")
     ap.add_argument("--instructions", action="store_true",
                     help="with --native-fmu: instructions per doStep counted by valgrind's callgrind")
+    ap.add_argument("--rt", action="store_true",
+                    help="with --native-fmu: the C importer under SCHED_FIFO 80 on one pinned core (chrt, taskset)")
+    ap.add_argument("--runs", type=int, default=1,
+                    help="with --native-fmu: runs of the C importer on one build; each figure the median of the runs")
+    ap.add_argument("--limits", action="store_true",
+                    help="the step's floor: bytes moved over the measured bandwidth, flops over the measured rate")
     ap.add_argument("--lines", action="store_true", help="the recommended window on other lines")
     ap.add_argument("--spans", type=int, default=WindowParameters.window_spans)
     ap.add_argument("--ahead", type=int, default=WindowParameters.spans_ahead)
-    ap.add_argument("--element", type=float, default=0.25)
+    ap.add_argument("--element", type=float, default=ELEMENT_LENGTH)
     ap.add_argument("--steps", type=int, default=4000)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--json", default=None)
     a = ap.parse_args(argv)
-    reports = {"master": master_report, "reflection": lambda a: reflection(), "section_end": lambda a: section_end(),
+    reports = {"master": master_report, "convergence": lambda a: convergence(json_path=a.json), "reflection": lambda a: reflection(), "section_end": lambda a: section_end(),
                "two_pantographs": lambda a: two_pantographs(), "native": native_core_report,
-               "native_fmu": native_fmu_report, "fmu": fmu_report, "lines": lines_report}
+               "limits": limits_report, "native_fmu": native_fmu_report, "fmu": fmu_report, "lines": lines_report}
     chosen = [report for flag, report in reports.items() if getattr(a, flag)]  # the first flag given, as before
     (chosen[0] if chosen else window_sweep)(a)
     return 0
