@@ -60,39 +60,56 @@ class Failure:
     columns: tuple = ()
 
 
+class _Blocks:
+    """The blocks of a Stepper in the order they are added, each (fmu index, names, kind, sources:
+    the slot each name is copied from or -1, its first slot), and the slots they take."""
+
+    def __init__(self):
+        self.list = []
+        self.slots = 0
+
+    def add(self, f, names, kind, sources=None) -> int:
+        self.list.append((f, list(names), kind, sources or [-1] * len(names), self.slots))
+        self.slots += len(names)
+        return len(self.list) - 1
+
+    def slot_of(self, b) -> dict:
+        """{name: slot} of block b."""
+        return {n: self.list[b][4] + j for j, n in enumerate(self.list[b][1])}
+
+
 class Stepper:
-    # long function: one pass over the blocks, each array built from the slots assigned just before it
     def __init__(self, exchange: coupling.Exchange, scheme: str, recorder, reads: bool = True):
         self.k = kernels()
         self.instances = exchange.instances
         self.columns = recorder.columns
-        index = {inst.role: f for f, inst in enumerate(self.instances)}
-        blocks = []  # (fmu index, names, kind, sources: slot per name or -1)
-        where = {}  # (role, output) -> slot of the linked outputs
-        named = {}  # (role, "outputs" | "forward" | "feedback") -> block index
-        slot = 0
-
-        def add(f, names, kind, sources=None):
-            nonlocal slot
-            blocks.append((f, list(names), kind, sources or [-1] * len(names), slot))
-            slot += len(names)
-            return len(blocks) - 1
-
         plan = exchange.plan
-        for r in plan.order:
-            if r in exchange.outputs:
-                b = add(index[r], exchange.outputs[r].block.names, "Real")
-                named[(r, "outputs")] = b
-                where.update({(r, n): blocks[b][4] + j for j, n in enumerate(blocks[b][1])})
-        for r in plan.order:
-            for part in ("forward", "feedback"):
-                links = [lk for lk in plan.inputs_of(r) if plan.before(lk.source, r) == (part == "forward")]
-                if links:
-                    named[(r, part)] = add(index[r], [lk.input for lk in links], "Real",
-                                           [where[(lk.source, lk.output)] for lk in links])
-        # the recorded reads; the catenary's x_train column is its Real read's x_train where it has one
+        index = {inst.role: f for f, inst in enumerate(self.instances)}
+        blocks = _Blocks()
+        named = _coupling_blocks(blocks, exchange, index)
         reads = list(recorder.reads) if reads else []  # without reads a row holds only its time
-        rec_slot = []
+        rec_slot, rec_blocks, once_blocks = self._read_blocks(blocks, named, plan, index, reads)
+        self.blocks = blocks.list
+        self._lay_out(blocks)
+        self._programs(scheme, plan, index, named, rec_blocks, once_blocks, bool(reads))
+        fn = np.array([[ctypes.cast(inst.fmu._functions[name], ctypes.c_void_p).value
+                        for name in (_FUNCTIONS3 if inst.fmi3 else _FUNCTIONS2)] for inst in self.instances],
+                      dtype=np.int64)
+        self.fmus = (fn, np.array([int(i.fmu.component) for i in self.instances], dtype=np.int64),
+                     np.array([i.fmi3 for i in self.instances], dtype=np.bool_))
+        S = blocks.slots
+        self.pool, self.raw = np.zeros(S), np.zeros(S)
+        self.iraw, self.braw = np.zeros(S, np.int32), np.zeros(S, np.uint8)
+        self.rec_slot = np.array(rec_slot, np.int64)
+        self.clock = _clock_gettime()
+        self.ts = np.zeros(2, np.int64)
+        self.step_ns = np.zeros(len(self.instances), np.int64)
+        self.rec_ns = np.zeros(1, np.int64)
+
+    def _read_blocks(self, blocks: _Blocks, named: dict, plan, index: dict, reads: list) -> tuple:
+        """Adds the blocks of the recorded reads; returns (the slot of each recorded column, the blocks
+        read with every recorded row, the blocks read with the row at t = 0 only)."""
+        # the catenary's x_train column is its Real read's x_train where it has one
         x_train_alias = len(reads) > 1 and reads[1][0] is reads[0][0] and reads[1][2] == "Real" and \
             "x_train" in reads[1][1]
         if x_train_alias:
@@ -104,30 +121,34 @@ class Stepper:
         for (r, part), b in named.items():
             if part != "outputs":
                 f = index[r]
-                for j, n in enumerate(blocks[b][1]):
+                for n, s in blocks.slot_of(b).items():
                     v = self.instances[f].vars[n]
                     if getattr(v, "scale", 1.0) == 1.0 and getattr(v, "shift", 0.0) == 0.0:
-                        set_slot[(f, n)] = blocks[b][4] + j
+                        set_slot[(f, n)] = s
         linked = {(index[r], lk.input) for r in plan.order for lk in plan.inputs_of(r)}
-        rec_blocks, once_blocks = [], []
+        rec_slot, rec_blocks, once_blocks = [], [], []
         for inst, names, kind in reads:
             f = index[inst.role]
             start = [n for n in names if inst.vars[n].causality == "input" and (f, n) not in linked]
             read = [n for n in names if (f, n) not in set_slot and n not in start]
             at = {}
-            for part, sel, to in (("read", read, rec_blocks), ("start", start, once_blocks)):
+            for sel, to in ((read, rec_blocks), (start, once_blocks)):
                 if sel:
-                    b = add(f, sel, kind)
+                    b = blocks.add(f, sel, kind)
                     to.append(b)
-                    at.update({n: blocks[b][4] + j for j, n in enumerate(sel)})
+                    at.update(blocks.slot_of(b))
             rec_slot += [at[n] if n in at else set_slot[(f, n)] for n in names]
             if x_train_alias and len(rec_slot) == len(names):  # the catenary's read: x_train first
                 rec_slot.insert(0, at["x_train"])
-        S = slot
-        self.blocks = blocks
+        return rec_slot, rec_blocks, once_blocks
+
+    def _lay_out(self, blocks: _Blocks) -> None:
+        """The blocks as the loop's arrays: self.layout (per block its fmu, kind, first slot, size and
+        whether it converts; per slot its value reference, scale and shift) and self.src."""
+        S = blocks.slots
         vr, scale, shift, src = np.zeros(S, np.uint32), np.ones(S), np.zeros(S), np.full(S, -1, np.int64)
-        conv = np.zeros(len(blocks), np.bool_)
-        for b, (f, names, kind, sources, s0) in enumerate(blocks):
+        conv = np.zeros(len(blocks.list), np.bool_)
+        for b, (f, names, kind, sources, s0) in enumerate(blocks.list):
             inst = self.instances[f]
             for j, n in enumerate(names):
                 v = inst.vars[n]
@@ -136,24 +157,20 @@ class Stepper:
                     scale[s0 + j], shift[s0 + j] = getattr(v, "scale", 1.0), getattr(v, "shift", 0.0)
                 src[s0 + j] = sources[j]
             conv[b] = bool(np.any(scale[s0:s0 + len(names)] != 1.0) or np.any(shift[s0:s0 + len(names)] != 0.0))
-        ops = {"set": self.k.SET, "step": self.k.DO_STEP, "get": self.k.GET}
+        bl = blocks.list
+        self.layout = (np.array([b[0] for b in bl], np.int64), np.array([_KIND[b[2]] for b in bl], np.int64),
+                       np.array([b[4] for b in bl], np.int64), np.array([len(b[1]) for b in bl], np.int64),
+                       conv, vr, scale, shift)
+        self.src = src
+
+    def _programs(self, scheme, plan, index, named, rec_blocks, once_blocks, reads: bool) -> None:
+        """The scheme as the loop's programs: self.progs (a plain step, then from self.n_plain a
+        recording step) and self.first (the row at t = 0); a merged get's slots copy from self.src."""
+        k = self.k
+        ops = {"set": k.SET, "step": k.DO_STEP, "get": k.GET}
         program = coupling.program(scheme, plan)
         prog = [(ops[op], index[r] if op == "step" else named[(r, part)]) for op, r, part in program]
-        # a recording step: an FMU's linked outputs come from its recorded Real read where nothing
-        # reaches the FMU between its get and the end of the step (the pantographs under Gauss-Seidel)
-        merged = {}  # program get block -> recorded block
-        for o, (op, r, part) in enumerate(program):
-            if op != "get" or any(r2 == r for _, r2, _ in program[o + 1:]):
-                continue
-            b = named[(r, "outputs")]
-            for rb in rec_blocks:
-                names = blocks[rb][1]
-                if blocks[rb][0] == index[r] and blocks[rb][2] == "Real" and set(blocks[b][1]) <= set(names):
-                    merged[b] = rb
-                    for j, n in enumerate(blocks[b][1]):
-                        src[blocks[b][4] + j] = blocks[rb][4] + names.index(n)
-                    break
-        k = self.k
+        merged = self._merged_gets(program, index, named, rec_blocks)
         recording = []
         for op, a in prog:
             recording += [(k.READ, merged[a]), (k.COPY, a)] if op == k.GET and a in merged else [(op, a)]
@@ -165,22 +182,25 @@ class Stepper:
         set_blocks = sorted({b for (r, part), b in named.items() if part != "outputs"}) if reads else []
         self.first = np.array([(k.REC, 0)] + [(k.READ, b) for b in rec_blocks + once_blocks + set_blocks]
                               + [(k.ROW, 0)], np.int64)
-        fn = np.array([[ctypes.cast(inst.fmu._functions[name], ctypes.c_void_p).value
-                        for name in (_FUNCTIONS3 if inst.fmi3 else _FUNCTIONS2)] for inst in self.instances],
-                      dtype=np.int64)
-        self.fmus = (fn, np.array([int(i.fmu.component) for i in self.instances], dtype=np.int64),
-                     np.array([i.fmi3 for i in self.instances], dtype=np.bool_))
-        self.layout = (np.array([b[0] for b in blocks], np.int64), np.array([_KIND[b[2]] for b in blocks], np.int64),
-                       np.array([b[4] for b in blocks], np.int64), np.array([len(b[1]) for b in blocks], np.int64),
-                       conv, vr, scale, shift)
-        self.src = src
-        self.pool, self.raw = np.zeros(S), np.zeros(S)
-        self.iraw, self.braw = np.zeros(S, np.int32), np.zeros(S, np.uint8)
-        self.rec_slot = np.array(rec_slot, np.int64)
-        self.clock = _clock_gettime()
-        self.ts = np.zeros(2, np.int64)
-        self.step_ns = np.zeros(len(self.instances), np.int64)
-        self.rec_ns = np.zeros(1, np.int64)
+
+    def _merged_gets(self, program, index, named, rec_blocks) -> dict:
+        """{program get block: recorded block} for a recording step, self.src pointing the get's slots
+        at the recorded ones: an FMU's linked outputs come from its recorded Real read where nothing
+        reaches the FMU between its get and the end of the step (the pantographs under Gauss-Seidel)."""
+        blocks, src = self.blocks, self.src
+        merged = {}
+        for o, (op, r, part) in enumerate(program):
+            if op != "get" or any(r2 == r for _, r2, _ in program[o + 1:]):
+                continue
+            b = named[(r, "outputs")]
+            for rb in rec_blocks:
+                names = blocks[rb][1]
+                if blocks[rb][0] == index[r] and blocks[rb][2] == "Real" and set(blocks[b][1]) <= set(names):
+                    merged[b] = rb
+                    for j, n in enumerate(blocks[b][1]):
+                        src[blocks[b][4] + j] = blocks[rb][4] + names.index(n)
+                    break
+        return merged
 
     @property
     def step_s(self) -> dict:
@@ -231,3 +251,23 @@ def _warm_up(k) -> None:
     bufs = (f64, f64, np.zeros(1, np.int32), np.zeros(1, np.uint8))
     k.run_block(0, 0, 0.0005, 1, 0, *fmus, np.zeros((1, 2), np.int64), 0, *layout, i64, *bufs, i64, 0,
                 np.zeros(2, np.int64), i64, i64, np.zeros((1, 2)), 0)
+
+
+def _coupling_blocks(blocks: _Blocks, exchange: coupling.Exchange, index: dict) -> dict:
+    """Adds the coupling's blocks: per FMU in the plan's order its linked outputs, then per FMU its
+    forward inputs (from an FMU before it) and its feedback inputs, each slot naming the output slot
+    it is set from; returns {(role, "outputs" | "forward" | "feedback"): block}."""
+    plan = exchange.plan
+    named = {}
+    where = {}  # (role, output) -> slot of the linked outputs
+    for r in plan.order:
+        if r in exchange.outputs:
+            b = named[(r, "outputs")] = blocks.add(index[r], exchange.outputs[r].block.names, "Real")
+            where.update({(r, n): s for n, s in blocks.slot_of(b).items()})
+    for r in plan.order:
+        for part in ("forward", "feedback"):
+            links = [lk for lk in plan.inputs_of(r) if plan.before(lk.source, r) == (part == "forward")]
+            if links:
+                named[(r, part)] = blocks.add(index[r], [lk.input for lk in links], "Real",
+                                              [where[(lk.source, lk.output)] for lk in links])
+    return named
