@@ -138,6 +138,7 @@ def now_ns(typingctx, fn, ts):
     return sig, codegen
 
 
+# long function: a numba kernel, the hot loop of every run, one function so no array is handed to a call
 @njit(cache=True)
 def run_block(step0, n_steps, h, record_every, last_step, fn, comp, fmi3, progs, n_plain,
               blk_fmu, blk_kind, blk_start, blk_n, blk_conv, vr, scale, shift, src, pool, raw, iraw, braw,
@@ -152,17 +153,12 @@ def run_block(step0, n_steps, h, record_every, last_step, fn, comp, fmi3, progs,
     for i in range(n_steps):
         step = step0 + i
         t = step * h
-        lo, hi = 0, n_plain
-        if (step + 1) % record_every == 0 or step == last_step:
-            lo, hi = n_plain, progs.shape[0]
-        for o in range(lo, hi):
+        recording = (step + 1) % record_every == 0 or step == last_step
+        for o in range(n_plain if recording else 0, progs.shape[0] if recording else n_plain):
             op, a = progs[o, 0], progs[o, 1]
             if op == DO_STEP:
                 t0 = now_ns(clock_fn, ts)
-                if fmi3[a]:
-                    st = do_step3(fn[a, F_DO_STEP], comp[a], t, h)
-                else:
-                    st = do_step2(fn[a, F_DO_STEP], comp[a], t, h)
+                st = do_step3(fn[a, F_DO_STEP], comp[a], t, h) if fmi3[a] else do_step2(fn[a, F_DO_STEP], comp[a], t, h)
                 step_ns[a] += now_ns(clock_fn, ts) - t0
                 if st > 1:
                     return i, row - row0, st, a, F_DO_STEP, -1
@@ -222,10 +218,8 @@ def run_block(step0, n_steps, h, record_every, last_step, fn, comp, fmi3, progs,
                     for j in range(s0, s0 + n):
                         raw[j] = pool[j]
                 f = blk_fmu[a]
-                if fmi3[f]:
-                    st = values3(fn[f, F_SET_REAL], comp[f], vr, s0, n, raw)
-                else:
-                    st = values2(fn[f, F_SET_REAL], comp[f], vr, s0, n, raw)
+                st = values3(fn[f, F_SET_REAL], comp[f], vr, s0, n, raw) if fmi3[f] else \
+                    values2(fn[f, F_SET_REAL], comp[f], vr, s0, n, raw)
                 if st > 1:
                     return i, row - row0, st, f, F_SET_REAL, a
             elif op == REC:
