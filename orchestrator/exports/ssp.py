@@ -207,10 +207,6 @@ def system_structure(sc: Scenario, fmus: dict[str, Path], initial: dict | None =
         b = bindings.get(c["name"])
         variables[c["name"]] = (dict(b.vars) if b else
                                 {v.name: v for v in read_model_description(str(c["fmu"])).modelVariables})
-
-    def theirs(comp: str, name: str) -> str:
-        return getattr(variables[comp][name], "their_name", name)
-
     resources = resource_names(comps)
     lines = ['<?xml version="1.0" encoding="UTF-8"?>',
              f'<ssd:SystemStructureDescription xmlns:ssd="{SSD}" xmlns:ssc="{SSC}" xmlns:ssv="{SSV}" '
@@ -219,52 +215,10 @@ def system_structure(sc: Scenario, fmus: dict[str, Path], initial: dict | None =
              + quoteattr(f"{sc.description} (communication step {sc.step_s} s; parameter set {PARAMETER_SET!r})") + ">",
              "    <ssd:Elements>"]
     for c in comps:
-        md = read_model_description(str(c["fmu"]))
-        vars_ = variables[c["name"]]
-        used = {conn[1] for conn in conns if conn[0] == c["name"]} | {conn[3] for conn in conns if conn[2] == c["name"]}
-        used = {theirs(c["name"], n) for n in used}
-        lines.append(f'      <ssd:Component name="{c["name"]}" type="application/x-fmu-sharedlibrary" '
-                     f'source="resources/{resources[c["fmu"]]}">')
-        lines.append("        <ssd:Connectors>")
-        for v in md.modelVariables:
-            if v.name in used:
-                lines.append(f'          <ssd:Connector name={quoteattr(v.name)} kind="{v.causality}">'
-                             f'<ssc:{v.type}/></ssd:Connector>')
-        lines.append("        </ssd:Connectors>")
-        lines += ["        <ssd:ParameterBindings>", "          <ssd:ParameterBinding>",
-                  "            <ssd:ParameterValues>",
-                  f'              <ssv:ParameterSet version="1.0" name="{PARAMETER_SET}">',
-                  "                <ssv:Parameters>"]
-        params = c["params"]
-        if c["name"] in bindings:  # the master's settings their FMU has a port for, in their units
-            from types import SimpleNamespace
-            from ..cosim.master import bound_parameters
-            c["notes"] = []
-            params = bound_parameters(SimpleNamespace(role=c["name"], vars=vars_, path=Path(c["fmu"])), params, sc,
-                                      c["notes"])
-        settable = settable_parameters(vars_, c["name"], c["fmu"].name, params)
-        left_out += [f'{c["name"]}.{name}' for name in params if name not in settable]
-        for name, value in settable.items():
-            v = vars_[name]
-            if getattr(v, "converted", False):
-                value = (float(value) - v.shift) / v.scale
-            lines.append(f"                  <ssv:Parameter name={quoteattr(theirs(c['name'], name))}>"
-                         f"{_type_xml(v, value)}</ssv:Parameter>")
-        lines += ["                </ssv:Parameters>", "              </ssv:ParameterSet>",
-                  "            </ssd:ParameterValues>", "          </ssd:ParameterBinding>",
-                  "        </ssd:ParameterBindings>", "      </ssd:Component>"]
+        lines += _component_xml(sc, c, variables[c["name"]], conns, resources[c["fmu"]], c["name"] in bindings,
+                                left_out)
     lines.append("    </ssd:Elements>")
-    lines.append("    <ssd:Connections>")
-    for a, ac, b, bc in conns:
-        factor, offset = _transformation(variables[a][ac], variables[b][bc])
-        head = (f'      <ssd:Connection startElement="{a}" startConnector={quoteattr(theirs(a, ac))} '
-                f'endElement="{b}" endConnector={quoteattr(theirs(b, bc))}')
-        if factor == 1.0 and offset == 0.0:
-            lines.append(head + "/>")
-        else:  # their units, offsets or signs: end = factor * start + offset
-            lines.append(head + f'><ssc:LinearTransformation factor="{factor!r}" offset="{offset!r}"/>'
-                         "</ssd:Connection>")
-    lines.append("    </ssd:Connections>")
+    lines += _connections_xml(conns, variables)
     lines.append("  </ssd:System>")
     lines.append(f'  <ssd:DefaultExperiment startTime="0.0" stopTime="{sc.n_steps * sc.step_s!r}">')
     lines.append('    <ssd:Annotations><ssc:Annotation type="com.opensimulationplatform">'
@@ -273,6 +227,65 @@ def system_structure(sc: Scenario, fmus: dict[str, Path], initial: dict | None =
     lines.append("  </ssd:DefaultExperiment>")
     lines.append("</ssd:SystemStructureDescription>")
     return "\n".join(lines) + "\n", comps, left_out
+
+
+def _their_name(vars_: dict, name: str) -> str:
+    """The FMU's own name of our port `name` (a bound FMU's port map), else `name`."""
+    return getattr(vars_[name], "their_name", name)
+
+
+def _component_xml(sc: Scenario, c: dict, vars_: dict, conns: list, resource: str, bound: bool,
+                   left_out: list) -> list[str]:
+    """The SSD lines of component c: its connected connectors and its parameter values (a bound FMU's
+    in their units); the parameters it has no settable variable for are added to left_out."""
+    md = read_model_description(str(c["fmu"]))
+    used = {conn[1] for conn in conns if conn[0] == c["name"]} | {conn[3] for conn in conns if conn[2] == c["name"]}
+    used = {_their_name(vars_, n) for n in used}
+    lines = [f'      <ssd:Component name="{c["name"]}" type="application/x-fmu-sharedlibrary" '
+             f'source="resources/{resource}">', "        <ssd:Connectors>"]
+    for v in md.modelVariables:
+        if v.name in used:
+            lines.append(f'          <ssd:Connector name={quoteattr(v.name)} kind="{v.causality}">'
+                         f'<ssc:{v.type}/></ssd:Connector>')
+    lines.append("        </ssd:Connectors>")
+    lines += ["        <ssd:ParameterBindings>", "          <ssd:ParameterBinding>",
+              "            <ssd:ParameterValues>",
+              f'              <ssv:ParameterSet version="1.0" name="{PARAMETER_SET}">',
+              "                <ssv:Parameters>"]
+    params = c["params"]
+    if bound:  # the master's settings their FMU has a port for, in their units
+        from types import SimpleNamespace
+        from ..cosim.master import bound_parameters
+        c["notes"] = []
+        params = bound_parameters(SimpleNamespace(role=c["name"], vars=vars_, path=Path(c["fmu"])), params, sc,
+                                  c["notes"])
+    settable = settable_parameters(vars_, c["name"], c["fmu"].name, params)
+    left_out += [f'{c["name"]}.{name}' for name in params if name not in settable]
+    for name, value in settable.items():
+        v = vars_[name]
+        if getattr(v, "converted", False):
+            value = (float(value) - v.shift) / v.scale
+        lines.append(f"                  <ssv:Parameter name={quoteattr(_their_name(vars_, name))}>"
+                     f"{_type_xml(v, value)}</ssv:Parameter>")
+    return lines + ["                </ssv:Parameters>", "              </ssv:ParameterSet>",
+                    "            </ssd:ParameterValues>", "          </ssd:ParameterBinding>",
+                    "        </ssd:ParameterBindings>", "      </ssd:Component>"]
+
+
+def _connections_xml(conns: list, variables: dict) -> list[str]:
+    """The SSD's connections, each with the linear transformation between the two FMUs' units where
+    they differ."""
+    lines = ["    <ssd:Connections>"]
+    for a, ac, b, bc in conns:
+        factor, offset = _transformation(variables[a][ac], variables[b][bc])
+        head = (f'      <ssd:Connection startElement="{a}" startConnector={quoteattr(_their_name(variables[a], ac))} '
+                f'endElement="{b}" endConnector={quoteattr(_their_name(variables[b], bc))}')
+        if factor == 1.0 and offset == 0.0:
+            lines.append(head + "/>")
+        else:  # their units, offsets or signs: end = factor * start + offset
+            lines.append(head + f'><ssc:LinearTransformation factor="{factor!r}" offset="{offset!r}"/>'
+                         "</ssd:Connection>")
+    return lines + ["    </ssd:Connections>"]
 
 
 def export(sc: Scenario, fmus: dict[str, Path], path: str | Path, initial_inputs: bool = True) -> Path:
