@@ -439,49 +439,17 @@ def _port_map(d: dict, kind: str, where: str, table: str) -> dict | None:
 
 
 def from_dict(d: dict, source: str = "") -> Scenario:
+    """The scenario of a parsed scenario file `d` (from `source`), every key checked: one
+    ScenarioError naming the key, its value and the rule at the first one refused."""
     where = source or "scenario"
     if not isinstance(d, dict):
         raise ScenarioError(f"{where}: a scenario is a TOML table")
     _unknown("", d, where)
-    tables = {}
-    for t in ("catenary", "run", "analysis", "outputs"):
-        v = d.get(t, {})
-        if not isinstance(v, dict):
-            raise ScenarioError(f"{where}: [{t}] = {v!r} must be a table")
-        _unknown(t, v, where)
-        tables[t] = v
-    cat, run, ana, out = (tables[k] for k in ("catenary", "run", "analysis", "outputs"))
-    pans = d.get("pantograph", [{}])
-    if isinstance(pans, dict):
-        pans = [pans]
-    if not isinstance(pans, list) or not pans:
-        raise ScenarioError(f"{where}: pantograph = {pans!r} must be one or more [[pantograph]] tables")
-    pantographs = []
-    for i, p in enumerate(pans, 1):
-        if not isinstance(p, dict):
-            raise ScenarioError(f"{where}: [[pantograph]] {i} = {p!r} must be a table (preset, n_strips, ...)")
-        _unknown("pantograph", p, where)
-        t = f"pantograph {i}"
-        pantographs.append(Pantograph(model=_get(p, "model", "str", where, t, registry.DEFAULT_PANTOGRAPH),
-                                      preset=_get(p, "preset", "str", where, t, "3mass-hs"),
-                                      n_strips=_get(p, "n_strips", "int", where, t, 1),
-                                      strip_spacing_m=_get(p, "strip_spacing_m", "number", where, t, 0.0),
-                                      position_m=_get(p, "position_m", "number", where, t, 0.0),
-                                      parameters=_parameters(p, "parameters", where, t),
-                                      fmu=_get(p, "fmu", "path", where, t, None),
-                                      ports=_port_map(p, "pantograph", where, f"[pantograph.ports] of pantograph {i}")))
+    cat, run, ana, out = _tables(d, where)
+    pantographs = _pantographs(d, where)
     if "x_end_m" in run and "duration_s" in run:
         raise ScenarioError(f"{where}: [run] gives both x_end_m and duration_s; give one")
-    line_table = d.get("line")
-    if line_table is not None and not isinstance(line_table, dict):
-        raise ScenarioError(f"{where}: [line] = {line_table!r} must be a table (the line's fields, fmus.common.line)")
-    if line_table is not None and "line" in cat:
-        raise ScenarioError(f"{where}: both [catenary] line = {cat['line']!r} and a [line] table; give one (a [line] "
-                            "table may start from a preset or file with base = ...)")
-    if "route" in cat and (line_table is not None or "line" in cat):
-        given = "a [line] table" if line_table is not None else f"[catenary] line = {cat['line']!r}"
-        raise ScenarioError(f"{where}: both [catenary] route = {cat['route']!r} and {given}; give one (a route's "
-                            "sections name their lines in the route file)")
+    line_table = _line_table(d, cat, where)
     D = Scenario  # the defaults of a key the file does not give are the dataclass's
     line_spec = _get(cat, "line", "path", where, "catenary", D.line) if line_table is None else "[line]"
     name = _get(d, "name", "name", where, "", Path(source).stem if source else "scenario")
@@ -504,6 +472,66 @@ def from_dict(d: dict, source: str = "") -> Scenario:
         analysis_windows=_windows(ana, where),
         record_every=_get(out, "every", "int", where, "outputs", D.record_every),
         plots=_get(out, "plots", "bool", where, "outputs", D.plots), source=source)
+    _run_section(s, run, where)
+    if "rig" in d:
+        _rig(s, d["rig"], where)
+    return s
+
+
+def _tables(d: dict, where: str) -> tuple[dict, dict, dict, dict]:
+    """The [catenary], [run], [analysis] and [outputs] tables (empty where absent), their keys checked."""
+    tables = {}
+    for t in ("catenary", "run", "analysis", "outputs"):
+        v = d.get(t, {})
+        if not isinstance(v, dict):
+            raise ScenarioError(f"{where}: [{t}] = {v!r} must be a table")
+        _unknown(t, v, where)
+        tables[t] = v
+    return tuple(tables[k] for k in ("catenary", "run", "analysis", "outputs"))
+
+
+def _pantographs(d: dict, where: str) -> list[Pantograph]:
+    """The [[pantograph]] tables (one [pantograph] table is one pantograph; none, the default one)."""
+    pans = d.get("pantograph", [{}])
+    if isinstance(pans, dict):
+        pans = [pans]
+    if not isinstance(pans, list) or not pans:
+        raise ScenarioError(f"{where}: pantograph = {pans!r} must be one or more [[pantograph]] tables")
+    pantographs = []
+    for i, p in enumerate(pans, 1):
+        if not isinstance(p, dict):
+            raise ScenarioError(f"{where}: [[pantograph]] {i} = {p!r} must be a table (preset, n_strips, ...)")
+        _unknown("pantograph", p, where)
+        t = f"pantograph {i}"
+        pantographs.append(Pantograph(model=_get(p, "model", "str", where, t, registry.DEFAULT_PANTOGRAPH),
+                                      preset=_get(p, "preset", "str", where, t, "3mass-hs"),
+                                      n_strips=_get(p, "n_strips", "int", where, t, 1),
+                                      strip_spacing_m=_get(p, "strip_spacing_m", "number", where, t, 0.0),
+                                      position_m=_get(p, "position_m", "number", where, t, 0.0),
+                                      parameters=_parameters(p, "parameters", where, t),
+                                      fmu=_get(p, "fmu", "path", where, t, None),
+                                      ports=_port_map(p, "pantograph", where, f"[pantograph.ports] of pantograph {i}")))
+    return pantographs
+
+
+def _line_table(d: dict, cat: dict, where: str) -> dict | None:
+    """The [line] table or None, refused beside a [catenary] line or route."""
+    line_table = d.get("line")
+    if line_table is not None and not isinstance(line_table, dict):
+        raise ScenarioError(f"{where}: [line] = {line_table!r} must be a table (the line's fields, fmus.common.line)")
+    if line_table is not None and "line" in cat:
+        raise ScenarioError(f"{where}: both [catenary] line = {cat['line']!r} and a [line] table; give one (a [line] "
+                            "table may start from a preset or file with base = ...)")
+    if "route" in cat and (line_table is not None or "line" in cat):
+        given = "a [line] table" if line_table is not None else f"[catenary] line = {cat['line']!r}"
+        raise ScenarioError(f"{where}: both [catenary] route = {cat['route']!r} and {given}; give one (a route's "
+                            "sections name their lines in the route file)")
+    return line_table
+
+
+def _run_section(s: Scenario, run: dict, where: str) -> None:
+    """The run's section: [run] x_start_m and x_end_m, by default START_SPANS and END_SPANS spans into the
+    line (x_end_m only without duration_s)."""
     try:  # defaults: start START_SPANS spans into the line, end END_SPANS spans in
         span = s.base_line().span_length
     except LineError:
@@ -513,15 +541,17 @@ def from_dict(d: dict, source: str = "") -> Scenario:
     s.x_start_m = _get(run, "x_start_m", "number", where, "run", s.x_start_m)
     if s.duration_s is None:
         s.x_end_m = _get(run, "x_end_m", "number", where, "run", s.x_end_m)
-    if "rig" in d:
-        if not isinstance(d["rig"], dict):
-            raise ScenarioError(f"{where}: [rig] must be a table of hil_rig parameters, not {d['rig']!r}")
-        table = dict(d["rig"])
-        s.rig_model = table.pop("model", registry.DEFAULT_RIG)
-        if s.rig_model not in registry.words("rig"):
-            raise ScenarioError(f"{where}: [rig] model = {s.rig_model!r}: one of {', '.join(registry.words('rig'))}")
-        s.rig = _parameters({"rig": table}, "rig", where, "")
-    return s
+
+
+def _rig(s: Scenario, table, where: str) -> None:
+    """The [rig] table: its model (a registered rig) and its hil_rig parameters."""
+    if not isinstance(table, dict):
+        raise ScenarioError(f"{where}: [rig] must be a table of hil_rig parameters, not {table!r}")
+    table = dict(table)
+    s.rig_model = table.pop("model", registry.DEFAULT_RIG)
+    if s.rig_model not in registry.words("rig"):
+        raise ScenarioError(f"{where}: [rig] model = {s.rig_model!r}: one of {', '.join(registry.words('rig'))}")
+    s.rig = _parameters({"rig": table}, "rig", where, "")
 
 
 def _windows(ana: dict, where: str) -> tuple:
