@@ -72,6 +72,24 @@ def do_steps_only(sc: scenario.Scenario, fmus: dict) -> tuple[float, float]:
 
 
 def main() -> None:
+    args = _arguments()
+    warnings.simplefilter("ignore")
+    sc = system(args.seconds, args.catenary, args.pantograph)
+    fmus = ensure_fmus(sc)
+    master.kernels()
+    load0 = os.getloadavg()
+    us, cpu, dostep_in_loop, failures = measure(sc, fmus, args.repeat)
+    load1 = os.getloadavg()
+    n = sc.n_steps
+    print(f"{args.catenary} catenary, {args.pantograph} pantograph: {n} steps of {sc.step_s * 1e3:g} ms per run, "
+          f"{args.repeat} runs each ({len(us['ecos (nothing read back)'])} of Ecos); load average "
+          f"{load0[0]:.2f} before, {load1[0]:.2f} after, {os.cpu_count()} CPUs")
+    report(us, cpu, 1e6 * statistics.median(dostep_in_loop) / n, failures)
+    if args.pantograph != "native":
+        print("  (the 1.5 goal is set for the native catenary with the native pantograph: --pantograph native)")
+
+
+def _arguments() -> argparse.Namespace:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=5.0, help="simulated seconds per run")
     ap.add_argument("--repeat", type=int, default=5)
@@ -79,13 +97,14 @@ def main() -> None:
                     help="native C catenary (default) or the pythonfmu modal one")
     ap.add_argument("--pantograph", choices=["pythonfmu", "native"], default="pythonfmu",
                     help="the pythonfmu pantograph (default) or pantograph_lumped_native")
-    args = ap.parse_args()
-    warnings.simplefilter("ignore")
-    sc = system(args.seconds, args.catenary, args.pantograph)
-    fmus = ensure_fmus(sc)
+    return ap.parse_args()
+
+
+def measure(sc: scenario.Scenario, fmus: dict, repeat: int) -> tuple[dict, dict, list, list]:
+    """({loop: wall us/step of each run}, {loop: CPU us/step of each run}, the master's summed doStep
+    seconds of each run recording every port, Ecos's lost samples): each loop run `repeat` times,
+    interleaved."""
     n = sc.n_steps
-    master.kernels()
-    load0 = os.getloadavg()
     dostep_in_loop = []
     with tempfile.TemporaryDirectory(prefix="bench-ecos-") as d:
         d = Path(d)
@@ -115,20 +134,22 @@ def main() -> None:
         }
         us = {name: [] for name in loops}
         cpu = {name: [] for name in loops}
-        for _ in range(args.repeat):
+        for _ in range(repeat):
             for name, f in loops.items():
                 wall_s, cpu_s = f()
                 if wall_s is None:
                     continue
                 us[name].append(1e6 * wall_s / n)
                 cpu[name].append(1e6 * cpu_s / n)
-    load1 = os.getloadavg()
+    return us, cpu, dostep_in_loop, failures
+
+
+def report(us: dict, cpu: dict, inside: float, failures: list) -> None:
+    """The table of the loops (median, best, ratios to Ecos) and the goals; inside: the doStep time
+    per step inside the coupled loop, us."""
     med = {k: statistics.median(v) for k, v in us.items()}
     cmed = {k: statistics.median(v) for k, v in cpu.items()}
     ecos_us, ecos_cpu = med["ecos (nothing read back)"], cmed["ecos (nothing read back)"]
-    print(f"{args.catenary} catenary, {args.pantograph} pantograph: {n} steps of {sc.step_s * 1e3:g} ms per run, "
-          f"{args.repeat} runs each ({len(us['ecos (nothing read back)'])} of Ecos); load average "
-          f"{load0[0]:.2f} before, {load1[0]:.2f} after, {os.cpu_count()} CPUs")
     print(f"{'loop':<40}{'median us/step':>16}{'best':>10}{'/ ecos':>10}{'CPU us/step':>14}{'/ ecos CPU':>12}")
     for name, v in us.items():
         print(f"{name:<40}{med[name]:>16.1f}{min(v):>10.1f}{med[name] / ecos_us:>10.2f}{cmed[name]:>14.1f}"
@@ -136,7 +157,6 @@ def main() -> None:
     for f in failures:
         print(f"ecos sample lost: {f}")
     own, own_cpu = med["doStep only (the FMUs' own cost)"], cmed["doStep only (the FMUs' own cost)"]
-    inside = 1e6 * statistics.median(dostep_in_loop) / n
     rec, rec_cpu = med["master (records every port to disk)"], cmed["master (records every port to disk)"]
     print(f"master recording every port / doStep only: {rec / own:.2f} (CPU {rec_cpu / own_cpu:.2f}); doStep inside "
           f"the coupled loop {inside:.1f} us/step, master recording every port / that: {rec / inside:.2f}")
@@ -151,8 +171,6 @@ def main() -> None:
     for text, ratio, met, of_best in goals:
         print(f"  {text:<76}{ratio:>6.2f}  {'met' if met else 'NOT MET':<8}"
               + (f"best {of_best:.2f}" if of_best is not None else ""))
-    if args.pantograph != "native":
-        print("  (the 1.5 goal is set for the native catenary with the native pantograph: --pantograph native)")
 
 
 if __name__ == "__main__":
