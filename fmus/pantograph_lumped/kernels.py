@@ -68,7 +68,7 @@ def advance(x, v, minv, K, C, f_ref, f_low, z_head0, kc, zw, vzw, zw2, vzw2, h, 
         force2[s] = kc * pen if pen > 0.0 else 0.0
 
 
-
+# long function: a numba kernel, the step loop of the frame, strips, links and contacts sharing its locals
 @njit(cache=True)
 def advance_hardware(xf, vf, af, mf, kf, cf, muf, zs, vs, th, ths, ms, js, ke, ce, b, gap, s_bump, k_bump,
                      f_ref, f_pn, f_target, tau_pn, k_air, v_eps, z_head0, kc, zw, vzw, zw2, vzw2, yw, h,
