@@ -29,7 +29,7 @@ from foreign_fmus import NOMINAL_MM, renamed_fmi3, their_pantograph, their_panto
 from orchestrator import scenario
 from orchestrator.analysis import results
 from orchestrator.cosim import hil_coupling, master, portmap
-from orchestrator.study import jobs
+from orchestrator.study import jobs, sweep
 from orchestrator.run import ensure_fmus, run_scenario
 
 MAP = {"strip[1].force": "F_contact",
@@ -408,10 +408,10 @@ def test_the_sweep_jobs_key_holds_their_fmus_content_not_its_place(tmp_path, the
         monkeypatch.chdir(folder)  # the study's relative fmu = "their_pantograph_kn.fmu" is found here
         study = sweep.load(_study(folder, "k", _scenario(pantograph=folder / theirs.name, ports=MAP)))
         runs = sweep.plan(study)
-        built[:] = built or sweep.build_fmus(runs)  # our FMUs: the same files for both
-        jobs = sweep.jobs_for(study, runs, built, tmp_path / "o")
-        assert all(j.kwargs["files"] == {"pantograph1": str((folder / theirs.name).resolve())} for j in jobs)
-        return [j.digest for j in jobs]
+        built[:] = built or jobs.fmus_for([r.scenario for r in runs])  # our FMUs: the same files for both
+        made = sweep.jobs_for(study, runs, built, tmp_path / "o")
+        assert all(j.kwargs["files"] == {"pantograph1": str((folder / theirs.name).resolve())} for j in made)
+        return [j.digest for j in made]
 
     a, b = tmp_path / "a", tmp_path / "b"
     for d in (a, b):
