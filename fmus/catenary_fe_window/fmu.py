@@ -66,6 +66,8 @@ class CatenaryFEWindow(FESlave, PortSlave):
         v = self.values
         if v["route"]:  # a window per section under the pantograph (route_model.py)
             route, fe = self.route_and_fe()
+            if not self.is_set("element_length"):  # the window's own default, as on a line
+                fe = replace(fe, element_length=ELEMENT_LENGTH)
             win = {k: v[k] for k in ("window_spans", "spans_ahead") if self.is_set(k)}
             return FERouteWindowCatenary(route, fe, WindowParameters(**win), n_contacts=v["n_contacts"],
                                          offsets=self.contact_offsets(), x_start=v["x_start"], speed=v["speed"])
