@@ -64,10 +64,6 @@ def test_a_wire_raised_with_its_messenger_has_the_flat_wires_linear_dynamics():
     stiffer = c.dropper_k / a.dropper_k
     raised = np.interp(kept.dropper_x(), kept.support_x, kept.height_offset) > 0
     assert np.all(stiffer[raised] > 1) and np.allclose(stiffer[~raised], 1, rtol=1e-9)
-    stitched = R.Section(name="S", line=line, position=0.0, spans=flat.spans, height_offset=flat.height_offset,
-                         encumbrance=flat.encumbrance, stitch=R.Stitch(18.0, 3500.0, 0.31, (1, 2, 3)))
-    with pytest.raises(R.RouteError, match="no stitch wires yet"):
-        fe_route.assemble_section(stitched)
 
 
 def test_without_bending_stiffness_the_fe_design_converges_to_the_string_design_at_first_order():

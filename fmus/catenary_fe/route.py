@@ -30,9 +30,9 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from ..common.fe.assembly import TC, WC, Statics, System, _prescribed_solve, assemble_on
+from ..common.fe.assembly import TC, WC, Statics, System, _prescribed_solve, add_strings, assemble_on
 from ..common.fe.droppers import DropperLaw
-from ..common.fe.element import shape_at, wire_matrices
+from ..common.fe.element import shape_at, string_matrices, wire_matrices
 from ..common.fe.mesh import Mesh, mesh_on
 from ..common.fe.parameters import FEParameters
 from ..common.fe.static import dropper_arrays, static_operators
@@ -117,17 +117,17 @@ def section_statics(section: Section, params: FEParameters | None = None) -> Sec
         on_stitch[idx] = True
         a, b = _nodes(mesh, clamps[2 * s_i:2 * s_i + 2])
         xs = mesh.x[a:b + 1]
-        Ks, _, fs = wire_matrices(xs, section.stitch.tension, section.stitch.mass_per_length, 0.0)
-        place = np.concatenate([[2 * a], n_dof + np.arange(2 * xs.size - 2)])
-        place = np.insert(place, place.size - 1, 2 * b)  # the end deflection is the messenger's at b
-        n_dof += 2 * xs.size - 2
-        local = 2 * (dn[idx] - a)
+        Ks, _, fs = string_matrices(xs, section.stitch.tension, section.stitch.mass_per_length)
+        # its end deflections are the messenger's at its clamps (hinged), its own dofs in between
+        place = np.concatenate([[2 * a], n_dof + np.arange(xs.size - 2), [2 * b]])
+        n_dof += xs.size - 2
+        local = dn[idx] - a
         fs[local] -= p[idx]
         upper_dof[idx] = place[local]
         blocks.append(Ks.tocoo())
         f_parts.append(fs)
         places.append(place)
-        stitch_dofs.append((xs, place[0::2]))
+        stitch_dofs.append((xs, place))
     fm[2 * dn[~on_stitch]] -= p[~on_stitch]
     fm[2 * sn[1:-1]] -= line.messenger_support_mass * GRAVITY
     rows = np.concatenate([pl[B.row] for pl, B in zip(places, blocks)])
@@ -153,16 +153,22 @@ def section_statics(section: Section, params: FEParameters | None = None) -> Sec
 def assemble_section(section: Section, params: FEParameters | None = None) -> System:
     """The FE system of one section about its static design (module docstring)."""
     params = params or FEParameters()
-    if section.stitch is not None:
-        raise RouteError(f"section {section.name!r}: stitch = {section.stitch}: the FE's dynamics have no stitch "
-                         "wires yet (a node holds two wires); its static design is section_statics")
     st = section_statics(section, params)
     law = _law(section, params)
     statics = Statics(contact=st.contact, messenger=st.messenger, dropper_tension=st.dropper_tension,
                       dropper_length=st.dropper_length, steady_arm_force=st.steady_arm_force,
                       messenger_support_force=st.messenger_support_force)
-    return assemble_on(section.line, params, st.mesh, section.per_dropper("contact_clamp_mass"),
-                       section.per_dropper("messenger_clamp_mass"), law, lambda *_: statics)
+    mm = section.per_dropper("messenger_clamp_mass")
+    sysm = assemble_on(section.line, params, st.mesh, section.per_dropper("contact_clamp_mass"), mm, law,
+                       lambda *_: statics)
+    if section.stitch is None:
+        return sysm
+    sx, stitch = section.support_x, section.stitch
+    strings = []
+    for k, idx in zip(stitch.supports, section.stitched_droppers()):
+        a, b = _nodes(st.mesh, [sx[k] - 0.5 * stitch.length, sx[k] + 0.5 * stitch.length])
+        strings.append((np.arange(a, b + 1), stitch.tension, stitch.mass_per_length, idx))
+    return add_strings(sysm, strings, mm)
 
 
 def route_statics(route, params: FEParameters | None = None) -> list[SectionStatics]:

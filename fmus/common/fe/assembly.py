@@ -28,7 +28,7 @@ import scipy.sparse.linalg as spla
 
 from ..line import GRAVITY, Line, LineError
 from .droppers import DropperLaw
-from .element import wire_matrices
+from .element import string_matrices, wire_matrices
 from .mesh import Mesh, build_mesh
 from .parameters import FEParameters
 
@@ -58,6 +58,7 @@ class System:
     dropper_k: np.ndarray  # N/m, tangent stiffness of each dropper at its static elongation (in K)
     dropper_seg0: np.ndarray  # its segment of the law
     statics: "Statics"
+    strings: tuple = ()  # per string wire (add_strings): (its mesh nodes, the free dof of its deflection at each)
 
     @property
     def n(self) -> int:
@@ -159,6 +160,92 @@ def assemble_on(line: Line, params: FEParameters, mesh: Mesh, mc: np.ndarray, mm
     return System(line=line, params=params, mesh=mesh, free=free, dof=dof, M=M, K_wires=Kw, K=K, C=C,
                   drop_c=drop_c, drop_m=drop_m, dropper_law=law, dropper_e0=e0, dropper_k=kj, dropper_seg0=seg0,
                   statics=statics)
+
+
+def add_strings(system: System, strings, messenger_clamp_mass: np.ndarray) -> System:
+    """`system` with string wires hung from its messenger (stitch wires): each string (nodes, tension,
+    mass_per_length, droppers) spans the mesh nodes `nodes` (consecutive, its clamps at the first and
+    the last), hinged to the messenger there (its end deflections are the messenger's), with one
+    deflection dof of its own at every node in between (element.string_matrices), and carries
+    `droppers` (indices into the system's droppers, at nodes in between): their upper ends and their
+    messenger clamp masses (messenger_clamp_mass, as assemble_on got them) move from the messenger to
+    the string. Its own dofs follow the 4 of their node, so the matrices stay banded: half-bandwidth 4
+    + (strings over a node) + 1, 6 for stitch wires that do not overlap. The statics are the system's
+    (the caller's design holds the dropper tensions the strings carry)."""
+    mesh, dof0 = system.mesh, system.dof
+    nn = mesh.n_nodes
+    over = [[] for _ in range(nn)]
+    for s_i, (nodes, *_rest) in enumerate(strings):
+        for node in nodes[1:-1]:
+            over[node].append(s_i)
+    count = np.array([len(o) for o in over], dtype=np.int64)
+    offset = np.concatenate([[0], np.cumsum(NDOF_NODE + count)])[:-1]
+    full_old = offset[system.free // NDOF_NODE] + system.free % NDOF_NODE
+    full_str = [np.array([offset[node] + NDOF_NODE + over[node].index(s_i) for node in nodes[1:-1]], dtype=np.int64)
+                for s_i, (nodes, *_rest) in enumerate(strings)]
+    full = np.concatenate([full_old] + full_str)
+    order = np.argsort(full, kind="stable")
+    rank = np.empty(full.size, dtype=np.int64)
+    rank[order] = np.arange(full.size)
+    n0, n = system.n, full.size
+    map_old = rank[:n0]
+    bounds = np.cumsum([n0] + [f.size for f in full_str])
+    map_str = [rank[a:b] for a, b in zip(bounds[:-1], bounds[1:])]
+
+    def moved(A):
+        A = A.tocoo()
+        return sp.coo_matrix((A.data, (map_old[A.row], map_old[A.col])), shape=(n, n)).tocsc()
+
+    def dropper_stiffness(dc, dm, size):
+        kj = system.dropper_k
+        return sp.coo_matrix((np.concatenate([kj, kj, -kj, -kj]),
+                              (np.concatenate([dc, dm, dc, dm]), np.concatenate([dc, dm, dm, dc]))),
+                             shape=(size, size)).tocsc()
+
+    line = system.line
+    # the steady arms and messenger supports, as assemble_on adds them
+    lump0, k_full, c_full = np.zeros(NDOF_NODE * nn), np.zeros(NDOF_NODE * nn), np.zeros(NDOF_NODE * nn)
+    add_supports(line, mesh.support_nodes[1:-1], lump0, k_full, c_full)
+    k_disc, c_disc = np.zeros(n), np.zeros(n)
+    k_disc[map_old], c_disc[map_old] = k_full[system.free], c_full[system.free]
+    drop_c = map_old[system.drop_c]
+    drop_m = map_old[system.drop_m]
+    lump = np.zeros(n)
+    rows, cols, kv, mv, string_dofs = [], [], [], [], []
+    for s_i, (nodes, tension, mass_per_length, droppers) in enumerate(strings):
+        nodes = np.asarray(nodes, dtype=np.int64)
+        ends = dof0[nodes[[0, -1]], WM]
+        if np.any(ends < 0) or np.any(np.diff(nodes) != 1):
+            raise LineError(f"string {s_i}: nodes {nodes[0]}..{nodes[-1]} must be consecutive with free messenger "
+                            "deflections at both clamps")
+        d = np.concatenate([[map_old[ends[0]]], map_str[s_i], [map_old[ends[1]]]])
+        Ks, Ms, _ = string_matrices(mesh.x[nodes], tension, mass_per_length)
+        Ks, Ms = Ks.tocoo(), Ms.tocoo()
+        rows += [d[Ks.row], d[Ms.row]]
+        cols += [d[Ks.col], d[Ms.col]]
+        kv += [Ks.data, np.zeros(Ms.nnz)]
+        mv += [np.zeros(Ks.nnz), Ms.data]
+        droppers = np.asarray(droppers, dtype=np.int64)
+        at = mesh.dropper_nodes[droppers] - nodes[0]
+        if np.any(at <= 0) or np.any(at >= nodes.size - 1):
+            raise LineError(f"string {s_i}: a dropper it carries is not between its clamps")
+        lump[drop_m[droppers]] -= messenger_clamp_mass[droppers]
+        drop_m[droppers] = d[at]
+        lump[drop_m[droppers]] += messenger_clamp_mass[droppers]
+        string_dofs.append((nodes, d))
+    r, c = np.concatenate(rows), np.concatenate(cols)
+    K_str = sp.coo_matrix((np.concatenate(kv), (r, c)), shape=(n, n)).tocsc()
+    M_str = sp.coo_matrix((np.concatenate(mv), (r, c)), shape=(n, n)).tocsc()
+    Kw = (moved(system.K_wires) + K_str).tocsc()
+    M = (moved(system.M) + M_str + sp.diags(lump)).tocsc()
+    Kd = dropper_stiffness(drop_c, drop_m, n)
+    K = (Kw + Kd + sp.diags(k_disc)).tocsc()
+    C = (line.damping_alpha * M + line.damping_beta * Kw + sp.diags(c_disc)).tocsc()
+    dof = np.where(dof0 >= 0, map_old[np.maximum(dof0, 0)], -1)
+    return System(line=line, params=system.params, mesh=mesh, free=full[order], dof=dof, M=M, K_wires=Kw, K=K, C=C,
+                  drop_c=drop_c, drop_m=drop_m, dropper_law=system.dropper_law, dropper_e0=system.dropper_e0,
+                  dropper_k=system.dropper_k, dropper_seg0=system.dropper_seg0, statics=system.statics,
+                  strings=tuple(string_dofs))
 
 
 # --- static design -----------------------------------------------------------------------------------

@@ -76,3 +76,22 @@ def wire_matrices(x: np.ndarray, tension: float, mass_per_length: float, bending
     K = sp.coo_matrix((np.concatenate(kv), (r, c)), shape=(2 * nn, 2 * nn)).tocsc()
     M = sp.coo_matrix((np.concatenate(mv), (r, c)), shape=(2 * nn, 2 * nn)).tocsc()
     return K, M, fg
+
+
+def string_matrices(x: np.ndarray, tension: float, mass_per_length: float):
+    """Stiffness, consistent mass (sparse, 1 dof per node: deflection) and gravity load vector of a
+    string of linear elements on the nodes x (a stitch wire: no bending stiffness, so its kinks at
+    the droppers it carries are nodes; exact at the nodes under nodal and uniform loads)."""
+    nn = x.size
+    lengths = np.diff(x)
+    e = np.arange(nn - 1)
+    r = np.concatenate([e, e, e + 1, e + 1])
+    c = np.concatenate([e, e + 1, e, e + 1])
+    k = tension / lengths
+    m = mass_per_length * lengths / 6.0
+    K = sp.coo_matrix((np.concatenate([k, -k, -k, k]), (r, c)), shape=(nn, nn)).tocsc()
+    M = sp.coo_matrix((np.concatenate([2 * m, m, m, 2 * m]), (r, c)), shape=(nn, nn)).tocsc()
+    fg = np.zeros(nn)
+    np.add.at(fg, e, -0.5 * mass_per_length * GRAVITY * lengths)
+    np.add.at(fg, e + 1, -0.5 * mass_per_length * GRAVITY * lengths)
+    return K, M, fg

@@ -56,7 +56,7 @@ def band_cholesky(ab):
 @njit(cache=True)
 def band_cho_solve(L, b):
     """Solve (L L^T) x = b in place; L lower banded Cholesky factor (band_cholesky).
-    Reference version for any bandwidth (used at assembly); the step uses band5_solve."""
+    Reference version for any bandwidth (used at assembly); the step uses band5_solve or band_solve."""
     u1, n = L.shape
     for j in range(n):
         s = b[j]
@@ -116,6 +116,23 @@ def band5_solve(R, C, invd, b):
         s = s - C[j, 1] * b1
         b[j] = s
         b5, b4, b3, b2, b1 = b4, b3, b2, b1, s
+
+
+@njit(cache=True)
+def band_solve(R, C, invd, b):
+    """band5_solve for any half-bandwidth (R.shape[1] - 1): a section with stitch wires has 6."""
+    n = b.size
+    w = R.shape[1] - 1
+    for j in range(n):
+        s = invd[j] * b[j]
+        for i in range(1, min(j, w) + 1):
+            s -= R[j, i] * b[j - i]
+        b[j] = s
+    for j in range(n - 1, -1, -1):
+        s = invd[j] * b[j]
+        for i in range(1, min(n - 1 - j, w) + 1):
+            s -= C[j, i] * b[j + i]
+        b[j] = s
 
 
 @njit(cache=True)
@@ -277,7 +294,10 @@ def advance(n_steps, a, u, v, acc, M_band, KwB_band, c_diag, alpha, chol_R, chol
                 for m in range(4):
                     if idx[m] >= 0:
                         rhs[idx[m]] += forces[k] * N[m]
-        band5_solve(chol_R, chol_C, chol_invd, rhs)
+        if chol_R.shape[1] == 6:
+            band5_solve(chol_R, chol_C, chol_invd, rhs)
+        else:
+            band_solve(chol_R, chol_C, chol_invd, rhs)
         # rhs now holds the linear solution, then the corrected one
         it = dropper_correction(rhs, drop_c, drop_m, T0, e0, kj, eb, Fb, ks, seg0, Z, z_lo, z_hi, G, seg, max_it,
                                 work_idx, work_A, work_g)

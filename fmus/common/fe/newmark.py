@@ -14,7 +14,13 @@ import scipy.sparse as sp
 
 from .assembly import System
 
-BANDWIDTH = 5  # half-bandwidth of every FE matrix (dof layout of assembly.py; kernels.band5_solve)
+BANDWIDTH = 5  # half-bandwidth of a line's FE matrices (dof layout of assembly.py; kernels.band5_solve)
+
+
+def bandwidth(A: sp.spmatrix) -> int:
+    """Half-bandwidth of a sparse matrix, at least BANDWIDTH (a stitched section's is 6)."""
+    A = A.tocoo()
+    return max(BANDWIDTH, int(np.max(np.abs(A.row - A.col), initial=0)))
 
 
 def to_lower_band(A: sp.spmatrix, u: int = BANDWIDTH) -> np.ndarray:
@@ -41,7 +47,7 @@ class Integrator:
     KwB_band: np.ndarray  # beta_r * K_wires (stiffness-proportional damping), lower band
     c_diag: np.ndarray  # discrete dampers (diagonal)
     chol: np.ndarray  # lower banded Cholesky factor of the effective matrix
-    chol_R: np.ndarray  # (n, 6) row form of the factor scaled by its inverse diagonal (kernels.band5_solve)
+    chol_R: np.ndarray  # (n, w + 1) row form of the factor scaled by its inverse diagonal (kernels.band5_solve, w = 5)
     chol_C: np.ndarray  # (n, 6) column form, same scaling
     chol_invd: np.ndarray  # inverse diagonal of the factor
     Z: np.ndarray  # (n_droppers, n): K_eff^-1 b_j, the response to a unit pair of dropper forces
@@ -75,14 +81,15 @@ def influence_windows(Z: np.ndarray, rel: float = 1e-16) -> tuple[np.ndarray, np
 
 def make_integrator(M, K, K_wires, c_diag, alpha, beta_r, drop_c, drop_m, dt, beta, gamma) -> Integrator:
     """Factorise K_eff = K + a0 M + a1 (alpha M + beta_r K_wires + diag(c_diag)) once and precompute the
-    dropper influence Z = K_eff^-1 B, G = B^T Z (any symmetric system of half-bandwidth <= 5)."""
+    dropper influence Z = K_eff^-1 B, G = B^T Z (any symmetric band system; a line's half-bandwidth is 5)."""
     from .kernels_loader import kernels
 
     k = kernels()
     a = newmark_constants(dt, beta, gamma)
     C = alpha * M + beta_r * K_wires + sp.diags(c_diag)
     K_eff = (K + a[0] * M + a[1] * C).tocsc()
-    chol = sla.cholesky_banded(to_lower_band(K_eff), lower=True)
+    w = bandwidth(K_eff)
+    chol = sla.cholesky_banded(to_lower_band(K_eff, w), lower=True)
     n = K.shape[0]
     nd = len(drop_c)
     Z = np.zeros((nd, n))
@@ -94,10 +101,10 @@ def make_integrator(M, K, K_wires, c_diag, alpha, beta_r, drop_c, drop_m, dt, be
     G = Z[:, drop_m] - Z[:, drop_c] if nd else np.zeros((0, 0))
     G = np.ascontiguousarray(0.5 * (G + G.T))
     invd = 1.0 / chol[0]
-    R, Cc = np.zeros((n, BANDWIDTH + 1)), np.zeros((n, BANDWIDTH + 1))
-    for i in range(1, BANDWIDTH + 1):
+    R, Cc = np.zeros((n, w + 1)), np.zeros((n, w + 1))
+    for i in range(1, w + 1):
         R[i:, i] = chol[i, :n - i] * invd[i:]
         Cc[:n - i, i] = chol[i, :n - i] * invd[:n - i]
-    return Integrator(dt=dt, beta=beta, gamma=gamma, a=a, M_band=to_lower_band(M), KwB_band=beta_r * to_lower_band(K_wires),
+    return Integrator(dt=dt, beta=beta, gamma=gamma, a=a, M_band=to_lower_band(M, w), KwB_band=beta_r * to_lower_band(K_wires, w),
                       c_diag=np.ascontiguousarray(c_diag, dtype=float), chol=chol, chol_R=R, chol_C=Cc,
                       chol_invd=invd, Z=Z, z_lo=z_lo, z_hi=z_hi, G=G)
