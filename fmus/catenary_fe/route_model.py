@@ -133,6 +133,15 @@ class FERouteCatenary(ContactOutputs):
             self.sections.append(_Section(sec, sysm, params, self.u[o:o + n], self.v[o:o + n], self.acc[o:o + n],
                                           self.seg[d:d + nd]))
             o, d = o + n, d + nd
+        # the kind of every dof of the state (WC, TC, WM, TM; a stitch wire's deflection counts as WM)
+        self.dof_kind = np.full(n_tot, WM, dtype=np.int64) if any(s.strings for s in systems) else None
+        if self.dof_kind is not None:
+            o = 0
+            for sysm in systems:
+                for col in range(4):
+                    d = sysm.dof[:, col]
+                    self.dof_kind[o + d[d >= 0]] = col
+                o += sysm.n
         self.time = 0.0
         self.forces = np.zeros(self.n_contacts)
         self.forces2 = np.zeros(self.n_contacts)

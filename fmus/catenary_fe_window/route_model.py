@@ -41,6 +41,9 @@ EDGE = 1e-9  # m
 def section_window_system(sec, fe: FEParameters, window: WindowParameters):
     """The window system of a route section: the line's window matrices, the section's static design."""
     line = sec.line
+    if sec.stitch is not None:
+        raise FEWindowError(f"section {sec.name!r}: stitch = {sec.stitch.length:g} m at supports {list(sec.stitch.supports)}: "
+                            "the moving window shifts 4 dofs per node and a stitch wire adds its own; use the full FE (fe)")
     if any(abs(L - line.span_length) > 1e-9 for L in sec.spans):
         raise FEWindowError(f"section {sec.name!r}: spans {sorted(set(sec.spans))} m differ from the span of its line "
                             f"{line.name!r} ({line.span_length:g} m): the moving window repeats the line's span; use the "

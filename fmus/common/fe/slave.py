@@ -147,12 +147,19 @@ class FESlave:
         """The FE model's range (fmu_state.STATE_MARGIN), after a step and in a restored state: per node
         (w_c, theta_c, w_m, theta_m) deflections and slopes, their rates and accelerations; the outputs."""
         m = self.model
+        kind = getattr(m, "dof_kind", None)  # a model whose dofs are not 4 per node (stitch wires) names them
         for name, w_max, t_max, what in self._range_rows():
-            a = state[name].reshape(-1, NDOF_NODE)
-            peak = np.abs(a).max(axis=0)  # per dof kind, one pass
+            if kind is None:
+                a = state[name].reshape(-1, NDOF_NODE)
+                peak = np.abs(a).max(axis=0)  # per dof kind, one pass
+                of = lambda col: a[:, col]  # noqa: E731
+            else:
+                a = state[name]
+                of = lambda col: a[kind == col]  # noqa: E731
+                peak = [np.abs(of(col)).max(initial=0.0) for col in range(NDOF_NODE)]
             for col, bound in ((WC, w_max), (WM, w_max), (TC, t_max), (TM, t_max)):
                 if peak[col] > bound:
-                    fmu_state.within(f"{name} (every {NDOF_NODE}th from {col}: {what})", a[:, col], -bound, bound,
+                    fmu_state.within(f"{name} (every {NDOF_NODE}th from {col}: {what})", of(col), -bound, bound,
                                      "beyond the FE catenary's range under the ports' forces", prefix)
         fmu_state.check_catenary_ports(values, x_train=state["x_train"], offsets=m.offsets, span=_bounds(m)[2],
                                        n_droppers=state["seg"].size, prefix=prefix)
