@@ -6,18 +6,23 @@ Each section is meshed through its supports, droppers and stitch clamps (mesh.me
 contact wire (Hermite tensioned beam, its weight, the clamps' and the steady arms' weights) is held
 at the section's design height at every dropper and at its height offset at every support; the
 reactions are the dropper tensions and the steady-arm forces (at the section's ends the pinned
-terminations'). The messenger and the stitch wires are one system: each stitch wire a tensioned
-beam over the mesh nodes between its clamps, with its end deflections those of the messenger
-there (hinged to it) and no bending stiffness (a thin stranded wire); loaded by their weights, the
-dropper tensions and the messenger clamps, held at offset + encumbrance at every support. Dropper
-lengths follow as in the line's FE design: the stretched length less T / k, with k of EA droppers
-EA / L from the section's string design (as Line.dropper_k). Without bending stiffness it tends to the string design
-at first order in the element length (the Hermite elements keep the slope continuous, so each
-kink of the string is spread over one element).
+terminations'). The messenger and the stitch wires are one system: each stitch wire a string
+of linear elements (element.string_matrices: no bending stiffness, a thin stranded wire, and exact
+at its nodes, so its sag between its clamps is the closed form chord - M(x) / T_s) over the mesh
+nodes between its clamps, with its end deflections those of the messenger there (hinged to it);
+loaded by their weights, the dropper tensions and the messenger clamps, held at offset +
+encumbrance at every support. Dropper lengths follow as in the line's FE design: the stretched
+length less T / k, with k of EA droppers EA / L from the section's string design (as
+Line.dropper_k). Without bending stiffness it tends to the string design at first order in the
+element length (the Hermite elements of the contact wire and messenger keep the slope continuous,
+so each kink of the string is spread over one element).
 
-`assemble_section` is the FE system of one unstitched section about that design (mass, stiffness,
-damping on the free dofs: assembly.assemble_on, the same matrices as a line's), the start of the
-section's dynamics; its `line` gives the wires, supports and damping, its mesh the geometry.
+`assemble_section` is the FE system of one section about that design (mass, stiffness, damping on
+the free dofs: assembly.assemble_on, the same matrices as a line's), the start of the section's
+dynamics; its `line` gives the wires, supports and damping, its mesh the geometry. A stitched
+section adds its stitch wires (assembly.add_strings: the same string elements with their mass, one
+deflection dof per node between the clamps, the droppers they carry and their messenger clamps
+hung from them), pre-tensioned by their tension in the string stiffness T_s / l.
 `stiffness(route, x, force)` is the static stiffness of every section's contact wire along the
 route (the elasticity through the overlaps): the nonlinear static response with slackening
 droppers (the FE kernels' dropper_correction on fmus.common.fe.static.static_operators) to an upward force.

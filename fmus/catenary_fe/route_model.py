@@ -2,8 +2,9 @@
 
 Every tension section is its own FE system about its own static design (route.assemble_section:
 the wires, droppers, steady arms and supports of one section, its mesh through its own supports
-and droppers), with its own Newmark integrator (fmus/common/fe/newmark.py) and the FE kernels'
-step (kernels.advance). The sections share no dof: the route's system is block diagonal and they
+and droppers, its stitch wires with dofs of their own), with its own Newmark integrator
+(fmus/common/fe/newmark.py) and the FE kernels' step (kernels.advance; half-bandwidth 5, or 6 with
+stitch wires). The sections share no dof: the route's system is block diagonal and they
 interact only through the pantograph. A section that has not yet been touched stays exactly at its
 static design (zero state, zero force: the step gives zero), so it is not stepped until a contact
 force first reaches it.
