@@ -105,11 +105,12 @@ def test_the_step_solves_the_stitched_band_as_a_sparse_solve():
     a = ig.a
     K_eff = (st.K + a[0] * st.M + a[1] * st.C).tocsc()
     b = np.random.default_rng(1).standard_normal(st.n)
-    x = b.copy()
-    kernels().band_solve(ig.chol_R, ig.chol_C, ig.chol_invd, x)
     ref = spla.spsolve(K_eff, b)
-    # K_eff is well conditioned (a0 M dominates at a 0.5 ms step): both solves agree to round-off
-    assert np.max(np.abs(x - ref)) <= 1e-10 * np.max(np.abs(ref)), p
+    for solve in (kernels().band6_solve, kernels().band_solve):
+        x = b.copy()
+        solve(ig.chol_R, ig.chol_C, ig.chol_invd, x)
+        # K_eff is well conditioned (a0 M dominates at a 0.5 ms step): both solves agree to round-off
+        assert np.max(np.abs(x - ref)) <= 1e-10 * np.max(np.abs(ref)), (solve, p)
 
 
 def test_stitch_wires_even_the_static_stiffness_along_the_span():

@@ -56,7 +56,7 @@ def band_cholesky(ab):
 @njit(cache=True)
 def band_cho_solve(L, b):
     """Solve (L L^T) x = b in place; L lower banded Cholesky factor (band_cholesky).
-    Reference version for any bandwidth (used at assembly); the step uses band5_solve or band_solve."""
+    Reference version for any bandwidth (used at assembly); the step uses band5_solve, band6_solve or band_solve."""
     u1, n = L.shape
     for j in range(n):
         s = b[j]
@@ -119,8 +119,36 @@ def band5_solve(R, C, invd, b):
 
 
 @njit(cache=True)
+def band6_solve(R, C, invd, b):
+    """band5_solve for half-bandwidth 6 (a section with stitch wires)."""
+    n = b.size
+    for j in range(6):
+        s = invd[j] * b[j]
+        for i in range(1, j + 1):
+            s -= R[j, i] * b[j - i]
+        b[j] = s
+    b1, b2, b3, b4, b5, b6 = b[5], b[4], b[3], b[2], b[1], b[0]
+    for j in range(6, n):
+        s = invd[j] * b[j] - R[j, 6] * b6 - R[j, 5] * b5 - R[j, 4] * b4 - R[j, 3] * b3 - R[j, 2] * b2
+        s = s - R[j, 1] * b1
+        b[j] = s
+        b6, b5, b4, b3, b2, b1 = b5, b4, b3, b2, b1, s
+    for j in range(n - 1, n - 7, -1):
+        s = invd[j] * b[j]
+        for i in range(1, n - j):
+            s -= C[j, i] * b[j + i]
+        b[j] = s
+    b1, b2, b3, b4, b5, b6 = b[n - 6], b[n - 5], b[n - 4], b[n - 3], b[n - 2], b[n - 1]
+    for j in range(n - 7, -1, -1):
+        s = invd[j] * b[j] - C[j, 6] * b6 - C[j, 5] * b5 - C[j, 4] * b4 - C[j, 3] * b3 - C[j, 2] * b2
+        s = s - C[j, 1] * b1
+        b[j] = s
+        b6, b5, b4, b3, b2, b1 = b5, b4, b3, b2, b1, s
+
+
+@njit(cache=True)
 def band_solve(R, C, invd, b):
-    """band5_solve for any half-bandwidth (R.shape[1] - 1): a section with stitch wires has 6."""
+    """band5_solve for any half-bandwidth (R.shape[1] - 1): stitch wires that overlap give 7 or more."""
     n = b.size
     w = R.shape[1] - 1
     for j in range(n):
@@ -296,6 +324,8 @@ def advance(n_steps, a, u, v, acc, M_band, KwB_band, c_diag, alpha, chol_R, chol
                         rhs[idx[m]] += forces[k] * N[m]
         if chol_R.shape[1] == 6:
             band5_solve(chol_R, chol_C, chol_invd, rhs)
+        elif chol_R.shape[1] == 7:
+            band6_solve(chol_R, chol_C, chol_invd, rhs)
         else:
             band_solve(chol_R, chol_C, chol_invd, rhs)
         # rhs now holds the linear solution, then the corrected one
