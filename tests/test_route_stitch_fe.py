@@ -124,7 +124,7 @@ def test_stitch_wires_even_the_static_stiffness_along_the_span():
     ku = fe_route.section_stiffness(fe_route.assemble_section(un), x, 100.0)
     # the stitch wire is softer at the support than the messenger clamp it replaces ...
     assert ks[0] < 0.8 * ku[0] and ks[-1] < 0.8 * ku[-1]
-    # ... so the variation along the span, (max - min) / (max + min), drops (measured 0.41 -> 0.18)
+    # ... so the variation along the span, (max - min) / (max + min), drops (measured 0.41 -> 0.20, at the support 0.60 of the unstitched stiffness)
     def variation(k):
         return (k.max() - k.min()) / (k.max() + k.min())
     assert variation(ks) < 0.6 * variation(ku)
