@@ -152,6 +152,34 @@ def test_fmu_on_a_route_gives_the_same_numbers_as_the_model_with_both_wires(unzi
         a.close()
 
 
+def test_fmu_on_a_stitched_route_gives_the_models_numbers_and_restores_its_state(unzipped):
+    from fmus.catenary_fe.route_model import FERouteCatenary
+
+    a = Instance(unzipped)
+    try:
+        # under a stitched support at 300 m: the state holds the stitch wires' own dofs beside the 4 per node
+        a.init(route="en50318-stitched", element_length=1.0, x_start=290.0, speed=V)
+        m = FERouteCatenary("en50318-stitched", FEParameters(element_length=1.0), x_start=290.0, speed=V)
+        assert m.u.size % 4 != 0
+        m.outputs()
+        for i in range(20):
+            a.setv("contact[1].force", 150.0)
+            a.step(0.005)
+            m.advance(0.005, V, [150.0])
+            assert a.get("contact[1].z") == pytest.approx(m.outputs()["contact[1].z"], rel=1e-12, abs=1e-15), i
+        state = a.fmu.getFMUstate()  # the restored state's range check reads the dofs by kind
+        t0 = a.t
+        a.step(0.005)
+        z = a.get("contact[1].z")
+        a.fmu.setFMUstate(state)
+        a.t = t0
+        a.step(0.005)
+        assert a.get("contact[1].z") == z
+        a.fmu.freeFMUstate(state)
+    finally:
+        a.close()
+
+
 def test_fmu_on_a_line_reaches_no_second_wire(unzipped):
     a = Instance(unzipped)
     try:
