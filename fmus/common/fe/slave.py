@@ -152,14 +152,15 @@ class FESlave:
             if kind is None:
                 a = state[name].reshape(-1, NDOF_NODE)
                 peak = np.abs(a).max(axis=0)  # per dof kind, one pass
-                of = lambda col: a[:, col]  # noqa: E731
+                cols = [a[:, col] for col in range(NDOF_NODE)]
+                label = f"every {NDOF_NODE}th from"
             else:
-                a = state[name]
-                of = lambda col: a[kind == col]  # noqa: E731
-                peak = [np.abs(of(col)).max(initial=0.0) for col in range(NDOF_NODE)]
+                cols = [state[name][kind == col] for col in range(NDOF_NODE)]
+                peak = [np.abs(c).max(initial=0.0) for c in cols]
+                label = "the dofs of kind"
             for col, bound in ((WC, w_max), (WM, w_max), (TC, t_max), (TM, t_max)):
                 if peak[col] > bound:
-                    fmu_state.within(f"{name} (every {NDOF_NODE}th from {col}: {what})", of(col), -bound, bound,
+                    fmu_state.within(f"{name} ({label} {col}: {what})", cols[col], -bound, bound,
                                      "beyond the FE catenary's range under the ports' forces", prefix)
         fmu_state.check_catenary_ports(values, x_train=state["x_train"], offsets=m.offsets, span=_bounds(m)[2],
                                        n_droppers=state["seg"].size, prefix=prefix)
