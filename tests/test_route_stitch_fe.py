@@ -2,7 +2,8 @@
 static design's stitch wire against the closed form of a string under its tension (its strings of
 linear elements are exact at the nodes, so the check holds to round-off at any element length);
 the dynamics' system (its mass, its string stiffness, the droppers it carries, the kernels' band
-solve at half-bandwidth 6); the static stiffness evened at the supports; the full FE on a stitched
+solve at half-bandwidth 6, the stitch wire's own frequencies as a taut string's at second order in
+the element length); the static stiffness evened at the supports; the full FE on a stitched
 route at rest and under a force; the window's refusal."""
 
 from __future__ import annotations
@@ -154,3 +155,28 @@ def test_the_fe_window_refuses_a_stitched_section_with_the_reason():
 
     with pytest.raises(FEWindowError, match=r"section 'S': stitch = 18 m .* a stitch wire adds its own; use the full FE"):
         FERouteWindowCatenary("en50318-stitched", n_contacts=1, x_start=60.0, speed=80.0)
+
+
+def test_the_stitch_wire_between_held_clamps_vibrates_as_a_taut_string_converging_at_second_order():
+    # the system's own dofs of one stitch wire, its clamps and droppers held: a string fixed at both ends,
+    # f_n = n / (2 l) sqrt(T / m); linear elements with consistent mass err by O(h^2)
+    import scipy.linalg as sla
+
+    sec = section()
+    mm = sec.per_dropper("messenger_clamp_mass")
+    exact = np.arange(1, 4) / (2 * STITCH.length) * np.sqrt(STITCH.tension / STITCH.mass_per_length)
+    errors = []
+    for h in (0.5, 0.25, 0.125):
+        sysm = fe_route.assemble_section(sec, FEParameters(element_length=h))
+        own = sysm.strings[1][1][1:-1]
+        K = sysm.K_wires[own][:, own].toarray()
+        M = sysm.M[own][:, own].toarray()
+        carried = sec.stitched_droppers()[1]
+        at = np.searchsorted(own, sysm.drop_m[carried])
+        M[at, at] -= mm[carried]  # the droppers' clamps are lumped on it: the bare wire without them
+        f = np.sqrt(sla.eigh(K, M, eigvals_only=True)[:3]) / (2 * np.pi)
+        errors.append(np.abs(f - exact) / exact)
+    errors = np.array(errors)
+    assert np.all(errors[-1] < 1e-3), errors
+    order = np.log2(errors[:-1] / errors[1:])
+    assert np.all(np.abs(order - 2.0) < 0.2), order
