@@ -7,7 +7,8 @@ step (what the FMU's doStep does), best of several repeats (the machine is share
 places: in section A alone before anything else was touched (1 section stepped), in overlap AB with
 both wires loaded (2), and in section C after every section was touched (3: a section once touched
 is stepped for the rest of the run; the window: the windows of the sections under the pantograph
-only). Printed as ms per step, the fraction of the 0.5 ms budget and
+only). Then a stitched section (en50318-stitched, half-bandwidth 6) against the same section
+without its stitch wires. Printed as ms per step, the fraction of the 0.5 ms budget and
 the process CPU time per step (on a loaded machine the wall time includes waiting for a core).
 
     python benchmarks/bench_route_fe.py [--steps N] [--repeats R]
@@ -19,6 +20,7 @@ import argparse
 import time
 
 from fmus.catenary_fe.route_model import FERouteCatenary
+from fmus.common import route as R
 from fmus.catenary_fe_window.route_model import FERouteWindowCatenary
 
 STEP = 0.5e-3
@@ -62,6 +64,21 @@ def main(argv=None) -> int:
             run(win, 10)  # warm
             w, c = time.perf_counter(), time.process_time()
             run(win, args.steps)
+            best = min(best, ((time.perf_counter() - w) / args.steps, (time.process_time() - c) / args.steps))
+        print(f"{label:<44}{best[0] * 1e3:>9.3f}{best[0] / STEP:>9.2f}{best[1] * 1e3:>9.3f}")
+    stitched = R.load("en50318-stitched")
+    plain = R.Route(name="unstitched", sections=tuple(
+        R.Section(name=s.name, line=s.line, position=s.position, spans=s.spans, height_offset=s.height_offset,
+                  encumbrance=s.encumbrance) for s in stitched.sections))
+    for label, route in (("FE, one section unstitched", plain), ("FE, the same section stitched", stitched)):
+        best = (float("inf"), float("inf"))
+        m = FERouteCatenary(route, x_start=290.0, speed=V)
+        state0 = m.get_state()
+        for _ in range(args.repeats):
+            m.set_state(state0)
+            run(m, 10)  # warm
+            w, c = time.perf_counter(), time.process_time()
+            run(m, args.steps)
             best = min(best, ((time.perf_counter() - w) / args.steps, (time.process_time() - c) / args.steps))
         print(f"{label:<44}{best[0] * 1e3:>9.3f}{best[0] / STEP:>9.2f}{best[1] * 1e3:>9.3f}")
     return 0
