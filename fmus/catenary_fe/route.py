@@ -6,18 +6,23 @@ Each section is meshed through its supports, droppers and stitch clamps (mesh.me
 contact wire (Hermite tensioned beam, its weight, the clamps' and the steady arms' weights) is held
 at the section's design height at every dropper and at its height offset at every support; the
 reactions are the dropper tensions and the steady-arm forces (at the section's ends the pinned
-terminations'). The messenger and the stitch wires are one system: each stitch wire a tensioned
-beam over the mesh nodes between its clamps, with its end deflections those of the messenger
-there (hinged to it) and no bending stiffness (a thin stranded wire); loaded by their weights, the
-dropper tensions and the messenger clamps, held at offset + encumbrance at every support. Dropper
-lengths follow as in the line's FE design: the stretched length less T / k, with k of EA droppers
-EA / L from the section's string design (as Line.dropper_k). Without bending stiffness it tends to the string design
-at first order in the element length (the Hermite elements keep the slope continuous, so each
-kink of the string is spread over one element).
+terminations'). The messenger and the stitch wires are one system: each stitch wire a string
+of linear elements (element.string_matrices: no bending stiffness, a thin stranded wire, and exact
+at its nodes, so its sag between its clamps is the closed form chord - M(x) / T_s) over the mesh
+nodes between its clamps, with its end deflections those of the messenger there (hinged to it);
+loaded by their weights, the dropper tensions and the messenger clamps, held at offset +
+encumbrance at every support. Dropper lengths follow as in the line's FE design: the stretched
+length less T / k, with k of EA droppers EA / L from the section's string design (as
+Line.dropper_k). Without bending stiffness it tends to the string design at first order in the
+element length (the Hermite elements of the contact wire and messenger keep the slope continuous,
+so each kink of the string is spread over one element).
 
-`assemble_section` is the FE system of one unstitched section about that design (mass, stiffness,
-damping on the free dofs: assembly.assemble_on, the same matrices as a line's), the start of the
-section's dynamics; its `line` gives the wires, supports and damping, its mesh the geometry.
+`assemble_section` is the FE system of one section about that design (mass, stiffness, damping on
+the free dofs: assembly.assemble_on, the same matrices as a line's), the start of the section's
+dynamics; its `line` gives the wires, supports and damping, its mesh the geometry. A stitched
+section adds its stitch wires (assembly.add_strings: the same string elements with their mass, one
+deflection dof per node between the clamps, the droppers they carry and their messenger clamps
+hung from them), pre-tensioned by their tension in the string stiffness T_s / l.
 `stiffness(route, x, force)` is the static stiffness of every section's contact wire along the
 route (the elasticity through the overlaps): the nonlinear static response with slackening
 droppers (the FE kernels' dropper_correction on fmus.common.fe.static.static_operators) to an upward force.
@@ -30,9 +35,9 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from ..common.fe.assembly import TC, WC, Statics, System, _prescribed_solve, assemble_on
+from ..common.fe.assembly import TC, WC, Statics, System, _prescribed_solve, add_strings, assemble_on
 from ..common.fe.droppers import DropperLaw
-from ..common.fe.element import shape_at, wire_matrices
+from ..common.fe.element import shape_at, string_matrices, wire_matrices
 from ..common.fe.mesh import Mesh, mesh_on
 from ..common.fe.parameters import FEParameters
 from ..common.fe.static import dropper_arrays, static_operators
@@ -117,17 +122,17 @@ def section_statics(section: Section, params: FEParameters | None = None) -> Sec
         on_stitch[idx] = True
         a, b = _nodes(mesh, clamps[2 * s_i:2 * s_i + 2])
         xs = mesh.x[a:b + 1]
-        Ks, _, fs = wire_matrices(xs, section.stitch.tension, section.stitch.mass_per_length, 0.0)
-        place = np.concatenate([[2 * a], n_dof + np.arange(2 * xs.size - 2)])
-        place = np.insert(place, place.size - 1, 2 * b)  # the end deflection is the messenger's at b
-        n_dof += 2 * xs.size - 2
-        local = 2 * (dn[idx] - a)
+        Ks, _, fs = string_matrices(xs, section.stitch.tension, section.stitch.mass_per_length)
+        # its end deflections are the messenger's at its clamps (hinged), its own dofs in between
+        place = np.concatenate([[2 * a], n_dof + np.arange(xs.size - 2), [2 * b]])
+        n_dof += xs.size - 2
+        local = dn[idx] - a
         fs[local] -= p[idx]
         upper_dof[idx] = place[local]
         blocks.append(Ks.tocoo())
         f_parts.append(fs)
         places.append(place)
-        stitch_dofs.append((xs, place[0::2]))
+        stitch_dofs.append((xs, place))
     fm[2 * dn[~on_stitch]] -= p[~on_stitch]
     fm[2 * sn[1:-1]] -= line.messenger_support_mass * GRAVITY
     rows = np.concatenate([pl[B.row] for pl, B in zip(places, blocks)])
@@ -153,16 +158,22 @@ def section_statics(section: Section, params: FEParameters | None = None) -> Sec
 def assemble_section(section: Section, params: FEParameters | None = None) -> System:
     """The FE system of one section about its static design (module docstring)."""
     params = params or FEParameters()
-    if section.stitch is not None:
-        raise RouteError(f"section {section.name!r}: stitch = {section.stitch}: the FE's dynamics have no stitch "
-                         "wires yet (a node holds two wires); its static design is section_statics")
     st = section_statics(section, params)
     law = _law(section, params)
     statics = Statics(contact=st.contact, messenger=st.messenger, dropper_tension=st.dropper_tension,
                       dropper_length=st.dropper_length, steady_arm_force=st.steady_arm_force,
                       messenger_support_force=st.messenger_support_force)
-    return assemble_on(section.line, params, st.mesh, section.per_dropper("contact_clamp_mass"),
-                       section.per_dropper("messenger_clamp_mass"), law, lambda *_: statics)
+    mm = section.per_dropper("messenger_clamp_mass")
+    sysm = assemble_on(section.line, params, st.mesh, section.per_dropper("contact_clamp_mass"), mm, law,
+                       lambda *_: statics)
+    if section.stitch is None:
+        return sysm
+    sx, stitch = section.support_x, section.stitch
+    strings = []
+    for k, idx in zip(stitch.supports, section.stitched_droppers()):
+        a, b = _nodes(st.mesh, [sx[k] - 0.5 * stitch.length, sx[k] + 0.5 * stitch.length])
+        strings.append((np.arange(a, b + 1), stitch.tension, stitch.mass_per_length, idx))
+    return add_strings(sysm, strings, mm)
 
 
 def route_statics(route, params: FEParameters | None = None) -> list[SectionStatics]:

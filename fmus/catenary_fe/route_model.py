@@ -2,8 +2,9 @@
 
 Every tension section is its own FE system about its own static design (route.assemble_section:
 the wires, droppers, steady arms and supports of one section, its mesh through its own supports
-and droppers), with its own Newmark integrator (fmus/common/fe/newmark.py) and the FE kernels'
-step (kernels.advance). The sections share no dof: the route's system is block diagonal and they
+and droppers, its stitch wires with dofs of their own), with its own Newmark integrator
+(fmus/common/fe/newmark.py) and the FE kernels' step (kernels.advance; half-bandwidth 5, or 6 with
+stitch wires). The sections share no dof: the route's system is block diagonal and they
 interact only through the pantograph. A section that has not yet been touched stays exactly at its
 static design (zero state, zero force: the step gives zero), so it is not stepped until a contact
 force first reaches it.
@@ -133,6 +134,15 @@ class FERouteCatenary(ContactOutputs):
             self.sections.append(_Section(sec, sysm, params, self.u[o:o + n], self.v[o:o + n], self.acc[o:o + n],
                                           self.seg[d:d + nd]))
             o, d = o + n, d + nd
+        # the kind of every dof of the state (WC, TC, WM, TM; a stitch wire's deflection counts as WM)
+        self.dof_kind = np.full(n_tot, WM, dtype=np.int64) if any(s.strings for s in systems) else None
+        if self.dof_kind is not None:
+            o = 0
+            for sysm in systems:
+                for col in range(4):
+                    d = sysm.dof[:, col]
+                    self.dof_kind[o + d[d >= 0]] = col
+                o += sysm.n
         self.time = 0.0
         self.forces = np.zeros(self.n_contacts)
         self.forces2 = np.zeros(self.n_contacts)
