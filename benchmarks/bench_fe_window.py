@@ -26,6 +26,7 @@ per step (what the FMU's doStep does); best of several repeats, as a fraction of
     python benchmarks/bench_fe_window.py --reflection         # wave packet at a window end, dashpot scales
     python benchmarks/bench_fe_window.py --section-end        # a section end ahead (12 vs 16 spans), EN 50318 starts
     python benchmarks/bench_fe_window.py --two-pantographs    # two pantographs in one window, through the master
+    python benchmarks/bench_fe_window.py --two-pantographs --separations 200   # the 200 m trailer only
     python benchmarks/bench_fe_window.py --json out.json
 """
 
@@ -387,19 +388,24 @@ def section_end() -> None:
             f"{k} {o['std_N']:.3f} / {o['rms_0_2_N']:.3f}" for k, o in out.items()))
 
 
-def two_pantographs(separations=(100.0, 140.0, 200.0)) -> None:
-    """The shipped two-pantographs scenario with the trailing pantograph d behind, fe-window 7 spans / 2 ahead
-    against fe, through the master (200 m is refused by the window since it keeps 1.5 spans behind a trailer)."""
+def two_pantographs(separations=(100.0, 140.0, 200.0), spans: int = WindowParameters.window_spans,
+                    ahead: int = WindowParameters.spans_ahead, element: float | None = None) -> dict:
+    """The shipped two-pantographs scenario with the trailing pantograph d behind, fe-window (`spans` / `ahead`,
+    grown behind for a spread beyond its room: parameters.holding) against fe, through the master; per
+    pantograph the window's difference to the full FE in % (and whether each is within TWO_PANTOGRAPH_GOAL_PCT
+    in the standard deviation). element: the window's element length (None: the scenario's, the FE's 0.25 m)."""
     import tempfile
     from pathlib import Path
 
     from orchestrator.run import run_scenario
     from orchestrator.scenario import load
-    keys = ("mean_N", "std_N", "min_N", "rms_0_2_N", "rms_7_18_N")
+    keys = ("mean_N", "std_N", "max_N", "min_N", "rms_0_2_N", "rms_7_18_N", "rms_0_20_N")
+    out = {}
     for d in separations:
         res = {}
         with tempfile.TemporaryDirectory() as tmp:
-            for model, params in (("fe", {}), ("fe-window", {"window_spans": 7, "spans_ahead": 2})):
+            win = {"window_spans": spans, "spans_ahead": ahead, **({} if element is None else {"element_length": element})}
+            for model, params in (("fe", {}), ("fe-window", win)):
                 sc = load("two-pantographs").with_changes(catenary=model)
                 sc.pantographs[1].position_m = -d
                 sc.x_start_m = 114.0 + d
@@ -410,11 +416,22 @@ def two_pantographs(separations=(100.0, 140.0, 200.0)) -> None:
                 except Exception as e:  # the window's refusal, reported
                     print(f"{d:g} m apart, {model}: {str(e).splitlines()[0][:300]}")
                     break
-                res[model] = r.stats
+                res[model] = {**r.stats, "element": float(sc.catenary_fmu_parameters().get("element_length", 0.25))}
         if len(res) == 2:
             for p in ("pantograph1", "pantograph2"):
                 a, b = res["fe"][p], res["fe-window"][p]
-                print(f"{d:g} m apart, {p}: " + ", ".join(f"{k} {100 * (b[k] / a[k] - 1):+.2f} %" for k in keys))
+                diff = {k: 100 * (b[k] / a[k] - 1) for k in keys}
+                out[f"{d:g} m {p}"] = diff
+                ok = "meets" if abs(diff["std_N"]) <= TWO_PANTOGRAPH_GOAL_PCT else "misses"
+                el = res["fe-window"]["element"]
+                print(f"{d:g} m apart, window {spans}/{ahead} at {el:g} m against fe at {res['fe']['element']:g} m, {p} (fe std {a['std_N']:.3f} N): "
+                      + ", ".join(f"{k} {v:+.2f} %" for k, v in diff.items())
+                      + f"; {ok} the {TWO_PANTOGRAPH_GOAL_PCT:g} % std goal")
+    return out
+
+
+# each pantograph's contact-force standard deviation, fe-window against fe, with a trailing pantograph
+TWO_PANTOGRAPH_GOAL_PCT = 2.0
 
 
 SWEEP = [  # (window_spans, spans_ahead, element_length)
@@ -658,6 +675,10 @@ def main(argv=None) -> int:
     ap.add_argument("--limits", action="store_true",
                     help="the step's floor: bytes moved over the measured bandwidth, flops over the measured rate")
     ap.add_argument("--lines", action="store_true", help="the recommended window on other lines")
+    ap.add_argument("--separations", type=float, nargs="+", default=[100.0, 140.0, 200.0],
+                    help="with --two-pantographs: distances (m) of the trailing pantograph behind the leading one")
+    ap.add_argument("--two-element", type=float, default=None,
+                    help="with --two-pantographs: the window's element length (default the scenario's)")
     ap.add_argument("--spans", type=int, default=WindowParameters.window_spans)
     ap.add_argument("--ahead", type=int, default=WindowParameters.spans_ahead)
     ap.add_argument("--element", type=float, default=ELEMENT_LENGTH)
@@ -666,7 +687,7 @@ def main(argv=None) -> int:
     ap.add_argument("--json", default=None)
     a = ap.parse_args(argv)
     reports = {"master": master_report, "convergence": lambda a: convergence(json_path=a.json), "reflection": lambda a: reflection(), "section_end": lambda a: section_end(),
-               "two_pantographs": lambda a: two_pantographs(), "native": native_core_report,
+               "two_pantographs": lambda a: two_pantographs(a.separations, a.spans, a.ahead, a.two_element), "native": native_core_report,
                "limits": limits_report, "native_fmu": native_fmu_report, "fmu": fmu_report, "lines": lines_report}
     chosen = [report for flag, report in reports.items() if getattr(a, flag)]  # the first flag given, as before
     (chosen[0] if chosen else window_sweep)(a)

@@ -19,11 +19,11 @@ Inputs, outputs and their meaning are the FE model's (fmus/common/ports.py): con
 static profile plus the dynamic displacement, vz = w_t + V dz/dx, x_support and uplift_support
 at the support nearest contact point 1, n_slack counted over the droppers in the window.
 
-Several contact points (pantographs, strips) share one window when the distance d between the
-first and the last is at most (spans_behind - 1.5) L: every trailing contact point then keeps at
-least 1.5 spans of window behind it (measured: two 3mass-hs pantographs on C270 at 300 km/h, 7
-spans, 2 ahead: 100 m apart, trailer within 0.7 % of the full FE; 140 m, std +0.6 %, minimum -3.5 %;
-200 m, 0.5 span from the window's end, 0-2 Hz -7.2 %, minimum +9.8 %).
+Several contact points (pantographs, strips) share one window. Spread d (first to last) within
+(spans_behind - 1.5) L: the chosen window holds them, every trailing point keeps at least 1.5 spans
+of window behind it. Wider (a trailing pantograph 200 m behind): the window grows behind by
+ceil(d / L) spans (parameters.holding), so the trailing point keeps at least the leading one's
+spans behind itself and the waves between the two stay inside, as in the full FE.
 """
 
 from __future__ import annotations
@@ -42,12 +42,7 @@ from ..common.line import Line
 from ..common.numba_cache import load_kernels
 from ..common.ports import MAX_CONTACTS, contact
 from .assembly import NDOF_NODE, WindowSystem, assemble_window
-from .parameters import WindowParameters, default_fe, preset as window_preset
-
-
-# whole spans of window every trailing contact point keeps behind itself (the sweep: 1.5 spans and more
-# keep a pantograph's statistics within 1 % of the full FE; 0.5 span costs 7 % in 0-2 Hz)
-TRAILING_MARGIN_SPANS = 1.5
+from .parameters import TRAILING_MARGIN_SPANS, WindowParameters, default_fe, holding, preset as window_preset  # noqa: F401
 
 
 class FEWindowError(ValueError):
@@ -65,7 +60,8 @@ class FEWindowCatenary(ContactOutputs):
     line: a Line or a preset name ('en50318', 'c270'); with a name, the FE preset's settings unless given.
     fe: FEParameters (element length, step, Newmark constants, dropper law); None: the FE defaults with the
         window's element length (parameters.ELEMENT_LENGTH).
-    window: WindowParameters (window_spans, spans_ahead, window ends).
+    window: WindowParameters (window_spans, spans_ahead, window ends); grown behind for contact points spread
+        wider than it holds (parameters.holding); self.window is the window used.
     n_contacts, offsets, x_start, speed: as FECatenary.
     """
 
@@ -78,7 +74,7 @@ class FEWindowCatenary(ContactOutputs):
             window = win_p if window is None else window
         fe = default_fe() if fe is None else fe
         window = WindowParameters() if window is None else window
-        self.line, self.params, self.window = line, fe, window
+        self.line, self.params = line, fe
         if isinstance(n_contacts, bool) or int(n_contacts) != n_contacts or not 1 <= n_contacts <= MAX_CONTACTS:
             raise FEWindowError(f"n_contacts = {n_contacts!r} must be a whole number in 1..{MAX_CONTACTS}")
         self.n_contacts = int(n_contacts)
@@ -97,6 +93,15 @@ class FEWindowCatenary(ContactOutputs):
         self.x_train = 2.0 * L if x_start < 0 else float(x_start)
         self.x_max = (line.n_spans - 1) * L
         self._check_positions(self.x_train + self.offsets, "at the start")
+        sep = float(offsets.max() - offsets.min())
+        if window.chosen_spans > line.n_spans:
+            raise FEWindowError(f"window_spans = {window.chosen_spans} exceeds the {line.n_spans} spans of line "
+                                f"{line.name!r}'s tension section")
+        grown = holding(window, sep, L, line.n_spans)
+        if system is not None and system.window != grown:
+            raise FEWindowError(f"the assembled window of {system.window.window_spans} spans is not the one contact "
+                                f"points {sep:.3f} m apart need ({grown.window_spans} spans)")
+        self.window = window = grown
 
         self._k = fe_kernels()
         self._kw = window_kernels()
@@ -104,16 +109,6 @@ class FEWindowCatenary(ContactOutputs):
         self.system: WindowSystem = assemble_window(line, fe, window) if system is None else system
         sysw = self.system
         N = window.window_spans
-        sep = float(offsets.max() - offsets.min())
-        room = (window.spans_behind - TRAILING_MARGIN_SPANS) * L
-        if sysw.max_start_span > 0 and sep > max(room, 0.0):
-            raise FEWindowError(
-                f"contact points {sep:.3f} m apart do not fit one window of {N} spans with spans_ahead = "
-                f"{window.spans_ahead}: the window follows the leading contact point with {window.spans_behind} "
-                f"span(s) behind its span, and every other contact point must keep {TRAILING_MARGIN_SPANS:g} spans of "
-                f"it behind itself (closer to an absorbing end its force loses accuracy: a pantograph 0.5 span from "
-                f"the end is 7 % off in 0-2 Hz), so the spread may be {max(room, 0.0):.1f} m; raise window_spans "
-                f"(at most 7) or lower spans_ahead, or give each pantograph its own catenary")
         self._nb = window.spans_behind
         self._smax = sysw.max_start_span
         nn = sysw.mesh.n_nodes

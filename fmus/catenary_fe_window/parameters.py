@@ -22,6 +22,10 @@ WINDOW_ENDS = ("absorbing", "pinned")
 # 7-18, 0-20 Hz), and the full FE's at that element length, stay within 0.5 % of the full FE at its 0.25 m
 # on the paper run (benchmarks/bench_fe_window.py --convergence; README.md of this folder)
 ELEMENT_LENGTH = 0.5
+# whole spans of window every trailing contact point keeps behind itself in the chosen window (the sweep:
+# 1.5 spans and more keep a pantograph's statistics within 1 % of the full FE; 0.5 span costs 7 % in 0-2 Hz);
+# contact points spread wider get a window grown behind (`holding`)
+TRAILING_MARGIN_SPANS = 1.5
 
 
 class WindowParameterError(ValueError):
@@ -41,12 +45,15 @@ class WindowParameters:
         semi-infinite string beyond the end; "pinned": both wires held at their static height
         (the end of a finite window, as a comparison).
     absorber_scale: factor on the matched dashpots (1: the string's impedance).
+    spans_trailing: whole spans added behind for contact points spread wider than the window holds
+        (`holding`); window_spans counts them, window_spans - spans_trailing is the chosen 3..7.
     """
 
     window_spans: int = 7
     spans_ahead: int = 3
     window_ends: str = "absorbing"
     absorber_scale: float = 1.0
+    spans_trailing: int = 0
     sources: dict = field(default_factory=dict, compare=False, hash=False)
 
     def __post_init__(self):
@@ -56,11 +63,20 @@ class WindowParameters:
     def spans_behind(self) -> int:
         return self.window_spans - 1 - self.spans_ahead
 
+    @property
+    def chosen_spans(self) -> int:
+        """The spans chosen for one contact point, without those added for a trailing one."""
+        return self.window_spans - self.spans_trailing
+
     def validate(self) -> None:
+        e = self.spans_trailing
+        if isinstance(e, bool) or int(e) != e or e < 0:
+            raise WindowParameterError(f"window parameter spans_trailing = {e!r} must be a whole number >= 0")
+        object.__setattr__(self, "spans_trailing", int(e))
         n = self.window_spans
-        if isinstance(n, bool) or int(n) != n or not MIN_SPANS <= n <= MAX_SPANS:
+        if isinstance(n, bool) or int(n) != n or not MIN_SPANS <= n - e <= MAX_SPANS:
             raise WindowParameterError(f"window parameter window_spans = {n!r} must be a whole number in "
-                                       f"{MIN_SPANS}..{MAX_SPANS}")
+                                       f"{MIN_SPANS}..{MAX_SPANS}" + (f" plus spans_trailing = {e}" if e else ""))
         a = self.spans_ahead
         if isinstance(a, bool) or int(a) != a or not 0 <= a <= n - 1:
             raise WindowParameterError(f"window parameter spans_ahead = {a!r} must be a whole number in 0..{n - 1} "
@@ -72,6 +88,21 @@ class WindowParameters:
         s = self.absorber_scale
         if not (isinstance(s, (int, float)) and math.isfinite(s) and s > 0):
             raise WindowParameterError(f"window parameter absorber_scale = {s!r} must be a finite positive number")
+
+
+def holding(window: WindowParameters, spread: float, span: float, n_spans: int) -> WindowParameters:
+    """The window that holds contact points `spread` m apart (first to last) on a section of n_spans spans of
+    `span` m. Within the room (spans_behind - TRAILING_MARGIN_SPANS) spans the chosen window holds them (the
+    strips of a pantograph, close pantographs). Wider, the window grows behind by ceil(spread / span) spans,
+    so the trailing point keeps at least the leading one's spans_behind behind itself and every wave between
+    them, travelling back at c + V or forward at c - V, stays inside; at most up to the whole section (the
+    full FE). The spans added are spans_trailing."""
+    base = replace(window, window_spans=window.chosen_spans, spans_trailing=0)
+    if spread <= max((base.spans_behind - TRAILING_MARGIN_SPANS) * span, 0.0):
+        return base
+    e = int(math.ceil(spread / span - 1e-9))
+    e = max(min(e, n_spans - base.window_spans), 0)
+    return replace(base, window_spans=base.window_spans + e, spans_trailing=e)
 
 
 def check_size(line: Line, fe: FEParameters, window: WindowParameters) -> None:
@@ -86,10 +117,12 @@ def check_size(line: Line, fe: FEParameters, window: WindowParameters) -> None:
     dofs, droppers = mesh_dofs(win, fe.element_length), n * len(line.dropper_positions)
     memory = 24.0 * droppers * dofs
     if memory > MAX_MEMORY:
-        raise FEParameterError(f"a window of window_spans = {n} spans of {line.span_length:g} m with element_length = "
+        grown = (f" ({window.chosen_spans} chosen + spans_trailing = {window.spans_trailing} for the contact points' "
+                 "spread)") if window.spans_trailing else ""
+        raise FEParameterError(f"a window of window_spans = {n} spans{grown} of {line.span_length:g} m with element_length = "
                                f"{fe.element_length:g} m needs about {memory / 1e9:.1f} GB for its dropper operators "
                                f"({droppers} droppers x {about(dofs)} dofs); at most {MAX_MEMORY / 1e9:g} GB: use fewer "
-                               "window spans or longer elements")
+                               "window spans, longer elements, closer contact points or the full FE")
 
 
 WINDOW_ASSUMPTIONS = {

@@ -32,8 +32,8 @@ from ..common.ports import MAX_CONTACTS, MAX_WIRE_HEIGHT, contact
 from ..common.route import Route, load as load_route
 from .assembly import assemble_window
 from ..common.fe.kernels_loader import kernels as fe_kernels
-from .model import TRAILING_MARGIN_SPANS, FEWindowCatenary, FEWindowError, window_kernels
-from .parameters import WindowParameters
+from .model import FEWindowCatenary, FEWindowError, window_kernels
+from .parameters import WindowParameters, check_size, holding
 
 EDGE = 1e-9  # m
 
@@ -83,13 +83,10 @@ class FERouteWindowCatenary:
         self._c = min(s.line.wave_speed() for s in route.sections)
         self.speed = checked_speed(speed, self._c, route.name, FEWindowError, "the window moves forward only")
         self._check_positions(self.x_contacts, "at the start")
-        sep = float(self.offsets.max() - self.offsets.min())
-        room = (window.spans_behind - TRAILING_MARGIN_SPANS) * min(min(s.spans) for s in route.sections)
-        if sep > max(room, 0.0):  # as FEWindowCatenary refuses it on a line, before any section enters
-            raise FEWindowError(f"contact points {sep:.3f} m apart do not fit one window of {window.window_spans} spans "
-                                f"with spans_ahead = {window.spans_ahead}: each trailing contact point keeps "
-                                f"{TRAILING_MARGIN_SPANS:g} spans of window behind itself, so the spread may be "
-                                f"{max(room, 0.0):.1f} m; give each pantograph its own catenary or use the full FE (fe)")
+        self._spread = float(self.offsets.max() - self.offsets.min())  # each section's window holds it (holding)
+        for sec in route.sections:  # every section's window within the size limits now, not when it enters
+            check_size(sec.line.with_overrides(n_spans=sec.n_spans), fe,
+                       holding(window, self._spread, sec.line.span_length, sec.n_spans))
         self._systems = {}  # section index -> its window system (built when it first enters)
         self.windows: dict[int, FEWindowCatenary] = {}
         self.left: set[int] = set()
@@ -179,7 +176,8 @@ class FERouteWindowCatenary:
             sec = self.route.sections[j]
             sysw = self._systems.get(j)
             if sysw is None:  # kept: a restored state re-enters it without assembling again
-                sysw = self._systems[j] = section_window_system(sec, self.params, self.window)
+                grown = holding(self.window, self._spread, sec.line.span_length, sec.n_spans)
+                sysw = self._systems[j] = section_window_system(sec, self.params, grown)
             w = FEWindowCatenary(sysw.line, self.params, self.window, n_contacts=self.n_contacts, offsets=self.offsets,
                                  x_start=max(self.x_train - sec.start, 0.0), speed=self.speed, system=sysw)
             w.x_train = self.x_train - sec.start
