@@ -105,7 +105,6 @@ def test_first_step_is_not_slower_than_the_others(fmu):
     (dict(window_spans=9), ("window_spans = 9", "3..7")),
     (dict(window_spans=5, spans_ahead=5), ("spans_ahead = 5",)),
     (dict(n_spans=4, window_spans=5), ("window_spans = 5", "4 spans")),
-    (dict(n_contacts=2, x_start=400.0, **{"contact[2].offset": -200.0}), ("200.000 m apart", "own catenary")),
 ])
 def test_bad_window_is_an_fmi_error_naming_it(unzipped, params, words):
     a = Instance(unzipped)
@@ -114,6 +113,18 @@ def test_bad_window_is_an_fmi_error_naming_it(unzipped, params, words):
             a.init(line="c270", element_length=1.0, **params)
         for w in words:
             assert w in a.errors()
+    finally:
+        a.close()
+
+
+def test_a_trailing_pantograph_200_m_behind_grows_the_window_and_the_log_says_so(unzipped):
+    """C270, 7 spans with 3 ahead, contact points 200 m apart: the window grows behind by ceil(200 / 57) = 4 spans."""
+    a = Instance(unzipped)
+    try:
+        a.init(line="c270", element_length=1.0, n_contacts=2, x_start=400.0, **{"contact[2].offset": -200.0})
+        a.step(5e-3)
+        assert a.get("contact[2].x") == pytest.approx(200.0 + V * 5e-3)
+        assert any("window of 11 spans = 7 + 4 for the contact points' spread" in m for _, m in a.log), a.log
     finally:
         a.close()
 

@@ -19,7 +19,7 @@ import fmus.common
 
 from fmus.common.fe.assembly import NDOF_NODE
 from fmus.catenary_fe.model import FECatenary
-from fmus.common.fe.parameters import FEParameters
+from fmus.common.fe.parameters import FEParameterError, FEParameters
 from fmus.catenary_fe_window.assembly import assemble_window
 from fmus.catenary_fe_window.model import FEWindowCatenary, FEWindowError
 from fmus.catenary_fe_window.parameters import WindowParameterError, WindowParameters
@@ -245,15 +245,60 @@ def test_two_pantographs_share_a_window_when_close_enough():
         f.advance(5e-3, V, [150.0, 130.0])
     for k in (1, 2):
         assert w.outputs()[f"contact[{k}].z"] == pytest.approx(f.outputs()[f"contact[{k}].z"], rel=1e-9)
-    # 7 spans, 2 ahead: 4 behind, less the 1.5 spans a trailing point keeps behind itself = 142.5 m
-    with pytest.raises(FEWindowError, match=r"200\.000 m apart do not fit one window of 7 spans.*142\.5 m"):
-        FEWindowCatenary(line, FE05, WindowParameters(window_spans=7, spans_ahead=2), n_contacts=2,
-                         offsets=[0.0, -200.0], x_start=5 * L)
-    # two strips 0.6 m apart fit the default window, not a 3-span one with 1 behind
-    FEWindowCatenary(line, FE05, WindowParameters(), n_contacts=2, offsets=[0.3, -0.3], x_start=5 * L)
-    with pytest.raises(FEWindowError, match="0.600 m apart"):
-        FEWindowCatenary(line, FE05, WindowParameters(window_spans=3, spans_ahead=1), n_contacts=2,
-                         offsets=[0.3, -0.3], x_start=5 * L)
+    # 7 spans, 2 ahead: 4 behind, less the 1.5 spans a trailing point keeps behind itself = 142.5 m: not grown
+    assert w.window.window_spans == 7 and w.window.spans_trailing == 0
+    # two strips 0.6 m apart fit the default window as it is; a 3-span one with 1 behind grows by one span
+    assert FEWindowCatenary(line, FE05, WindowParameters(), n_contacts=2, offsets=[0.3, -0.3],
+                            x_start=5 * L).window.window_spans == 7
+    w3 = FEWindowCatenary(line, FE05, WindowParameters(window_spans=3, spans_ahead=1), n_contacts=2,
+                          offsets=[0.3, -0.3], x_start=5 * L)
+    assert (w3.window.window_spans, w3.window.spans_ahead, w3.window.spans_trailing) == (4, 1, 1)
+
+
+@pytest.mark.parametrize("window, d", [(WindowParameters(), 200.0), (WindowParameters(window_spans=7, spans_ahead=2), 200.0),
+                                       (WindowParameters(), 90.0), (WindowParameters(window_spans=5, spans_ahead=2), 250.0)])
+def test_a_window_grown_for_a_trailing_pantograph_keeps_it_as_far_from_the_end_as_the_leader(window, d):
+    """Beyond the room the window grows behind by ceil(d / L) spans: at every position of the leading contact
+    point (every phase within a span) the trailing one has at least the chosen spans_behind of window behind
+    itself, as the leader has, and the leader keeps its spans_ahead."""
+    line = c270(24)
+    w = FEWindowCatenary(line, FE05, window, n_contacts=2, offsets=[0.0, -d], x_start=d + 2 * L)
+    g = w.window
+    assert g.window_spans == window.window_spans + math.ceil(d / L) and g.spans_ahead == window.spans_ahead
+    assert g.chosen_spans == window.window_spans
+    for x_lead in np.linspace(14 * L, 15 * L, 41)[:-1]:
+        s0 = w._start_span(x_lead)
+        assert 0 < s0 < w.system.max_start_span
+        assert x_lead - d - s0 * L >= window.spans_behind * L - 1e-9  # the trailer's window behind it
+        assert (s0 + g.window_spans) * L - x_lead > window.spans_ahead * L  # the leader's ahead
+
+
+def test_a_grown_window_is_the_full_fe_until_a_wave_leaves_it_and_reaches_the_whole_section_at_most():
+    line = c270()
+    w = FEWindowCatenary(line, FE05, WindowParameters(), n_contacts=2, offsets=[0.0, -200.0], x_start=8.7 * L)
+    f = FECatenary(line, FE05, n_contacts=2, offsets=[0.0, -200.0], x_start=8.7 * L)
+    assert w.window.window_spans == 11 and w.s0 == 1  # 7 chosen + ceil(200 / 57) = 4
+    # 0.3 s: a shift at 9 L after 0.2 s; a wave from the trailer reaches the absorbing end (>= 182 m behind it)
+    # after 1.2 s at the wave speed 149 m/s, one from the leader the front end (188 m ahead) after 1.3 s
+    for _ in range(60):
+        w.advance(5e-3, V, [150.0, 130.0])
+        f.advance(5e-3, V, [150.0, 130.0])
+    assert w.shifts == 1
+    for k in (1, 2):
+        assert w.outputs()[f"contact[{k}].z"] == pytest.approx(f.outputs()[f"contact[{k}].z"], rel=1e-9)
+    # a spread wider than the section holds: the window is the whole section (the full FE), no shift
+    w12 = FEWindowCatenary(c270(12), FE05, WindowParameters(), n_contacts=2, offsets=[0.0, -400.0], x_start=9 * L)
+    assert w12.window.window_spans == 12 and w12.system.max_start_span == 0
+
+
+def test_a_grown_window_beyond_the_size_limits_is_refused_in_one_line_before_allocating():
+    """10 km apart on a 200-span section at 0.25 m: 7 + 176 spans, 1.5e5 dofs x 1464 droppers x 24 bytes > 4 GB."""
+    line = c270(200)
+    with pytest.raises(FEParameterError) as e:
+        FEWindowCatenary(line, FEParameters(element_length=0.25), WindowParameters(), n_contacts=2,
+                         offsets=[0.0, -10000.0], x_start=10500.0)
+    msg = str(e.value)
+    assert "\n" not in msg and "window_spans = 183 spans (7 chosen + spans_trailing = 176" in msg and "GB" in msg, msg
 
 
 @pytest.mark.parametrize("kw, match", [
@@ -278,3 +323,60 @@ def test_bad_inputs_are_refused():
         m.advance(H, V, [float("nan")])
     with pytest.raises(FEWindowError, match="integer multiple"):
         m.advance(0.7e-3, V, [100.0])
+
+
+# --- two pantographs 200 m apart against the full FE ------------------------------------------------
+
+def _coupled_pantographs(cat, x_end: float, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """n 3mass-hs pantographs on cat's contact points, Gauss-Seidel as the master (the catenary first with the
+    pantographs' last forces); (force, x) per step and pantograph."""
+    from fmus.pantograph_lumped.model import LumpedPantograph
+    from fmus.pantograph_lumped.parameters import preset as pantograph_preset
+
+    o = cat.outputs()
+    pans = [LumpedPantograph(pantograph_preset("3mass-hs"), z_wire=[o[f"contact[{k}].z"]], speed=V)
+            for k in range(1, n + 1)]
+    for k, p in enumerate(pans, 1):
+        p.advance(0, [o[f"contact[{k}].z"]], [o[f"contact[{k}].vz"]], V)
+    steps = int(math.ceil((x_end - cat.x_train) / V / H - 1e-6))
+    force, x = np.empty((steps, n)), np.empty((steps, n))
+    f = [float(p.force[0]) for p in pans]
+    for i in range(steps):
+        cat.advance(H, V, f)
+        o = cat.outputs()
+        for k, p in enumerate(pans, 1):
+            p.advance(1, [o[f"contact[{k}].z"]], [o[f"contact[{k}].vz"]], V)
+            f[k - 1] = force[i, k - 1] = float(p.force[0])
+            x[i, k - 1] = o[f"contact[{k}].x"]
+    return force, x
+
+
+def test_two_pantographs_200_m_apart_are_each_within_2_percent_of_the_full_fe():
+    """The shipped two-pantographs run (C270, two 3mass-hs 200 m apart, 300 km/h, leader 314 -> 770 m, each
+    analysed over 342 - 570 m of its own path) in the default window, grown to 11 spans, against the full FE:
+    each pantograph's standard deviation and 0-2, 7-18, 0-20 Hz r.m.s. within the 2 % goal. At 0.5 m elements
+    (the window's default): the window's truncation does not depend on the element length (trailer std +0.04 %,
+    0-2 Hz +0.53 % at 0.25 m; +0.03 / +0.47 % at 0.5 m: benchmarks/bench_fe_window.py --two-pantographs), so
+    this run stands for the 0.25 m one. The trailer's force is the leader's waves' doing: alone it is far off
+    (more than ten times the goal), so a window that lost them would fail."""
+    from orchestrator.analysis.stats import force_stats
+
+    line, d = c270(), 200.0
+    keys = ("std_N", "rms_0_2_N", "rms_7_18_N", "rms_0_20_N")
+    win = FEWindowCatenary(line, FE05, WindowParameters(), n_contacts=2, offsets=[0.0, -d], x_start=314.0, speed=V)
+    assert win.window.window_spans == 11
+    runs = {}
+    for name, cat in (("fe", FECatenary(line, FE05, n_contacts=2, offsets=[0.0, -d], x_start=314.0, speed=V)),
+                      ("window", win)):
+        force, x = _coupled_pantographs(cat, 770.0, 2)
+        runs[name] = [force_stats(force[:, k], 1 / H, (x[:, k] >= 342.0) & (x[:, k] <= 570.0)).as_dict()
+                      for k in range(2)]
+    assert win.shifts >= 5  # the window moved with the train
+    for k in range(2):
+        err = {q: 100 * (runs["window"][k][q] / runs["fe"][k][q] - 1) for q in keys}
+        print(f"pantograph {k + 1}: " + ", ".join(f"{q} {e:+.3f} %" for q, e in err.items()))
+        assert all(abs(e) <= 2.0 for e in err.values()), (k + 1, err)
+    alone, xa = _coupled_pantographs(FEWindowCatenary(line, FE05, x_start=114.0, speed=V), 570.0, 1)
+    std_alone = force_stats(alone[:, 0], 1 / H, (xa[:, 0] >= 342.0) & (xa[:, 0] <= 570.0)).std_N
+    print(f"trailer std {runs['fe'][1]['std_N']:.3f} N behind the leader, {std_alone:.3f} N alone")
+    assert abs(runs["fe"][1]["std_N"] / std_alone - 1) > 10 * 0.02, (runs["fe"][1]["std_N"], std_alone)

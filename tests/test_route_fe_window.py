@@ -73,6 +73,35 @@ def test_a_run_into_the_last_span_of_the_route_is_refused():
         w.advance(H, V, [100.0], [0.0])
 
 
-def test_two_pantographs_further_apart_than_a_window_holds_are_refused_before_any_section_enters():
-    with pytest.raises(FEWindowError, match=r"contact points 200.000 m apart do not fit one window of 7 spans"):
-        FERouteWindowCatenary("en50318-3sections", n_contacts=2, offsets=[0.0, -200.0], x_start=400.0, speed=V)
+def coupled_pair(cat, x_end):
+    """Two EN 50318 pantographs, each a head with one strip on each wire of its contact point."""
+    o = cat.outputs()
+    pans = [LumpedPantograph(pantograph_preset("en50318", n_strips=2),
+                             [o[f"contact[{k}].z"], o[f"contact[{k}].z2"]], V) for k in (1, 2)]
+    xs, f = [], []
+    while cat.x_train < x_end:
+        o = cat.outputs()
+        for k, p in enumerate(pans, 1):
+            p.advance(1, [o[f"contact[{k}].z"], o[f"contact[{k}].z2"]], [o[f"contact[{k}].vz"], o[f"contact[{k}].vz2"]],
+                      V)
+        cat.advance(H, V, [p.force[0] for p in pans], [p.force[1] for p in pans])
+        xs.append(cat.x_contacts.copy())
+        f.append([float(p.force.sum()) for p in pans])
+    return np.array(xs), np.array(f)
+
+
+def test_two_pantographs_200_m_apart_on_a_route_are_each_within_2_percent_of_the_full_route_fe():
+    """The leader 700 -> 1000 m, the trailer 200 m behind through overlap AB into B; each section's window (5 / 2)
+    grown behind by ceil(200 / 60) = 4 spans, so each pantograph sees the other's waves; the goal: each one's
+    standard deviation over its own path within 2 % of the full route FE."""
+    kw = dict(n_contacts=2, offsets=[0.0, -200.0], x_start=700.0, speed=V)
+    xf, ff = coupled_pair(FERouteCatenary("en50318-3sections", **kw), 1000.0)
+    win = FERouteWindowCatenary("en50318-3sections", window=WINDOW, **kw)
+    xw, fw = coupled_pair(win, 1000.0)
+    np.testing.assert_array_equal(xf, xw)
+    assert {j: w.window.window_spans for j, w in win.windows.items()} == {1: 9} and win.windows[1].shifts >= 1
+    for k, (a, b) in enumerate(((720.0, 1000.0), (540.0, 800.0))):
+        m = (xf[:, k] >= a) & (xf[:, k] <= b)
+        sf, sw = force_stats(ff[:, k], 1 / H, m), force_stats(fw[:, k], 1 / H, m)
+        print(f"pantograph {k + 1}: std {sf.std_N:.3f} N, window {100 * (sw.std_N / sf.std_N - 1):+.3f} %")
+        assert sw.std_N == pytest.approx(sf.std_N, rel=0.02), (k + 1, sf.std_N, sw.std_N)

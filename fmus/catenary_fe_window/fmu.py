@@ -90,8 +90,9 @@ class CatenaryFEWindow(FESlave, PortSlave):
                           f"{w.window_spans} spans ({w.spans_ahead} ahead) per section under the pantograph, step "
                           f"{m.params.step:g} s")
             return
+        grown = f" = {w.chosen_spans} + {w.spans_trailing} for the contact points' spread" if w.spans_trailing else ""
         self.log_info(f"catenary_fe_window: line {m.line.name}, {m.line.n_spans}-span section, window of {w.window_spans} "
-                      f"spans ({w.spans_ahead} ahead, {w.spans_behind} behind), {m.system.mesh.n_nodes - 1} elements per "
+                      f"spans{grown} ({w.spans_ahead} ahead, {w.spans_behind} behind), {m.system.mesh.n_nodes - 1} elements per "
                       f"wire (<= {m.params.element_length:g} m), {m.system.n} dofs, {len(m.system.configs)} end "
                       f"configuration(s), step {m.params.step:g} s, contact points must stay below x = {m.x_max:g} m")
 

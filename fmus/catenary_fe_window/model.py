@@ -63,11 +63,13 @@ class FEWindowCatenary(ContactOutputs):
     window: WindowParameters (window_spans, spans_ahead, window ends); grown behind for contact points spread
         wider than it holds (parameters.holding); self.window is the window used.
     n_contacts, offsets, x_start, speed: as FECatenary.
+    bounded: False for a route's section (route_model.py): contact points may lie off the section, where they
+        carry no force; no end of run.
     """
 
     def __init__(self, line: Line | str = "c270", fe: FEParameters | None = None, window: WindowParameters | None = None,
                  *, n_contacts: int = 1, offsets=None, x_start: float = -1.0, speed: float = 0.0,
-                 system: WindowSystem | None = None):
+                 system: WindowSystem | None = None, bounded: bool = True):
         if isinstance(line, str):
             line, fe_p, win_p = window_preset(line)
             fe = fe_p if fe is None else fe
@@ -91,8 +93,9 @@ class FEWindowCatenary(ContactOutputs):
         L = line.span_length
         self.L = L
         self.x_train = 2.0 * L if x_start < 0 else float(x_start)
-        self.x_max = (line.n_spans - 1) * L
-        self._check_positions(self.x_train + self.offsets, "at the start")
+        self.x_max = (line.n_spans - 1) * L if bounded else math.inf
+        if bounded:
+            self._check_positions(self.x_train + self.offsets, "at the start")
         sep = float(offsets.max() - offsets.min())
         if window.chosen_spans > line.n_spans:
             raise FEWindowError(f"window_spans = {window.chosen_spans} exceeds the {line.n_spans} spans of line "

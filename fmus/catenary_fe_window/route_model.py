@@ -179,9 +179,9 @@ class FERouteWindowCatenary:
                 grown = holding(self.window, self._spread, sec.line.span_length, sec.n_spans)
                 sysw = self._systems[j] = section_window_system(sec, self.params, grown)
             w = FEWindowCatenary(sysw.line, self.params, self.window, n_contacts=self.n_contacts, offsets=self.offsets,
-                                 x_start=max(self.x_train - sec.start, 0.0), speed=self.speed, system=sysw)
+                                 x_start=max(self.x_train - sec.start, 0.0), speed=self.speed, system=sysw,
+                                 bounded=False)  # a route runs through its sections' last spans and beyond
             w.x_train = self.x_train - sec.start
-            w.x_max = math.inf  # a route runs through its sections' last spans (the overlaps) and beyond
             self.windows[j] = w
             self.entered.append((j, self.x_train))
         return w
