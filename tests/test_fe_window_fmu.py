@@ -179,7 +179,7 @@ def test_the_windows_default_element_length_is_converged_to_the_full_fe():
     window's 1 % goal in every band (the other half the margin for runs the choice was not made on), the
     rule ELEMENT_LENGTH was chosen by; the halving from 0.5 to 0.25 m moves the FE less than the bound."""
     from fmus.catenary_fe_window.parameters import ELEMENT_LENGTH, default_fe
-    from orchestrator.stats import force_stats
+    from orchestrator.analysis.stats import force_stats
 
     line = preset("c270")
     assert default_fe().element_length == ELEMENT_LENGTH == 0.5
