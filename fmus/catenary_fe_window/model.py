@@ -99,7 +99,7 @@ class FEWindowCatenary(ContactOutputs):
         sep = float(offsets.max() - offsets.min())
         if window.chosen_spans > line.n_spans:
             raise FEWindowError(f"window_spans = {window.chosen_spans} exceeds the {line.n_spans} spans of line "
-                                f"{line.name!r}'s tension section")
+                                f"{line.name!r}'s tension section; use a smaller window or the full FE model (catenary_fe)")
         grown = holding(window, sep, L, line.n_spans)
         if system is not None and system.window != grown:
             raise FEWindowError(f"the assembled window of {system.window.window_spans} spans is not the one contact "

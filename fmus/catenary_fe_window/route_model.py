@@ -8,6 +8,9 @@ pinned left end, at rest at the static design, which is exact (sections touch on
 pantograph: an untouched section is at rest in the full FE too). It leaves when every contact
 point is past its last support (the window then ends at that pinned support; the pantograph never
 comes back). Inside a section the window shifts span by span as on a line, an absorbing end behind.
+Every section's window carries every contact point (those off the section with no force) and is
+grown behind for their spread as on a line (parameters.holding), its size checked for every
+section at initialisation.
 
 Contact is the full route FE's (fmus/catenary_fe/route_model.py): wire 1 the lower of the wires
 reaching a contact point, wire 2 the other (z2 = MAX_WIRE_HEIGHT where there is none), the forces
