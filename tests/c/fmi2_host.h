@@ -1,7 +1,7 @@
 /* What the two FMI 2.0 C hosts (importer.c, plain_host.c) share, after importer_common.h: the
- * output table read from modelDescription.xml, the FMU's linux64 binary opened with dlopen, one CSV
- * row of the outputs (%.17g; Integer and Boolean as %d) and the status check. Included once, by
- * each host. */
+ * output table read from modelDescription.xml, the FMU's linux64 binary opened with dlopen, the outputs
+ * read into a row of doubles and printed as one CSV row (%.17g; Integer and Boolean as %d) and the
+ * status check. Included once, by each host. */
 #ifndef FMI2_HOST_H
 #define FMI2_HOST_H
 
@@ -65,27 +65,46 @@ static void print_header(void) {
     printf("\n");
 }
 
-/* One CSV row: t and every output of c; 0, or 2 when a get fails. */
-static int print_row(fmi2Component c, double t, fmi2GetRealTYPE *getr, fmi2GetIntegerTYPE *geti,
-                     fmi2GetBooleanTYPE *getb) {
+/* Every output of c into row[nvars] (Integer and Boolean as their value in a double, exactly); 0, or 2
+ * when a get fails. */
+static int get_row(fmi2Component c, double *row, fmi2GetRealTYPE *getr, fmi2GetIntegerTYPE *geti,
+                   fmi2GetBooleanTYPE *getb) {
     int i;
-    printf("%.17g", t);
     for (i = 0; i < nvars; i++) {
         if (kinds[i] == 'I') {
             fmi2Integer v;
             CHECK(geti(c, &vrs[i], 1, &v));
-            printf(",%d", (int)v);
+            row[i] = (double)v;
         } else if (kinds[i] == 'B') {
             fmi2Boolean v;
             CHECK(getb(c, &vrs[i], 1, &v));
-            printf(",%d", v ? 1 : 0);
+            row[i] = v ? 1.0 : 0.0;
         } else {
-            fmi2Real v;
-            CHECK(getr(c, &vrs[i], 1, &v));
-            printf(",%.17g", v);
+            CHECK(getr(c, &vrs[i], 1, &row[i]));
         }
     }
+    return 0;
+}
+
+/* One CSV line: t and the outputs in row (get_row's). */
+static void print_values(double t, const double *row) {
+    int i;
+    printf("%.17g", t);
+    for (i = 0; i < nvars; i++) {
+        if (kinds[i] == 'R')
+            printf(",%.17g", row[i]);
+        else
+            printf(",%d", (int)row[i]);
+    }
     printf("\n");
+}
+
+/* One CSV row: t and every output of c; 0, or 2 when a get fails. */
+static inline int print_row(fmi2Component c, double t, fmi2GetRealTYPE *getr, fmi2GetIntegerTYPE *geti,
+                     fmi2GetBooleanTYPE *getb) {
+    double row[MAXV];
+    if (get_row(c, row, getr, geti, getb)) return 2;
+    print_values(t, row);
     return 0;
 }
 

@@ -1,23 +1,48 @@
 /* A minimal FMI 2.0 co-simulation importer, no Python: loads an unzipped FMU's linux64 binary
  * with dlopen, runs the experiment, prints the outputs as CSV (%.17g) on stdout.
  *
- *   importer UNZIPDIR STOP_TIME COMM_STEP [FIRST_STEP_REPEATS]
+ *   importer UNZIPDIR STOP_TIME COMM_STEP [FIRST_STEP_REPEATS [cpu=N] [fifo=P] [floor=1] [worst=K]]
  *
  * Variables come from modelDescription.xml (the outputs, fmi2_host.h). On stderr it reports
  * the number of malloc/calloc/realloc/fopen calls made while fmi2DoStep ran (real-time check:
  * this executable interposes those functions, counting them when `counting` is set) and the
- * wall time of one fmi2DoStep in microseconds: mean, median, 99th percentile and largest.
+ * wall time of one fmi2DoStep in microseconds: mean, median, 99th and 99.9th percentile and largest.
  * With FIRST_STEP_REPEATS = R > 0 it then times the first step R times from the state after
  * initialisation (fmi2GetFMUstate / fmi2SetFMUstate) and reports the median: a benchmark
- * builds the FMU so that this step is a shift forward, to time that step without OS noise. */
+ * builds the FMU so that this step is a shift forward, to time that step without OS noise.
+ *
+ * It hosts the steps as a real-time loop does: memory locked (mlockall, where permitted) with the
+ * stack and every buffer touched before the loop, the process pinned to one CPU (cpu=N; else the one
+ * it starts on), optionally SCHED_FIFO priority P for the timed parts (fifo=P), and no I/O in the
+ * loop: the outputs and the step times go to preallocated memory and are written after the run.
+ * Per step it records the start, the duration and the minor page faults and context switches
+ * (getrusage between steps); it reports the K worst steps (worst=K, default 5) with them, and the
+ * interrupts and steal time of its CPU over the loop. floor=1 then times a step of pure register
+ * arithmetic as long as the FMU's median step, as many times, the same way: the machine's own jitter
+ * on a step of that length, which no FMU can go below. What the system refuses is reported on stderr
+ * and the run goes on without it. */
 #define _GNU_SOURCE
 #include <dlfcn.h>
+#include <errno.h>
+#include <sched.h>
+#include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/mman.h>
+#include <sys/resource.h>
 #include <time.h>
 
 #include "fmi2_host.h"
+
+/* the sanitizers reserve terabytes of shadow memory, which mlockall(MCL_FUTURE) would try to lock */
+#if defined(__SANITIZE_ADDRESS__)
+#define IMPORTER_NO_LOCK
+#elif defined(__has_feature)
+#if __has_feature(address_sanitizer)
+#define IMPORTER_NO_LOCK
+#endif
+#endif
 
 static void logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status status, fmi2String category,
                    fmi2String message, ...) {
@@ -25,15 +50,188 @@ static void logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status sta
     fprintf(stderr, "[%s] %s %d: %s\n", category, name, (int)status, message);
 }
 
+static int64_t now_ns(void) {
+    struct timespec t;
+    clock_gettime(CLOCK_MONOTONIC, &t);
+    return (int64_t)t.tv_sec * 1000000000LL + (int64_t)t.tv_nsec;
+}
+
+/* A dependent chain of multiplies and adds on registers: a step that touches no memory. */
+static volatile double spin_sink = 1.0;
+static void spin(long n) {
+    double x = spin_sink;
+    long i;
+    for (i = 0; i < n; i++) x = x * 0.9999999 + 1e-7;
+    spin_sink = x;
+}
+
+/* Touch a stack region before the loop: with memory locked its pages stay resident, and the
+ * FMU's deeper calls take no page fault on the stack. */
+static void prefault_stack(void) {
+    volatile unsigned char buf[256 * 1024];
+    size_t i;
+    for (i = 0; i < sizeof(buf); i += 4096) buf[i] = 0;
+}
+
+/* Local timer and all interrupts on cpu (/proc/interrupts) and its steal time in clock ticks
+ * (/proc/stat); -1 where unreadable. */
+static void cpu_counters(int cpu, long *timer, long *all, long *steal) {
+    char line[4096], key[32];
+    FILE *f = fopen("/proc/interrupts", "r");
+    *timer = *all = *steal = -1;
+    if (f) {
+        int col = -1, j = 0;
+        char *tok;
+        if (fgets(line, sizeof(line), f))
+            for (tok = strtok(line, " \t\n"); tok; tok = strtok(NULL, " \t\n"), j++)
+                if (strncmp(tok, "CPU", 3) == 0 && atoi(tok + 3) == cpu) col = j;
+        if (col >= 0) *all = 0;
+        while (col >= 0 && fgets(line, sizeof(line), f)) {
+            char *p = strchr(line, ':');
+            long v = 0;
+            if (!p) continue;
+            *p = '\0';
+            tok = strtok(p + 1, " \t\n");
+            for (j = 0; tok && j < col; j++) tok = strtok(NULL, " \t\n");
+            if (!tok || sscanf(tok, "%ld", &v) != 1) continue;
+            *all += v;
+            if (strstr(line, "LOC")) *timer = v;
+        }
+        fclose(f);
+    }
+    f = fopen("/proc/stat", "r");
+    if (f) {
+        snprintf(key, sizeof(key), "cpu%d ", cpu);
+        while (fgets(line, sizeof(line), f)) {
+            long u, n, s, id, io, irq, sirq, st;
+            if (strncmp(line, key, strlen(key)) == 0 &&
+                sscanf(line + strlen(key), "%ld %ld %ld %ld %ld %ld %ld %ld", &u, &n, &s, &id, &io, &irq, &sirq,
+                       &st) == 8)
+                *steal = st;
+        }
+        fclose(f);
+    }
+}
+
+/* The per-step record of a timed loop. */
+typedef struct {
+    int64_t *start;          /* ns from the loop's first step */
+    double *dur;             /* ns */
+    long *faults, *switches; /* minor page faults, involuntary context switches since the previous step */
+    long n;
+    int64_t t0;
+    struct rusage ru;
+} steps_t;
+
+static int steps_alloc(steps_t *s, long n) {
+    s->start = calloc((size_t)n, sizeof(int64_t));
+    s->dur = calloc((size_t)n, sizeof(double));
+    s->faults = calloc((size_t)n, sizeof(long));
+    s->switches = calloc((size_t)n, sizeof(long));
+    s->n = 0;
+    if (!s->start || !s->dur || !s->faults || !s->switches) return -1;
+    memset(s->start, 0, (size_t)n * sizeof(int64_t));
+    memset(s->dur, 0, (size_t)n * sizeof(double));
+    memset(s->faults, 0, (size_t)n * sizeof(long));
+    memset(s->switches, 0, (size_t)n * sizeof(long));
+    return 0;
+}
+
+static void steps_begin(steps_t *s) {
+    s->n = 0;
+    getrusage(RUSAGE_THREAD, &s->ru);
+    s->t0 = now_ns();
+}
+
+static void steps_record(steps_t *s, int64_t a, int64_t b) {
+    struct rusage r;
+    getrusage(RUSAGE_THREAD, &r);
+    s->start[s->n] = a - s->t0;
+    s->dur[s->n] = (double)(b - a);
+    s->faults[s->n] = r.ru_minflt - s->ru.ru_minflt;
+    s->switches[s->n] = r.ru_nivcsw - s->ru.ru_nivcsw;
+    s->ru = r;
+    s->n++;
+}
+
+/* Sort a copy of the durations into tmp; mean, median, p99, p99.9, max in us on stderr under label. */
+static double steps_report(const steps_t *s, double *tmp, const char *label) {
+    long i, n = s->n;
+    double sum = 0.0;
+    if (n <= 0) return 0.0;
+    for (i = 0; i < n; i++) sum += s->dur[i];
+    memcpy(tmp, s->dur, (size_t)n * sizeof(double));
+    qsort(tmp, (size_t)n, sizeof(double), cmp_double);
+    fprintf(stderr, "us per %s: %.4f over %ld steps\n", label, 1e-3 * sum / (double)n, n);
+    fprintf(stderr, "median us per %s: %.4f\n", label, 1e-3 * tmp[n / 2]);
+    fprintf(stderr, "p99 us per %s: %.4f\n", label, 1e-3 * tmp[(n * 99) / 100]);
+    fprintf(stderr, "p99.9 us per %s: %.4f\n", label, 1e-3 * tmp[(n * 999) / 1000]);
+    fprintf(stderr, "max us per %s: %.4f\n", label, 1e-3 * tmp[n - 1]);
+    return 1e-3 * tmp[n / 2];
+}
+
+/* The steps longer than the median + 10 us, and how many of them start on the grid of period tick_ns
+ * through the worst step (within 60 us): a step the local timer interrupt stretched lies on that grid. */
+static void steps_stretched(const steps_t *s, double median_ns, double tick_ns, const char *label) {
+    long i, w = 0, n = 0, on = 0;
+    for (i = 1; i < s->n; i++)
+        if (s->dur[i] > s->dur[w]) w = i;
+    for (i = 0; i < s->n; i++) {
+        double d, ph;
+        if (s->dur[i] <= median_ns + 1e4) continue;
+        n++;
+        if (tick_ns <= 0.0) continue;
+        d = (double)(s->start[i] - s->start[w]);
+        ph = d - tick_ns * (double)(long)(d / tick_ns + (d >= 0 ? 0.5 : -0.5));
+        on += ph > -6e4 && ph < 6e4;
+    }
+    fprintf(stderr, "%s: %ld steps longer than the median + 10 us, %ld of them on the %.4f ms grid of the worst\n",
+            label, n, on, 1e-6 * tick_ns);
+}
+
+/* The k worst steps, largest first, with their start, faults and context switches; then the totals. */
+static void steps_worst(const steps_t *s, int k, const char *label) {
+    long i, j, nf = 0, ns = 0, fault_steps = 0, switch_steps = 0;
+    double prev = 1e300;
+    long prev_i = -1;
+    for (i = 0; i < s->n; i++) {
+        nf += s->faults[i];
+        ns += s->switches[i];
+        fault_steps += s->faults[i] > 0;
+        switch_steps += s->switches[i] > 0;
+    }
+    fprintf(stderr, "%s: minor page faults %ld (in %ld steps), involuntary context switches %ld (in %ld steps)\n",
+            label, nf, fault_steps, ns, switch_steps);
+    for (j = 0; j < k && j < s->n; j++) {
+        long w = -1;
+        for (i = 0; i < s->n; i++)
+            if ((s->dur[i] < prev || (s->dur[i] == prev && i > prev_i)) && (w < 0 || s->dur[i] > s->dur[w])) w = i;
+        if (w < 0) break;
+        fprintf(stderr, "worst %s %ld: step %ld at %.3f ms, %.4f us, faults %ld, switches %ld\n", label, j + 1, w,
+                1e-6 * (double)s->start[w], 1e-3 * s->dur[w], s->faults[w], s->switches[w]);
+        prev = s->dur[w];
+        prev_i = w;
+    }
+}
+
+/* Print the header and rows [0, nrows) of vals (nvars each, row k at time k h). */
+static void write_csv(const double *vals, long nrows, double h) {
+    long k;
+    print_header();
+    for (k = 0; k < nrows; k++) print_values(k * h, vals + k * nvars);
+    fflush(stdout);
+}
+
 int main(int argc, char **argv) {
     char path[4096], guid[128], uri[4200];
     char *md;
     void *lib;
-    double stop, h, t;
-    int repeat = 0, i;
-    long calls_in_steps = 0, nsteps = 0;
-    double elapsed = 0.0, *times;
-    long n_total;
+    double stop, h, *vals, tick = 0.0;
+    int repeat = 0, i, cpu = -1, fifo = 0, floor_on = 0, worst = 5, rc = 0;
+    long n_total, nrows = 0;
+    double *tmp;
+    steps_t run, rep, flr;
+    long c_timer0, c_all0, c_steal0, c_timer1, c_all1, c_steal1;
     fmi2CallbackFunctions cb = {logger, calloc, free, NULL, NULL};
     fmi2InstantiateTYPE *inst;
     fmi2FreeInstanceTYPE *freei;
@@ -52,12 +250,41 @@ int main(int argc, char **argv) {
     fmi2Component c;
 
     if (argc < 4) {
-        fprintf(stderr, "usage: %s UNZIPDIR STOP_TIME COMM_STEP [REPEAT]\n", argv[0]);
+        fprintf(stderr, "usage: %s UNZIPDIR STOP_TIME COMM_STEP [REPEAT [cpu=N] [fifo=P] [floor=1] [worst=K]]\n",
+                argv[0]);
         return 1;
     }
     stop = atof(argv[2]);
     h = atof(argv[3]);
     if (argc > 4) repeat = atoi(argv[4]);
+    for (i = 5; i < argc; i++) {
+        if (sscanf(argv[i], "cpu=%d", &cpu) == 1 || sscanf(argv[i], "fifo=%d", &fifo) == 1 ||
+            sscanf(argv[i], "floor=%d", &floor_on) == 1 || sscanf(argv[i], "worst=%d", &worst) == 1)
+            continue;
+        fprintf(stderr, "error: option %s: not one of cpu=N, fifo=P, floor=1, worst=K\n", argv[i]);
+        return 1;
+    }
+
+    /* ---- the real-time host: memory locked, one CPU ------------------------------------------- */
+#ifndef IMPORTER_NO_LOCK
+    if (mlockall(MCL_CURRENT | MCL_FUTURE) == 0)
+        fprintf(stderr, "host: memory locked (mlockall)\n");
+    else
+        fprintf(stderr, "host: mlockall refused: %s\n", strerror(errno));
+#else
+    fprintf(stderr, "host: memory not locked (sanitizer build)\n");
+#endif
+    if (cpu < 0) cpu = sched_getcpu();
+    {
+        cpu_set_t set;
+        CPU_ZERO(&set);
+        CPU_SET(cpu, &set);
+        if (cpu >= 0 && sched_setaffinity(0, sizeof(set), &set) == 0)
+            fprintf(stderr, "host: pinned to cpu %d\n", cpu);
+        else
+            fprintf(stderr, "host: pinning to cpu %d refused: %s\n", cpu, strerror(errno));
+    }
+
     snprintf(path, sizeof(path), "%s/modelDescription.xml", argv[1]);
     md = read_file(path);
     if (!md) {
@@ -97,60 +324,152 @@ int main(int argc, char **argv) {
         fprintf(stderr, "fmi2Instantiate failed\n");
         return 2;
     }
-    print_header();
     n_total = (long)(stop / h + 0.5);
-    times = malloc(sizeof(double) * (size_t)(n_total + 1 + repeat));
+    vals = calloc((size_t)(n_total + 1) * (size_t)(nvars > 0 ? nvars : 1), sizeof(double));
+    tmp = calloc((size_t)(n_total + 1 + repeat), sizeof(double));
+    if (!vals || !tmp || steps_alloc(&run, n_total + 1) || steps_alloc(&rep, repeat + 1) ||
+        steps_alloc(&flr, floor_on ? n_total + 1 : 1)) {
+        fprintf(stderr, "cannot allocate the buffers for %ld steps\n", n_total);
+        return 1;
+    }
+    memset(vals, 0, (size_t)(n_total + 1) * (size_t)(nvars > 0 ? nvars : 1) * sizeof(double));
+    memset(tmp, 0, (size_t)(n_total + 1 + repeat) * sizeof(double));
     CHECK(setup(c, fmi2False, 0.0, 0.0, fmi2True, stop));
     CHECK(enter(c));
     CHECK(exitm(c));
+    prefault_stack();
+    if (fifo > 0) {
+        struct sched_param sp;
+        memset(&sp, 0, sizeof(sp));
+        sp.sched_priority = fifo;
+        if (sched_setscheduler(0, SCHED_FIFO, &sp) == 0)
+            fprintf(stderr, "host: SCHED_FIFO priority %d for the timed loops\n", fifo);
+        else {
+            fprintf(stderr, "host: SCHED_FIFO priority %d refused: %s\n", fifo, strerror(errno));
+            fifo = 0;
+        }
+    }
+
+    /* ---- the timed loop: no I/O, no allocation by the host ----------------------------------- */
+    cpu_counters(cpu, &c_timer0, &c_all0, &c_steal0);
+    steps_begin(&run);
     {
         long k;
         for (k = 0; k <= n_total; k++) {
-            struct timespec a, b;
-            t = k * h;
-            if (print_row(c, t, getr, geti, getb)) return 2;
+            int64_t a, b;
+            fmi2Status st;
+            if (get_row(c, vals + k * nvars, getr, geti, getb)) {
+                rc = 2;
+                break;
+            }
+            nrows = k + 1;
             if (k == n_total) break;
-            clock_gettime(CLOCK_MONOTONIC, &a);
+            a = now_ns();
             counting = 1;
-            CHECK(dostep(c, t, h, fmi2True));
+            st = dostep(c, k * h, h, fmi2True);
             counting = 0;
-            clock_gettime(CLOCK_MONOTONIC, &b);
-            times[nsteps] = (double)(b.tv_sec - a.tv_sec) + 1e-9 * (double)(b.tv_nsec - a.tv_nsec);
-            elapsed += times[nsteps];
-            nsteps++;
+            b = now_ns();
+            if (st > fmi2Warning) {
+                fprintf(stderr, "dostep(c, t, h, fmi2True) failed with status %d\n", st);
+                rc = 2;
+                break;
+            }
+            steps_record(&run, a, b);
         }
     }
-    CHECK(term(c));
-    calls_in_steps = n_calls;
-    fprintf(stderr, "calls during fmi2DoStep: %ld\n", calls_in_steps);
-    fprintf(stderr, "us per fmi2DoStep: %.4f over %ld steps\n", 1e6 * elapsed / (double)nsteps, nsteps);
-    qsort(times, (size_t)nsteps, sizeof(double), cmp_double);
-    fprintf(stderr, "median us per fmi2DoStep: %.4f\n", 1e6 * times[nsteps / 2]);
-    fprintf(stderr, "p99 us per fmi2DoStep: %.4f\n", 1e6 * times[(nsteps * 99) / 100]);
-    fprintf(stderr, "max us per fmi2DoStep: %.4f\n", 1e6 * times[nsteps - 1]);
-    if (repeat > 0) {
+    cpu_counters(cpu, &c_timer1, &c_all1, &c_steal1);
+    if (rc == 0 && floor_on && run.n > 0) {
+        /* a register-only step as long as the FMU's median: its iterations from the best of 20 trials */
+        int64_t best = INT64_MAX, a, b;
+        double med;
+        long k, n_iter;
+        memcpy(tmp, run.dur, (size_t)run.n * sizeof(double));
+        qsort(tmp, (size_t)run.n, sizeof(double), cmp_double);
+        med = tmp[run.n / 2];
+        for (k = 0; k < 20; k++) {
+            a = now_ns();
+            spin(10000);
+            b = now_ns();
+            if (b - a < best) best = b - a;
+        }
+        n_iter = (long)(10000.0 * med / (double)(best > 0 ? best : 1));
+        steps_begin(&flr);
+        for (k = 0; k < run.n; k++) {
+            a = now_ns();
+            spin(n_iter);
+            b = now_ns();
+            steps_record(&flr, a, b);
+        }
+    }
+    if (rc == 0 && term(c) > fmi2Warning) {
+        fprintf(stderr, "term(c) failed\n");
+        rc = 2;
+    }
+    /* the rows recorded, also those before a failed call */
+    write_csv(vals, nrows, h);
+    if (rc == 0 && repeat > 0) {
         fmi2FMUstate st = NULL;
         CHECK(reset(c));
         CHECK(setup(c, fmi2False, 0.0, 0.0, fmi2False, 0.0));
         CHECK(enter(c));
         CHECK(exitm(c));
         CHECK(getst(c, &st));
+        steps_begin(&rep);
         for (i = 0; i < repeat; i++) {
-            struct timespec a, b;
+            int64_t a, b;
             CHECK(setst(c, st));
-            clock_gettime(CLOCK_MONOTONIC, &a);
+            a = now_ns();
             CHECK(dostep(c, 0.0, h, fmi2True));
-            clock_gettime(CLOCK_MONOTONIC, &b);
-            times[i] = (double)(b.tv_sec - a.tv_sec) + 1e-9 * (double)(b.tv_nsec - a.tv_nsec);
+            b = now_ns();
+            steps_record(&rep, a, b);
         }
-        qsort(times, (size_t)repeat, sizeof(double), cmp_double);
-        fprintf(stderr, "first step median us: %.4f\n", 1e6 * times[repeat / 2]);
         CHECK(freest(c, &st));
         CHECK(term(c));
     }
-    free(times);
+    if (fifo > 0) {
+        struct sched_param sp;
+        memset(&sp, 0, sizeof(sp));
+        sched_setscheduler(0, SCHED_OTHER, &sp);
+    }
+
+    /* ---- after the timed parts: the report ------------------------------------------------------ */
+    fprintf(stderr, "calls during fmi2DoStep: %ld\n", n_calls);
+    if (run.n > 0) {
+        double med = steps_report(&run, tmp, "fmi2DoStep");
+        steps_worst(&run, worst, "fmi2DoStep");
+        double loop_ns = (double)run.start[run.n - 1] + run.dur[run.n - 1];
+        long timer = c_timer0 >= 0 ? c_timer1 - c_timer0 : -1;
+        /* the tick period: 1 / HZ for the kernel's HZ (100, 250, 300, 1000) nearest to the loop's length
+         * over its local timer interrupts */
+        if (timer > 0) {
+            static const double hz[] = {100.0, 250.0, 300.0, 1000.0};
+            double est = loop_ns / (double)timer, best_err = 1e300;
+            int j;
+            for (j = 0; j < 4; j++)
+                if ((1e9 / hz[j] > est ? 1e9 / hz[j] - est : est - 1e9 / hz[j]) < best_err) {
+                    best_err = 1e9 / hz[j] > est ? 1e9 / hz[j] - est : est - 1e9 / hz[j];
+                    tick = 1e9 / hz[j];
+                }
+        }
+        fprintf(stderr, "cpu %d over the loop (%.3f ms): local timer interrupts %ld, all interrupts %ld, steal %ld "
+                "clock ticks\n", cpu, 1e-6 * loop_ns, timer, c_all0 >= 0 ? c_all1 - c_all0 : -1,
+                c_steal0 >= 0 ? c_steal1 - c_steal0 : -1);
+        steps_stretched(&run, 1e3 * med, tick, "fmi2DoStep");
+        if (flr.n > 0) {
+            fprintf(stderr, "floor: register arithmetic as long as the median step (%.4f us), %ld steps\n", med,
+                    flr.n);
+            steps_report(&flr, tmp, "floor step");
+            steps_worst(&flr, worst, "floor step");
+            steps_stretched(&flr, 1e3 * med, tick, "floor step");
+        }
+    }
+    if (rep.n > 0) {
+        memcpy(tmp, rep.dur, (size_t)rep.n * sizeof(double));
+        qsort(tmp, (size_t)rep.n, sizeof(double), cmp_double);
+        fprintf(stderr, "first step median us: %.4f\n", 1e-3 * tmp[rep.n / 2]);
+    }
     freei(c);
     dlclose(lib);
     free(md);
-    return 0;
+    return rc;
 }
