@@ -19,9 +19,10 @@ per step (what the FMU's doStep does); best of several repeats, as a fraction of
     python benchmarks/bench_fe_window.py --lines              # other lines (not used to choose the window)
     python benchmarks/bench_fe_window.py --fmu                # doStep through fmpy, per step (fe-window and fe)
     python benchmarks/bench_fe_window.py --native             # the C step core against the numba kernel
-    python benchmarks/bench_fe_window.py --native-fmu         # the native FMU: doStep from the C importer, fmpy
+    python benchmarks/bench_fe_window.py --native-fmu         # the native FMU: doStep from the C importer (SCHED_FIFO
+                                                              # where permitted, the machine's floor), fmpy
     python benchmarks/bench_fe_window.py --native-fmu --instructions   # and its instructions per doStep
-    python benchmarks/bench_fe_window.py --native-fmu --rt    # the same under SCHED_FIFO on one pinned core
+    python benchmarks/bench_fe_window.py --native-fmu --no-rt # the same under the normal scheduler
     python benchmarks/bench_fe_window.py --limits             # the step's floor: bytes / bandwidth, flops / rate
     python benchmarks/bench_fe_window.py --reflection         # wave packet at a window end, dashpot scales
     python benchmarks/bench_fe_window.py --section-end        # a section end ahead (12 vs 16 spans), EN 50318 starts
@@ -142,28 +143,23 @@ def fmu_cost(name: str, steps: int, speed: float = 300 / 3.6) -> dict:
             "shift_max_ms": float(ms[shift].max()) if shift.any() else float("nan"), "shift_steps": int(shift.sum())}
 
 
-def rt_prefix() -> list[str]:
-    """`chrt -f 80 taskset -c 1` where this system lets us run so (SCHED_FIFO on one pinned core, as a HIL
-    board's step runs: the other processes' time slices no longer preempt it), else []."""
-    import shutil
-    import subprocess
-    cmd = ["chrt", "-f", "80"] + (["taskset", "-c", str(max(0, (os.cpu_count() or 1) - 1))] if shutil.which("taskset")
-                                  else [])
-    if not shutil.which("chrt") or subprocess.run(cmd + ["true"], capture_output=True).returncode != 0:
-        return []
-    return cmd
+RT_PRIORITY = 80
 
 
 def native_fmu_cost(spans: int, ahead: int, element: float, steps: int, repeats: int = 200,
-                    instructions: bool = False, runs: int = 1, rt: bool = False) -> dict:
+                    instructions: bool = False, runs: int = 1, rt: bool = True) -> dict:
     """catenary_fe_window_native on C270 (0.5 ms step), doStep wall time from the C importer (tests/c/importer.c,
-    dlopen, empty environment, no Python): median, p99, max over `steps` steps of the default experiment and the
-    median of `repeats` repetitions of a first step that shifts the window (x_start a quarter of a step's travel
-    before the shift point); also the allocations counted inside fmi2DoStep. With `instructions`, the
+    dlopen, empty environment, no Python; memory locked, pinned to the last CPU, outputs written after the run):
+    median, p99, p99.9, max over `steps` steps of the default experiment, and the same of the machine's floor (a
+    register-only step as long as the median, timed the same way right after), the worst steps with their
+    faults and context switches, the CPU's interrupts over the loop and the stretched steps on its timer tick's
+    grid; the median of `repeats` repetitions of a first step that shifts the window (x_start a quarter of a
+    step's travel before the shift point); the allocations counted inside fmi2DoStep. With `instructions`, the
     instructions executed inside fmi2DoStep counted by valgrind's callgrind (independent of the machine's load):
     per regular step (1000 steps) and per shifting step (100 repetitions of the first step). `runs` runs of the
     importer on the one build: each figure is the median over the runs (each run's in "runs", with the load
-    average before it); `rt`: the importer under rt_prefix() (refused when the system does not permit it)."""
+    average before it); `rt`: the timed loops under SCHED_FIFO RT_PRIORITY where the system permits it ("rt" in
+    the result says whether it did, "rt_refused" why not)."""
     import re
     import subprocess
     import tempfile
@@ -175,6 +171,7 @@ def native_fmu_cost(spans: int, ahead: int, element: float, steps: int, repeats:
 
     speed, L = 300 / 3.6, 57.0
     root = Path(__file__).resolve().parents[1]
+    cpu = max(0, (os.cpu_count() or 1) - 1)
     with tempfile.TemporaryDirectory(prefix="bench-fewin-native-") as tmp:
         tmp = Path(tmp)
         over = {"window_spans": spans, "spans_ahead": ahead, "element_length": element,
@@ -188,14 +185,12 @@ def native_fmu_cost(spans: int, ahead: int, element: float, steps: int, repeats:
         cmd = host_compiler()
         subprocess.run(cmd + ["-std=c99", "-O2", f"-I{codegen.fmi_headers_dir()}", str(root / "tests/c/importer.c"),
                               "-o", str(exe), "-ldl"], check=True)
-        prefix = rt_prefix() if rt else []
-        if rt and not prefix:
-            raise SystemExit("error: --rt: chrt -f 80 is not permitted here (SCHED_FIFO needs CAP_SYS_NICE)")
+        options = [f"cpu={cpu}", "floor=1", "worst=3"] + ([f"fifo={RT_PRIORITY}"] if rt else [])
         procs, loads = [], []
         for _ in range(runs):
             loads.append(os.getloadavg()[0])
-            procs.append(subprocess.run(prefix + ["/usr/bin/env", "-i", str(exe), str(unz), repr(steps * STEP),
-                                                  repr(STEP), str(repeats)], capture_output=True, text=True, check=True))
+            procs.append(subprocess.run(["/usr/bin/env", "-i", str(exe), str(unz), repr(steps * STEP), repr(STEP),
+                                         str(repeats), *options], capture_output=True, text=True, check=True))
         n = int(nb.model(overrides=over).arrays["n"])
         counts = {}
         if instructions:
@@ -209,15 +204,45 @@ def native_fmu_cost(spans: int, ahead: int, element: float, steps: int, repeats:
             counts = {"instructions_per_step": (collected(1000 * STEP, 0) - one) / 999,
                       "instructions_shift_step": (collected(STEP, 100) - one) / 100}
 
-    def grab(proc, label):
-        return float(re.search(label + r": ([0-9.]+)", proc.stderr).group(1)) * 1e-3
+    def grab(proc, label, scale=1e-3):
+        return float(re.search(re.escape(label) + r": ([0-9.]+)", proc.stderr).group(1)) * scale
 
-    each = [{"load": load, "median_ms": grab(p, "median us per fmi2DoStep"), "p99_ms": grab(p, "p99 us per fmi2DoStep"),
-             "max_ms": grab(p, "max us per fmi2DoStep"), "shift_ms": grab(p, "first step median us"),
+    def one_run(p, load):
+        e = {"load": load, "shift_ms": grab(p, "first step median us"),
              "allocations": int(re.search(r"calls during fmi2DoStep: (\d+)", p.stderr).group(1))}
-            for p, load in zip(procs, loads)]
-    med = {k: float(np.median([e[k] for e in each])) for k in ("load", "median_ms", "p99_ms", "max_ms", "shift_ms")}
-    return {"dofs": n, **med, "allocations": max(e["allocations"] for e in each), "runs": each, "rt": prefix, **counts}
+        for tag, label in (("", "fmi2DoStep"), ("floor_", "floor step")):
+            for q in ("median", "p99", "p99.9", "max"):
+                e[f"{tag}{q.replace('.', '_')}_ms"] = grab(p, f"{q} us per {label}")
+            m = re.search(re.escape(label) + r": minor page faults (\d+) \(in \d+ steps\), involuntary context "
+                          r"switches (\d+)", p.stderr)
+            e[f"{tag}faults"], e[f"{tag}switches"] = int(m.group(1)), int(m.group(2))
+            m = re.search(re.escape(label) + r": (\d+) steps longer than the median \+ 10 us, (\d+) of them on the "
+                          r"([0-9.]+) ms grid", p.stderr)
+            e[f"{tag}stretched"], e[f"{tag}on_tick"], e["tick_ms"] = int(m.group(1)), int(m.group(2)), \
+                float(m.group(3))
+        m = re.search(r"local timer interrupts (-?\d+), all interrupts (-?\d+)", p.stderr)
+        e["timer_interrupts"], e["interrupts"] = int(m.group(1)), int(m.group(2))
+        e["worst"] = [{"step": int(w[0]), "at_ms": float(w[1]), "us": float(w[2]), "faults": int(w[3]),
+                       "switches": int(w[4])} for w in re.findall(
+            r"worst fmi2DoStep \d+: step (\d+) at ([0-9.]+) ms, ([0-9.]+) us, faults (\d+), switches (\d+)",
+            p.stderr)]
+        for w in e["worst"]:  # the window shifts in the step where the leading contact point passes a support
+            x = over["x_start"] + speed * STEP * np.array([w["step"], w["step"] + 1])
+            w["shift"] = bool(np.floor(x[1] / L) != np.floor(x[0] / L))
+        e["rt"] = f"host: SCHED_FIFO priority {RT_PRIORITY} for the timed loops" in p.stderr
+        m = re.search(r"host: SCHED_FIFO priority \d+ refused: (.*)", p.stderr)
+        e["rt_refused"] = m.group(1) if m else None
+        e["locked"] = "host: memory locked" in p.stderr
+        return e
+
+    each = [one_run(p, load) for p, load in zip(procs, loads)]
+    keys = [k for k, v in each[0].items() if isinstance(v, (int, float)) and not isinstance(v, bool)
+            and k not in ("allocations",)]
+    med = {k: float(np.median([e[k] for e in each])) for k in keys}
+    return {"dofs": n, **med, "allocations": max(e["allocations"] for e in each), "runs": each, "cpu": cpu,
+            "rt": all(e["rt"] for e in each), "rt_refused": next((e["rt_refused"] for e in each if e["rt_refused"]),
+                                                                 None),
+            "locked": all(e["locked"] for e in each), **counts}
 
 
 LIMITS_C = r"""
@@ -540,28 +565,54 @@ def native_fmu_report(a) -> None:
     """catenary_fe_window_native: doStep from the C importer and through fmpy, against the goals (--native-fmu)."""
     import shutil
     c = native_fmu_cost(a.spans, a.ahead, a.element, a.steps, instructions=a.instructions, runs=a.runs, rt=a.rt)
+    if a.rt and not c["rt"]:
+        print(f"SCHED_FIFO {RT_PRIORITY} is not permitted here ({c['rt_refused']}; it needs CAP_SYS_NICE or an "
+              "RLIMIT_RTPRIO): the steps below ran under the normal scheduler, where another process's time slice "
+              "sets the max")
+    sched = f"SCHED_FIFO {RT_PRIORITY}" if c["rt"] else "the normal scheduler"
+    host = (f"{sched} on cpu {c['cpu']}, memory {'locked' if c['locked'] else 'not locked (mlockall refused)'}, "
+            "no I/O in the loop")
     if a.runs > 1:
         for i, e in enumerate(c["runs"]):
             print(f"  run {i + 1} (load {e['load']:.1f}): median {e['median_ms'] / 0.5:.3f}, p99 "
-                  f"{e['p99_ms'] / 0.5:.3f}, max {e['max_ms'] / 0.5:.3f}, shifting step {e['shift_ms'] / 0.5:.3f}")
+                  f"{e['p99_ms'] / 0.5:.3f}, p99.9 {e['p99_9_ms'] / 0.5:.3f} (floor {e['floor_p99_9_ms'] / 0.5:.3f}), "
+                  f"max {e['max_ms'] / 0.5:.3f} (floor {e['floor_max_ms'] / 0.5:.3f}), shifting step "
+                  f"{e['shift_ms'] / 0.5:.3f}")
     print(f"catenary_fe_window_native, window {a.spans}/{a.ahead}, {a.element:g} m, {c['dofs']} dofs, C importer "
-          f"{'under ' + ' '.join(c['rt']) + ' ' if c['rt'] else ''}"
-          f"(wall, {a.steps} steps of 0.5 ms{f', medians of {a.runs} runs' if a.runs > 1 else ''}): "
-          f"median {c['median_ms']:.4f} ms ({c['median_ms'] / 0.5:.3f} of "
-          f"0.5 ms), p99 {c['p99_ms']:.4f} ms ({c['p99_ms'] / 0.5:.3f}), max {c['max_ms']:.4f} ms "
-          f"({c['max_ms'] / 0.5:.3f}); a shifting step alone {c['shift_ms']:.4f} ms ({c['shift_ms'] / 0.5:.3f}); "
-          f"allocations in doStep {c['allocations']}")
+          f"({host}; wall, {a.steps} steps of 0.5 ms{f', medians of {a.runs} runs' if a.runs > 1 else ''}): "
+          f"median {c['median_ms']:.4f} ms ({c['median_ms'] / 0.5:.3f} of 0.5 ms), p99 {c['p99_ms']:.4f} ms "
+          f"({c['p99_ms'] / 0.5:.3f}), p99.9 {c['p99_9_ms']:.4f} ms ({c['p99_9_ms'] / 0.5:.3f}), max "
+          f"{c['max_ms']:.4f} ms ({c['max_ms'] / 0.5:.3f}); a shifting step alone {c['shift_ms']:.4f} ms "
+          f"({c['shift_ms'] / 0.5:.3f}); allocations in doStep {c['allocations']}")
+    print(f"  the machine's floor (register arithmetic as long as the median step, {a.steps} steps timed the same "
+          f"way right after): median {c['floor_median_ms'] / 0.5:.3f}, p99 {c['floor_p99_ms'] / 0.5:.3f}, p99.9 "
+          f"{c['floor_p99_9_ms'] / 0.5:.3f}, max {c['floor_max_ms'] / 0.5:.3f}; the FMU's p99.9 "
+          f"{(c['p99_9_ms'] - c['floor_p99_9_ms']) * 1e3:+.1f} us and max {(c['max_ms'] - c['floor_max_ms']) * 1e3:+.1f}"
+          " us from it")
+    print(f"  the tail (medians of the runs): {c['stretched']:.0f} steps over the median + 10 us "
+          f"({c['floor_stretched']:.0f} of the floor's), {c['on_tick']:.0f} of them on the {c['tick_ms']:g} ms grid "
+          f"of the timer tick through the worst step, {c['timer_interrupts']:.0f} local timer interrupts and "
+          f"{c['interrupts']:.0f} interrupts in all on the CPU over the loop; context switches {c['switches']:.0f}, "
+          f"minor page faults {c['faults']:.0f} in the steps")
+    worst = max((w for e in c["runs"] for w in e["worst"]), key=lambda w: w["us"])
+    print(f"  the worst step of all runs: step {worst['step']} ({'a shift' if worst['shift'] else 'no shift'}; "
+          f"{worst['us']:.1f} us, faults {worst['faults']}, context switches {worst['switches']}); shift steps among "
+          f"the runs' three worst: {sum(w['shift'] for e in c['runs'] for w in e['worst'])} of "
+          f"{sum(len(e['worst']) for e in c['runs'])}")
     goals = {"median": (c["median_ms"], GOALS["median"]), "p99": (c["p99_ms"], GOALS["p99"]),
              "max": (c["max_ms"], GOALS["max"]), "shifting step": (c["shift_ms"], GOALS["max"])}
     print("  against the goals (share of 0.5 ms): " + ", ".join(
         f"{k} {v / 0.5:.3f} {'<=' if v / 0.5 <= g else '>'} {g:g}" for k, (v, g) in goals.items())
-          + f" (load average {c['load']:.1f} on {os.cpu_count()} cores before the run: p99 and max are the "
-            "machine's while other processes share its cores)")
+          + f" (load average {c['load']:.1f} on {os.cpu_count()} cores before the runs: the tail is the machine's "
+            "while other processes and guests share its cores)")
     if a.instructions:
         print(f"  instructions inside fmi2DoStep (callgrind): {c['instructions_per_step']:,.0f} per step, "
               f"{c['instructions_shift_step']:,.0f} on a shifting step")
     elif shutil.which("valgrind"):
         print("  (--instructions counts the instructions per doStep with callgrind, independent of the load)")
+    if a.json:
+        with open(a.json, "w") as f:
+            json.dump(c, f, indent=1)
     f = fmu_cost("catenary_fe_window_native", a.steps)
     print(f"catenary_fe_window_native doStep through fmpy (wall, {a.steps} steps, {f['shift_steps']} support "
           f"crossings): median {f['median_ms']:.4f} ms ({f['median_ms'] / 0.5:.3f} of 0.5 ms), p99 "
@@ -651,8 +702,9 @@ def main(argv=None) -> int:
                     help="catenary_fe_window_native: doStep from the C importer (and through fmpy)")
     ap.add_argument("--instructions", action="store_true",
                     help="with --native-fmu: instructions per doStep counted by valgrind's callgrind")
-    ap.add_argument("--rt", action="store_true",
-                    help="with --native-fmu: the C importer under SCHED_FIFO 80 on one pinned core (chrt, taskset)")
+    ap.add_argument("--rt", action=argparse.BooleanOptionalAction, default=True,
+                    help="with --native-fmu: the C importer's timed loops under SCHED_FIFO 80 where permitted (the "
+                         "default; --no-rt: the normal scheduler)")
     ap.add_argument("--runs", type=int, default=1,
                     help="with --native-fmu: runs of the C importer on one build; each figure the median of the runs")
     ap.add_argument("--limits", action="store_true",

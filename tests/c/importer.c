@@ -338,6 +338,7 @@ int main(int argc, char **argv) {
     CHECK(enter(c));
     CHECK(exitm(c));
     prefault_stack();
+    (void)now_ns(); /* the clock's data page (vDSO) mapped before the loop */
     if (fifo > 0) {
         struct sched_param sp;
         memset(&sp, 0, sizeof(sp));
