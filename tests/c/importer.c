@@ -137,6 +137,13 @@ static int steps_alloc(steps_t *s, long n) {
     return 0;
 }
 
+static void steps_free(steps_t *s) {
+    free(s->start);
+    free(s->dur);
+    free(s->faults);
+    free(s->switches);
+}
+
 static void steps_begin(steps_t *s) {
     s->n = 0;
     getrusage(RUSAGE_THREAD, &s->ru);
@@ -469,6 +476,11 @@ int main(int argc, char **argv) {
         qsort(tmp, (size_t)rep.n, sizeof(double), cmp_double);
         fprintf(stderr, "first step median us: %.4f\n", 1e-3 * tmp[rep.n / 2]);
     }
+    steps_free(&run);
+    steps_free(&rep);
+    steps_free(&flr);
+    free(vals);
+    free(tmp);
     freei(c);
     dlclose(lib);
     free(md);
