@@ -588,7 +588,11 @@ def native_fmu_report(a) -> None:
           f"way right after): median {c['floor_median_ms'] / 0.5:.3f}, p99 {c['floor_p99_ms'] / 0.5:.3f}, p99.9 "
           f"{c['floor_p99_9_ms'] / 0.5:.3f}, max {c['floor_max_ms'] / 0.5:.3f}; the FMU's p99.9 "
           f"{(c['p99_9_ms'] - c['floor_p99_9_ms']) * 1e3:+.1f} us and max {(c['max_ms'] - c['floor_max_ms']) * 1e3:+.1f}"
-          " us from it")
+          f" us from it; runs with the max within {GOALS['max']:g}: the FMU's "
+          f"{sum(e['max_ms'] / 0.5 <= GOALS['max'] for e in c['runs'])}, the floor's "
+          f"{sum(e['floor_max_ms'] / 0.5 <= GOALS['max'] for e in c['runs'])} of {len(c['runs'])}; the largest of all "
+          f"runs: the FMU's {max(e['max_ms'] for e in c['runs']) / 0.5:.3f}, the floor's "
+          f"{max(e['floor_max_ms'] for e in c['runs']) / 0.5:.3f}")
     print(f"  the tail (medians of the runs): {c['stretched']:.0f} steps over the median + 10 us "
           f"({c['floor_stretched']:.0f} of the floor's), {c['on_tick']:.0f} of them on the {c['tick_ms']:g} ms grid "
           f"of the timer tick through the worst step, {c['timer_interrupts']:.0f} local timer interrupts and "
