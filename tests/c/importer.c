@@ -20,7 +20,8 @@
  * interrupts and steal time of its CPU over the loop. floor=1 then times a step of pure register
  * arithmetic as long as the FMU's median step, as many times, the same way: the machine's own jitter
  * on a step of that length, which no FMU can go below. What the system refuses is reported on stderr
- * and the run goes on without it. */
+ * and the run goes on without it. (Linux gives SCHED_FIFO tasks 0.95 s of each second by default,
+ * kernel.sched_rt_runtime_us: a timed loop longer than that is stopped for the rest of the second.) */
 #define _GNU_SOURCE
 #include <dlfcn.h>
 #include <errno.h>
@@ -285,8 +286,8 @@ int main(int argc, char **argv) {
     {
         cpu_set_t set;
         CPU_ZERO(&set);
-        CPU_SET(cpu, &set);
-        if (cpu >= 0 && sched_setaffinity(0, sizeof(set), &set) == 0)
+        if (cpu >= 0 && cpu < CPU_SETSIZE) CPU_SET(cpu, &set);
+        if (cpu >= 0 && cpu < CPU_SETSIZE && sched_setaffinity(0, sizeof(set), &set) == 0)
             fprintf(stderr, "host: pinned to cpu %d\n", cpu);
         else
             fprintf(stderr, "host: pinning to cpu %d refused: %s\n", cpu, strerror(errno));
