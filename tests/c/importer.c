@@ -1,7 +1,7 @@
 /* A minimal FMI 2.0 co-simulation importer, no Python: loads an unzipped FMU's linux64 binary
  * with dlopen, runs the experiment, prints the outputs as CSV (%.17g) on stdout.
  *
- *   importer UNZIPDIR STOP_TIME COMM_STEP [FIRST_STEP_REPEATS [cpu=N] [fifo=P] [floor=1] [worst=K]]
+ *   importer UNZIPDIR STOP_TIME COMM_STEP [FIRST_STEP_REPEATS [cpu=N] [fifo=P] [floor=1] [worst=K] [tick=US]]
  *
  * Variables come from modelDescription.xml (the outputs, fmi2_host.h). On stderr it reports
  * the number of malloc/calloc/realloc/fopen calls made while fmi2DoStep ran (real-time check:
@@ -16,8 +16,9 @@
  * it starts on), optionally SCHED_FIFO priority P for the timed parts (fifo=P), and no I/O in the
  * loop: the outputs and the step times go to preallocated memory and are written after the run.
  * Per step it records the start, the duration and the minor page faults and context switches
- * (getrusage between steps); it reports the K worst steps (worst=K, default 5) with them, and the
- * interrupts and steal time of its CPU over the loop. floor=1 then times a step of pure register
+ * (getrusage between steps); it reports the K worst steps (worst=K, default 5) with them, the
+ * interrupts, softirqs and steal time of its CPU over the loop, and the stretched steps on the grid of
+ * the timer tick (tick=US, the kernel's 1 / HZ; default 4000) through the worst. floor=1 then times a step of pure register
  * arithmetic as long as the FMU's median step, as many times, the same way: the machine's own jitter
  * on a step of that length, which no FMU can go below. What the system refuses is reported on stderr
  * and the run goes on without it. (Linux gives SCHED_FIFO tasks 0.95 s of each second by default,
@@ -74,44 +75,90 @@ static void prefault_stack(void) {
     for (i = 0; i < sizeof(buf); i += 4096) buf[i] = 0;
 }
 
-/* Local timer and all interrupts on cpu (/proc/interrupts) and its steal time in clock ticks
- * (/proc/stat); -1 where unreadable. */
-static void cpu_counters(int cpu, long *timer, long *all, long *steal) {
+#define MAXROWS 64
+/* One CPU's column of a per-CPU counter table (/proc/interrupts, /proc/softirqs): the rows' names and
+ * counts; the number of rows, -1 when unreadable. */
+typedef struct {
+    char name[MAXROWS][24];
+    long count[MAXROWS];
+    int n;
+} table_t;
+
+static void read_table(const char *path, int cpu, table_t *t) {
+    char line[4096];
+    int col = -1, j = 0;
+    char *tok;
+    FILE *f = fopen(path, "r");
+    t->n = -1;
+    if (!f) return;
+    if (fgets(line, sizeof(line), f))
+        for (tok = strtok(line, " \t\n"); tok; tok = strtok(NULL, " \t\n"), j++)
+            if (strncmp(tok, "CPU", 3) == 0 && atoi(tok + 3) == cpu) col = j;
+    if (col >= 0) t->n = 0;
+    while (col >= 0 && t->n < MAXROWS && fgets(line, sizeof(line), f)) {
+        char *p = strchr(line, ':'), *name = line;
+        long v = 0;
+        if (!p) continue;
+        *p = '\0';
+        while (*name == ' ') name++;
+        tok = strtok(p + 1, " \t\n");
+        for (j = 0; tok && j < col; j++) tok = strtok(NULL, " \t\n");
+        if (!tok || sscanf(tok, "%ld", &v) != 1) continue;
+        {
+            size_t len = strlen(name) < sizeof(t->name[0]) - 1 ? strlen(name) : sizeof(t->name[0]) - 1;
+            memcpy(t->name[t->n], name, len);
+            t->name[t->n][len] = '\0';
+        }
+        t->count[t->n++] = v;
+    }
+    fclose(f);
+}
+
+/* cpu's steal time in clock ticks (/proc/stat), -1 where unreadable. */
+static long read_steal(int cpu) {
     char line[4096], key[32];
-    FILE *f = fopen("/proc/interrupts", "r");
-    *timer = *all = *steal = -1;
-    if (f) {
-        int col = -1, j = 0;
-        char *tok;
-        if (fgets(line, sizeof(line), f))
-            for (tok = strtok(line, " \t\n"); tok; tok = strtok(NULL, " \t\n"), j++)
-                if (strncmp(tok, "CPU", 3) == 0 && atoi(tok + 3) == cpu) col = j;
-        if (col >= 0) *all = 0;
-        while (col >= 0 && fgets(line, sizeof(line), f)) {
-            char *p = strchr(line, ':');
-            long v = 0;
-            if (!p) continue;
-            *p = '\0';
-            tok = strtok(p + 1, " \t\n");
-            for (j = 0; tok && j < col; j++) tok = strtok(NULL, " \t\n");
-            if (!tok || sscanf(tok, "%ld", &v) != 1) continue;
-            *all += v;
-            if (strstr(line, "LOC")) *timer = v;
-        }
-        fclose(f);
+    long steal = -1;
+    FILE *f = fopen("/proc/stat", "r");
+    if (!f) return -1;
+    snprintf(key, sizeof(key), "cpu%d ", cpu);
+    while (fgets(line, sizeof(line), f)) {
+        long u, n, s, id, io, irq, sirq, st;
+        if (strncmp(line, key, strlen(key)) == 0 &&
+            sscanf(line + strlen(key), "%ld %ld %ld %ld %ld %ld %ld %ld", &u, &n, &s, &id, &io, &irq, &sirq, &st) == 8)
+            steal = st;
     }
-    f = fopen("/proc/stat", "r");
-    if (f) {
-        snprintf(key, sizeof(key), "cpu%d ", cpu);
-        while (fgets(line, sizeof(line), f)) {
-            long u, n, s, id, io, irq, sirq, st;
-            if (strncmp(line, key, strlen(key)) == 0 &&
-                sscanf(line + strlen(key), "%ld %ld %ld %ld %ld %ld %ld %ld", &u, &n, &s, &id, &io, &irq, &sirq,
-                       &st) == 8)
-                *steal = st;
-        }
-        fclose(f);
-    }
+    fclose(f);
+    return steal;
+}
+
+/* The counters of a CPU before and after a loop. */
+typedef struct {
+    table_t irq, soft;
+    long steal;
+} counters_t;
+
+static void read_counters(int cpu, counters_t *c) {
+    read_table("/proc/interrupts", cpu, &c->irq);
+    read_table("/proc/softirqs", cpu, &c->soft);
+    c->steal = read_steal(cpu);
+}
+
+/* Row `name` of b minus that of a (rows matched by name), or -1. */
+static long table_diff(const table_t *a, const table_t *b, const char *name) {
+    int i, j;
+    for (i = 0; i < a->n; i++)
+        if (strcmp(a->name[i], name) == 0)
+            for (j = 0; j < b->n; j++)
+                if (strcmp(b->name[j], name) == 0) return b->count[j] - a->count[i];
+    return -1;
+}
+
+static long table_sum_diff(const table_t *a, const table_t *b) {
+    long sum = 0;
+    int i;
+    if (a->n < 0 || b->n < 0) return -1;
+    for (i = 0; i < a->n; i++) sum += table_diff(a, b, a->name[i]) > 0 ? table_diff(a, b, a->name[i]) : 0;
+    return sum;
 }
 
 /* The per-step record of a timed loop. */
@@ -178,20 +225,25 @@ static double steps_report(const steps_t *s, double *tmp, const char *label) {
     return 1e-3 * tmp[n / 2];
 }
 
-/* The steps longer than the median + 10 us, and how many of them start on the grid of period tick_ns
- * through the worst step (within 60 us): a step the local timer interrupt stretched lies on that grid. */
+/* The steps longer than the median + 10 us, and how many of them contain a point of the grid of period
+ * tick_ns through the middle of the worst step (within 5 us): a step the local timer interrupt
+ * stretched contains a point of that grid, and when the worst step is one of them, about one step per
+ * tick of the loop does. */
 static void steps_stretched(const steps_t *s, double median_ns, double tick_ns, const char *label) {
     long i, w = 0, n = 0, on = 0;
+    double ref;
     for (i = 1; i < s->n; i++)
         if (s->dur[i] > s->dur[w]) w = i;
+    ref = (double)s->start[w] + 0.5 * s->dur[w];
     for (i = 0; i < s->n; i++) {
-        double d, ph;
+        double a, k;
         if (s->dur[i] <= median_ns + 1e4) continue;
         n++;
         if (tick_ns <= 0.0) continue;
-        d = (double)(s->start[i] - s->start[w]);
-        ph = d - tick_ns * (double)(long)(d / tick_ns + (d >= 0 ? 0.5 : -0.5));
-        on += ph > -6e4 && ph < 6e4;
+        a = (double)s->start[i] - 5e3 - ref;
+        k = (double)(long)(a / tick_ns + (a >= 0 ? 1.0 : 0.0)); /* the first grid point at or after a */
+        if (a < 0 && k * tick_ns < a) k += 1.0;
+        on += k * tick_ns <= (double)s->start[i] + s->dur[i] + 5e3 - ref;
     }
     fprintf(stderr, "%s: %ld steps longer than the median + 10 us, %ld of them on the %.4f ms grid of the worst\n",
             label, n, on, 1e-6 * tick_ns);
@@ -234,12 +286,12 @@ int main(int argc, char **argv) {
     char path[4096], guid[128], uri[4200];
     char *md;
     void *lib;
-    double stop, h, *vals, tick = 0.0;
+    double stop, h, *vals, tick = 4e6; /* ns: 1 / CONFIG_HZ, 250 on most x86-64 kernels */
     int repeat = 0, i, cpu = -1, fifo = 0, floor_on = 0, worst = 5, rc = 0;
     long n_total, nrows = 0;
     double *tmp;
     steps_t run, rep, flr;
-    long c_timer0, c_all0, c_steal0, c_timer1, c_all1, c_steal1;
+    counters_t c0, c1;
     fmi2CallbackFunctions cb = {logger, calloc, free, NULL, NULL};
     fmi2InstantiateTYPE *inst;
     fmi2FreeInstanceTYPE *freei;
@@ -258,7 +310,7 @@ int main(int argc, char **argv) {
     fmi2Component c;
 
     if (argc < 4) {
-        fprintf(stderr, "usage: %s UNZIPDIR STOP_TIME COMM_STEP [REPEAT [cpu=N] [fifo=P] [floor=1] [worst=K]]\n",
+        fprintf(stderr, "usage: %s UNZIPDIR STOP_TIME COMM_STEP [REPEAT [cpu=N] [fifo=P] [floor=1] [worst=K] [tick=US]]\n",
                 argv[0]);
         return 1;
     }
@@ -266,10 +318,15 @@ int main(int argc, char **argv) {
     h = atof(argv[3]);
     if (argc > 4) repeat = atoi(argv[4]);
     for (i = 5; i < argc; i++) {
+        double tick_us;
+        if (sscanf(argv[i], "tick=%lf", &tick_us) == 1) {
+            tick = 1e3 * tick_us;
+            continue;
+        }
         if (sscanf(argv[i], "cpu=%d", &cpu) == 1 || sscanf(argv[i], "fifo=%d", &fifo) == 1 ||
             sscanf(argv[i], "floor=%d", &floor_on) == 1 || sscanf(argv[i], "worst=%d", &worst) == 1)
             continue;
-        fprintf(stderr, "error: option %s: not one of cpu=N, fifo=P, floor=1, worst=K\n", argv[i]);
+        fprintf(stderr, "error: option %s: not one of cpu=N, fifo=P, floor=1, worst=K, tick=US\n", argv[i]);
         return 1;
     }
 
@@ -360,7 +417,7 @@ int main(int argc, char **argv) {
     }
 
     /* ---- the timed loop: no I/O, no allocation by the host ----------------------------------- */
-    cpu_counters(cpu, &c_timer0, &c_all0, &c_steal0);
+    read_counters(cpu, &c0);
     steps_begin(&run);
     {
         long k;
@@ -386,7 +443,7 @@ int main(int argc, char **argv) {
             steps_record(&run, a, b);
         }
     }
-    cpu_counters(cpu, &c_timer1, &c_all1, &c_steal1);
+    read_counters(cpu, &c1);
     if (rc == 0 && floor_on && run.n > 0) {
         /* a register-only step as long as the FMU's median: its iterations from the best of 20 trials */
         int64_t best = INT64_MAX, a, b;
@@ -447,22 +504,14 @@ int main(int argc, char **argv) {
         double med = steps_report(&run, tmp, "fmi2DoStep");
         steps_worst(&run, worst, "fmi2DoStep");
         double loop_ns = (double)run.start[run.n - 1] + run.dur[run.n - 1];
-        long timer = c_timer0 >= 0 ? c_timer1 - c_timer0 : -1;
-        /* the tick period: 1 / HZ for the kernel's HZ (100, 250, 300, 1000) nearest to the loop's length
-         * over its local timer interrupts */
-        if (timer > 0) {
-            static const double hz[] = {100.0, 250.0, 300.0, 1000.0};
-            double est = loop_ns / (double)timer, best_err = 1e300;
-            int j;
-            for (j = 0; j < 4; j++)
-                if ((1e9 / hz[j] > est ? 1e9 / hz[j] - est : est - 1e9 / hz[j]) < best_err) {
-                    best_err = 1e9 / hz[j] > est ? 1e9 / hz[j] - est : est - 1e9 / hz[j];
-                    tick = 1e9 / hz[j];
-                }
-        }
+        long timer = table_diff(&c0.irq, &c1.irq, "LOC");
         fprintf(stderr, "cpu %d over the loop (%.3f ms): local timer interrupts %ld, all interrupts %ld, steal %ld "
-                "clock ticks\n", cpu, 1e-6 * loop_ns, timer, c_all0 >= 0 ? c_all1 - c_all0 : -1,
-                c_steal0 >= 0 ? c_steal1 - c_steal0 : -1);
+                "clock ticks\n", cpu, 1e-6 * loop_ns, timer, table_sum_diff(&c0.irq, &c1.irq),
+                c0.steal >= 0 && c1.steal >= 0 ? c1.steal - c0.steal : -1);
+        fprintf(stderr, "softirqs on cpu %d over the loop:", cpu);
+        for (i = 0; i < c0.soft.n; i++) fprintf(stderr, " %s %ld", c0.soft.name[i], table_diff(&c0.soft, &c1.soft,
+                                                                                                c0.soft.name[i]));
+        fprintf(stderr, "\n");
         steps_stretched(&run, 1e3 * med, tick, "fmi2DoStep");
         if (flr.n > 0) {
             fprintf(stderr, "floor: register arithmetic as long as the median step (%.4f us), %ld steps\n", med,
