@@ -223,9 +223,9 @@ def native_fmu_cost(spans: int, ahead: int, element: float, steps: int, repeats:
         m = re.search(r"local timer interrupts (-?\d+), all interrupts (-?\d+)", p.stderr)
         e["timer_interrupts"], e["interrupts"] = int(m.group(1)), int(m.group(2))
         e["worst"] = [{"step": int(w[0]), "at_ms": float(w[1]), "us": float(w[2]), "faults": int(w[3]),
-                       "switches": int(w[4])} for w in re.findall(
-            r"worst fmi2DoStep \d+: step (\d+) at ([0-9.]+) ms, ([0-9.]+) us, faults (\d+), switches (\d+)",
-            p.stderr)]
+                       "switches": int(w[4]), "next_us": float(w[5])} for w in re.findall(
+            r"worst fmi2DoStep \d+: step (\d+) at ([0-9.]+) ms, ([0-9.]+) us, faults (\d+), switches (\d+), "
+            r"the next ([0-9.]+) us", p.stderr)]
         for w in e["worst"]:  # the window shifts in the step where the leading contact point passes a support
             x = over["x_start"] + speed * STEP * np.array([w["step"], w["step"] + 1])
             w["shift"] = bool(np.floor(x[1] / L) != np.floor(x[0] / L))

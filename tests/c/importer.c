@@ -267,8 +267,9 @@ static void steps_worst(const steps_t *s, int k, const char *label) {
         for (i = 0; i < s->n; i++)
             if ((s->dur[i] < prev || (s->dur[i] == prev && i > prev_i)) && (w < 0 || s->dur[i] > s->dur[w])) w = i;
         if (w < 0) break;
-        fprintf(stderr, "worst %s %ld: step %ld at %.3f ms, %.4f us, faults %ld, switches %ld\n", label, j + 1, w,
-                1e-6 * (double)s->start[w], 1e-3 * s->dur[w], s->faults[w], s->switches[w]);
+        fprintf(stderr, "worst %s %ld: step %ld at %.3f ms, %.4f us, faults %ld, switches %ld, the next %.4f us\n",
+                label, j + 1, w, 1e-6 * (double)s->start[w], 1e-3 * s->dur[w], s->faults[w], s->switches[w],
+                w + 1 < s->n ? 1e-3 * s->dur[w + 1] : 0.0);
         prev = s->dur[w];
         prev_i = w;
     }
