@@ -11,18 +11,19 @@
  * initialisation (fmi2GetFMUstate / fmi2SetFMUstate) and reports the median: a benchmark
  * builds the FMU so that this step is a shift forward, to time that step without OS noise.
  *
- * It hosts the steps as a real-time loop does: memory locked (mlockall, where permitted) with the
- * stack and every buffer touched before the loop, the process pinned to one CPU (cpu=N; else the one
- * it starts on), optionally SCHED_FIFO priority P for the timed parts (fifo=P), and no I/O in the
- * loop: the outputs and the step times go to preallocated memory and are written after the run.
- * Per step it records the start, the duration and the minor page faults and context switches
- * (getrusage between steps); it reports the K worst steps (worst=K, default 5) with them, the
- * interrupts, softirqs and steal time of its CPU over the loop, and the stretched steps on the grid of
- * the timer tick (tick=US, the kernel's 1 / HZ; default 4000) through the worst. floor=1 then times a step of pure register
- * arithmetic as long as the FMU's median step, as many times, the same way: the machine's own jitter
- * on a step of that length, which no FMU can go below. What the system refuses is reported on stderr
- * and the run goes on without it. (Linux gives SCHED_FIFO tasks 0.95 s of each second by default,
- * kernel.sched_rt_runtime_us: a timed loop longer than that is stopped for the rest of the second.) */
+ * It hosts the steps as a real-time loop does: memory locked for the timed loops (mlockall, where
+ * permitted) with the stack and every buffer touched before them, the process pinned to one CPU
+ * (cpu=N; else the one it starts on), optionally SCHED_FIFO priority P for the timed parts (fifo=P),
+ * and no I/O in the loop: the outputs and the step times go to preallocated memory and are written
+ * after the run. Per step it records the start, the duration and the minor page faults and context
+ * switches (getrusage between steps); it reports the K worst steps (worst=K, default 5) with them,
+ * the interrupts, softirqs and steal time of its CPU over the loop, and the stretched steps on the
+ * grid of the timer tick (tick=US, the kernel's 1 / HZ; default 4000) through the worst. floor=1
+ * then times a step of pure register arithmetic as long as the FMU's median step, as many times, the
+ * same way: the machine's own jitter on a step of that length, which no FMU can go below. What the
+ * system refuses is reported on stderr and the run goes on without it. (Linux gives SCHED_FIFO tasks
+ * 0.95 s of each second by default, kernel.sched_rt_runtime_us: a timed loop longer than that is
+ * stopped for the rest of the second.) */
 #define _GNU_SOURCE
 #include <dlfcn.h>
 #include <errno.h>
@@ -65,6 +66,16 @@ static void spin(long n) {
     long i;
     for (i = 0; i < n; i++) x = x * 0.9999999 + 1e-7;
     spin_sink = x;
+}
+
+/* Lock every page mapped now and later (mlockall) once the host and the FMU have allocated what the
+ * loop uses: locked, a later allocation beyond RLIMIT_MEMLOCK would fail. 1 when locked. */
+static int lock_memory(void) {
+#ifndef IMPORTER_NO_LOCK
+    return mlockall(MCL_CURRENT | MCL_FUTURE) == 0;
+#else
+    return 0;
+#endif
 }
 
 /* Touch a stack region before the loop: with memory locked its pages stay resident, and the
@@ -288,7 +299,7 @@ int main(int argc, char **argv) {
     char *md;
     void *lib;
     double stop, h, *vals, tick = 4e6; /* ns: 1 / CONFIG_HZ, 250 on most x86-64 kernels */
-    int repeat = 0, i, cpu = -1, fifo = 0, floor_on = 0, worst = 5, rc = 0;
+    int repeat = 0, i, cpu = -1, fifo = 0, floor_on = 0, worst = 5, rc = 0, locked = 0;
     long n_total, nrows = 0;
     double *tmp;
     steps_t run, rep, flr;
@@ -332,14 +343,6 @@ int main(int argc, char **argv) {
     }
 
     /* ---- the real-time host: memory locked, one CPU ------------------------------------------- */
-#ifndef IMPORTER_NO_LOCK
-    if (mlockall(MCL_CURRENT | MCL_FUTURE) == 0)
-        fprintf(stderr, "host: memory locked (mlockall)\n");
-    else
-        fprintf(stderr, "host: mlockall refused: %s\n", strerror(errno));
-#else
-    fprintf(stderr, "host: memory not locked (sanitizer build)\n");
-#endif
     if (cpu < 0) cpu = sched_getcpu();
     {
         cpu_set_t set;
@@ -403,6 +406,15 @@ int main(int argc, char **argv) {
     CHECK(setup(c, fmi2False, 0.0, 0.0, fmi2True, stop));
     CHECK(enter(c));
     CHECK(exitm(c));
+    locked = lock_memory();
+#ifndef IMPORTER_NO_LOCK
+    if (locked)
+        fprintf(stderr, "host: memory locked (mlockall)\n");
+    else
+        fprintf(stderr, "host: mlockall refused: %s\n", strerror(errno));
+#else
+    fprintf(stderr, "host: memory not locked (sanitizer build)\n");
+#endif
     prefault_stack();
     (void)now_ns(); /* the clock's data page (vDSO) mapped before the loop */
     if (fifo > 0) {
@@ -468,6 +480,7 @@ int main(int argc, char **argv) {
             steps_record(&flr, a, b);
         }
     }
+    if (locked) munlockall(); /* the host allocates again (stdio, the FMU's state copy) */
     if (rc == 0 && term(c) > fmi2Warning) {
         fprintf(stderr, "term(c) failed\n");
         rc = 2;
@@ -481,6 +494,7 @@ int main(int argc, char **argv) {
         CHECK(enter(c));
         CHECK(exitm(c));
         CHECK(getst(c, &st));
+        if (locked) lock_memory();
         steps_begin(&rep);
         for (i = 0; i < repeat; i++) {
             int64_t a, b;
@@ -490,6 +504,7 @@ int main(int argc, char **argv) {
             b = now_ns();
             steps_record(&rep, a, b);
         }
+        if (locked) munlockall();
         CHECK(freest(c, &st));
         CHECK(term(c));
     }
