@@ -322,8 +322,8 @@ int main(int argc, char **argv) {
     fmi2Component c;
 
     if (argc < 4) {
-        fprintf(stderr, "usage: %s UNZIPDIR STOP_TIME COMM_STEP [REPEAT [cpu=N] [fifo=P] [floor=1] [worst=K] [tick=US]]\n",
-                argv[0]);
+        fprintf(stderr, "usage: %s UNZIPDIR STOP_TIME COMM_STEP [REPEAT [cpu=N] [fifo=P] [floor=1] [worst=K] "
+                "[tick=US]]\n", argv[0]);
         return 1;
     }
     stop = atof(argv[2]);
