@@ -200,7 +200,11 @@ def _main(argv: list[str]) -> int:
         name = "orchestrator.study.paper_sweep"
     module = importlib.import_module(name)
     try:
-        return int(module.main(args) or 0)
+        code = int(module.main(args) or 0)
+        held = stop.pending()
+        if held is not None and code == 0 and args.command not in HOLD_SIGNALS:  # held in an FMU call, not acted on
+            raise stop.Interrupted(held)
+        return code
     except KeyboardInterrupt as e:
         print(f"interrupted by {e}" if str(e) else "interrupted", file=sys.stderr)
         return getattr(e, "exit_code", 130)

@@ -170,3 +170,18 @@ print(json.dumps([seen, inst.errors()]))
     seen, errors = json.loads(proc.stdout.strip().splitlines()[-1])
     assert errors == "" and seen["fmu code, not held"] == 0, seen
     assert seen["fmu code, held"] > 0 and seen["elsewhere, not held"] > 0, seen  # both kinds of moment were hit
+
+
+def test_importing_an_fmu_module_is_no_fmu_call():
+    """A signal while `fmus.common.fmi` is being imported (its module code runs) is not held for an FMU
+    call: only a function of that module on the stack is one."""
+    import sys as _sys
+
+    from orchestrator.cosim import stop
+
+    seen = {}
+    module_code = compile("seen['module'] = in_call(_sys._getframe())\n"
+                          "def step():\n    seen['function'] = in_call(_sys._getframe())\nstep()\n",
+                          "fmus/common/fmi.py", "exec")
+    exec(module_code, {"__name__": "fmus.common.fmi", "seen": seen, "in_call": stop._in_fmu_call, "_sys": _sys})
+    assert seen == {"module": False, "function": True}

@@ -49,8 +49,9 @@ _FMU_PACKAGE_PREFIX = "cathil_"
 def _in_fmu_call(frame) -> bool:
     while frame is not None:
         name = frame.f_globals.get("__name__", "")
-        if (name in _FMU_CODE_MODULES or name.startswith(_FMU_PACKAGE_PREFIX)
-                or (name, frame.f_code.co_name) in _FMU_CALL_FRAMES):
+        in_function = frame.f_code.co_name != "<module>"  # importing one of these modules is no FMU call
+        if in_function and (name in _FMU_CODE_MODULES or name.startswith(_FMU_PACKAGE_PREFIX)
+                            or (name, frame.f_code.co_name) in _FMU_CALL_FRAMES):
             return True
         frame = frame.f_back
     return False
