@@ -122,12 +122,14 @@ def run_scenario(scenario: Scenario, out: str | Path, realtime: bool = False, pl
     fmus = ensure_fmus(scenario) if fmus is None else fmus
     if scenario.rig is not None and master_kw.get("plan") is None:  # [rig]: the HIL rig inserted by the plan
         from fmus import build
-        from .cosim.hil_coupling import rig_model, with_rig
-        rig = rig_model(scenario).fmu
+        from .cosim.hil_coupling import RIG, rig_model, with_rig
+        from .cosim.system import compile as compile_system
+        system = compile_system(scenario, fmus)
+        rig = rig_model(system).fmu
         if rig not in fmus:
             fmus = {**fmus, **build.ensure([rig], fmu_dir())}
-        plan, fmus = with_rig(scenario, fmus, scenario.rig)
-        master_kw = {**master_kw, "plan": plan}
+        system = with_rig(system, fmus, dict(system.rig))
+        fmus, master_kw = {**fmus, RIG: system.component(RIG).fmu}, {**master_kw, "plan": system.plan}
     report = _run(scenario, fmus, out, loop, realtime, progress, overwrite, master_kw)
     st = None
     try:

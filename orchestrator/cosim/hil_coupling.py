@@ -22,6 +22,7 @@ import tempfile
 import warnings
 from dataclasses import dataclass, replace
 from pathlib import Path
+from types import MappingProxyType
 
 import numpy as np
 from fmpy import read_model_description
@@ -32,9 +33,10 @@ from fmus.common import ports
 from fmus.common.timestep import step_count
 from ..analysis import results, schema
 from . import master
-from .coupling import Link, Plan, plan_for
+from .coupling import Link, Plan
 from ..scenario import Scenario, ScenarioError
 from .session import Session
+from .system import Component, System, compile as compile_system
 
 RIG = "rig"
 IDENTIFIED = ("frequency", "damping", "delay")  # the rig FMU's identified.* outputs
@@ -95,49 +97,43 @@ def rig_routes(ks: list[int], pantograph: str = "pantograph", rig: str = RIG):
     return routes, added
 
 
-def rig_model(sc: Scenario) -> registry.Model:
-    """The rig model the scenario picks (`[rig] model`, a rig word of fmus/registry.py)."""
-    return registry.model("rig", sc.rig_model)
+def rig_model(system) -> registry.Model:
+    """The rig model a System (or Scenario) picks (`[rig] model`, a rig word of fmus/registry.py)."""
+    return registry.model("rig", system.rig_model)
 
 
-def rig_fmu(sc: Scenario, fmus: dict[str, Path], rig: dict) -> Path:
-    """The rig FMU that runs `sc` with parameters `rig`: the pythonfmu rig as built (`fmus`, by its
+def rig_fmu(system: System, fmus: dict[str, Path], rig: dict) -> Path:
+    """The rig FMU that runs `system` with parameters `rig`: the pythonfmu rig as built (`fmus`, by its
     FMU name); a native rig built for the parameters its build fixes (rig_settings; cached by them,
     fmus.build.ensure). A native build that refuses a parameter is a ScenarioError naming it."""
-    m = rig_model(sc)
+    m = rig_model(system)
     if not m.is_native:
         return Path(fmus[m.fmu])
     from fmus import build
     try:
-        return build.ensure([m.fmu], build.fmu_dir(), m.build_options(sc, rig_settings(sc, rig)))[m.fmu]
+        return build.ensure([m.fmu], build.fmu_dir(), m.build_options(system, rig_settings(system, rig)))[m.fmu]
     except build.BuildError as e:
         raise ScenarioError(f"[rig] model = {m.word!r}: cannot build {m.fmu}: {e}") from None
 
 
-def rig_settings(sc: Scenario, rig: dict) -> dict:
-    """The rig FMU's parameters for scenario `sc`: its pantograph's strip count, the span of the
-    scenario's line for the stagger (unless the rig table sets span_length), then `rig`."""
-    span = {} if "span_length" in rig else {"span_length": sc.base_line().span_length}
-    return {"n_strips": int(sc.pantographs[0].n_strips), **span, **rig}
+def rig_settings(system: System, rig: dict) -> dict:
+    """The rig FMU's parameters: its pantograph's strip count, the span of the system's line for the
+    stagger (unless the rig table sets span_length), then `rig`."""
+    span = {} if "span_length" in rig else {"span_length": system.span_length_m}
+    return {"n_strips": int(_pantograph(system).n_active), **span, **rig}
 
 
-def rest_force(sc: Scenario, fmus: dict[str, Path]) -> float:
-    """The force per strip the scenario's pantograph 1 presses with at rest (N): its FMU initialised
+def rest_force(system: System) -> float:
+    """The force per strip the system's pantograph 1 presses with at rest (N): its FMU initialised
     alone on a wire at rest, as the master initialises it. The master starts the rig before the
     pantograph, so the rig's cells are given it (`start_force`) to start loaded."""
-    ns = int(sc.pantographs[0].n_strips)
-    role, path = schema.role("pantograph", 1), _pantograph_path(sc, fmus)
-    params = {"extrapolate_wire": sc.coupling == "jacobi", **sc.pantograph_fmu_parameters(1)}
-    inputs = {"speed": sc.speed, **{ports.strip(s, w): 0.0 for s in range(1, ns + 1) for w in ("z_wire", "vz_wire")}}
-    try:
-        binding = master.port_bindings({role: path}, sc, []).get(role)  # another tool's FMU: by its port map
-    except master.MasterError as e:
-        raise HilError(str(e)) from None
+    comp = _pantograph(system)
+    ns, ck = int(comp.n_active), system.clock
+    params = {"extrapolate_wire": system.coupling == "jacobi", **comp.parameters}
+    inputs = {"speed": ck.speed_m_s, **{ports.strip(s, w): 0.0 for s in range(1, ns + 1) for w in ("z_wire", "vz_wire")}}
     with Session() as session:
-        pan = session.open(role, path, binding)
-        if binding is not None:
-            params = master.bound_parameters(pan, params, sc, None)
-        _start(pan, params, {k: v for k, v in inputs.items() if k in pan.vars}, sc.step_s, sc.n_steps)
+        pan, params = _open(session, comp, params)
+        _start(pan, params, {k: v for k, v in inputs.items() if k in pan.vars}, ck.step_s, ck.n_steps)
         try:
             f = pan.block([ports.strip(s, "force") for s in range(1, ns + 1)]).get()
         except FMICallException as e:
@@ -145,58 +141,63 @@ def rest_force(sc: Scenario, fmus: dict[str, Path]) -> float:
     return float(np.mean(f))
 
 
-def check_sample_rate(sc: Scenario, rig: dict) -> None:
-    """The scenario's step must be a whole number of rig samples; said before the first step
-    (ScenarioError, which `run` and `hil` turn into their one error line)."""
+def check_sample_rate(step_s: float, rig: dict) -> None:
+    """The communication step `step_s` must be a whole number of rig samples; said before the first
+    step (ScenarioError, which `run` and `hil` turn into their one error line)."""
     rate = rig.get("sample_rate", 2000.0)
     if isinstance(rate, bool) or not isinstance(rate, (int, float)) or not 0 < rate < math.inf:
         return  # the FMU's own rule names it
     try:
-        step_count(sc.step_s, 1.0 / rate)
+        step_count(step_s, 1.0 / rate)
     except ValueError:
-        raise ScenarioError(f"[rig] sample_rate = {rate!r} Hz: the scenario's step [run] step_s = {sc.step_s:g} s must be "
+        raise ScenarioError(f"[rig] sample_rate = {rate!r} Hz: the scenario's step [run] step_s = {step_s:g} s must be "
                        f"a whole number of rig samples (1 / sample_rate = {1.0 / rate:.6g} s); set [rig] sample_rate to "
-                       f"a multiple of {1.0 / sc.step_s:g} Hz")
+                       f"a multiple of {1.0 / step_s:g} Hz")
 
 
-def rig_plan(sc: Scenario, rig: dict, pantograph_inputs: set[str]) -> Plan:
-    """The scenario's plan with the rig inserted after the catenary (one pantograph). An added link
+def rig_plan(system: System, rig: dict, pantograph_inputs: set[str]) -> Plan:
+    """The system's plan with the rig inserted after the catenary (one pantograph). An added link
     to an input the pantograph FMU does not declare (`pantograph_inputs`) is left out."""
     pan = schema.role("pantograph", 1)
-    ks = [k for k, (p, _, _) in enumerate(sc.contacts(), 1) if p == 1]
+    ks = [k for k, (p, _, _) in enumerate(system.contacts, 1) if p == 1]
     routes, added = rig_routes(ks, pantograph=pan)
-    plan = plan_for(sc.contacts(), sc.speed).insert(
+    plan = system.plan.insert(
         RIG, after=schema.CATENARY, routes=[(Link(*lk), i, o) for lk, i, o in routes],
-        constants={"speed": sc.speed, **rig_settings(sc, rig)})
+        constants={"speed": system.clock.speed_m_s, **rig_settings(system, rig)})
     extra = tuple(Link(*lk) for lk in added if lk[2] != pan or lk[3] in pantograph_inputs)
     return replace(plan, links=plan.links + extra)
 
 
-def with_rig(sc: Scenario, fmus: dict[str, Path], rig: dict) -> tuple[Plan, dict[str, Path]]:
-    """The plan and FMU files of master.run for `sc` with the rig (parameters `rig`) between the
-    catenary and pantograph 1; `fmus` holds the rig FMU under its FMU name."""
-    check_sample_rate(sc, rig)
+def with_rig(system: System, fmus: dict[str, Path], rig: dict) -> System:
+    """The system with the rig (parameters `rig`) between the catenary and pantograph 1; `fmus`
+    holds the rig FMU under its FMU name."""
+    check_sample_rate(system.clock.step_s, rig)
     if "start_force" not in rig:
-        rig = {**rig, "start_force": rest_force(sc, fmus)}
-    plan = rig_plan(sc, rig, {n for n, v in _pantograph_vars(sc, fmus).items() if v.causality == "input"})
-    return plan, {**fmus, RIG: rig_fmu(sc, fmus, rig)}
+        rig = {**rig, "start_force": rest_force(system)}
+    plan = rig_plan(system, rig, {n for n, v in _pantograph_vars(system).items() if v.causality == "input"})
+    return system.with_plan(plan, (Component(RIG, RIG, rig_fmu(system, fmus, rig), rig_model(system).fmu,
+                                             MappingProxyType({})),))
 
 
-def _pantograph_vars(sc: Scenario, fmus: dict[str, Path]) -> dict:
-    """Pantograph 1's variables by the master's names: ours where a port map binds them."""
-    path, role = _pantograph_path(sc, fmus), schema.role("pantograph", 1)
+def _pantograph(system: System) -> Component:
+    return system.component(schema.role("pantograph", 1))
+
+
+def _binding(comp: Component):
+    """The port map binding of a catenary or pantograph of another tool (master.port_bindings), or None."""
     try:
-        binding = master.port_bindings({role: path}, sc, []).get(role)
+        return master.port_bindings([comp], []).get(comp.role)
     except master.MasterError as e:
         raise HilError(str(e)) from None
+
+
+def _pantograph_vars(system: System) -> dict:
+    """Pantograph 1's variables by the master's names: ours where a port map binds them."""
+    comp = _pantograph(system)
+    binding = _binding(comp)
     if binding is not None:
         return binding.vars
-    return {v.name: v for v in read_model_description(str(path)).modelVariables}
-
-
-def _pantograph_path(sc: Scenario, fmus: dict[str, Path]) -> Path:
-    p = sc.pantographs[0]
-    return Path(p.fmu) if p.fmu else Path(fmus[sc.pantograph_fmu_key(1)])
+    return {v.name: v for v in read_model_description(str(comp.fmu)).modelVariables}
 
 
 def check_rig(sc: Scenario, fmus: dict[str, Path], rig: dict) -> None:
@@ -221,12 +222,14 @@ def couple(sc: Scenario, fmus: dict[str, Path], rig: dict | None = None, out: Pa
     if len(sc.pantographs) != 1:
         raise HilError(f"scenario {sc.name!r} has {len(sc.pantographs)} pantographs; a HIL rig tests one")
     ns = int(sc.pantographs[0].n_strips)
-    plan, paths = (None, dict(fmus)) if rig is None else with_rig(sc, fmus, rig)
+    system = compile_system(sc, fmus)
+    system = system if rig is None else with_rig(system, fmus, rig)
     with (contextlib.nullcontext(str(out)) if out is not None else tempfile.TemporaryDirectory(prefix="cathil-hil-")) \
             as d, warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)  # the scenario check's notes, said once by the study
         try:
-            rep = master.run(sc, paths, out=Path(d), progress=False, plan=plan, overwrite=True)
+            notes = master.checked_notes(sc)
+            rep = master.run_system(system, out=Path(d), progress=False, overwrite=True, notes=notes)
         except master.MasterError as e:
             raise HilError(str(e)) from None
         meta = results.read_meta(d)
@@ -246,7 +249,7 @@ def couple(sc: Scenario, fmus: dict[str, Path], rig: dict | None = None, out: Pa
     if rig is not None and len(data) > 1:
         cell_max = float(max(np.max(np.abs(data[f"{RIG}.load_cell[{s}].force"][1:])) for s in range(1, ns + 1)))
         acc_max = float(max(np.max(np.abs(np.diff(data[f"{RIG}.{ports.contact(s, 'vz')}"]))) for s in range(1, ns + 1))
-                        / sc.step_s)
+                        / system.clock.step_s)
     rec = Record(data[schema.TIME], data[cols["x"]], force, data[schema.column("pantograph", ports.strip(1, "z"), 1)],
                  fc, rep.status, rep.reason, cell_max, acc_max)
     if rig is not None and len(data):
@@ -260,16 +263,13 @@ def couple(sc: Scenario, fmus: dict[str, Path], rig: dict | None = None, out: Pa
 
 
 # --- the open loop's halves ---------------------------------------------------------------------
-def _open(session: Session, sc: Scenario, role: str, path: Path, params: dict):
-    """Open `role`'s FMU as the master does: another tool's FMU (a port map, FMI 3.0) through its
+def _open(session: Session, comp: Component, params: dict):
+    """Open a component's FMU as the master does: another tool's FMU (a port map, FMI 3.0) through its
     binding, by our port names in SI units, with the master's parameters it has a port for."""
-    try:
-        binding = master.port_bindings({role: path}, sc, []).get(role)
-    except master.MasterError as e:
-        raise HilError(str(e)) from None
-    inst = session.open(role, path, binding)
+    binding = _binding(comp)
+    inst = session.open(comp.role, comp.fmu, binding)
     if binding is not None:
-        params = master.bound_parameters(inst, params, sc, None)
+        params = master.bound_parameters(inst, params, comp, None)
     return inst, params
 
 
@@ -277,8 +277,9 @@ def check_pantograph(sc: Scenario, fmus: dict[str, Path]) -> None:
     """The study reads the contact point displacement as pantograph 1's strip 1 height: a pantograph
     FMU of another tool must give it (mapped or by our name). HilError naming the port otherwise."""
     name = ports.strip(1, "z")
-    if name not in _pantograph_vars(sc, fmus):
-        path = _pantograph_path(sc, fmus)
+    system = compile_system(sc, fmus)
+    if name not in _pantograph_vars(system):
+        path = _pantograph(system).fmu
         raise HilError(f"[[pantograph]] 1 fmu = {str(path)!r}: the HIL study reads the contact point displacement from "
                        f"our port {name!r}, which {path.name} does not give; map it in [pantograph.ports] "
                        f"(\"{name}\" = \"<their head height>\")")
@@ -306,10 +307,12 @@ def catenary_alone(sc: Scenario, fmus: dict[str, Path], force: np.ndarray):
     """The catenary driven by a recorded force (force[k] held over step k, N, one strip): its wire
     height and rate at the contact point after each step (z[k] at t_k, z[0] the start), the contact
     point position and x_train."""
-    h, n_steps, v = sc.step_s, sc.n_steps, sc.speed
+    system = compile_system(sc, fmus)
+    ck = system.clock
+    h, n_steps, v = ck.step_s, ck.n_steps, ck.speed_m_s
     with Session() as session:
-        path = Path(sc.catenary_fmu) if sc.catenary_fmu else Path(fmus[sc.catenary_fmu_name])
-        cat, params = _open(session, sc, "catenary", path, sc.catenary_fmu_parameters())
+        comp = system.component(schema.CATENARY)
+        cat, params = _open(session, comp, dict(comp.parameters))
         inputs = {"speed": v, ports.contact(1, "force"): 0.0}
         _start(cat, params, {k: val for k, val in inputs.items() if k in cat.vars}, h, n_steps)
         b_zv = cat.block([ports.contact(1, "z"), ports.contact(1, "vz")])
@@ -334,23 +337,24 @@ def pantograph_on_rig(sc: Scenario, fmus: dict[str, Path], z: np.ndarray, vz: np
     """The pantograph (on the rig when `rig` is given) driven by a recorded wire (z[k+1] over step k,
     as the catenary gives it in the coupled run): (force the catenary would get, pantograph contact
     force, strip 1 height), one value per step boundary."""
-    h, n_steps, v = sc.step_s, sc.n_steps, sc.speed
+    system = compile_system(sc, fmus)
+    ck, comp = system.clock, _pantograph(system)
+    h, n_steps, v = ck.step_s, ck.n_steps, ck.speed_m_s
 
     def vrs(inst, names):
         return [inst.vars[n].valueReference for n in names]
 
     if rig is not None and "start_force" not in rig:
-        rig = {**rig, "start_force": rest_force(sc, fmus)}
+        rig = {**rig, "start_force": rest_force(system)}
     with Session() as session:
-        pan, params = _open(session, sc, schema.role("pantograph", 1), _pantograph_path(sc, fmus),
-                            {"extrapolate_wire": False, **sc.pantograph_fmu_parameters(1), "n_strips": 1})
-        r = session.open(RIG, rig_fmu(sc, fmus, rig)) if rig is not None else None
+        pan, params = _open(session, comp, {"extrapolate_wire": False, **comp.parameters, "n_strips": 1})
+        r = session.open(RIG, rig_fmu(system, fmus, rig)) if rig is not None else None
         current = pan
         try:
             wire0 = [z[0], vz[0]]
             if r is not None:
                 current = r
-                _start(r, {**rig_settings(sc, rig), "n_strips": 1},
+                _start(r, {**rig_settings(system, rig), "n_strips": 1},
                        {"speed": v, "x_train": xt[0], ports.strip(1, "z_wire"): z[0], ports.strip(1, "vz_wire"): vz[0]},
                        h, n_steps)
                 r_in = vrs(r, ["x_train", ports.strip(1, "z_wire"), ports.strip(1, "vz_wire")])

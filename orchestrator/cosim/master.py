@@ -1,4 +1,5 @@
-"""The co-simulation master: runs a scenario's FMUs by the coupling plan and streams the results.
+"""The co-simulation master: runs a compiled system (orchestrator.cosim.system: the scenario's FMUs,
+parameters, coupling plan and clock) and streams the results.
 
 The master knows the FMUs only by the shared port tables (fmus.common.ports) and talks to them
 only through fmpy; an FMU of another tool comes behind a port map (`portmap`: our port names and
@@ -47,10 +48,10 @@ from fmus.common import ports
 from ..analysis import results as results_mod, schema
 from . import portmap
 from .clock import NoClock, Progress, RealTimeClock
-from .coupling import (Exchange, NonFinite, Plan, SecondWireMissing, plan_for, second_wire, start as start_exchange,
-                       wire2_ports)
+from .coupling import Exchange, NonFinite, Plan, SecondWireMissing, second_wire, start as start_exchange, wire2_ports
 from .recorder import Recorder, recorded_ports
 from ..scenario import Scenario, check
+from .system import Component, System, compile as compile_system
 from .session import Instance, Session, SessionError, describe, status_name
 from .stepper import Stepper, kernels
 from .stop import StopRequest
@@ -106,28 +107,26 @@ class RunReport:
 
 # --- the system: FMU files, ports, parameters ------------------------------------------------
 
-def _fmu_paths(sc: Scenario, fmus: dict[str, Path]) -> dict[str, Path]:
-    """{role: FMU file} of the scenario, or MasterError saying how to build what is missing."""
-    cat = Path(sc.catenary_fmu) if sc.catenary_fmu else fmus.get(sc.catenary_fmu_name)
-    if cat is None or not Path(cat).is_file():
-        raise MasterError(f"catenary FMU {sc.catenary_fmu_name}.fmu not found ({cat}); build it with "
-                          f"`catenary-hil build --only {sc.catenary_fmu_name}`")
-    paths = {"catenary": Path(cat)}
-    for i, p in enumerate(sc.pantographs, 1):
-        pp = Path(p.fmu) if p.fmu else fmus.get(sc.pantograph_fmu_key(i))
-        if pp is None or not Path(pp).is_file():
-            raise MasterError(f"pantograph {i} FMU not found ({pp}); build it with "
-                              f"`catenary-hil build --only {sc.pantograph_fmu_name(i)}`")
-        paths[schema.role("pantograph", i)] = Path(pp)
-    return paths
+def _fmu_paths(system: System) -> dict[str, Path]:
+    """{role: FMU file} of the system, or MasterError saying how to build what is missing."""
+    for c in system.components:
+        if c.kind not in ("catenary", "pantograph"):
+            continue
+        if c.fmu is None or not c.fmu.is_file():
+            what = f"catenary FMU {c.fmu_name}.fmu" if c.kind == "catenary" else f"pantograph {c.index} FMU"
+            raise MasterError(f"{what} not found ({c.fmu}); build it with `catenary-hil build --only {c.fmu_name}`")
+    return system.paths()
 
 
-def _parameters(sc: Scenario) -> dict[str, dict]:
-    """{role: {parameter: value}} that the scenario gives each FMU."""
-    out = {"catenary": sc.catenary_fmu_parameters()}
-    for p in range(1, len(sc.pantographs) + 1):
-        out[schema.role("pantograph", p)] = {"extrapolate_wire": sc.coupling == "jacobi",
-                                             **sc.pantograph_fmu_parameters(p)}
+def _parameters(system: System) -> dict[str, dict]:
+    """{role: {parameter: value}} that the master sets on each FMU: the scenario's, and on a
+    pantograph which instant its wire input belongs to (the scheme's)."""
+    out = {}
+    for c in system.components:
+        if c.kind == "catenary":
+            out[c.role] = dict(c.parameters)
+        elif c.kind == "pantograph":
+            out[c.role] = {"extrapolate_wire": system.coupling == "jacobi", **c.parameters}
     return out
 
 
@@ -208,19 +207,18 @@ def _check_ports(inst: Instance, table: list) -> None:
                           f"{kind} FMU")
 
 
-def _open(session: Session, paths: dict[str, Path], params: dict[str, dict], sc: Scenario | None = None,
-          notes: list | None = None) -> dict[str, Instance]:
+def _open(session: Session, system: System, params: dict[str, dict], notes: list | None = None) -> dict[str, Instance]:
     """Load every FMU and check its ports and the scenario's parameters, before any is instantiated.
     A catenary or pantograph with a port map (or of FMI 3.0) is bound to our ports first
     (orchestrator.cosim.portmap), every failure one line, before any FMU is loaded."""
-    bindings = port_bindings(paths, sc, notes if notes is not None else [])
+    bindings = port_bindings(system.components, notes if notes is not None else [])
     try:
-        insts = {role: session.open(role, path, bindings.get(role)) for role, path in paths.items()}
+        insts = {c.role: session.open(c.role, c.fmu, bindings.get(c.role)) for c in system.components}
     except SessionError as e:
         raise MasterError(str(e)) from None
     for role, inst in insts.items():
         if role in bindings:
-            params[role] = bound_parameters(inst, params[role], sc, notes)
+            params[role] = bound_parameters(inst, params[role], system.component(role), notes)
         elif role == "catenary" or role.startswith("pantograph"):  # an inserted FMU has ports of its own
             _check_ports(inst, ports.catenary_ports() if role == "catenary" else ports.pantograph_ports())
         if role == "catenary":
@@ -229,13 +227,15 @@ def _open(session: Session, paths: dict[str, Path], params: dict[str, dict], sc:
     return insts
 
 
-def port_bindings(paths: dict[str, Path], sc: Scenario | None, notes: list) -> dict:
-    """{role: portmap.Binding} of the catenary and pantographs that have a port map or are FMI 3.0."""
+def port_bindings(components, notes: list) -> dict:
+    """{role: portmap.Binding} of the catenary and pantographs (system.Component) that have a port map
+    or are FMI 3.0."""
     out, errors = {}, []
-    for role, path in paths.items():
-        if sc is None or not (role == "catenary" or role.startswith("pantograph")):
+    for c in components:
+        if c.kind not in ("catenary", "pantograph"):
             continue
-        kind, entries, n = portmap.for_role(sc, role)
+        role, path, kind, n = c.role, c.fmu, c.kind, c.n_active
+        entries = dict(c.port_map) if c.port_map is not None else None
         try:
             md = describe(role, path)
         except SessionError as e:
@@ -253,13 +253,12 @@ def port_bindings(paths: dict[str, Path], sc: Scenario | None, notes: list) -> d
     return out
 
 
-def bound_parameters(inst: Instance, params: dict, sc: Scenario, notes: list | None) -> dict:
+def bound_parameters(inst: Instance, params: dict, component: Component, notes: list | None) -> dict:
     """The parameters of a bound FMU: the master's own settings of our ports (preset, step, n_strips,
     line, ...) where the FMU has that port, mapped or by our name, else left out (said in the notes);
-    every [*.parameters] entry by the FMU's own name, checked as for any FMU."""
-    ours = portmap.our_ports(portmap.for_role(sc, inst.role)[0])
-    given = sc.catenary_parameters if inst.role == "catenary" else sc.pantographs[
-        int(inst.role.removeprefix("pantograph")) - 1].parameters
+    every [*.parameters] entry (`component.given`) by the FMU's own name, checked as for any FMU."""
+    ours = portmap.our_ports(component.kind)
+    given = component.given
     out, dropped = {}, []
     for name, value in params.items():
         if name in ours and name not in inst.vars and name not in given and not name.endswith(".static_force"):
@@ -352,10 +351,22 @@ def run(scenario: Scenario, fmus: dict[str, Path], out: Path | None = None, real
     if record not in RECORDS:
         raise ValueError(f"record = {record!r}: one of {', '.join(RECORDS)}")
     notes = checked_notes(scenario, notes)
+    return run_system(compile_system(scenario, fmus, plan), out=out, realtime=realtime, progress=progress,
+                      stop_at_step=stop_at_step, inject=inject, overwrite=overwrite, notes=notes, record=record)
+
+
+def run_system(system: System, out: Path | None = None, realtime: bool = False, progress: bool | None = None,
+               stop_at_step: int | None = None, inject=None, overwrite: bool = False, notes: list[str] | tuple = (),
+               record: str = "all") -> RunReport:
+    """Run a compiled system (orchestrator.cosim.system) and stream its results into out; `run`'s
+    arguments, `notes` said in run.json as they are (the scenario's check is `run`'s)."""
+    if record not in RECORDS:
+        raise ValueError(f"record = {record!r}: one of {', '.join(RECORDS)}")
+    notes = list(notes)
     kernels()  # compiled (or loaded from the cache) before any FMU starts
-    with started(scenario, fmus, out, overwrite, notes, plan=plan, meta={"recorded": record},
-                 flush_every=20 if realtime else FLUSH_ROWS, record=record) as (system, writer):
-        return _run_loop(system, writer, realtime, progress, StopRequest(stop_at_step), inject, notes)
+    with started(system, out, overwrite, notes, meta={"recorded": record},
+                 flush_every=20 if realtime else FLUSH_ROWS, record=record) as (started_system, writer):
+        return _run_loop(started_system, writer, realtime, progress, StopRequest(stop_at_step), inject, notes)
 
 
 RECORDS = ("all", "statistics")
@@ -370,89 +381,89 @@ def checked_notes(scenario: Scenario, extra=()) -> list[str]:
 
 
 @contextlib.contextmanager
-def started(scenario: Scenario, fmus: dict[str, Path], out: Path | None, overwrite: bool, notes: list,
-            plan: Plan | None = None, meta: dict | None = None, flush_every: int = 500, record: str = "all"):
+def started(system: System, out: Path | None, overwrite: bool, notes: list, meta: dict | None = None,
+            flush_every: int = 500, record: str = "all"):
     """The started system of a run and the writer of its results folder (None without `out`):
     the folder claimed before any FMU is loaded, the FMUs freed and the folder released after.
     `record`: the recorded columns (run's `record`); `meta` adds to run.json."""
-    plan = plan or plan_for(scenario.contacts(), scenario.speed)
-    paths = _fmu_paths(scenario, fmus)
-    paths.update({r: Path(fmus[r]) for r in plan.order if r not in paths})
+    _fmu_paths(system)
     claim = results_mod.Claim(out, overwrite) if out is not None else None  # before any FMU is loaded
     try:
         with Session() as session:
-            system = _System.start(scenario, plan, session, paths, notes, record, reads=claim is not None)
+            running = _Running.start(system, session, notes, record, reads=claim is not None)
             writer = None
             if claim is not None:
-                writer = results_mod.ResultsWriter(claim, system.recorder.columns, system.recorder.units,
-                                                   {**system.meta(notes), **(meta or {})}, flush_every=flush_every)
+                writer = results_mod.ResultsWriter(claim, running.recorder.columns, running.recorder.units,
+                                                   {**running.meta(notes), **(meta or {})}, flush_every=flush_every)
             with writer if writer is not None else contextlib.nullcontext():
-                yield system, writer
+                yield running, writer
     finally:
         if claim is not None:
             claim.release()
 
 
 @dataclass
-class _System:
-    """The started system of one run: its scenario, the plan bound to the instances, what is
+class _Running:
+    """The started system of one run: the compiled system, the plan bound to the instances, what is
     recorded and the compiled loop stepping and recording it."""
 
-    sc: Scenario
+    system: System
     exchange: Exchange
     recorder: Recorder
     stepper: Stepper
 
     @classmethod
-    def start(cls, sc: Scenario, plan: Plan, session: Session, paths: dict[str, Path],
-              notes: list | None = None, record: str = "all", reads: bool = True) -> "_System":
+    def start(cls, system: System, session: Session, notes: list | None = None, record: str = "all",
+              reads: bool = True) -> "_Running":
         """Load, check, instantiate and initialise every FMU, then the first exchange. `reads`: read
         the recorded ports (a run without a results folder reads none)."""
-        params = _parameters(sc)
+        plan = system.plan
+        params = _parameters(system)
         given = {r: {**params.get(r, {}), **plan.constants.get(r, {})} for r in plan.order}
-        insts = _open(session, {r: paths[r] for r in plan.order}, given, sc, notes)
-        plan = second_wire_plan(sc, plan, {r: set(i.vars) for r, i in insts.items()})
+        insts = _open(session, system, given, notes)
+        plan = second_wire_plan(system, plan, {r: set(i.vars) for r, i in insts.items()})
         # a bound FMU gets only the master's settings it has a port for (bound_parameters)
         params = {r: {k: v for k, v in p.items() if insts[r].binding is None or k in given[r]}
                   for r, p in params.items()}
         exchange = Exchange(plan, insts)
-        _start(insts, plan, exchange, params, sc.n_steps * sc.step_s)
-        start_exchange(sc.coupling, exchange)
-        n_strips = {schema.role("pantograph", i): p.n_strips for i, p in enumerate(sc.pantographs, 1)}
+        _start(insts, plan, exchange, params, system.clock.stop_time)
+        start_exchange(system.coupling, exchange)
+        n_strips = {c.role: c.n_active for c in system.components if c.kind == "pantograph"}
         # an inserted FMU with strip ports: its n_strips setting says how many are recorded
         n_strips.update({r: int(c["n_strips"]) for r, c in plan.constants.items()
                          if r not in n_strips and "n_strips" in c})
-        recorder = Recorder(exchange.instances, len(sc.contacts()), n_strips,
-                            _recorded(sc, plan, exchange.instances, n_strips, record))
-        return cls(sc, exchange, recorder, Stepper(exchange, sc.coupling, recorder, reads))
+        recorder = Recorder(exchange.instances, len(system.contacts), n_strips,
+                            _recorded(system, plan, exchange.instances, n_strips, record))
+        return cls(system, exchange, recorder, Stepper(exchange, system.coupling, recorder, reads))
 
     def meta(self, notes: list) -> dict:
-        sc = self.sc
-        return {"scenario": sc.to_dict(), "scenario_file": sc.source,
+        sy, clock = self.system, self.system.clock
+        return {"scenario": dict(sy.scenario), "scenario_file": sy.source,
                 "fmus": {i.role: {"file": str(i.path), "guid": i.md.guid, "model": i.md.modelName,
                                   "generation_tool": i.md.generationTool} for i in self.exchange.instances},
-                "coupling": sc.coupling, "step_s": sc.step_s, "n_steps": sc.n_steps, "speed_m_s": sc.speed,
+                "coupling": sy.coupling, "step_s": clock.step_s, "n_steps": clock.n_steps,
+                "speed_m_s": clock.speed_m_s,
                 "contacts": [{"k": k, "pantograph": p, "strip": st, "offset_m": off}
-                             for k, (p, st, off) in enumerate(sc.contacts(), 1)],
+                             for k, (p, st, off) in enumerate(sy.contacts, 1)],
                 "links": [vars(lk) for lk in self.exchange.plan.links], "notes": notes,
-                **_route_meta(sc, self.exchange.plan)}
+                **_route_meta(sy, self.exchange.plan)}
 
 
-def _recorded(sc: Scenario, plan: Plan, instances: list, n_strips: dict, record: str) -> list[str] | None:
+def _recorded(system: System, plan: Plan, instances: list, n_strips: dict, record: str) -> list[str] | None:
     """The columns a run records (Recorder's `only`; None: every port): under "statistics" those the
     statistics read; else every port but the second wire's where it is not linked (a single line)."""
+    n = len(system.contacts)
     if record == "statistics":
         return schema.columns_for_statistics({"contacts": [{"k": k, "pantograph": p, "strip": s} for k, (p, s, _)
-                                                           in enumerate(sc.contacts(), 1)],
-                                              "second_wire": has_second_wire(plan), "scenario": sc.to_dict(),
-                                              "route": sc.route_obj() is not None})
+                                                           in enumerate(system.contacts, 1)],
+                                              "second_wire": has_second_wire(plan), "scenario": dict(system.scenario),
+                                              "route": system.route_name is not None})
     opt = wire2_ports()
     if not any(n in opt for i in instances for n in i.vars):
         return None
     linked = {(lk.source, lk.output) for lk in plan.links} | {(lk.target, lk.input) for lk in plan.links}
-    return [schema.column(i.role, n) for i in instances for n in recorded_ports(i, len(sc.contacts()),
-                                                                             n_strips.get(i.role, 0))
-            if n not in opt or (i.role, n) in linked]
+    return [schema.column(i.role, name) for i in instances for name in recorded_ports(i, n, n_strips.get(i.role, 0))
+            if name not in opt or (i.role, name) in linked]
 
 
 def has_second_wire(plan: Plan) -> bool:
@@ -460,24 +471,22 @@ def has_second_wire(plan: Plan) -> bool:
     return any(lk.output in wire2_ports() for lk in plan.links)
 
 
-def _route_meta(sc: Scenario, plan: Plan) -> dict:
+def _route_meta(system: System, plan: Plan) -> dict:
     """run.json's `route` (schema.route_layout) on a route and `second_wire` when it is linked."""
-    route = sc.route_obj()
-    out = {"route": schema.route_layout(route)} if route is not None else {}
+    out = {"route": system.route_layout} if system.route_layout is not None else {}
     return {**out, "second_wire": True} if has_second_wire(plan) else out
 
 
-def second_wire_plan(sc: Scenario, plan: Plan, declared: dict[str, set]) -> Plan:
-    """The plan with the second contact wire linked (coupling.second_wire) when the scenario's route
+def second_wire_plan(system: System, plan: Plan, declared: dict[str, set]) -> Plan:
+    """The plan with the second contact wire linked (coupling.second_wire) when the system's route
     has overlaps; MasterError naming the FMU and the port when one of the chain lacks it (a
     third-party single-wire pantograph, the HIL rig): its strip would pass through the second wire."""
-    route = sc.route_obj()
-    overlaps = route.overlaps() if route is not None else []
+    overlaps = system.overlaps
     try:
         return second_wire(plan, declared, bool(overlaps))
     except SecondWireMissing as e:
         _, a, b = overlaps[0]
-        raise MasterError(f"{e.role} does not declare port {e.port}: route {route.name!r} has {len(overlaps)} "
+        raise MasterError(f"{e.role} does not declare port {e.port}: route {system.route_name!r} has {len(overlaps)} "
                           f"overlap(s) (the first {a:g} - {b:g} m) where a strip touches two contact wires, each "
                           f"with its own contact (fmus/common/ports.py: contact[k].z2/vz2/force2, "
                           f"strip[s].z_wire2/vz_wire2/force2); run it on a line or a route without overlaps, or "
@@ -519,12 +528,12 @@ def _ended(fail, step: int, h: float) -> End:
     return End.fmi_error(FMICallException(function=fail.function, status=fail.status), fail.instance, step, h)
 
 
-def _loop(system: _System, writer, clock, bar: Progress, stop: StopRequest, inject, one_by_one: bool) -> End:
+def _loop(system: _Running, writer, clock, bar: Progress, stop: StopRequest, inject, one_by_one: bool) -> End:
     """Step the system to the end of the scenario, or until it must stop: blocks of about BLOCK_S of
     wall time (one step each when `one_by_one`). Rows are written in batches of FLUSH_ROWS (and at
     least every FLUSH_S), one by one when `one_by_one`, and all of them before the loop returns."""
-    sc, stepper = system.sc, system.stepper
-    h, n, every = sc.step_s, sc.n_steps, sc.record_every
+    clock_, stepper = system.system.clock, system.stepper
+    h, n, every = clock_.step_s, clock_.n_steps, clock_.record_every
     cap = 1 if one_by_one else FLUSH_ROWS
     rows = np.empty((cap + 1, len(system.recorder.columns)))  # + the last step's row off the record_every grid
     state = {"filled": 0, "written": time.monotonic()}
@@ -577,13 +586,13 @@ def _loop(system: _System, writer, clock, bar: Progress, stop: StopRequest, inje
         return End.write_error(e, step, h)
 
 
-def _run_loop(system: _System, writer, realtime: bool, progress, stop: StopRequest, inject, notes) -> RunReport:
+def _run_loop(system: _Running, writer, realtime: bool, progress, stop: StopRequest, inject, notes) -> RunReport:
     """The loop with its clock, progress bar and stop signals; then the report and run.json."""
-    sc, insts = system.sc, system.exchange.instances
+    ck, insts = system.system.clock, system.exchange.instances
     if realtime:
-        _warm_up(insts, sc.step_s)
-    clock = RealTimeClock(sc.step_s, sc.n_steps) if realtime else NoClock()
-    bar = Progress(progress, sc.name, sc.speed_kmh, sc.step_s, sc.n_steps)
+        _warm_up(insts, ck.step_s)
+    clock = RealTimeClock(ck.step_s, ck.n_steps) if realtime else NoClock()
+    bar = Progress(progress, system.system.name, ck.speed_kmh, ck.step_s, ck.n_steps)
     wall0, cpu0 = time.perf_counter(), time.process_time()
     try:
         with stop:
@@ -591,8 +600,8 @@ def _run_loop(system: _System, writer, realtime: bool, progress, stop: StopReque
     finally:
         bar.close()
     wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
-    x_now = float(sc.x_start_m + sc.speed * end.steps * sc.step_s)  # an FMU in error may refuse further calls
-    report = RunReport(status=end.status, steps=end.steps, time_s=end.steps * sc.step_s, x_train_m=x_now, wall_s=wall,
+    x_now = float(ck.x_start_m + ck.speed_m_s * end.steps * ck.step_s)  # an FMU in error may refuse further calls
+    report = RunReport(status=end.status, steps=end.steps, time_s=end.steps * ck.step_s, x_train_m=x_now, wall_s=wall,
                        reason=end.reason, out=writer.folder if writer is not None else None,
                        fmu_step_s=system.stepper.step_s, record_s=system.stepper.record_s, cpu_s=cpu,
                        realtime=clock.report(end.steps), notes=notes, exit_code=end.exit_code,
@@ -610,10 +619,10 @@ def record_end(writer, report: RunReport) -> None:
                   fmu_warnings=report.fmu_warnings)
 
 
-def initial_values(scenario: Scenario, fmus: dict[str, Path]) -> dict[str, float]:
+def initial_values(system: System) -> dict[str, float]:
     """Every recorded value at t = 0 after the master's initialisation and first exchange
     ('<role>.<port>': value), e.g. the coupled inputs an SSP export starts from."""
     with tempfile.TemporaryDirectory(prefix="cathil-init-") as d:
-        run(scenario, fmus, out=Path(d), stop_at_step=0, progress=False, overwrite=True)
+        run_system(system, out=Path(d), stop_at_step=0, progress=False, overwrite=True)
         row = results_mod.read(d)[0]
     return {name: float(row[name]) for name in row.dtype.names}

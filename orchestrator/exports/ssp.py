@@ -46,9 +46,8 @@ from fmpy import read_model_description
 
 from fmus import registry
 from fmus.common import ports
-from ..analysis import schema
-from ..cosim.coupling import plan_for
 from ..cosim.master import MasterError, second_wire_plan, settable_parameters
+from ..cosim.system import System, compile as compile_system
 from ..scenario import Scenario, ScenarioError, check, load
 
 SSD = "http://ssp-standard.org/SSP1/SystemStructureDescription"
@@ -120,10 +119,10 @@ def check_exportable(sc: Scenario) -> None:
                                 "give the FMI 2.0 build of that FMU")
 
 
-def _bindings(sc: Scenario, comps: list[dict]) -> dict:
+def _bindings(system: System) -> dict:
     """{component: portmap.Binding} of the FMUs behind a port map, as the master binds them."""
     from ..cosim.master import port_bindings
-    return port_bindings({c["name"]: c["fmu"] for c in comps}, sc, [])
+    return port_bindings(system.components, [])
 
 
 def _transformation(a, b) -> tuple[float, float]:
@@ -134,15 +133,11 @@ def _transformation(a, b) -> tuple[float, float]:
     return sa / sb, (ha - hb) / sb
 
 
-def _components(sc: Scenario, fmus: dict[str, Path]) -> list[dict]:
-    """(name, fmu path, parameter values, connectors) per instance, in the master's order."""
-    cat = Path(sc.catenary_fmu) if sc.catenary_fmu else Path(fmus[sc.catenary_fmu_name])
-    comps = [{"name": "catenary", "fmu": cat, "params": {"speed": sc.speed, **sc.catenary_fmu_parameters()}}]
-    for p, pan in enumerate(sc.pantographs, 1):
-        path = Path(pan.fmu) if pan.fmu else Path(fmus[sc.pantograph_fmu_key(p)])
-        comps.append({"name": schema.role("pantograph", p), "fmu": path, "params": {"speed": sc.speed,
-                                                                          **sc.pantograph_fmu_parameters(p)}})
-    return comps
+def _components(system: System) -> list[dict]:
+    """(name, fmu path, parameter values, connectors) per instance, in the master's order: the constant
+    `speed` input and the scenario's parameters."""
+    return [{"name": c.role, "fmu": c.fmu, "params": {"speed": system.clock.speed_m_s, **c.parameters}}
+            for c in system.components]
 
 
 def resource_names(comps: list[dict]) -> dict[Path, str]:
@@ -160,15 +155,13 @@ def resource_names(comps: list[dict]) -> dict[Path, str]:
     return names
 
 
-def connections(sc: Scenario, fmus: dict[str, Path] | None = None) -> list[tuple[str, str, str, str]]:
-    """(start element, start connector, end element, end connector) of the coupling: the master's links,
+def connections(system: System) -> list[tuple[str, str, str, str]]:
+    """(start element, start connector, end element, end connector) of the coupling: the system's links,
     with the second contact wire's on a route with overlaps (master.second_wire_plan, from the
-    variables of the FMUs `fmus`; MasterError naming a missing port, as in the master)."""
-    plan = plan_for(sc.contacts(), sc.speed)
-    if fmus is not None:
-        declared = {c["name"]: {v.name for v in read_model_description(str(c["fmu"])).modelVariables}
-                    for c in _components(sc, fmus)} if sc.route_obj() is not None else {}
-        plan = second_wire_plan(sc, plan, declared)
+    variables of its FMUs; MasterError naming a missing port, as in the master)."""
+    declared = {c.role: {v.name for v in read_model_description(str(c.fmu)).modelVariables}
+                for c in system.components} if system.route_name is not None else {}
+    plan = second_wire_plan(system, system.plan, declared)
     return [(ln.source, ln.output, ln.target, ln.input) for ln in plan.links]
 
 
@@ -182,8 +175,7 @@ def _type_xml(var, value) -> str:
     return f"<ssv:String value={quoteattr(str(value))}/>"
 
 
-def system_structure(sc: Scenario, fmus: dict[str, Path], initial: dict | None = None
-                     ) -> tuple[str, list[dict], list[str]]:
+def system_structure(system: System, initial: dict | None = None) -> tuple[str, list[dict], list[str]]:
     """The SSD text, the components, and the build-fixed constants left out (a native FMU's line and
     preset, which hold the scenario's values already). A parameter an FMU does not declare is a
     MasterError, as in the master.
@@ -191,9 +183,9 @@ def system_structure(sc: Scenario, fmus: dict[str, Path], initial: dict | None =
     initial: master.initial_values() -- then the pantographs' coupled inputs start from the values our
     master initialises them with (pressed against the wire as the catenary initialised it, unloaded),
     so an engine that does not exchange values during initialisation starts from the same state."""
-    comps = _components(sc, fmus)
-    conns = connections(sc, fmus)
-    for k in range(1, len(sc.contacts()) + 1):  # as in the master: the catenary initialises unloaded
+    comps = _components(system)
+    conns = connections(system)
+    for k in range(1, len(system.contacts) + 1):  # as in the master: the catenary initialises unloaded
         comps[0]["params"][ports.contact(k, "force")] = 0.0
     if initial is not None:
         for a, ac, b, bc in conns:
@@ -201,28 +193,29 @@ def system_structure(sc: Scenario, fmus: dict[str, Path], initial: dict | None =
                 comp = next(c for c in comps if c["name"] == b)
                 comp["params"][bc] = initial[f"{a}.{ac}"]
     left_out = []
-    bindings = _bindings(sc, comps)
+    bindings = _bindings(system)
     variables = {}  # component -> {our name: variable}; a bound FMU's by our port names (their_name theirs)
     for c in comps:
         b = bindings.get(c["name"])
         variables[c["name"]] = (dict(b.vars) if b else
                                 {v.name: v for v in read_model_description(str(c["fmu"])).modelVariables})
     resources = resource_names(comps)
+    h = system.clock.step_s
     lines = ['<?xml version="1.0" encoding="UTF-8"?>',
              f'<ssd:SystemStructureDescription xmlns:ssd="{SSD}" xmlns:ssc="{SSC}" xmlns:ssv="{SSV}" '
-             f'xmlns:osp="{OSP}" version="1.0" name={quoteattr(sc.name)} generationTool="catenary-hil">',
-             f'  <ssd:System name={quoteattr(sc.name)} description='
-             + quoteattr(f"{sc.description} (communication step {sc.step_s} s; parameter set {PARAMETER_SET!r})") + ">",
+             f'xmlns:osp="{OSP}" version="1.0" name={quoteattr(system.name)} generationTool="catenary-hil">',
+             f'  <ssd:System name={quoteattr(system.name)} description='
+             + quoteattr(f"{system.description} (communication step {h} s; parameter set {PARAMETER_SET!r})") + ">",
              "    <ssd:Elements>"]
     for c in comps:
-        lines += _component_xml(sc, c, variables[c["name"]], conns, resources[c["fmu"]], c["name"] in bindings,
+        lines += _component_xml(system, c, variables[c["name"]], conns, resources[c["fmu"]], c["name"] in bindings,
                                 left_out)
     lines.append("    </ssd:Elements>")
     lines += _connections_xml(conns, variables)
     lines.append("  </ssd:System>")
-    lines.append(f'  <ssd:DefaultExperiment startTime="0.0" stopTime="{sc.n_steps * sc.step_s!r}">')
+    lines.append(f'  <ssd:DefaultExperiment startTime="0.0" stopTime="{system.clock.stop_time!r}">')
     lines.append('    <ssd:Annotations><ssc:Annotation type="com.opensimulationplatform">'
-                 f'<osp:Algorithm><osp:FixedStepAlgorithm baseStepSize="{sc.step_s!r}"/></osp:Algorithm>'
+                 f'<osp:Algorithm><osp:FixedStepAlgorithm baseStepSize="{h!r}"/></osp:Algorithm>'
                  "</ssc:Annotation></ssd:Annotations>")
     lines.append("  </ssd:DefaultExperiment>")
     lines.append("</ssd:SystemStructureDescription>")
@@ -234,7 +227,7 @@ def _their_name(vars_: dict, name: str) -> str:
     return getattr(vars_[name], "their_name", name)
 
 
-def _component_xml(sc: Scenario, c: dict, vars_: dict, conns: list, resource: str, bound: bool,
+def _component_xml(system: System, c: dict, vars_: dict, conns: list, resource: str, bound: bool,
                    left_out: list) -> list[str]:
     """The SSD lines of component c: its connected connectors and its parameter values (a bound FMU's
     in their units); the parameters it has no settable variable for are added to left_out."""
@@ -257,8 +250,8 @@ def _component_xml(sc: Scenario, c: dict, vars_: dict, conns: list, resource: st
         from types import SimpleNamespace
         from ..cosim.master import bound_parameters
         c["notes"] = []
-        params = bound_parameters(SimpleNamespace(role=c["name"], vars=vars_, path=Path(c["fmu"])), params, sc,
-                                  c["notes"])
+        params = bound_parameters(SimpleNamespace(role=c["name"], vars=vars_, path=Path(c["fmu"])), params,
+                                  system.component(c["name"]), c["notes"])
     settable = settable_parameters(vars_, c["name"], c["fmu"].name, params)
     left_out += [f'{c["name"]}.{name}' for name in params if name not in settable]
     for name, value in settable.items():
@@ -293,11 +286,16 @@ def export(sc: Scenario, fmus: dict[str, Path], path: str | Path, initial_inputs
     the FMUs are initialised once by the master to write the coupled inputs' start values."""
     check(sc)
     check_exportable(sc)
+    return write(compile_system(sc, fmus), path, initial_inputs)
+
+
+def write(system: System, path: str | Path, initial_inputs: bool = True) -> Path:
+    """Write a compiled system as an .ssp file (see `export`); returns its path."""
     initial = None
     if initial_inputs:
         from ..cosim.master import initial_values
-        initial = initial_values(sc, fmus)
-    text, comps, _ = system_structure(sc, fmus, initial)
+        initial = initial_values(system)
+    text, comps, _ = system_structure(system, initial)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as z:
@@ -320,20 +318,20 @@ def main(args) -> int:
         print(f"error: {e}", file=sys.stderr)
         return 2
     out = Path(args.out) if args.out else Path("out") / f"{sc.name}.ssp"
-    fmus = ensure_fmus(sc)
+    system = compile_system(sc, ensure_fmus(sc))
     try:
-        _, comps, left_out = system_structure(sc, fmus)
+        _, comps, left_out = system_structure(system)
     except MasterError as e:  # a parameter or a second-wire port an FMU lacks
         print(f"error: {e}", file=sys.stderr)
         return 2
-    path = export(sc, fmus, out)
+    path = write(system, out)
     if left_out:
         print(f"note: constants of their FMU's build, left out of the parameter sets: {', '.join(left_out)}",
               file=sys.stderr)
     for c in comps:
         for n in c.get("notes", []):
             print(f"note: {n}", file=sys.stderr)
-    print(f"wrote {path} ({len(connections(sc, fmus))} connections, {1 + len(sc.pantographs)} components, "
-          f"step {sc.step_s} s, stop time {sc.n_steps * sc.step_s:g} s; every component's parameters in the set "
+    print(f"wrote {path} ({len(connections(system))} connections, {len(system.components)} components, "
+          f"step {system.clock.step_s} s, stop time {system.clock.stop_time:g} s; every component's parameters in the set "
           f"{PARAMETER_SET!r}, which Ecos applies with init(parameter_set={PARAMETER_SET!r}))")
     return 0

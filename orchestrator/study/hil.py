@@ -220,7 +220,7 @@ def study(sc: Scenario, fmus: dict[str, Path], rig: dict | None = None, extra: d
     if bad:
         raise HilError(f"rig parameter(s) {bad} are set by the case (uncompensated / compensated); remove them")
     check_rig(sc, fmus, rig)
-    check_sample_rate(sc, rig)
+    check_sample_rate(sc.step_s, rig)
     check_pantograph(sc, fmus)
     cases = {"uncompensated": {c: False for c in COMPENSATION}, "compensated": {c: True for c in COMPENSATION}}
     if each:
