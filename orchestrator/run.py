@@ -16,6 +16,7 @@ from pathlib import Path
 
 from .analysis import results, stats
 from .cosim import master
+from .cosim.system import compile_system
 from .scenario import Scenario, ScenarioError, check, check_out, load
 
 # where built FMUs go; relative to the working directory unless CATENARY_HIL_FMUS says otherwise
@@ -118,19 +119,15 @@ def run_scenario(scenario: Scenario, out: str | Path, realtime: bool = False, pl
     if loop not in LOOPS:
         raise ValueError(f"loop = {loop!r}: one of {', '.join(LOOPS)}")
     out = Path(out)
-    check(scenario)
+    master_kw = dict(master_kw)
+    notes = master.checked_notes(scenario, master_kw.pop("notes", ()))
     fmus = ensure_fmus(scenario) if fmus is None else fmus
-    if scenario.rig is not None and master_kw.get("plan") is None:  # [rig]: the HIL rig inserted by the plan
-        from fmus import build
-        from .cosim.hil_coupling import RIG, rig_model, with_rig
-        from .cosim.system import compile as compile_system
-        system = compile_system(scenario, fmus)
-        rig = rig_model(system).fmu
-        if rig not in fmus:
-            fmus = {**fmus, **build.ensure([rig], fmu_dir())}
-        system = with_rig(system, fmus, dict(system.rig))
-        fmus, master_kw = {**fmus, RIG: system.component(RIG).fmu}, {**master_kw, "plan": system.plan}
-    report = _run(scenario, fmus, out, loop, realtime, progress, overwrite, master_kw)
+    plan = master_kw.pop("plan", None)
+    system = compile_system(scenario, fmus, plan)
+    if system.rig is not None and plan is None:  # [rig]: the HIL rig inserted by the plan
+        system, fmus = _with_rig(system, fmus)
+        plan = system.plan  # the spread's repeats run on it too
+    report = _run(system, notes, out, loop, realtime, progress, overwrite, master_kw)
     st = None
     try:
         # the scenario's [analysis] filter_order where it has one
@@ -146,7 +143,7 @@ def run_scenario(scenario: Scenario, out: str | Path, realtime: bool = False, pl
             raise
         warnings.warn(f"no statistics for the stopped run: {e}", RuntimeWarning, stacklevel=2)
     if spread > 1 and st is not None and report.ok:
-        st["spread"] = _spread(scenario, out, spread, fmus, loop, st, progress, master_kw)
+        st["spread"] = _spread(scenario, out, spread, fmus, loop, st, progress, {**master_kw, "plan": plan})
         (out / "stats.json").write_text(json.dumps(st, indent=2))
     files = []
     if (scenario.plots if plots is None else plots) and report.steps > 1:
@@ -168,7 +165,9 @@ def _spread(scenario: Scenario, out: Path, n: int, fmus: dict, loop: str, nomina
         sc = perturbed(scenario, k)
         if build_options(sc, sc.catenary_fmu_name) and not sc.catenary_fmu:  # a native build bakes the line in
             fmus = {**fmus, **ensure_fmus(sc)}
-        rep = _run(sc, fmus, folder, loop, False, False, True, dict(master_kw))
+        kw = dict(master_kw)
+        rep = _run(compile_system(sc, fmus, kw.pop("plan")), master.checked_notes(sc), folder, loop, False, False,
+                   True, kw)
         if not rep.ok:
             raise master.MasterError(f"spread repeat {k} of {scenario.name} {rep.status}: {rep.reason}")
         order = getattr(scenario, "filter_order", None) or stats.FILTER_ORDER
@@ -178,10 +177,22 @@ def _spread(scenario: Scenario, out: Path, n: int, fmus: dict, loop: str, nomina
     return {**stats.spread(runs), "perturbation": PERTURBATION, "folders": f"{SPREAD_DIR}/1 .. {SPREAD_DIR}/{n - 1}"}
 
 
-def _run(scenario: Scenario, fmus: dict, out: Path, loop: str, realtime: bool, progress, overwrite: bool,
+def _with_rig(system, fmus: dict) -> tuple:
+    """The system with its [rig] inserted (hil_coupling.with_rig), and `fmus` with the rig FMU."""
+    from fmus import build
+    from .cosim.hil_coupling import RIG, rig_model, with_rig
+    rig = rig_model(system).fmu
+    if rig not in fmus:
+        fmus = {**fmus, **build.ensure([rig], fmu_dir())}
+    system = with_rig(system, fmus, dict(system.rig))
+    return system, {**fmus, RIG: system.component(RIG).fmu}
+
+
+def _run(system, notes: list, out: Path, loop: str, realtime: bool, progress, overwrite: bool,
          master_kw: dict) -> master.RunReport:
-    return master.run(scenario, fmus, out=out, realtime=realtime, progress=progress, overwrite=overwrite,
-                      record="statistics" if loop == "fast" else "all", **master_kw)
+    """The compiled system run by the master; `notes`: the scenario check's (master.checked_notes)."""
+    return master.run_system(system, out=out, realtime=realtime, progress=progress, overwrite=overwrite,
+                             record="statistics" if loop == "fast" else "all", notes=notes, **master_kw)
 
 
 def default_folder(own: Scenario, sc: Scenario) -> str:

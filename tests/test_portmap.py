@@ -28,7 +28,7 @@ import pytest
 from foreign_fmus import NOMINAL_MM, renamed_fmi3, their_pantograph, their_pantograph_fmi3
 from orchestrator import scenario
 from orchestrator.analysis import results
-from orchestrator.cosim import hil_coupling, master, portmap
+from orchestrator.cosim import master, portmap
 from orchestrator.study import jobs, sweep
 from orchestrator.run import ensure_fmus, run_scenario
 
@@ -138,10 +138,11 @@ def test_the_hil_rig_couples_their_pantograph_as_ours(fmus, theirs):
     """`hil`: the rig between the catenary and their pantograph gives what it gives with ours."""
     from fmus import build
     from orchestrator.run import fmu_dir
+    from orchestrator.study import hil
 
     all_fmus = {**fmus, **build.ensure(["hil_rig"], fmu_dir())}
-    a = hil_coupling.couple(_scenario(seconds=0.5), all_fmus, rig={})
-    b = hil_coupling.couple(_scenario(seconds=0.5, pantograph=theirs, ports=MAP), all_fmus, rig={})
+    a = hil.couple(_scenario(seconds=0.5), all_fmus, rig={})
+    b = hil.couple(_scenario(seconds=0.5, pantograph=theirs, ports=MAP), all_fmus, rig={})
     assert a.status == b.status == "completed", b.reason
     assert np.max(np.abs(a.force - b.force)) <= FORCE_ATOL and a.force.max() > 150.0
     assert np.max(np.abs(a.force_catenary - b.force_catenary)) <= FORCE_ATOL

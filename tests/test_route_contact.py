@@ -46,7 +46,8 @@ def _two_wire_pantograph() -> set[str]:
 def test_on_a_route_with_overlaps_the_second_wire_is_linked_both_ways():
     sc = _route_scenario()
     assert sc.route_obj().overlaps()
-    plan = master.second_wire_plan(master.compile_system(sc, {}), plan_for(sc.contacts(), sc.speed), _declared(_two_wire_pantograph()))
+    system = master.compile_system(sc, {})
+    plan = master.second_wire_plan(system, plan_for(sc.contacts(), sc.speed), _declared(_two_wire_pantograph()))
     links = {(lk.source, lk.output, lk.target, lk.input) for lk in plan.links}
     assert {("catenary", "contact[1].z2", "pantograph1", "strip[1].z_wire2"),
             ("catenary", "contact[1].vz2", "pantograph1", "strip[1].vz_wire2"),
@@ -58,9 +59,10 @@ def test_on_a_single_line_the_plan_is_todays():
     sc = load_scenario("default")
     assert sc.route_obj() is None
     plan = plan_for(sc.contacts(), sc.speed)
-    assert master.second_wire_plan(master.compile_system(sc, {}), plan, _declared(_two_wire_pantograph())) == plan
+    system = master.compile_system(sc, {})
+    assert master.second_wire_plan(system, plan, _declared(_two_wire_pantograph())) == plan
     # a single-wire pantograph (another tool's, the rig) is not refused there
-    assert master.second_wire_plan(master.compile_system(sc, {}), plan, _declared({p.name for p in ports.pantograph_ports()})) == plan
+    assert master.second_wire_plan(system, plan, _declared({p.name for p in ports.pantograph_ports()})) == plan
 
 
 def _refusal(sc, plan, declared) -> str:

@@ -1,13 +1,13 @@
 """The HIL study's runs: the rig inserted into the master's coupling plan by its ports, and the two
 halves of the open loop.
 
-`couple(scenario, fmus, rig)` runs one pantograph against the catenary through the co-simulation
-master (orchestrator.cosim.master.run): directly (rig None), or with the hil_rig FMU spliced into the
+`couple(system, fmus, rig)` runs one pantograph against the catenary of a compiled system
+(orchestrator.cosim.system) through the co-simulation master (master.run_system): directly (rig None), or with the hil_rig FMU spliced into the
 catenary-pantograph links by `rig_plan` (Plan.insert with `rig_routes`, derived from
 fmus.common.ports.rig_connections(), plus the two links the rig adds: x_train in, the lateral
 contact position out). The master steps catenary, rig, pantograph Gauss-Seidel and knows nothing
 of the rig but its ports. The record is read back from the run's results (`Record`).
-The rig FMU is the scenario's `[rig] model` (fmus/registry.py): the pythonfmu rig, or the native
+The rig FMU is the system's `[rig] model` (fmus/registry.py): the pythonfmu rig, or the native
 rig built for the rig parameters of the run (`rig_fmu`; one build per distinct table, cached).
 `catenary_alone` and `pantograph_on_rig` are the open loop's halves (a recorded force played to
 the catenary, a recorded wire to the pantograph on the rig), through the master's FMU sessions.
@@ -19,7 +19,6 @@ from __future__ import annotations
 import contextlib
 import math
 import tempfile
-import warnings
 from dataclasses import dataclass, replace
 from pathlib import Path
 from types import MappingProxyType
@@ -34,9 +33,9 @@ from fmus.common.timestep import step_count
 from ..analysis import results, schema
 from . import master
 from .coupling import Link, Plan
-from ..scenario import Scenario, ScenarioError
+from ..scenario import ScenarioError
 from .session import Session
-from .system import Component, System, compile as compile_system
+from .system import Component, System
 
 RIG = "rig"
 IDENTIFIED = ("frequency", "damping", "delay")  # the rig FMU's identified.* outputs
@@ -130,7 +129,8 @@ def rest_force(system: System) -> float:
     comp = _pantograph(system)
     ns, ck = int(comp.n_active), system.clock
     params = {"extrapolate_wire": system.coupling == "jacobi", **comp.parameters}
-    inputs = {"speed": ck.speed_m_s, **{ports.strip(s, w): 0.0 for s in range(1, ns + 1) for w in ("z_wire", "vz_wire")}}
+    inputs = {"speed": ck.speed_m_s,
+              **{ports.strip(s, w): 0.0 for s in range(1, ns + 1) for w in ("z_wire", "vz_wire")}}
     with Session() as session:
         pan, params = _open(session, comp, params)
         _start(pan, params, {k: v for k, v in inputs.items() if k in pan.vars}, ck.step_s, ck.n_steps)
@@ -200,10 +200,10 @@ def _pantograph_vars(system: System) -> dict:
     return {v.name: v for v in read_model_description(str(comp.fmu)).modelVariables}
 
 
-def check_rig(sc: Scenario, fmus: dict[str, Path], rig: dict) -> None:
-    """Refuse rig parameters the scenario's rig FMU (its default build, in `fmus`) does not declare,
+def check_rig(system: System, fmus: dict[str, Path], rig: dict) -> None:
+    """Refuse rig parameters the system's rig FMU (its default build, in `fmus`) does not declare,
     before any run starts; a native build declares those it fixes as constants."""
-    md = read_model_description(str(fmus[rig_model(sc).fmu]))
+    md = read_model_description(str(fmus[rig_model(system).fmu]))
     known = {v.name for v in md.modelVariables
              if v.causality == "parameter" or (v.causality == "local" and v.variability == "constant")}
     unknown = sorted(set(rig) - known)
@@ -213,22 +213,22 @@ def check_rig(sc: Scenario, fmus: dict[str, Path], rig: dict) -> None:
 
 
 # --- one coupled case through the master ----------------------------------------------------------
-def couple(sc: Scenario, fmus: dict[str, Path], rig: dict | None = None, out: Path | None = None) -> Record:
-    """Run `sc` (one pantograph) through the master; with `rig` (hil_rig FMU parameters) the rig sits
-    between the catenary and the pantograph. A rig safety stop or an FMU error ends the run: status
-    'error' with the master's reason (the FMU's message), the samples so far kept. A system that
-    cannot start (a rig parameter the FMU refuses) raises HilError. `out`: the run's results folder
-    (results, run.json) kept there; else a temporary one."""
-    if len(sc.pantographs) != 1:
-        raise HilError(f"scenario {sc.name!r} has {len(sc.pantographs)} pantographs; a HIL rig tests one")
-    ns = int(sc.pantographs[0].n_strips)
-    system = compile_system(sc, fmus)
+def couple(system: System, fmus: dict[str, Path], rig: dict | None = None, out: Path | None = None,
+           notes: list | tuple = ()) -> Record:
+    """Run `system` (one pantograph) through the master; with `rig` (hil_rig FMU parameters) the rig
+    sits between the catenary and the pantograph (`fmus` holds the rig FMU). A rig safety stop or an
+    FMU error ends the run: status 'error' with the master's reason (the FMU's message), the samples
+    so far kept. A system that cannot start (a rig parameter the FMU refuses) raises HilError. `out`:
+    the run's results folder (results, run.json) kept there; else a temporary one. `notes`: the
+    scenario check's, said in run.json."""
+    n_pan = sum(c.kind == "pantograph" for c in system.components)
+    if n_pan != 1:
+        raise HilError(f"scenario {system.name!r} has {n_pan} pantographs; a HIL rig tests one")
+    ns = int(_pantograph(system).n_active)
     system = system if rig is None else with_rig(system, fmus, rig)
     with (contextlib.nullcontext(str(out)) if out is not None else tempfile.TemporaryDirectory(prefix="cathil-hil-")) \
-            as d, warnings.catch_warnings():
-        warnings.simplefilter("ignore", UserWarning)  # the scenario check's notes, said once by the study
+            as d:
         try:
-            notes = master.checked_notes(sc)
             rep = master.run_system(system, out=Path(d), progress=False, overwrite=True, notes=notes)
         except master.MasterError as e:
             raise HilError(str(e)) from None
@@ -273,11 +273,10 @@ def _open(session: Session, comp: Component, params: dict):
     return inst, params
 
 
-def check_pantograph(sc: Scenario, fmus: dict[str, Path]) -> None:
+def check_pantograph(system: System) -> None:
     """The study reads the contact point displacement as pantograph 1's strip 1 height: a pantograph
     FMU of another tool must give it (mapped or by our name). HilError naming the port otherwise."""
     name = ports.strip(1, "z")
-    system = compile_system(sc, fmus)
     if name not in _pantograph_vars(system):
         path = _pantograph(system).fmu
         raise HilError(f"[[pantograph]] 1 fmu = {str(path)!r}: the HIL study reads the contact point displacement from "
@@ -303,11 +302,10 @@ def _failed(inst, e: FMICallException) -> HilError:
                     f"{' | '.join(list(inst.messages)[-3:])}")
 
 
-def catenary_alone(sc: Scenario, fmus: dict[str, Path], force: np.ndarray):
+def catenary_alone(system: System, force: np.ndarray):
     """The catenary driven by a recorded force (force[k] held over step k, N, one strip): its wire
     height and rate at the contact point after each step (z[k] at t_k, z[0] the start), the contact
     point position and x_train."""
-    system = compile_system(sc, fmus)
     ck = system.clock
     h, n_steps, v = ck.step_s, ck.n_steps, ck.speed_m_s
     with Session() as session:
@@ -332,12 +330,11 @@ def catenary_alone(sc: Scenario, fmus: dict[str, Path], force: np.ndarray):
     return z, vz, x, xt
 
 
-def pantograph_on_rig(sc: Scenario, fmus: dict[str, Path], z: np.ndarray, vz: np.ndarray, xt: np.ndarray,
+def pantograph_on_rig(system: System, fmus: dict[str, Path], z: np.ndarray, vz: np.ndarray, xt: np.ndarray,
                       rig: dict | None):
     """The pantograph (on the rig when `rig` is given) driven by a recorded wire (z[k+1] over step k,
     as the catenary gives it in the coupled run): (force the catenary would get, pantograph contact
     force, strip 1 height), one value per step boundary."""
-    system = compile_system(sc, fmus)
     ck, comp = system.clock, _pantograph(system)
     h, n_steps, v = ck.step_s, ck.n_steps, ck.speed_m_s
 

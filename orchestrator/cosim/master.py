@@ -51,7 +51,7 @@ from .clock import NoClock, Progress, RealTimeClock
 from .coupling import Exchange, NonFinite, Plan, SecondWireMissing, second_wire, start as start_exchange, wire2_ports
 from .recorder import Recorder, recorded_ports
 from ..scenario import Scenario, check
-from .system import Component, System, compile as compile_system
+from .system import Component, System, compile_system
 from .session import Instance, Session, SessionError, describe, status_name
 from .stepper import Stepper, kernels
 from .stop import StopRequest

@@ -283,15 +283,6 @@ def _rule(md, ours: ports.Port, v, e: Entry) -> str:
     return ""
 
 
-def for_role(sc, role: str) -> tuple[str, dict | None, int]:
-    """(kind, port map or None, active contact points or strips) of a role of scenario `sc`."""
-    if role == "catenary":
-        return "catenary", sc.catenary_ports, len(sc.contacts())
-    p = int(role.removeprefix("pantograph"))
-    pan = sc.pantographs[p - 1]
-    return "pantograph", pan.ports, pan.n_strips
-
-
 def needs_binding(md, entries) -> bool:
     """True for an FMU the master reaches through a binding: one with a port map, or FMI 3.0."""
     return bool(entries) or md.fmiVersion.startswith("3")

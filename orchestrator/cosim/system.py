@@ -1,7 +1,7 @@
 """The system to run: a scenario compiled once into its FMU instances, their FMU files and parameter
 values, their port maps, the coupling plan, the clock and what is recorded.
 
-`compile(scenario, fmus)` is the one place that reads a Scenario for a run; the master
+`compile_system(scenario, fmus)` is the one place that reads a Scenario for a run; the master
 (orchestrator.cosim.master.run_system), the rig insertion (hil_coupling.with_rig) and the SSP export
 (orchestrator.exports.ssp) read only the System. The second contact wire is linked when the FMUs are
 opened (master.second_wire_plan), because it depends on the ports they declare; the System carries
@@ -91,7 +91,7 @@ def _frozen(d: dict | None) -> MappingProxyType | None:
     return None if d is None else MappingProxyType(dict(d))
 
 
-def compile(sc, fmus: dict[str, Path], plan: Plan | None = None) -> System:  # noqa: A001 - the compiler's word
+def compile_system(sc, fmus: dict[str, Path], plan: Plan | None = None) -> System:
     """The System of scenario `sc` ({FMU name or role: path} as run.ensure_fmus gives them). `plan`:
     a plan other than the scenario's own (an FMU inserted: its role's file in `fmus` under the role).
     An FMU file that is not there is left None (the master says how to build it)."""

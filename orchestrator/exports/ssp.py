@@ -47,7 +47,7 @@ from fmpy import read_model_description
 from fmus import registry
 from fmus.common import ports
 from ..cosim.master import MasterError, second_wire_plan, settable_parameters
-from ..cosim.system import System, compile as compile_system
+from ..cosim.system import System, compile_system
 from ..scenario import Scenario, ScenarioError, check, load
 
 SSD = "http://ssp-standard.org/SSP1/SystemStructureDescription"
@@ -331,7 +331,8 @@ def main(args) -> int:
     for c in comps:
         for n in c.get("notes", []):
             print(f"note: {n}", file=sys.stderr)
+    ck = system.clock
     print(f"wrote {path} ({len(connections(system))} connections, {len(system.components)} components, "
-          f"step {system.clock.step_s} s, stop time {system.clock.stop_time:g} s; every component's parameters in the set "
+          f"step {ck.step_s} s, stop time {ck.stop_time:g} s; every component's parameters in the set "
           f"{PARAMETER_SET!r}, which Ecos applies with init(parameter_set={PARAMETER_SET!r}))")
     return 0

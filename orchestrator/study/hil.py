@@ -55,8 +55,10 @@ import numpy as np
 from fmus import registry
 
 from ..analysis import stats
+from ..cosim import hil_coupling
 from ..cosim.hil_coupling import (HilError, Record, catenary_alone, check_pantograph, check_rig, check_sample_rate,
-                                  couple, pantograph_on_rig, rig_model)
+                                  pantograph_on_rig, rig_model)
+from ..cosim.system import compile_system
 from ..scenario import Scenario, ScenarioError, check, check_out, load
 
 CASES = ("ideal", "uncompensated", "compensated")
@@ -180,6 +182,13 @@ def _progress(total: int):
     return tqdm(total=total, unit="run", desc="hil", file=sys.stderr, leave=False, disable=not sys.stderr.isatty())
 
 
+def couple(sc: Scenario, fmus: dict[str, Path], rig: dict | None = None, out: Path | None = None) -> Record:
+    """One case of scenario `sc` (hil_coupling.couple): checked (its notes go into run.json) and
+    compiled into the system to run (orchestrator.cosim.system)."""
+    notes = check(sc)
+    return hil_coupling.couple(compile_system(sc, fmus), fmus, rig, out=out, notes=notes)
+
+
 class _Runs:
     """The study's runs one after the other, with a progress bar of the runs."""
 
@@ -219,9 +228,10 @@ def study(sc: Scenario, fmus: dict[str, Path], rig: dict | None = None, extra: d
     bad = sorted(set(rig) & set(COMPENSATION))
     if bad:
         raise HilError(f"rig parameter(s) {bad} are set by the case (uncompensated / compensated); remove them")
-    check_rig(sc, fmus, rig)
-    check_sample_rate(sc.step_s, rig)
-    check_pantograph(sc, fmus)
+    system = compile_system(sc, fmus)
+    check_rig(system, fmus, rig)
+    check_sample_rate(system.clock.step_s, rig)
+    check_pantograph(system)
     cases = {"uncompensated": {c: False for c in COMPENSATION}, "compensated": {c: True for c in COMPENSATION}}
     if each:
         cases.update({f"{c.replace('_', ' ')} alone": {d: d == c for d in COMPENSATION} for c in COMPENSATION})
@@ -287,15 +297,16 @@ def open_loop(sc: Scenario, fmus: dict[str, Path], rig: dict | None, iterations:
     wire is played again. Each iteration's Table 4 row (% to the ideal coupling)."""
     if int(sc.pantographs[0].n_strips) != 1:
         raise HilError("--open-loop plays one recorded wire: give the pantograph one strip")
-    check_pantograph(sc, fmus)
+    system = compile_system(sc, fmus)
+    check_pantograph(system)
     first = couple(sc, fmus, None)
     # the numerical run's wire, as the catenary reported it after each step
     force = first.force_catenary
     rows = []
     for i in range(1, iterations + 1):
-        z, vz, x, xt = catenary_alone(sc, fmus, force)
+        z, vz, x, xt = catenary_alone(system, force)
         try:
-            f_cat, f_pan, zc = pantograph_on_rig(sc, fmus, z, vz, xt, rig)
+            f_cat, f_pan, zc = pantograph_on_rig(system, fmus, z, vz, xt, rig)
         except HilError as e:  # a finding of the open loop (its forces can run away), kept in the table
             rows.append({"case": f"open loop {i}", "iteration": i, "stopped": str(e).split("failed: ")[-1]})
             break
