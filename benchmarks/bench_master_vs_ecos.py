@@ -42,6 +42,7 @@ import numpy as np
 
 from orchestrator import scenario
 from orchestrator.cosim import master
+from orchestrator.cosim.system import compile_system
 from orchestrator.exports import ecos, ssp
 from orchestrator.run import ensure_fmus
 
@@ -59,7 +60,7 @@ def system(seconds: float, catenary: str = "native", pantograph: str = "pythonfm
 def do_steps_only(sc: scenario.Scenario, fmus: dict) -> tuple[float, float]:
     """(wall, CPU) seconds of the started system's FMUs stepped n times by the compiled loop with
     only their doStep calls in the program."""
-    with master.started(master.compile_system(sc, fmus), None, False, []) as (system, _):
+    with master.started(compile_system(sc, fmus), None, False, []) as (system, _):
         st = system.stepper
         st.progs = np.array([(st.k.DO_STEP, f) for f in range(len(st.instances))], dtype=np.int64)
         st.n_plain = len(st.progs)

@@ -198,6 +198,34 @@ def test_realtime_paces_to_wall_clock(tmp_path):
     assert results.read_meta(tmp_path)["realtime"]["overruns"] == r["overruns"]
 
 
+def test_a_compiled_system_runs_as_compiled_whatever_the_scenario_does_after(tmp_path):
+    """The master runs the System (cosim.system.compile_system) alone: a scenario changed after its
+    compilation changes nothing of the run, which equals the scenario's own master.run bit for bit."""
+    from dataclasses import FrozenInstanceError
+
+    from orchestrator.cosim.system import compile_system
+
+    pans = [{"preset": "test", "fmu": str(build("spring_pantograph"))},
+            {"preset": "test", "fmu": str(build("spring_pantograph")), "position_m": -2.0}]
+    win = {"x_from_m": 104.0, "x_to_m": 106.0}
+    sc = _scenario(duration=0.1, coupling="jacobi", pantographs=pans, analysis=win)
+    system = compile_system(sc, {})
+    assert [c.role for c in system.components] == list(system.plan.order) == ["catenary", "pantograph1", "pantograph2"]
+    with pytest.raises(FrozenInstanceError):
+        system.coupling = "gauss-seidel"
+    sc.speed_kmh, sc.coupling, sc.duration_s = 100.0, "gauss-seidel", 0.2
+    sc.pantographs[1].position_m = -4.0
+    rep = master.run_system(system, out=tmp_path / "system")
+    ref = master.run(_scenario(duration=0.1, coupling="jacobi", pantographs=pans, analysis=win), {},
+                     out=tmp_path / "scenario")
+    assert rep.ok and ref.ok and rep.steps == ref.steps == 200
+    a, b = results.read(tmp_path / "system"), results.read(tmp_path / "scenario")
+    assert a.dtype.names == b.dtype.names and all(np.array_equal(a[n], b[n]) for n in a.dtype.names)
+    meta = results.read_meta(tmp_path / "system")
+    assert meta["coupling"] == "jacobi" and meta["speed_m_s"] == 300.0 / 3.6
+    assert meta["contacts"][1]["offset_m"] == -2.0
+
+
 # --- runs stopped half-way keep their results -------------------------------------------------
 
 def test_interrupted_run_keeps_results(tmp_path):

@@ -19,6 +19,7 @@ from orchestrator.analysis import schema, stats
 from orchestrator.cosim import master
 from orchestrator.cosim.coupling import plan_for
 from orchestrator.cosim.hil_coupling import rig_plan
+from orchestrator.cosim.system import compile_system
 from orchestrator.scenario import load as load_scenario
 
 WIRE2 = {"contact[1].z2", "contact[1].vz2", "contact[1].force2"}
@@ -46,7 +47,7 @@ def _two_wire_pantograph() -> set[str]:
 def test_on_a_route_with_overlaps_the_second_wire_is_linked_both_ways():
     sc = _route_scenario()
     assert sc.route_obj().overlaps()
-    system = master.compile_system(sc, {})
+    system = compile_system(sc, {})
     plan = master.second_wire_plan(system, plan_for(sc.contacts(), sc.speed), _declared(_two_wire_pantograph()))
     links = {(lk.source, lk.output, lk.target, lk.input) for lk in plan.links}
     assert {("catenary", "contact[1].z2", "pantograph1", "strip[1].z_wire2"),
@@ -59,7 +60,7 @@ def test_on_a_single_line_the_plan_is_todays():
     sc = load_scenario("default")
     assert sc.route_obj() is None
     plan = plan_for(sc.contacts(), sc.speed)
-    system = master.compile_system(sc, {})
+    system = compile_system(sc, {})
     assert master.second_wire_plan(system, plan, _declared(_two_wire_pantograph())) == plan
     # a single-wire pantograph (another tool's, the rig) is not refused there
     assert master.second_wire_plan(system, plan, _declared({p.name for p in ports.pantograph_ports()})) == plan
@@ -67,7 +68,7 @@ def test_on_a_single_line_the_plan_is_todays():
 
 def _refusal(sc, plan, declared) -> str:
     with pytest.raises(master.MasterError) as e:
-        master.second_wire_plan(master.compile_system(sc, {}), plan, declared)
+        master.second_wire_plan(compile_system(sc, {}), plan, declared)
     msg = str(e.value)
     assert "\n" not in msg  # one error line
     return msg
@@ -83,7 +84,7 @@ def test_a_single_wire_pantograph_on_a_route_with_overlaps_is_refused_naming_the
 def test_the_hil_rig_on_a_route_with_overlaps_is_refused_naming_its_port():
     sc = _route_scenario()
     pan = _two_wire_pantograph()
-    plan = rig_plan(master.compile_system(sc, {}), {"span_length": 60.0}, {n for n in pan})
+    plan = rig_plan(compile_system(sc, {}), {"span_length": 60.0}, {n for n in pan})
     declared = {**_declared(pan), "rig": {p.name for p in ports.rig_ports()}}
     msg = _refusal(sc, plan, declared)
     assert msg.startswith("rig does not declare port strip[1].z_wire2"), msg
@@ -374,12 +375,12 @@ def test_an_ssp_export_on_a_route_holds_the_second_wires_connections_or_is_refus
     from orchestrator.run import ensure_fmus
 
     sc = _two_wire_run(two_wires, {"preset": "en50318"}, monkeypatch)
-    conns = set(ssp.connections(master.compile_system(sc, ensure_fmus(sc))))
+    conns = set(ssp.connections(compile_system(sc, ensure_fmus(sc))))
     assert ("pantograph1", "strip[1].force2", "catenary", "contact[1].force2") in conns
     assert ("catenary", "contact[1].z2", "pantograph1", "strip[1].z_wire2") in conns
     single = _two_wire_run(two_wires, {"preset": "test", "fmu": str(build("spring_pantograph"))}, monkeypatch)
     with pytest.raises(master.MasterError, match=r"pantograph1 does not declare port strip\[1\].z_wire2"):
-        ssp.connections(master.compile_system(single, {}))
+        ssp.connections(compile_system(single, {}))
 
 
 def test_rt_bench_refuses_a_route_with_overlaps_naming_the_second_wire(tmp_path):
