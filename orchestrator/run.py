@@ -17,7 +17,7 @@ from pathlib import Path
 from .analysis import results, stats
 from .cosim import master
 from .cosim.system import compile_system
-from .scenario import Scenario, ScenarioError, check, check_out, load
+from .scenario import Scenario, ScenarioError, check, check_out, checked_notes, load
 
 # where built FMUs go; relative to the working directory unless CATENARY_HIL_FMUS says otherwise
 
@@ -120,7 +120,7 @@ def run_scenario(scenario: Scenario, out: str | Path, realtime: bool = False, pl
         raise ValueError(f"loop = {loop!r}: one of {', '.join(LOOPS)}")
     out = Path(out)
     master_kw = dict(master_kw)
-    notes = master.checked_notes(scenario, master_kw.pop("notes", ()))
+    notes = checked_notes(scenario, master_kw.pop("notes", ()))
     fmus = ensure_fmus(scenario) if fmus is None else fmus
     plan = master_kw.pop("plan", None)
     system = compile_system(scenario, fmus, plan)
@@ -166,7 +166,7 @@ def _spread(scenario: Scenario, out: Path, n: int, fmus: dict, loop: str, nomina
         if build_options(sc, sc.catenary_fmu_name) and not sc.catenary_fmu:  # a native build bakes the line in
             fmus = {**fmus, **ensure_fmus(sc)}
         kw = dict(master_kw)
-        rep = _run(compile_system(sc, fmus, kw.pop("plan")), master.checked_notes(sc), folder, loop, False, False,
+        rep = _run(compile_system(sc, fmus, kw.pop("plan")), checked_notes(sc), folder, loop, False, False,
                    True, kw)
         if not rep.ok:
             raise master.MasterError(f"spread repeat {k} of {scenario.name} {rep.status}: {rep.reason}")
@@ -190,7 +190,7 @@ def _with_rig(system, fmus: dict) -> tuple:
 
 def _run(system, notes: list, out: Path, loop: str, realtime: bool, progress, overwrite: bool,
          master_kw: dict) -> master.RunReport:
-    """The compiled system run by the master; `notes`: the scenario check's (master.checked_notes)."""
+    """The compiled system run by the master; `notes`: the scenario check's (scenario.checked_notes)."""
     return master.run_system(system, out=out, realtime=realtime, progress=progress, overwrite=overwrite,
                              record="statistics" if loop == "fast" else "all", notes=notes, **master_kw)
 

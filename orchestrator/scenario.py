@@ -75,6 +75,7 @@ import copy
 import math
 import os
 import tomllib
+import warnings
 import zipfile
 from dataclasses import dataclass, field
 from importlib import resources
@@ -642,6 +643,14 @@ def check(s: Scenario) -> list[str]:
     _check_pantographs(s, where)
     notes += _check_port_maps(s, where)
     _check_on_line(s, line, where, route)
+    return notes
+
+
+def checked_notes(s: Scenario, extra=()) -> list[str]:
+    """The scenario check's notes and `extra`, each shown as a warning."""
+    notes = check(s) + list(extra)
+    for n in notes:
+        warnings.warn(n, UserWarning, stacklevel=3)
     return notes
 
 

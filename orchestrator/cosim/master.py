@@ -50,7 +50,7 @@ from . import portmap
 from .clock import NoClock, Progress, RealTimeClock
 from .coupling import Exchange, NonFinite, Plan, SecondWireMissing, second_wire, start as start_exchange, wire2_ports
 from .recorder import Recorder, recorded_ports
-from ..scenario import Scenario, check
+from ..scenario import Scenario, checked_notes
 from .system import Component, System, compile_system
 from .session import Instance, Session, SessionError, describe, status_name
 from .stepper import Stepper, kernels
@@ -370,14 +370,6 @@ def run_system(system: System, out: Path | None = None, realtime: bool = False, 
 
 
 RECORDS = ("all", "statistics")
-
-
-def checked_notes(scenario: Scenario, extra=()) -> list[str]:
-    """The scenario check's notes and `extra`, each shown as a warning."""
-    notes = check(scenario) + list(extra)
-    for n in notes:
-        warnings.warn(n, UserWarning, stacklevel=3)
-    return notes
 
 
 @contextlib.contextmanager
