@@ -120,7 +120,8 @@ def run_scenario(scenario: Scenario, out: str | Path, realtime: bool = False, pl
         raise ValueError(f"loop = {loop!r}: one of {', '.join(LOOPS)}")
     out = Path(out)
     master_kw = dict(master_kw)
-    notes = checked_notes(scenario, master_kw.pop("notes", ()))
+    extra = master_kw.pop("notes", ())
+    notes = checked_notes(scenario, extra)
     fmus = ensure_fmus(scenario) if fmus is None else fmus
     plan = master_kw.pop("plan", None)
     system = compile_system(scenario, fmus, plan)
@@ -143,7 +144,8 @@ def run_scenario(scenario: Scenario, out: str | Path, realtime: bool = False, pl
             raise
         warnings.warn(f"no statistics for the stopped run: {e}", RuntimeWarning, stacklevel=2)
     if spread > 1 and st is not None and report.ok:
-        st["spread"] = _spread(scenario, out, spread, fmus, loop, st, progress, {**master_kw, "plan": plan})
+        kw = {**master_kw, "plan": plan, "notes": extra}
+        st["spread"] = _spread(scenario, out, spread, fmus, loop, st, progress, kw)
         (out / "stats.json").write_text(json.dumps(st, indent=2))
     files = []
     if (scenario.plots if plots is None else plots) and report.steps > 1:
@@ -166,8 +168,8 @@ def _spread(scenario: Scenario, out: Path, n: int, fmus: dict, loop: str, nomina
         if build_options(sc, sc.catenary_fmu_name) and not sc.catenary_fmu:  # a native build bakes the line in
             fmus = {**fmus, **ensure_fmus(sc)}
         kw = dict(master_kw)
-        rep = _run(compile_system(sc, fmus, kw.pop("plan")), checked_notes(sc), folder, loop, False, False,
-                   True, kw)
+        notes = checked_notes(sc, kw.pop("notes"))
+        rep = _run(compile_system(sc, fmus, kw.pop("plan")), notes, folder, loop, False, False, True, kw)
         if not rep.ok:
             raise master.MasterError(f"spread repeat {k} of {scenario.name} {rep.status}: {rep.reason}")
         order = getattr(scenario, "filter_order", None) or stats.FILTER_ORDER
