@@ -38,7 +38,7 @@ from __future__ import annotations
 import json
 import math
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -547,6 +547,8 @@ SECTION_KEYS = {
     "height_offset": "a number (m) or a list of one per support",
     "encumbrance": "a number (m) or a list of one per support",
     "stitch": "a table of length (m), tension (N), mass_per_length (kg/m) and optionally supports",
+    "repeat": "a whole number >= 1 (the section stands for that many copies, each `pitch` further along)",
+    "pitch": "a number (m) > 0, the distance between the first supports of consecutive copies",
 }
 STITCH_KEYS = {"length": "a number (m)", "tension": "a number (N)", "mass_per_length": "a number (kg/m)",
                "supports": "a list of support indices (whole numbers)"}
@@ -573,7 +575,9 @@ def _section(t, k: int, default_line, source: str, base_dir) -> Section:
     checks = {"name": lambda v: isinstance(v, str) and bool(v.strip()), "line": lambda v: isinstance(v, (str, dict)),
               "position": _is_number, "span_length": _numbers,
               "n_spans": lambda v: isinstance(v, int) and not isinstance(v, bool) and v >= 1,
-              "height_offset": _numbers, "encumbrance": _numbers, "stitch": lambda v: isinstance(v, dict)}
+              "height_offset": _numbers, "encumbrance": _numbers, "stitch": lambda v: isinstance(v, dict),
+              "repeat": lambda v: isinstance(v, int) and not isinstance(v, bool) and v >= 1,
+              "pitch": lambda v: _is_number(v) and math.isfinite(v) and v > 0}
     for key, value in t.items():
         if not checks[key](value):
             raise RouteError(f"{where}: {key} = {value!r} must be {SECTION_KEYS[key]}")
@@ -628,6 +632,25 @@ def _section(t, k: int, default_line, source: str, base_dir) -> Section:
                    encumbrance=per_support("encumbrance", line.encumbrance), stitch=stitch)
 
 
+def _copies(t, sec: Section, source: str) -> list[Section]:
+    """A section table's sections: itself, or its `repeat` copies named <name>-1 ... <name>-N at
+    position + i pitch (the copies then meet the route's rules like any other sections)."""
+    where = f"{source}: [[route.section]] {sec.name!r}"
+    if "repeat" not in t:
+        if "pitch" in t:
+            raise RouteError(f"{where}: pitch = {t['pitch']!r} m without repeat; pitch is the distance between "
+                             "the copies of a repeated section (give repeat = N)")
+        return [sec]
+    n = t["repeat"]
+    if n > MAX_SECTIONS:
+        raise RouteError(f"{where}: repeat = {n} copies; a route has at most {MAX_SECTIONS} sections")
+    if n > 1 and "pitch" not in t:
+        raise RouteError(f"{where}: repeat = {n} misses pitch (m, the distance between the first supports of "
+                         "consecutive copies)")
+    pitch = float(t.get("pitch", 0.0))
+    return [replace(sec, name=f"{sec.name}-{i + 1}", position=sec.position + i * pitch) for i in range(n)]
+
+
 def from_table(table: dict, source: str = "route", base_dir: str | Path | None = None) -> Route:
     """A Route from its `[route]` table; `source` names the file in errors, `base_dir` resolves line files."""
     if not isinstance(table, dict):
@@ -647,8 +670,13 @@ def from_table(table: dict, source: str = "route", base_dir: str | Path | None =
     sources = table.get("sources", {})
     if not isinstance(sources, dict) or not all(isinstance(v, str) for v in sources.values()):
         raise RouteError(f"{source}: [route.sources] = {sources!r} must be {ROUTE_KEYS['sources']}")
-    route = Route(name=name, sections=tuple(_section(t, k, default_line, source, base_dir) for k, t in enumerate(secs)),
-                  sources=dict(sources))
+    sections = []
+    for k, t in enumerate(secs):
+        sections += _copies(t, _section(t, k, default_line, source, base_dir), source)
+        if len(sections) > MAX_SECTIONS:
+            raise RouteError(f"{source}: [route] has {len(sections)} sections by [[route.section]] {k}; at most "
+                             f"{MAX_SECTIONS}")
+    route = Route(name=name, sections=tuple(sections), sources=dict(sources))
     check(route, source)
     return route
 
