@@ -53,15 +53,14 @@ def test_the_route_window_is_the_full_route_fe_within_the_goal_in_every_band():
             assert getattr(sw, key) == pytest.approx(getattr(sf, key), rel=0.01), (a, b, key)
 
 
-def test_a_route_section_of_other_spans_than_its_lines_is_refused_naming_it():
+def test_a_route_section_of_other_spans_than_its_lines_is_refused_naming_it_before_the_run():
     t = {"name": "mixed", "line": "en50318", "section": [{"name": "A", "position": 0.0, "n_spans": 8},
                                                           {"name": "B", "position": 420.0, "n_spans": 8,
                                                            "span_length": [60.0] + [58.0] * 7}]}
     route = R.from_table(t)
-    win = FERouteWindowCatenary(route, window=WINDOW, x_start=100.0, speed=V)
-    win.x_train = 430.0
+    # every section's window is assembled with the model, so a section far ahead is refused at the start
     with pytest.raises(FEWindowError, match=r"section 'B': spans \[58.0, 60.0\] m differ from the span of its line 'en50318' \(60 m\)"):
-        win.outputs()
+        FERouteWindowCatenary(route, window=WINDOW, x_start=100.0, speed=V)
 
 
 def test_a_run_into_the_last_span_of_the_route_is_refused():
@@ -76,3 +75,46 @@ def test_a_run_into_the_last_span_of_the_route_is_refused():
 def test_two_pantographs_further_apart_than_a_window_holds_are_refused_before_any_section_enters():
     with pytest.raises(FEWindowError, match=r"contact points 200.000 m apart do not fit one window of 7 spans"):
         FERouteWindowCatenary("en50318-3sections", n_contacts=2, offsets=[0.0, -200.0], x_start=400.0, speed=V)
+
+
+def repeated_route(n_b: int = 3) -> R.Route:
+    """A route A, B-1 ... B-n, C of 8 spans of 60 m every 300 m (3 shared spans), B one repeated section."""
+    return R.from_table({"name": "repeated", "line": "en50318", "section": [
+        {"name": "A", "position": 0.0, "n_spans": 8, "height_offset": [0.0] * 7 + [0.15, 0.5]},
+        {"name": "B", "position": 300.0, "n_spans": 8, "height_offset": [0.5, 0.15] + [0.0] * 5 + [0.15, 0.5],
+         "repeat": n_b, "pitch": 300.0},
+        {"name": "C", "position": 300.0 * (n_b + 1), "n_spans": 8, "height_offset": [0.5, 0.15] + [0.0] * 7}]})
+
+
+class FreshWindows(FERouteWindowCatenary):
+    """The route window that builds a new window at every entry (none is reused)."""
+
+    def _release(self, j):
+        del self.windows[j]
+
+
+def test_identical_sections_share_one_assembly_and_a_reused_window_is_a_new_one_bit_for_bit():
+    route = repeated_route(3)
+    assert [s.name for s in route.sections] == ["A", "B-1", "B-2", "B-3", "C"]
+    win = FERouteWindowCatenary(route, window=WINDOW, x_start=700.0, speed=V)  # in B-1 and B-2
+    # one system per geometry (A, B, C), all assembled with the model
+    assert len(win._systems) == 5 and win._systems[1] is win._systems[2] is win._systems[3]
+    assert len({id(s) for s in win._systems.values()}) == 3
+    ref = FreshWindows(route, window=WINDOW, x_start=700.0, speed=V)
+    built, fw, ff = set(), [], []
+    for cat, out in ((win, fw), (ref, ff)):
+        pan = LumpedPantograph(pantograph_preset("en50318", n_strips=2), [cat.outputs()["contact[1].z"]] * 2, V)
+        while cat.x_train < 960.0:
+            o = cat.outputs()
+            pan.advance(1, [o["contact[1].z"], o["contact[1].z2"]], [o["contact[1].vz"], o["contact[1].vz2"]], V)
+            cat.advance(H, V, [pan.force[0]], [pan.force[1]])
+            out.append(float(pan.force.sum()))
+            if cat is win:
+                built |= {id(w) for w in win.windows.values()}
+    # B-3 enters at 900 m in the window B-1 left at 780 m: 3 sections entered, 2 windows built
+    assert [j for j, _ in win.entered] == [1, 2, 3] and win.left == {1} and sorted(win.windows) == [2, 3]
+    assert len(built) == 2 and ref.entered == win.entered
+    # the reused window starts at rest as a new one does: the same contact forces, bit for bit
+    np.testing.assert_array_equal(np.array(fw), np.array(ff))
+    # the windows kept: the open ones, none per section passed
+    assert sum(len(v) for v in win._spare.values()) == 0

@@ -33,7 +33,7 @@ from ..common.fe.assembly import TC, WC, WM, System
 from ..common.fe.contacts import ContactOutputs, checked_speed, read_forces
 from ..common.fe.kernels_loader import kernels
 from ..common.fe.newmark import build_integrator
-from ..common.fe.parameters import FEParameters
+from ..common.fe.parameters import MAX_DOFS, MAX_MEMORY, FEParameterError, FEParameters, about, size_estimate
 from ..common.fe.static import StaticSolution, dropper_arrays, static_operators, static_response, wire_field
 from ..common.ports import MAX_CONTACTS, MAX_WIRE_HEIGHT, contact
 from ..common.route import Route, load as load_route
@@ -117,9 +117,20 @@ class FERouteCatenary(ContactOutputs):
         self.speed = float(speed)
 
         self._k = kernels()
+        dofs = memory = 0.0
         for sec in route.sections:  # each section's mesh within the FE's size limits, before allocating
-            check_size(sec.line.with_overrides(n_spans=max(1, math.ceil(sum(sec.spans) / sec.line.span_length))),
-                       params)
+            as_line = sec.line.with_overrides(n_spans=max(1, math.ceil(sum(sec.spans) / sec.line.span_length)))
+            check_size(as_line, params)
+            d, m = size_estimate(as_line, params)
+            dofs, memory = dofs + d, memory + m
+        if dofs > MAX_DOFS or memory > MAX_MEMORY:  # the whole route is in memory at once
+            spans = sum(sec.n_spans for sec in route.sections)
+            raise FEParameterError(
+                f"route {route.name!r}: {len(route.sections)} sections ({spans} spans, "
+                f"{route.end - route.start:g} m) with element_length = {params.element_length:g} m make {about(dofs)} "
+                f"dofs and need about {memory / 1e9:.1f} GB for the dropper operators; the full FE holds every "
+                f"section at once, at most {MAX_DOFS:,} dofs and {MAX_MEMORY / 1e9:g} GB: use the FE window "
+                "(fe-window) or a shorter route")
         # the systems first (their sizes), then the route's state, one array each, sections in route
         # order: each section steps views of it
         systems = [assemble_section(sec, params) for sec in route.sections]

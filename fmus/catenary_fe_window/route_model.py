@@ -15,7 +15,12 @@ on the wires of the step's start. A force on a wire whose contact point would le
 section within the step is dropped for the step (the wire is out of running there, raised).
 
 A section's window needs the section to repeat the line's span (every span of its length, its
-dropper layout): the window's matrices are assembled once per line.
+dropper layout). Sections of one geometry (line, spans, height offsets, encumbrance, stitch wires:
+`geometry_key`) share one window system, and every distinct one is assembled when the model is
+built, so a section entering the window costs no assembly: it takes a window left by a section of
+its geometry (its state set back to rest, `reset`) or, the first time, a new one on the shared
+system. The memory is bounded by the distinct geometries and the windows open at once (two in an
+overlap), not by the route's length.
 """
 
 from __future__ import annotations
@@ -38,6 +43,12 @@ from .parameters import WindowParameters
 EDGE = 1e-9  # m
 
 
+def geometry_key(sec) -> tuple:
+    """What a section's window system depends on: its line and its geometry about its first support
+    (not its position or name)."""
+    return (sec.line, tuple(sec.spans), tuple(sec.height_offset), tuple(sec.encumbrance), sec.stitch)
+
+
 def section_window_system(sec, fe: FEParameters, window: WindowParameters):
     """The window system of a route section: the line's window matrices, the section's static design."""
     line = sec.line
@@ -57,6 +68,17 @@ def section_window_system(sec, fe: FEParameters, window: WindowParameters):
     sysw.dropper_e0 = e0
     sysw.dropper_seg0 = law.segment(e0).astype(np.int64)
     return sysw
+
+
+def reset(w: FEWindowCatenary, x_local: float, speed: float) -> None:
+    """A window set back to what FEWindowCatenary builds at x_train = x_local: at rest at the static
+    design, its first span where a new window would start, its clocks and counters at zero."""
+    w.x_train = float(x_local)
+    w.u[:], w.v[:], w.acc[:] = 0.0, 0.0, 0.0
+    w.forces[:] = 0.0
+    w.time, w.speed, w.unconverged_steps, w.shifts = 0.0, float(speed), 0, 0
+    w._place(w._start_span(w.x_train + w._off_max))
+    w.seg[:] = w._seg0
 
 
 class FERouteWindowCatenary:
@@ -90,7 +112,17 @@ class FERouteWindowCatenary:
                                 f"with spans_ahead = {window.spans_ahead}: each trailing contact point keeps "
                                 f"{TRAILING_MARGIN_SPANS:g} spans of window behind itself, so the spread may be "
                                 f"{max(room, 0.0):.1f} m; give each pantograph its own catenary or use the full FE (fe)")
-        self._systems = {}  # section index -> its window system (built when it first enters)
+        # section index -> its window system, one per distinct geometry, all assembled now
+        self._systems = {}
+        self._by_geometry = {}
+        for j, sec in enumerate(route.sections):
+            key = geometry_key(sec)
+            if key not in self._by_geometry:
+                self._by_geometry[key] = section_window_system(sec, fe, window)
+            self._systems[j] = self._by_geometry[key]
+        self._spare: dict[int, list[FEWindowCatenary]] = {}  # id(system) -> windows left, to be reused
+        self._starts = np.array([sec.start for sec in route.sections])
+        self._ends = np.array([sec.end for sec in route.sections])
         self.windows: dict[int, FEWindowCatenary] = {}
         self.left: set[int] = set()
         self._assign = None
@@ -145,7 +177,8 @@ class FERouteWindowCatenary:
         if any(not 0 <= j < n for j in open_ + [int(j) for j in s["left"]]):
             raise FEWindowError(f"the state's sections {open_} / {list(s['left'])} are not sections of route "
                                 f"{self.route.name!r} (0..{n - 1})")
-        self.windows = {}
+        for j in list(self.windows):
+            self._release(j)
         for j in open_:
             w = self._window(j)
             w.set_state({k.split(".", 1)[1]: v for k, v in s.items() if k.startswith(f"window{j}.")})
@@ -173,31 +206,44 @@ class FERouteWindowCatenary:
         return s.start - EDGE <= x <= s.end + EDGE
 
     def _window(self, j: int) -> FEWindowCatenary:
-        """Section j's window, entering it (placed at its first support, at rest) the first time."""
+        """Section j's window, entering it (placed at its first support, at rest) the first time: a
+        window its geometry left, set back to rest, or a new one on the shared system."""
         w = self.windows.get(j)
         if w is None:
             sec = self.route.sections[j]
-            sysw = self._systems.get(j)
-            if sysw is None:  # kept: a restored state re-enters it without assembling again
-                sysw = self._systems[j] = section_window_system(sec, self.params, self.window)
-            w = FEWindowCatenary(sysw.line, self.params, self.window, n_contacts=self.n_contacts, offsets=self.offsets,
-                                 x_start=max(self.x_train - sec.start, 0.0), speed=self.speed, system=sysw)
+            sysw = self._systems[j]
+            x_local = max(self.x_train - sec.start, 0.0)
+            spare = self._spare.get(id(sysw))
+            if spare:
+                w = spare.pop()
+                reset(w, x_local, self.speed)
+            else:
+                w = FEWindowCatenary(sysw.line, self.params, self.window, n_contacts=self.n_contacts,
+                                     offsets=self.offsets, x_start=x_local, speed=self.speed, system=sysw)
             w.x_train = self.x_train - sec.start
             w.x_max = math.inf  # a route runs through its sections' last spans (the overlaps) and beyond
             self.windows[j] = w
             self.entered.append((j, self.x_train))
         return w
 
+    def _release(self, j: int) -> None:
+        """Section j's window closes; it waits for the next section of its geometry."""
+        w = self.windows.pop(j)
+        self._spare.setdefault(id(w.system), []).append(w)
+
     def _update_windows(self) -> None:
         xc = self.x_contacts
-        for j in range(len(self.route.sections)):
-            if j in self.left:
-                continue
-            if any(self._holds(j, float(x)) for x in xc):
+        lo, hi = float(xc.min()), float(xc.max())
+        for j in [j for j in self.windows if lo > self._ends[j] + EDGE]:
+            self._release(j)  # every contact point is past it: it leaves
+            self.left.add(j)
+        # the sections whose extent may hold a contact point: starts up to the leading one's, ends
+        # from the trailing one's on (sections are in order of position, their ends too)
+        first = int(np.searchsorted(self._ends, lo - EDGE, side="left"))
+        last = int(np.searchsorted(self._starts, hi + EDGE, side="right"))
+        for j in range(first, last):
+            if j not in self.left and j not in self.windows and any(self._holds(j, float(x)) for x in xc):
                 self._window(j)
-            elif j in self.windows and xc.min() > self.route.sections[j].end + EDGE:
-                del self.windows[j]  # every contact point is past it: it leaves
-                self.left.add(j)
 
     def contact_wires(self):
         self._update_windows()
