@@ -324,6 +324,17 @@ def test_an_overlap_where_no_wire_is_in_running_is_refused():
     (lambda t: t["section"][0].update(stitch={"length": 18.0, "tension": 3500.0}), ["misses mass_per_length"]),
     (lambda t: t["section"][0].update(stitch={"length": 18.0, "tension": 3500.0, "mass_per_length": 0.31,
                                               "droppers": 1}), ["unknown key 'droppers'"]),
+    (lambda t: t["section"][1].update(repeat=0), ["repeat = 0", "a whole number >= 1"]),
+    (lambda t: t["section"][1].update(repeat=2.0, pitch=540.0), ["repeat = 2.0", "a whole number >= 1"]),
+    (lambda t: t["section"][1].update(repeat=2), ["'B': repeat = 2 misses pitch"]),
+    (lambda t: t["section"][1].update(pitch=540.0), ["'B': pitch = 540.0 m without repeat"]),
+    (lambda t: t["section"][1].update(repeat=2, pitch=-540.0), ["pitch = -540.0", "> 0"]),
+    (lambda t: t["section"][1].update(repeat=10**9, pitch=540.0), ["repeat = 1000000000 copies", "at most 1000"]),
+    # copies 545 m apart: the second copy's masts miss the first's in their overlap
+    (lambda t: (t["section"][1].update(repeat=2, pitch=545.0), t["section"][2].update(position=1625.0)),
+     ["'B-2': support 0 at x = 1085 m", "no mast of section 'B-1'"]),
+    # two copies 540 m apart and C where B-2 starts: C overlaps B-1 too
+    (lambda t: t["section"][1].update(repeat=2, pitch=540.0), ["'C': position = 1080 m", "inside section 'B-1'"]),
 ])
 def test_a_bad_route_is_one_error_naming_the_key_the_value_and_the_rule(change, words):
     t = reference_table()
@@ -398,3 +409,40 @@ def test_a_route_round_trips_through_its_toml_bit_for_bit(tmp_path):
 def test_route_errors_are_line_errors():
     # a caller that refuses bad lines in one line refuses bad routes the same way
     assert issubclass(R.RouteError, LineError)
+
+
+def test_a_repeated_section_is_its_copies_written_out():
+    t = reference_table()
+    t["section"][1].update(repeat=3, pitch=540.0)
+    t["section"][2]["position"] = 540.0 * 4
+    route = R.from_table(t)
+    assert [s.name for s in route.sections] == ["A", "B-1", "B-2", "B-3", "C"]
+    assert [s.start for s in route.sections] == [0.0, 540.0, 1080.0, 1620.0, 2160.0]
+    written = reference_table()
+    b = written["section"][1]
+    written["section"][1:2] = [{**b, "name": f"B-{i}", "position": 540.0 * i} for i in (1, 2, 3)]
+    written["section"][-1]["position"] = 2160.0
+    assert route == R.from_table(written)
+    # a route file writes the copies out and reads back to the same route
+    assert R.load(route.to_toml()) == route
+
+
+def test_the_shipped_long_route_is_48_sections_of_21_spans_over_52_km():
+    route = R.load("en50318-48sections")
+    ref = R.load("en50318-3sections")
+    assert len(route.sections) == 48 and (route.start, route.end) == (0.0, 52020.0)
+    names = [s.name for s in route.sections]
+    assert names == ["A"] + [f"B-{i}" for i in range(1, 47)] + ["C"]
+    np.testing.assert_array_equal([s.start for s in route.sections], 1080.0 * np.arange(48))
+    for s in route.sections:
+        assert s.line == ref.sections[0].line and s.spans == (60.0,) * 21 and s.encumbrance == (1.2,) * 22
+        assert 1000.0 <= s.end - s.start <= 1500.0
+    # the overlaps of the reference route: 3 shared spans, out of running over the two supports at each end
+    a, b, c = ref.sections
+    assert route.sections[0].height_offset == (0.0,) * 11 + a.height_offset[-11:]
+    for s in route.sections[1:-1]:
+        assert s.height_offset == b.height_offset[:2] + (0.0,) * 18 + b.height_offset[-2:]
+    assert route.sections[-1].height_offset == c.height_offset[:2] + (0.0,) * 20
+    assert all(x1 - x0 == 180.0 for _, x0, x1 in route.overlaps())
+    # ten minutes at 300 km/h from one span in stay off the last span
+    assert 60.0 + 600.0 * 300 / 3.6 < route.end - 60.0
