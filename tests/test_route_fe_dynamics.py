@@ -166,3 +166,19 @@ def test_identical_sections_give_the_single_section_result_in_a_section_middle()
     spread = single.max(axis=0) - single.min(axis=0)
     assert np.all(spread > 0)
     assert np.all(np.abs(route_stats - np.median(single, axis=0)) <= spread), (route_stats, single)
+
+
+def test_a_route_beyond_the_fe_size_limits_as_a_whole_is_refused_before_anything_is_assembled():
+    from fmus.common.fe.parameters import MAX_DOFS, FEParameterError, FEParameters, size_estimate
+
+    route = R.load("en50318-48sections")
+    # every section fits on its own; the 48 together do not (the full FE holds them all at once)
+    per = [size_estimate(s.line.with_overrides(n_spans=s.n_spans), FEParameters())[0] for s in route.sections]
+    assert max(per) < MAX_DOFS < sum(per)
+    with pytest.raises(FEParameterError) as e:
+        FERouteCatenary(route)
+    msg = str(e.value)
+    assert "\n" not in msg and f"about {int(sum(per)):,} dofs" in msg
+    for words in ("route 'en50318-48sections': 48 sections (1008 spans, 52020 m)", "element_length = 0.25 m",
+                  "at most 200,000 dofs", "fe-window"):
+        assert words in msg, msg
