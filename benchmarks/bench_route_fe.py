@@ -10,7 +10,14 @@ is stepped for the rest of the run; the window: the windows of the sections unde
 only). Printed as ms per step, the fraction of the 0.5 ms budget and
 the process CPU time per step (on a loaded machine the wall time includes waiting for a core).
 
-    python benchmarks/bench_route_fe.py [--steps N] [--repeats R]
+Then the FE window on the long route en50318-48sections (48 sections, 3 distinct geometries): the
+model's construction (every distinct section window assembled), and what a section entering the
+window costs against a shift: the calls alone (a new window on a shared system, a window reused
+by `reset`, a `shift`), each best of --repeats x 50, and whole steps over six stretches of 70 m
+(four entries, shifts in sections' middles), each step timed and sorted as an entry step, a shift
+step or a plain one with one or two windows (median and largest per kind).
+
+    python benchmarks/bench_route_fe.py [--steps N] [--repeats R] [--long-only]
 """
 
 from __future__ import annotations
@@ -18,8 +25,11 @@ from __future__ import annotations
 import argparse
 import time
 
+import numpy as np
+
 from fmus.catenary_fe.route_model import FERouteCatenary
-from fmus.catenary_fe_window.route_model import FERouteWindowCatenary
+from fmus.catenary_fe_window.model import FEWindowCatenary
+from fmus.catenary_fe_window.route_model import FERouteWindowCatenary, reset
 
 STEP = 0.5e-3
 V = 300 / 3.6
@@ -31,11 +41,70 @@ def run(m, steps):
         m.advance(STEP, V, [120.0], [40.0 if o["contact[1].z2"] < 1.0 else 0.0])
 
 
+def best_call(f, repeats, n=50):
+    """Best time of one call of f, over repeats x n calls."""
+    best = float("inf")
+    for _ in range(repeats):
+        t = time.perf_counter()
+        for _ in range(n):
+            f()
+        best = min(best, (time.perf_counter() - t) / n)
+    return best
+
+
+def long_route(repeats: int) -> None:
+    t = time.perf_counter()
+    m = FERouteWindowCatenary("en50318-48sections", x_start=1050.0, speed=V)
+    n_geo = len({id(s) for s in m._systems.values()})
+    print(f"\nwindow on en50318-48sections: construction with {n_geo} distinct section windows assembled "
+          f"({len(m.route.sections)} sections): {time.perf_counter() - t:.2f} s")
+    sysw = m._systems[1]
+    w = FEWindowCatenary(sysw.line, m.params, m.window, x_start=0.0, speed=V, system=sysw)
+    calls = [("a new window on the shared system (at init)", lambda: FEWindowCatenary(sysw.line, m.params, m.window, x_start=0.0,
+                                                                          speed=V, system=sysw)),
+             ("a window reused (reset to rest)", lambda: reset(w, 0.0, V)),
+             ("a shift", lambda: (reset(w, 0.0, V), w.shift())),
+             ("  of which the reset", lambda: reset(w, 0.0, V))]
+    print(f"{'call':<44}{'ms':>9}{'budget':>9}")
+    for label, f in calls:
+        b = best_call(f, repeats)
+        print(f"{label:<44}{b * 1e3:>9.3f}{b / STEP:>9.2f}")
+    kinds = {"entry (2 windows stepped)": [], "shift": [], "plain, 1 window": [], "plain, 2 windows (overlap)": []}
+    # entries at 1080, 2160, 3240, 4320 m; shifts in the middle of a section
+    for x0 in (1050.0, 1500.0, 2130.0, 3210.0, 3650.0, 4290.0):
+        m.x_train = x0
+        for j, win in m.windows.items():
+            win.x_train = x0 - m.route.sections[j].start
+        run(m, 20)  # the windows catch up (shift) after the jump
+        while m.x_train < x0 + 70.0:
+            before = {j: win.s0 for j, win in m.windows.items()}
+            t = time.perf_counter()
+            run(m, 1)
+            dt = time.perf_counter() - t
+            if any(j not in before for j in m.windows):
+                kinds["entry (2 windows stepped)"].append(dt)
+            elif any(m.windows[j].s0 != s0 for j, s0 in before.items() if j in m.windows):
+                kinds["shift"].append(dt)
+            else:
+                kinds["plain, 1 window" if len(m.windows) == 1 else "plain, 2 windows (overlap)"].append(dt)
+    kept = len(m.windows) + sum(len(v) for v in m._spare.values())
+    print(f"{'step kind (6 stretches of 70 m)':<44}{'count':>6}{'median ms':>11}{'max ms':>9}{'budget':>9}")
+    for label, ts in kinds.items():
+        if ts:
+            print(f"{label:<44}{len(ts):>6}{np.median(ts) * 1e3:>11.3f}{max(ts) * 1e3:>9.3f}"
+                  f"{np.median(ts) / STEP:>9.2f}")
+    print(f"windows kept after {len(m.entered)} entries: {kept} (open and waiting; built with the model)")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=400)
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--long-only", action="store_true", help="only the long route")
     args = ap.parse_args(argv)
+    if args.long_only:
+        long_route(args.repeats)
+        return 0
     t = time.perf_counter()
     base = FERouteCatenary("en50318-3sections", x_start=100.0, speed=V)
     print(f"FE: assembly and factorisation of {len(base.sections)} sections: {time.perf_counter() - t:.2f} s")
@@ -64,6 +133,7 @@ def main(argv=None) -> int:
             run(win, args.steps)
             best = min(best, ((time.perf_counter() - w) / args.steps, (time.process_time() - c) / args.steps))
         print(f"{label:<44}{best[0] * 1e3:>9.3f}{best[0] / STEP:>9.2f}{best[1] * 1e3:>9.3f}")
+    long_route(args.repeats)
     return 0
 
 

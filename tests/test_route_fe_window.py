@@ -87,7 +87,7 @@ def repeated_route(n_b: int = 3) -> R.Route:
 
 
 class FreshWindows(FERouteWindowCatenary):
-    """The route window that builds a new window at every entry (none is reused)."""
+    """The route window that builds a new window at every entry once the windows built with it are used."""
 
     def _release(self, j):
         del self.windows[j]
@@ -116,5 +116,8 @@ def test_identical_sections_share_one_assembly_and_a_reused_window_is_a_new_one_
     assert len(built) == 2 and ref.entered == win.entered
     # the reused window starts at rest as a new one does: the same contact forces, bit for bit
     np.testing.assert_array_equal(np.array(fw), np.array(ff))
-    # the windows kept: the open ones, none per section passed
-    assert sum(len(v) for v in win._spare.values()) == 0
+    # the windows kept: those built with the model (A and C one each, B two: B-1 and B-2 are open at
+    # once), whatever the length of the route
+    assert sum(len(v) for v in win._spare.values()) + len(win.windows) == 4
+    longer = FERouteWindowCatenary(repeated_route(12), window=WINDOW, x_start=700.0, speed=V)
+    assert sum(len(v) for v in longer._spare.values()) + len(longer.windows) == 4

@@ -17,10 +17,10 @@ section within the step is dropped for the step (the wire is out of running ther
 A section's window needs the section to repeat the line's span (every span of its length, its
 dropper layout). Sections of one geometry (line, spans, height offsets, encumbrance, stitch wires:
 `geometry_key`) share one window system, and every distinct one is assembled when the model is
-built, so a section entering the window costs no assembly: it takes a window left by a section of
-its geometry (its state set back to rest, `reset`) or, the first time, a new one on the shared
-system. The memory is bounded by the distinct geometries and the windows open at once (two in an
-overlap), not by the route's length.
+built, with as many windows on it as can be open at once (two where sections of one geometry follow
+each other). A section entering takes a window waiting for its geometry and sets it back to rest
+(`reset`, cheaper than a shift); a section leaving gives its window back. The memory is bounded by
+the distinct geometries, not by the route's length.
 """
 
 from __future__ import annotations
@@ -112,6 +112,7 @@ class FERouteWindowCatenary:
                                 f"with spans_ahead = {window.spans_ahead}: each trailing contact point keeps "
                                 f"{TRAILING_MARGIN_SPANS:g} spans of window behind itself, so the spread may be "
                                 f"{max(room, 0.0):.1f} m; give each pantograph its own catenary or use the full FE (fe)")
+        self._k, self._kw = fe_kernels(), window_kernels()  # shared by every window (FESlave.KERNELS)
         # section index -> its window system, one per distinct geometry, all assembled now
         self._systems = {}
         self._by_geometry = {}
@@ -120,7 +121,15 @@ class FERouteWindowCatenary:
             if key not in self._by_geometry:
                 self._by_geometry[key] = section_window_system(sec, fe, window)
             self._systems[j] = self._by_geometry[key]
-        self._spare: dict[int, list[FEWindowCatenary]] = {}  # id(system) -> windows left, to be reused
+        # id(system) -> windows at rest waiting for a section of that geometry: as many as can be open at
+        # once (two where sections of one geometry follow each other), built now, so that an entry only
+        # sets one back to rest
+        self._spare: dict[int, list[FEWindowCatenary]] = {}
+        for j, sysw in self._systems.items():
+            need = 2 if any(self._systems.get(i) is sysw for i in (j - 1, j + 1)) else 1
+            pool = self._spare.setdefault(id(sysw), [])
+            while len(pool) < need:
+                pool.append(self._new_window(sysw))
         self._starts = np.array([sec.start for sec in route.sections])
         self._ends = np.array([sec.end for sec in route.sections])
         self.windows: dict[int, FEWindowCatenary] = {}
@@ -129,7 +138,6 @@ class FERouteWindowCatenary:
         self.time = 0.0
         self.unconverged_steps = 0
         self.entered = []  # (section index, x_train) at each entry
-        self._k, self._kw = fe_kernels(), window_kernels()  # shared by every window (FESlave.KERNELS)
         self.forces = np.zeros(self.n_contacts)
         self.forces2 = np.zeros(self.n_contacts)
         # the FMU's range checks (fmus/common/fe/slave.py: _bounds), over every section's line
@@ -214,17 +222,19 @@ class FERouteWindowCatenary:
             sysw = self._systems[j]
             x_local = max(self.x_train - sec.start, 0.0)
             spare = self._spare.get(id(sysw))
-            if spare:
-                w = spare.pop()
-                reset(w, x_local, self.speed)
-            else:
-                w = FEWindowCatenary(sysw.line, self.params, self.window, n_contacts=self.n_contacts,
-                                     offsets=self.offsets, x_start=x_local, speed=self.speed, system=sysw)
+            w = spare.pop() if spare else self._new_window(sysw)
+            reset(w, x_local, self.speed)
             w.x_train = self.x_train - sec.start
             w.x_max = math.inf  # a route runs through its sections' last spans (the overlaps) and beyond
             self.windows[j] = w
             self.entered.append((j, self.x_train))
         return w
+
+    def _new_window(self, sysw) -> FEWindowCatenary:
+        """A window on a section's system, at rest, built where every contact point is inside it (`reset`
+        then places it)."""
+        return FEWindowCatenary(sysw.line, self.params, self.window, n_contacts=self.n_contacts, offsets=self.offsets,
+                                x_start=max(-float(self.offsets.min()), 0.0), speed=self.speed, system=sysw)
 
     def _release(self, j: int) -> None:
         """Section j's window closes; it waits for the next section of its geometry."""
