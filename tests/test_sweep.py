@@ -276,3 +276,75 @@ def test_envelope_of_the_quick_study_matches_its_table(resumed):
               and r["pantograph1.loss_of_contact_pct"] <= 0.0)
         assert s["passed"] == ok
     assert "recalled" in (resumed["out"] / "envelope.md").read_text()
+
+
+# --- statistics per part of a route ------------------------------------------------------------
+
+def test_stat_columns_flatten_the_windows_and_overlaps_of_each_pantograph():
+    stats = {"pantograph1": {"mean_N": 117.0, "std_N": 37.0, "samples": 10, "in_contact": True,
+                             "windows": {"overlap-AB": {"std_N": 43.5, "wire2_mean_N": 20.0, "samples": 4320,
+                                                        "uplift_at_support_max_mm": None},
+                                         "all": {"std_N": 37.6, "uplift_at_support_max_mm": 61.0}},
+                             "overlaps": [{"outgoing": "A", "incoming": "B", "x_from_m": 540.0, "x_to_m": 720.0,
+                                           "samples": 4320, "handover_m": 631.2, "outgoing_max_N": 180.0}]},
+             "uplift_at_support_max_mm": 61.0, "analysis": {"x_from_m": 120.0}}
+    assert sweep.stat_columns(stats) == {
+        "pantograph1.mean_N": 117.0, "pantograph1.std_N": 37.0, "pantograph1.samples": 10.0,
+        "pantograph1.windows.overlap-AB.std_N": 43.5, "pantograph1.windows.overlap-AB.wire2_mean_N": 20.0,
+        "pantograph1.windows.all.std_N": 37.6, "pantograph1.windows.all.uplift_at_support_max_mm": 61.0,
+        "pantograph1.overlaps.A>B.handover_m": 631.2, "pantograph1.overlaps.A>B.outgoing_max_N": 180.0,
+        "uplift_at_support_max_mm": 61.0}
+
+
+ROUTE_BASE = '''
+name = "route-stretch"
+[catenary]
+model = "fe-window"
+route = "en50318-3sections"
+[[pantograph]]
+preset = "en50318"
+[run]
+speed_kmh = 300.0
+x_start_m = 500.0
+x_end_m = 790.0
+[analysis]
+x_from_m = 540.0
+x_to_m = 780.0
+[[analysis.window]]
+name = "overlap-AB"
+x_from_m = 540.0
+x_to_m = 720.0
+[[analysis.window]]
+name = "B"
+x_from_m = 720.0
+x_to_m = 780.0
+[outputs]
+plots = false
+'''
+
+
+def test_a_study_over_a_route_tabulates_the_statistics_of_each_window(tmp_path):
+    import json
+
+    (tmp_path / "base.toml").write_text(ROUTE_BASE)
+    study = _study(tmp_path, 'name = "route-study"\nbase = "base.toml"\n[grid]\n'
+                             '"pantograph[1].parameters.static_force" = [100.0, 150.0]\n')
+    out = tmp_path / "out"
+    sweep.run_study(sweep.load(study), out, workers=1, progress=False)
+    table = sweep.read_table(out)
+    assert [r["status"] for r in table] == ["completed"] * 2
+    ov, sec = "pantograph1.windows.overlap-AB.", "pantograph1.windows.B."
+    for r in table:  # every window's statistics are its run's stats.json
+        st = json.loads((Path(r["folder"]) / "stats.json").read_text())["pantograph1"]
+        for name in ("overlap-AB", "B"):
+            for key, v in st["windows"][name].items():
+                if key != "samples" and v is not None:
+                    assert r[f"pantograph1.windows.{name}.{key}"] == v, (name, key)
+        assert r["pantograph1.overlaps.A>B.handover_m"] == st["overlaps"][0]["handover_m"]
+        # the strip touches both wires in the overlap only
+        assert r[ov + "wire2_mean_N"] > 0.0 and r[sec + "wire2_max_N"] == 0.0
+    # the contact force follows the static uplift force in every window (its mean to within the
+    # aerodynamic and dynamic share: the difference of the means is the 50 N difference of the forces)
+    lo, hi = table
+    for w in (ov, sec):
+        assert hi[w + "mean_N"] - lo[w + "mean_N"] == pytest.approx(50.0, rel=0.1), w

@@ -368,13 +368,29 @@ def jobs_for(study: Study, runs: list[Run], fmus: list[dict[str, str]], out: Pat
 
 # --- the table -------------------------------------------------------------------------------
 
+def _is_stat(x) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool)
+
+
 def stat_columns(stats: dict) -> dict[str, float]:
-    """The numeric statistics of one stats.json as flat columns."""
+    """The numeric statistics of one stats.json as flat columns: `pantograph<p>.<stat>`, per analysis
+    window `pantograph<p>.windows.<name>.<stat>`, per overlap passed
+    `pantograph<p>.overlaps.<outgoing>><incoming>.<stat>`, and the run's own (`uplift_at_support_max_mm`).
+    Sample counts and an overlap's extent are not statistics; a value None (no support in a window,
+    no handover) is left out, so the table shows it as NaN."""
     cols = {}
+
+    def add(prefix: str, d: dict, skip=()) -> None:
+        cols.update({f"{prefix}.{s}": float(x) for s, x in d.items() if _is_stat(x) and s not in skip})
+
     for k, v in stats.items():
         if isinstance(v, dict) and k.startswith("pantograph"):
-            cols.update({f"{k}.{s}": float(x) for s, x in v.items() if isinstance(x, (int, float))})
-        elif isinstance(v, (int, float)) and not isinstance(v, bool):
+            add(k, v)
+            for name, w in (v.get("windows") or {}).items():
+                add(f"{k}.windows.{name}", w, skip=("samples",))
+            for ov in v.get("overlaps") or []:
+                add(f"{k}.overlaps.{ov['outgoing']}>{ov['incoming']}", ov, skip=("samples", "x_from_m", "x_to_m"))
+        elif _is_stat(v):
             cols[k] = float(v)
     return cols
 
