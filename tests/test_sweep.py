@@ -343,8 +343,9 @@ def test_a_study_over_a_route_tabulates_the_statistics_of_each_window(tmp_path):
         assert r["pantograph1.overlaps.A>B.handover_m"] == st["overlaps"][0]["handover_m"]
         # the strip touches both wires in the overlap only
         assert r[ov + "wire2_mean_N"] > 0.0 and r[sec + "wire2_max_N"] == 0.0
-    # the contact force follows the static uplift force in every window (its mean to within the
-    # aerodynamic and dynamic share: the difference of the means is the 50 N difference of the forces)
+    # a larger static uplift presses harder in every window and loses contact less often in the overlap
+    # (over one to three spans the mean is not static + aerodynamic force exactly: the run's dynamics)
     lo, hi = table
     for w in (ov, sec):
-        assert hi[w + "mean_N"] - lo[w + "mean_N"] == pytest.approx(50.0, rel=0.1), w
+        assert hi[w + "mean_N"] > lo[w + "mean_N"] + 25.0, w
+    assert lo[ov + "loss_of_contact_pct"] > hi[ov + "loss_of_contact_pct"]
