@@ -132,3 +132,24 @@ def test_a_spread_repeat_on_a_route_perturbs_every_sections_tension_in_its_last_
         assert sec.line.contact_wire.tension == t - 2 * np.spacing(t)
         assert (sec.position, sec.spans, sec.height_offset) == (ref.position, ref.spans, ref.height_offset)
     assert p.catenary_parameters == {} and R.load(p.catenary_fmu_parameters()["route"]) == route
+
+
+def test_the_long_route_scenario_is_ten_minutes_at_300_kmh_over_48_sections_in_the_fe_window():
+    s = S.load("en50318-long-route")
+    assert S.check(s) == []
+    assert (s.catenary_model, s.route, s.speed_kmh, s.duration_s) == ("fe-window", "en50318-48sections", 300.0, 600.0)
+    route = s.route_obj()
+    assert len(route.sections) == 48
+    x_end = s.x_start_m + 600.0 * 300 / 3.6
+    assert s.x_end == pytest.approx(x_end) and x_end < route.end - route.sections[-1].spans[-1]
+    # every window lies on the run and names the sections it covers
+    by_name = {sec.name: sec for sec in route.sections}
+    for name, a, b in s.analysis_windows:
+        assert s.x_start_m < a < b <= x_end, name
+        if name.startswith("overlap-"):
+            out, inc = name.removeprefix("overlap-").split("-", 1)
+            out, inc = (n if n in by_name else f"{n[0]}-{n[1:]}" for n in (out, inc))
+            assert (a, b) == (by_name[inc].start, by_name[out].end), name
+        elif name.startswith("section-"):
+            sec = by_name[f"{name[8]}-{name[9:]}"]
+            assert sec.start < a < b < sec.end, name
