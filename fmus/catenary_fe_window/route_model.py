@@ -18,7 +18,12 @@ on the wires of the step's start. A force on a wire whose contact point would le
 section within the step is dropped for the step (the wire is out of running there, raised).
 
 A section's window needs the section to repeat the line's span (every span of its length, its
-dropper layout): the window's matrices are assembled once per line.
+dropper layout). Sections of one geometry (line, spans, height offsets, encumbrance, stitch wires:
+`geometry_key`) share one window system, and every distinct one is assembled when the model is
+built, with as many windows on it as can be open at once (two where sections of one geometry follow
+each other). A section entering takes a window waiting for its geometry and sets it back to rest
+(`reset`, cheaper than a shift); a section leaving gives its window back. The memory is bounded by
+the distinct geometries, not by the route's length.
 """
 
 from __future__ import annotations
@@ -39,6 +44,12 @@ from .model import FEWindowCatenary, FEWindowError, window_kernels
 from .parameters import WindowParameters, check_size, holding
 
 EDGE = 1e-9  # m
+
+
+def geometry_key(sec) -> tuple:
+    """What a section's window system depends on: its line and its geometry about its first support
+    (not its position or name)."""
+    return (sec.line, tuple(sec.spans), tuple(sec.height_offset), tuple(sec.encumbrance), sec.stitch)
 
 
 def section_window_system(sec, fe: FEParameters, window: WindowParameters):
@@ -63,6 +74,17 @@ def section_window_system(sec, fe: FEParameters, window: WindowParameters):
     sysw.dropper_e0 = e0
     sysw.dropper_seg0 = law.segment(e0).astype(np.int64)
     return sysw
+
+
+def reset(w: FEWindowCatenary, x_local: float, speed: float) -> None:
+    """A window set back to what FEWindowCatenary builds at x_train = x_local: at rest at the static
+    design, its first span where a new window would start, its clocks and counters at zero."""
+    w.x_train = float(x_local)
+    w.u[:], w.v[:], w.acc[:] = 0.0, 0.0, 0.0
+    w.forces[:] = 0.0
+    w.time, w.speed, w.unconverged_steps, w.shifts = 0.0, float(speed), 0, 0
+    w._place(w._start_span(w.x_train + w._off_max))
+    w.seg[:] = w._seg0
 
 
 class FERouteWindowCatenary:
@@ -90,17 +112,35 @@ class FERouteWindowCatenary:
         self.speed = checked_speed(speed, self._c, route.name, FEWindowError, "the window moves forward only")
         self._check_positions(self.x_contacts, "at the start")
         self._spread = float(self.offsets.max() - self.offsets.min())  # each section's window holds it (holding)
-        for sec in route.sections:  # every section's window within the size limits now, not when it enters
-            check_size(sec.line.with_overrides(n_spans=sec.n_spans), fe,
-                       holding(window, self._spread, sec.line.span_length, sec.n_spans))
-        self._systems = {}  # section index -> its window system (built when it first enters)
+        self._k, self._kw = fe_kernels(), window_kernels()  # shared by every window (FESlave.KERNELS)
+        # section index -> its window system, one per distinct geometry, all assembled now, each grown
+        # behind for the contact points' spread and within the size limits
+        self._systems = {}
+        self._by_geometry = {}
+        for j, sec in enumerate(route.sections):
+            key = geometry_key(sec)
+            if key not in self._by_geometry:
+                grown = holding(window, self._spread, sec.line.span_length, sec.n_spans)
+                check_size(sec.line.with_overrides(n_spans=sec.n_spans), fe, grown)
+                self._by_geometry[key] = section_window_system(sec, fe, grown)
+            self._systems[j] = self._by_geometry[key]
+        # id(system) -> windows at rest waiting for a section of that geometry: as many as can be open at
+        # once (two where sections of one geometry follow each other), built now, so that an entry only
+        # sets one back to rest
+        self._spare: dict[int, list[FEWindowCatenary]] = {}
+        for j, sysw in self._systems.items():
+            need = 2 if any(self._systems.get(i) is sysw for i in (j - 1, j + 1)) else 1
+            pool = self._spare.setdefault(id(sysw), [])
+            while len(pool) < need:
+                pool.append(self._new_window(sysw))
+        self._starts = np.array([sec.start for sec in route.sections])
+        self._ends = np.array([sec.end for sec in route.sections])
         self.windows: dict[int, FEWindowCatenary] = {}
         self.left: set[int] = set()
         self._assign = None
         self.time = 0.0
         self.unconverged_steps = 0
         self.entered = []  # (section index, x_train) at each entry
-        self._k, self._kw = fe_kernels(), window_kernels()  # shared by every window (FESlave.KERNELS)
         self.forces = np.zeros(self.n_contacts)
         self.forces2 = np.zeros(self.n_contacts)
         # the FMU's range checks (fmus/common/fe/slave.py: _bounds), over every section's line
@@ -148,7 +188,8 @@ class FERouteWindowCatenary:
         if any(not 0 <= j < n for j in open_ + [int(j) for j in s["left"]]):
             raise FEWindowError(f"the state's sections {open_} / {list(s['left'])} are not sections of route "
                                 f"{self.route.name!r} (0..{n - 1})")
-        self.windows = {}
+        for j in list(self.windows):
+            self._release(j)
         for j in open_:
             w = self._window(j)
             w.set_state({k.split(".", 1)[1]: v for k, v in s.items() if k.startswith(f"window{j}.")})
@@ -176,32 +217,46 @@ class FERouteWindowCatenary:
         return s.start - EDGE <= x <= s.end + EDGE
 
     def _window(self, j: int) -> FEWindowCatenary:
-        """Section j's window, entering it (placed at its first support, at rest) the first time."""
+        """Section j's window, entering it (placed at its first support, at rest) the first time: a
+        window its geometry left, set back to rest, or a new one on the shared system."""
         w = self.windows.get(j)
         if w is None:
             sec = self.route.sections[j]
-            sysw = self._systems.get(j)
-            if sysw is None:  # kept: a restored state re-enters it without assembling again
-                grown = holding(self.window, self._spread, sec.line.span_length, sec.n_spans)
-                sysw = self._systems[j] = section_window_system(sec, self.params, grown)
-            w = FEWindowCatenary(sysw.line, self.params, self.window, n_contacts=self.n_contacts, offsets=self.offsets,
-                                 x_start=max(self.x_train - sec.start, 0.0), speed=self.speed, system=sysw,
-                                 bounded=False)  # a route runs through its sections' last spans and beyond
+            sysw = self._systems[j]
+            x_local = max(self.x_train - sec.start, 0.0)
+            spare = self._spare.get(id(sysw))
+            w = spare.pop() if spare else self._new_window(sysw)
+            reset(w, x_local, self.speed)
             w.x_train = self.x_train - sec.start
             self.windows[j] = w
             self.entered.append((j, self.x_train))
         return w
 
+    def _new_window(self, sysw) -> FEWindowCatenary:
+        """A window on a section's system, at rest, built where every contact point is inside it (`reset`
+        then places it)."""
+        return FEWindowCatenary(sysw.line, self.params, self.window, n_contacts=self.n_contacts, offsets=self.offsets,
+                                x_start=max(-float(self.offsets.min()), 0.0), speed=self.speed, system=sysw,
+                                bounded=False)  # a route runs through its sections' last spans and beyond
+
+    def _release(self, j: int) -> None:
+        """Section j's window closes; it waits for the next section of its geometry."""
+        w = self.windows.pop(j)
+        self._spare.setdefault(id(w.system), []).append(w)
+
     def _update_windows(self) -> None:
         xc = self.x_contacts
-        for j in range(len(self.route.sections)):
-            if j in self.left:
-                continue
-            if any(self._holds(j, float(x)) for x in xc):
+        lo, hi = float(xc.min()), float(xc.max())
+        for j in [j for j in self.windows if lo > self._ends[j] + EDGE]:
+            self._release(j)  # every contact point is past it: it leaves
+            self.left.add(j)
+        # the sections whose extent may hold a contact point: starts up to the leading one's, ends
+        # from the trailing one's on (sections are in order of position, their ends too)
+        first = int(np.searchsorted(self._ends, lo - EDGE, side="left"))
+        last = int(np.searchsorted(self._starts, hi + EDGE, side="right"))
+        for j in range(first, last):
+            if j not in self.left and j not in self.windows and any(self._holds(j, float(x)) for x in xc):
                 self._window(j)
-            elif j in self.windows and xc.min() > self.route.sections[j].end + EDGE:
-                del self.windows[j]  # every contact point is past it: it leaves
-                self.left.add(j)
 
     def contact_wires(self):
         self._update_windows()
