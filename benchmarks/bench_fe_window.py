@@ -37,6 +37,7 @@ import argparse
 import json
 import math
 import os
+import re
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -147,6 +148,41 @@ def fmu_cost(name: str, steps: int, speed: float = 300 / 3.6) -> dict:
 RT_PRIORITY = 80
 
 
+def _grab(proc, label, scale=1e-3):
+    return float(re.search(re.escape(label) + r": ([0-9.]+)", proc.stderr).group(1)) * scale
+
+
+def _importer_run(p, load: float, x_start: float, speed: float, L: float) -> dict:
+    """One run of the C importer read from its stderr: the FMU's and the floor step's figures, the worst
+    steps (each marked where the window shifts), the interrupts and the host's real-time settings."""
+    e = {"load": load, "shift_ms": _grab(p, "first step median us"),
+         "allocations": int(re.search(r"calls during fmi2DoStep: (\d+)", p.stderr).group(1))}
+    for tag, label in (("", "fmi2DoStep"), ("floor_", "floor step")):
+        for q in ("median", "p99", "p99.9", "max"):
+            e[f"{tag}{q.replace('.', '_')}_ms"] = _grab(p, f"{q} us per {label}")
+        m = re.search(re.escape(label) + r": minor page faults (\d+) \(in \d+ steps\), involuntary context "
+                      r"switches (\d+)", p.stderr)
+        e[f"{tag}faults"], e[f"{tag}switches"] = int(m.group(1)), int(m.group(2))
+        m = re.search(re.escape(label) + r": (\d+) steps longer than the median \+ 10 us, (\d+) of them on the "
+                      r"([0-9.]+) ms grid", p.stderr)
+        e[f"{tag}stretched"], e[f"{tag}on_tick"], e["tick_ms"] = int(m.group(1)), int(m.group(2)), \
+            float(m.group(3))
+    m = re.search(r"local timer interrupts (-?\d+), all interrupts (-?\d+)", p.stderr)
+    e["timer_interrupts"], e["interrupts"] = int(m.group(1)), int(m.group(2))
+    e["worst"] = [{"step": int(w[0]), "at_ms": float(w[1]), "us": float(w[2]), "faults": int(w[3]),
+                   "switches": int(w[4]), "next_us": float(w[5])} for w in re.findall(
+        r"worst fmi2DoStep \d+: step (\d+) at ([0-9.]+) ms, ([0-9.]+) us, faults (\d+), switches (\d+), "
+        r"the next ([0-9.]+) us", p.stderr)]
+    for w in e["worst"]:  # the window shifts in the step where the leading contact point passes a support
+        x = x_start + speed * STEP * np.array([w["step"], w["step"] + 1])
+        w["shift"] = bool(np.floor(x[1] / L) != np.floor(x[0] / L))
+    e["rt"] = f"host: SCHED_FIFO priority {RT_PRIORITY} for the timed loops" in p.stderr
+    m = re.search(r"host: SCHED_FIFO priority \d+ refused: (.*)", p.stderr)
+    e["rt_refused"] = m.group(1) if m else None
+    e["locked"] = "host: memory locked" in p.stderr
+    return e
+
+
 def native_fmu_cost(spans: int, ahead: int, element: float, steps: int, repeats: int = 200,
                     instructions: bool = False, runs: int = 1, rt: bool = True) -> dict:
     """catenary_fe_window_native on C270 (0.5 ms step), doStep wall time from the C importer (tests/c/importer.c,
@@ -161,7 +197,6 @@ def native_fmu_cost(spans: int, ahead: int, element: float, steps: int, repeats:
     importer on the one build: each figure is the median over the runs (each run's in "runs", with the load
     average before it); `rt`: the timed loops under SCHED_FIFO RT_PRIORITY where the system permits it ("rt" in
     the result says whether it did, "rt_refused" why not)."""
-    import re
     import subprocess
     import tempfile
     import zipfile
@@ -205,38 +240,7 @@ def native_fmu_cost(spans: int, ahead: int, element: float, steps: int, repeats:
             counts = {"instructions_per_step": (collected(1000 * STEP, 0) - one) / 999,
                       "instructions_shift_step": (collected(STEP, 100) - one) / 100}
 
-    def grab(proc, label, scale=1e-3):
-        return float(re.search(re.escape(label) + r": ([0-9.]+)", proc.stderr).group(1)) * scale
-
-    def one_run(p, load):
-        e = {"load": load, "shift_ms": grab(p, "first step median us"),
-             "allocations": int(re.search(r"calls during fmi2DoStep: (\d+)", p.stderr).group(1))}
-        for tag, label in (("", "fmi2DoStep"), ("floor_", "floor step")):
-            for q in ("median", "p99", "p99.9", "max"):
-                e[f"{tag}{q.replace('.', '_')}_ms"] = grab(p, f"{q} us per {label}")
-            m = re.search(re.escape(label) + r": minor page faults (\d+) \(in \d+ steps\), involuntary context "
-                          r"switches (\d+)", p.stderr)
-            e[f"{tag}faults"], e[f"{tag}switches"] = int(m.group(1)), int(m.group(2))
-            m = re.search(re.escape(label) + r": (\d+) steps longer than the median \+ 10 us, (\d+) of them on the "
-                          r"([0-9.]+) ms grid", p.stderr)
-            e[f"{tag}stretched"], e[f"{tag}on_tick"], e["tick_ms"] = int(m.group(1)), int(m.group(2)), \
-                float(m.group(3))
-        m = re.search(r"local timer interrupts (-?\d+), all interrupts (-?\d+)", p.stderr)
-        e["timer_interrupts"], e["interrupts"] = int(m.group(1)), int(m.group(2))
-        e["worst"] = [{"step": int(w[0]), "at_ms": float(w[1]), "us": float(w[2]), "faults": int(w[3]),
-                       "switches": int(w[4]), "next_us": float(w[5])} for w in re.findall(
-            r"worst fmi2DoStep \d+: step (\d+) at ([0-9.]+) ms, ([0-9.]+) us, faults (\d+), switches (\d+), "
-            r"the next ([0-9.]+) us", p.stderr)]
-        for w in e["worst"]:  # the window shifts in the step where the leading contact point passes a support
-            x = over["x_start"] + speed * STEP * np.array([w["step"], w["step"] + 1])
-            w["shift"] = bool(np.floor(x[1] / L) != np.floor(x[0] / L))
-        e["rt"] = f"host: SCHED_FIFO priority {RT_PRIORITY} for the timed loops" in p.stderr
-        m = re.search(r"host: SCHED_FIFO priority \d+ refused: (.*)", p.stderr)
-        e["rt_refused"] = m.group(1) if m else None
-        e["locked"] = "host: memory locked" in p.stderr
-        return e
-
-    each = [one_run(p, load) for p, load in zip(procs, loads)]
+    each = [_importer_run(p, load, over["x_start"], speed, L) for p, load in zip(procs, loads)]
     keys = [k for k, v in each[0].items() if isinstance(v, (int, float)) and not isinstance(v, bool)
             and k not in ("allocations",)]
     med = {k: float(np.median([e[k] for e in each])) for k in keys}

@@ -162,19 +162,11 @@ def assemble_on(line: Line, params: FEParameters, mesh: Mesh, mc: np.ndarray, mm
                   statics=statics)
 
 
-def add_strings(system: System, strings, messenger_clamp_mass: np.ndarray) -> System:
-    """`system` with string wires hung from its messenger (stitch wires): each string (nodes, tension,
-    mass_per_length, droppers) spans the mesh nodes `nodes` (consecutive, its clamps at the first and
-    the last), hinged to the messenger there (its end deflections are the messenger's), with one
-    deflection dof of its own at every node in between (element.string_matrices), and carries
-    `droppers` (indices into the system's droppers, at nodes in between): their upper ends and their
-    messenger clamp masses (messenger_clamp_mass, as assemble_on got them) move from the messenger to
-    the string. Its own dofs follow the 4 of their node, so the matrices stay banded: half-bandwidth 4
-    + (strings over a node) + 1, 6 for stitch wires that do not overlap. The statics are the system's
-    (the caller's design holds the dropper tensions the strings carry)."""
-    mesh, dof0 = system.mesh, system.dof
-    nn = mesh.n_nodes
-    over = [[] for _ in range(nn)]
+def _string_numbering(system: System, strings):
+    """The dofs of `system` with the strings' own dofs after the 4 of their node: (full dof number of
+    every dof, old ones first then each string's, the order that sorts them, the new index of each old
+    dof, the new indices of each string's dofs)."""
+    over = [[] for _ in range(system.mesh.n_nodes)]
     for s_i, (nodes, *_rest) in enumerate(strings):
         for node in nodes[1:-1]:
             over[node].append(s_i)
@@ -187,10 +179,24 @@ def add_strings(system: System, strings, messenger_clamp_mass: np.ndarray) -> Sy
     order = np.argsort(full, kind="stable")
     rank = np.empty(full.size, dtype=np.int64)
     rank[order] = np.arange(full.size)
-    n0, n = system.n, full.size
-    map_old = rank[:n0]
-    bounds = np.cumsum([n0] + [f.size for f in full_str])
-    map_str = [rank[a:b] for a, b in zip(bounds[:-1], bounds[1:])]
+    bounds = np.cumsum([system.n] + [f.size for f in full_str])
+    return full, order, rank[:system.n], [rank[a:b] for a, b in zip(bounds[:-1], bounds[1:])]
+
+
+def add_strings(system: System, strings, messenger_clamp_mass: np.ndarray) -> System:
+    """`system` with string wires hung from its messenger (stitch wires): each string (nodes, tension,
+    mass_per_length, droppers) spans the mesh nodes `nodes` (consecutive, its clamps at the first and
+    the last), hinged to the messenger there (its end deflections are the messenger's), with one
+    deflection dof of its own at every node in between (element.string_matrices), and carries
+    `droppers` (indices into the system's droppers, at nodes in between): their upper ends and their
+    messenger clamp masses (messenger_clamp_mass, as assemble_on got them) move from the messenger to
+    the string. Its own dofs follow the 4 of their node, so the matrices stay banded: half-bandwidth 4
+    + (strings over a node) + 1, 6 for stitch wires that do not overlap. The statics are the system's
+    (the caller's design holds the dropper tensions the strings carry)."""
+    mesh, dof0 = system.mesh, system.dof
+    nn = mesh.n_nodes
+    full, order, map_old, map_str = _string_numbering(system, strings)
+    n = full.size
 
     def moved(A):
         A = A.tocoo()
