@@ -35,6 +35,7 @@ from ..assembly import WindowAssemblyError, assemble_window
 from ..fmu import CatenaryFEWindow
 from ..model import TRAILING_MARGIN_SPANS
 from ..parameters import WindowParameterError, preset as window_preset
+from ..route_model import section_window_system
 
 HERE = Path(__file__).resolve().parent
 SPEC = NativeSpec(identifier="catenary_fe_window_native", folder=HERE, sources=("fewin.c", "fewin_model.c", "fewin.h"),
@@ -179,6 +180,22 @@ def step_data(line, fe, window) -> tuple[dict, dict]:
         **{f"contact[{k}].offset": (-POSITION_MAX, POSITION_MAX, where) for k in range(1, MAX_CONTACTS + 1)},
     }
     return out, limits
+
+
+# --- a route's step data ----------------------------------------------------------------------
+
+def route_windows(route, fe, window):
+    """(window systems, each section's index into them): the distinct section windows of `route`
+    (route_model.section_window_system: the line's window matrices, the section's own static design),
+    each assembled once; sections equal but for their name and position share one."""
+    systems, keys, index = [], [], []
+    for sec in route.sections:
+        key = replace(sec, name="", position=0.0)
+        if key not in keys:
+            keys.append(key)
+            systems.append(section_window_system(sec, fe, window))
+        index.append(keys.index(key))
+    return systems, np.asarray(index, dtype=np.int64)
 
 
 # --- the FMU ---------------------------------------------------------------------------------

@@ -1,0 +1,53 @@
+/* The FE moving window over a route stepped in C: equations only (no FMI type, no allocation, no I/O).
+ *
+ * A port of fmus/catenary_fe_window/route_model.py (FERouteWindowCatenary) over the step core
+ * (fewin.h): every section under the pantograph has its own window (a Fewin on that section's step
+ * data, which the Python build assembled: sections of equal static design share one FewinData). A
+ * section enters when a contact point reaches its first support (its window placed there at rest, a
+ * pointer copy and the state zeroed, no assembly) and leaves once every contact point is past its
+ * last support. Wire 1 of a contact point is the lower of the wires reaching it, wire 2 the other
+ * (z2 = FEWIN_NO_WIRE where there is none); the forces go to the wires of the step's start, a force
+ * dropped where its contact point would leave that wire's section within the step. */
+#ifndef CATHIL_FEWIN_ROUTE_H
+#define CATHIL_FEWIN_ROUTE_H
+
+#include "fewin.h"
+
+#define FEWIN_MAX_OPEN 4 /* windows open at once (sections under the pantographs) */
+#define FEWIN_EDGE 1e-9  /* m, a section holds x within its supports and this */
+
+enum { FEWIN_NOT_ENTERED = 0, FEWIN_OPEN = 1, FEWIN_LEFT = 2 };
+
+typedef struct {
+    /* the route, from the build */
+    int64_t n_sections, n_windows;
+    const FewinData *windows;          /* (n_windows) distinct section windows */
+    const double *sec_start, *sec_end; /* (n_sections) m along the route, ascending */
+    const int64_t *sec_window;         /* (n_sections) index into windows */
+    double no_wire;                    /* z2 where one wire only reaches a contact point (MAX_WIRE_HEIGHT) */
+    /* state */
+    int64_t n_contacts;
+    double offsets[FEWIN_MAX_CONTACTS], off_max;
+    double x_train, time, speed;
+    int64_t unconverged, entries, nonfinite;
+    int64_t *status;                    /* (n_sections) FEWIN_NOT_ENTERED, FEWIN_OPEN, FEWIN_LEFT */
+    int64_t first;                      /* sections before it have left */
+    Fewin slot[FEWIN_MAX_OPEN];         /* work and state pointers set by the caller; d set at entry */
+    int64_t slot_sec[FEWIN_MAX_OPEN];   /* section of each slot, -1: free */
+    int64_t assign[FEWIN_MAX_CONTACTS][2]; /* section of wire 1 and 2 of each contact point, -1: none */
+    double per[FEWIN_MAX_OPEN][FEWIN_MAX_CONTACTS]; /* forces of a step per slot (work) */
+} FewinRoute;
+
+/* Enter the sections a contact point holds, let go those every contact point is past. Returns 0, or
+ * -1 when a section would enter with every window slot taken. */
+int fewin_route_update(FewinRoute *r);
+/* Heights and rates of wire 1 and 2 under each contact point (n_contacts values each); sets the
+ * assignment the next fewin_route_advance applies the forces in. Calls fewin_route_update first;
+ * returns its status. */
+int fewin_route_contact(FewinRoute *r, double *z, double *vz, double *z2, double *vz2);
+/* Advance n_sub internal steps with speed and forces held on the wires of the last fewin_route_contact.
+ * Returns the unconverged steps, or -1 - k when contact point k's force2 is not 0 where no second wire
+ * reaches it (nothing stepped). */
+int64_t fewin_route_advance(FewinRoute *r, int64_t n_sub, double speed, const double *f1, const double *f2);
+
+#endif
