@@ -33,7 +33,7 @@ from ...common.native.spec import NativeSpec
 from ...common.ports import LINE_OVERRIDES, MAX_CONTACTS, Port, catenary_ports
 from ..assembly import WindowAssemblyError, assemble_window
 from ..fmu import CatenaryFEWindow
-from ..model import TRAILING_MARGIN_SPANS
+from ..model import TRAILING_MARGIN_SPANS, FEWindowError
 from ..parameters import WindowParameterError, preset as window_preset
 from ..route_model import section_window_system
 
@@ -193,7 +193,10 @@ def route_windows(route, fe, window):
         key = replace(sec, name="", position=0.0)
         if key not in keys:
             keys.append(key)
-            systems.append(section_window_system(sec, fe, window))
+            try:
+                systems.append(section_window_system(sec, fe, window))
+            except (FEWindowError, WindowAssemblyError) as e:
+                raise NativeBuildError(f"route {route.name!r}: {e}") from None
         index.append(keys.index(key))
     return systems, np.asarray(index, dtype=np.int64)
 

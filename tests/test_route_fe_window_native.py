@@ -1,0 +1,119 @@
+"""The C route window (fmus/catenary_fe_window/native/src/fewin_route.c) against the numba route window
+it ports (fmus/catenary_fe_window/route_model.py: FERouteWindowCatenary): the step data of every
+distinct section window assembled in Python (build.route_windows), the same forces on both wires,
+the outputs, the wire assignment, the open sections and each window's state step by step over the
+reference route's section B entering and overlap AB, and the numba window's refusals."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from fmus.catenary_fe_window.native import build
+from fmus.catenary_fe_window.native.binding import (NativeBuildError, NativeRouteWindow, compile_library,
+                                                     load_library)
+from fmus.catenary_fe_window.parameters import WindowParameters
+from fmus.catenary_fe_window.route_model import FERouteWindowCatenary
+from fmus.common import route as R
+from fmus.common.native.codegen import NativeBuildError as BuildRefusal
+from fmus.common.ports import MAX_WIRE_HEIGHT
+
+V = 300 / 3.6
+DT = 2e-3
+WINDOW = WindowParameters(window_spans=5, spans_ahead=2)
+
+
+@pytest.fixture(scope="module")
+def lib(tmp_path_factory):
+    try:
+        return load_library(compile_library(tmp_path_factory.mktemp("fewin_route")))
+    except NativeBuildError as e:
+        if "no C compiler" in str(e):
+            pytest.skip(str(e))
+        raise
+
+
+def pair(lib, x_start, **kw):
+    py = FERouteWindowCatenary("en50318-3sections", window=WINDOW, x_start=x_start, speed=V, **kw)
+    systems, index = build.route_windows(py.route, py.params, py.window)
+    c = NativeRouteWindow(py.route, py.params, py.window, systems, index, lib, x_start=x_start, speed=V,
+                          no_wire=MAX_WIRE_HEIGHT, n_contacts=py.n_contacts, offsets=py.offsets)
+    return py, c
+
+
+def test_identical_sections_share_one_assembled_window():
+    route = R.load("en50318-3sections")
+    t = {"name": "same", "line": "en50318", "section": [{"name": n, "position": 540.0 * i, "n_spans": 12}
+                                                         for i, n in enumerate("ABCD")]}
+    systems, index = build.route_windows(R.from_table(t), *pair_parameters())
+    assert len(systems) == 1 and index.tolist() == [0, 0, 0, 0]
+    # the reference route's A, B and C differ in their height offsets: three static designs, one per section
+    systems, index = build.route_windows(route, *pair_parameters())
+    assert index.tolist() == [0, 1, 2]
+
+
+def pair_parameters():
+    m = FERouteWindowCatenary("en50318-3sections", window=WINDOW, x_start=100.0, speed=V)
+    return m.params, m.window
+
+
+def test_c_route_window_steps_as_the_numba_one_through_an_entry_and_overlap_ab(lib):
+    # from before B's first support (540 m) until A has left (every contact point past 720 m)
+    x0 = 500.0
+    py, c = pair(lib, x0)
+    zmax = vmax = 0.0
+    seen = set()
+    two_wires = 0
+    n = int((735.0 - x0) / V / DT)
+    for i in range(n):
+        _, z, vz, z2, vz2, assign = py.contact_wires()
+        py._assign = assign
+        cz, cvz, cz2, cvz2, cassign = c.contact_wires()
+        np.testing.assert_array_equal(cassign, assign)
+        assert c.open_sections() == sorted(py.windows)
+        seen.add(tuple(sorted(py.windows)))
+        zmax, vmax = max(zmax, np.abs(z).max()), max(vmax, np.abs(vz).max())
+        # round-off of two operation orders (fewin.h), as the line window's parity test bounds it
+        np.testing.assert_allclose(cz, z, rtol=0, atol=1e-10 * max(zmax, 1e-3))
+        np.testing.assert_allclose(cvz, vz, rtol=0, atol=1e-9 * max(vmax, 1e-2))
+        second = z2 < MAX_WIRE_HEIGHT
+        two_wires += int(second[0])
+        np.testing.assert_array_equal(cz2 < MAX_WIRE_HEIGHT, second)
+        np.testing.assert_allclose(cz2[second], z2[second], rtol=0, atol=1e-10 * max(zmax, 1e-3))
+        np.testing.assert_allclose(cvz2[second], vz2[second], rtol=0, atol=1e-9 * max(vmax, 1e-2))
+        f1 = [150.0 + 50.0 * math.sin(2 * math.pi * 2 * i * DT)]
+        # the strip leans on the second wire once it comes within 50 mm of the first
+        f2 = [40.0 if second[0] and z2[0] - z[0] < 0.05 else 0.0]
+        py.advance(DT, V, f1, f2)
+        assert c.advance(DT, V, f1, f2) == 0
+    assert seen >= {(0,), (0, 1), (1,)}  # A alone, B entered (overlap AB), A left
+    assert two_wires > 100  # the overlap's middle span, both wires under the strip
+    for j in py.windows:
+        s0, u, v, acc = c.state(j)
+        w = py.windows[j]
+        assert s0 == w.s0
+        np.testing.assert_allclose(u, w.u, rtol=0, atol=1e-10 * np.abs(w.u).max())
+        np.testing.assert_allclose(v, w.v, rtol=0, atol=1e-9 * np.abs(w.v).max())
+    assert c.r.entries == 2  # A at the start, B at its first support
+
+
+def test_a_force_on_a_second_wire_where_none_reaches_is_refused_as_the_numba_window_refuses_it(lib):
+    py, c = pair(lib, 300.0)
+    py.outputs()
+    c.contact_wires()
+    with pytest.raises(ValueError, match=r"contact\[1\].force2 = 10.0 N: only one contact wire reaches"):
+        py.advance(DT, V, [100.0], [10.0])
+    x = c.r.x_train
+    assert c.advance(DT, V, [100.0], [10.0]) == -1  # contact point 1's force2, nothing stepped
+    assert c.r.x_train == x
+
+
+def test_a_section_of_other_spans_than_its_line_is_refused_by_the_build_naming_it():
+    t = {"name": "mixed", "line": "en50318", "section": [{"name": "A", "position": 0.0, "n_spans": 8},
+                                                          {"name": "B", "position": 420.0, "n_spans": 8,
+                                                           "span_length": [60.0] + [58.0] * 7}]}
+    with pytest.raises(BuildRefusal, match=r"route 'mixed': section 'B': spans \[58.0, 60.0\] m differ from the span "
+                                           r"of its line 'en50318' \(60 m\)"):
+        build.route_windows(R.from_table(t), *pair_parameters())
