@@ -62,7 +62,8 @@ class FewinRoute(ctypes.Structure):
                 ("off_max", F), ("x_train", F), ("time", F), ("speed", F), ("unconverged", I64), ("entries", I64),
                 ("nonfinite", I64), ("status", P), ("first", I64), ("slot", Fewin * MAX_OPEN),
                 ("slot_sec", I64 * MAX_OPEN), ("assign", (I64 * 2) * MAX_CONTACTS),
-                ("per", (F * MAX_CONTACTS) * MAX_OPEN)]
+                ("per", (F * MAX_CONTACTS) * MAX_OPEN), ("warm_sec", I64), ("warm_done", ctypes.c_size_t),
+                ("warm_sink", ctypes.c_uint)]
 
 
 def fewin_data(sysw, fe, window, ptr, x_max: float = 1e300) -> FewinData:
@@ -204,12 +205,15 @@ class NativeRouteWindow:
     def __init__(self, route, fe, window, windows, sec_window, lib: ctypes.CDLL, *, n_contacts: int = 1,
                  offsets=None, x_start: float, speed: float, no_wire: float):
         self.lib = lib
-        keep = []
+        keep, seen = [], {}
 
-        def ptr(a, dtype):
+        def ptr(a, dtype):  # equal arrays of the section windows (their matrices) held once: one copy in the cache
             a = np.ascontiguousarray(a, dtype=dtype)
-            keep.append(a)
-            return a.ctypes.data
+            key = (a.dtype.str, a.shape, a.tobytes())
+            if key not in seen:
+                seen[key] = a
+                keep.append(a)
+            return seen[key].ctypes.data
 
         datas = (FewinData * len(windows))(*[fewin_data(s, fe, window, ptr) for s in windows])
         r = FewinRoute()
@@ -223,7 +227,7 @@ class NativeRouteWindow:
         r.n_contacts = n_contacts
         r.offsets[:n_contacts] = list(offsets)
         r.off_max = float(offsets.max())
-        r.x_train, r.speed = x_start, speed
+        r.x_train, r.speed, r.warm_sec = x_start, speed, -1
         self.status = np.zeros(len(route.sections), dtype=np.int64)
         r.status = self.status.ctypes.data
         n = max(s.n for s in windows)

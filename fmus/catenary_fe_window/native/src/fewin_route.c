@@ -7,8 +7,9 @@ static int holds(const FewinRoute *r, int64_t j, double x) {
     return r->sec_start[j] - FEWIN_EDGE <= x && x <= r->sec_end[j] + FEWIN_EDGE;
 }
 
-/* section j's window at its first support at rest: its step data bound, the state zeroed (the caller's
- * memory), placed as FEWindowCatenary places a window starting at x_train - start */
+/* section j's window at its first support at rest: its step data bound, placed as FEWindowCatenary places
+ * a window starting at x_train - start. A free slot's state is zero already (zeroed when its section left,
+ * by the caller at the start), so an entry writes what a shift writes: the static slices and the segments. */
 static int enter(FewinRoute *r, int64_t j) {
     int64_t i, k;
     Fewin *w;
@@ -18,10 +19,6 @@ static int enter(FewinRoute *r, int64_t j) {
     if (i == FEWIN_MAX_OPEN) return -1;
     w = &r->slot[i];
     w->d = r->windows[r->sec_window[j]];
-    fewin_slide_reset(w, 0);
-    memset(w->u, 0, (size_t)w->d.n * sizeof(double));
-    memset(w->v, 0, (size_t)w->d.n * sizeof(double));
-    memset(w->acc, 0, (size_t)w->d.n * sizeof(double));
     w->n_contacts = r->n_contacts;
     for (k = 0; k < FEWIN_MAX_CONTACTS; k++) {
         w->offsets[k] = k < r->n_contacts ? r->offsets[k] : 0.0;
@@ -42,6 +39,50 @@ static int enter(FewinRoute *r, int64_t j) {
     return 0;
 }
 
+/* read one byte a cache line of [from, to) of array p (bytes), offsets counted from `base` */
+static unsigned touch_part(const void *p, size_t bytes, size_t base, size_t from, size_t to) {
+    const unsigned char *b = (const unsigned char *)p;
+    size_t lo = from > base ? from - base : 0, hi = to - base < bytes ? to - base : bytes, i;
+    unsigned s = 0;
+    if (!p || to <= base || lo >= bytes) return 0;
+    for (i = lo; i < hi; i += 64) s += b[i];
+    return s;
+}
+
+/* the next FEWIN_WARM_BYTES of what section j's first step reads (its entry configuration's matrices, its
+ * static slices at the first support), one byte a cache line */
+static void warm(FewinRoute *r, int64_t j) {
+    const FewinData *d = &r->windows[r->sec_window[j]];
+    const int c = 2 + (d->pinned_ends || d->max_start_span == 0);
+    const size_t F = sizeof(double), I = sizeof(int64_t), n = (size_t)d->n, nd = (size_t)d->nd, nn = (size_t)d->nn,
+                 rb = (size_t)d->rb_n[c], from = r->warm_done, to = from + FEWIN_WARM_BYTES;
+    const void *p[] = {d->Z[c], d->tw_L[c], d->rb_M[c], d->rb_K[c], d->rb_c[c], d->G[c], d->dw[c], d->dt[c],
+                       d->z_lo[c], d->z_hi[c], d->zs_w_full, d->zs_t_full, d->T0_full, d->e0_full, d->seg0_full};
+    const size_t len[] = {nd * n * F, 6 * n * F, 6 * rb * F, 6 * rb * F, rb * F, nd * nd * F, nn * I, nn * I, nd * I,
+                          nd * I, nn * F, nn * F, nd * F, nd * F, nd * I};
+    size_t base = 0, i;
+    unsigned s = 0;
+    if (r->warm_sec != j) {
+        r->warm_sec = j;
+        r->warm_done = 0;
+        return;
+    }
+    for (i = 0; i < sizeof(len) / sizeof(len[0]); i++) {
+        s += touch_part(p[i], len[i], base, from, to);
+        base += len[i];
+    }
+    if (from < base) r->warm_done = to;
+    r->warm_sink += s;
+}
+
+void fewin_route_clear(Fewin *w) {
+    const size_t n = (size_t)(w->d.n + w->slide * 4 * w->d.nps); /* all the state has slid through */
+    memset(w->u0, 0, n * sizeof(double));
+    memset(w->v0, 0, n * sizeof(double));
+    memset(w->acc0, 0, n * sizeof(double));
+    fewin_slide_reset(w, 0);
+}
+
 int fewin_route_update(FewinRoute *r) {
     double lo = r->x_train + r->offsets[0], hi = lo;
     int64_t j, k, i;
@@ -58,11 +99,17 @@ int fewin_route_update(FewinRoute *r) {
             if (r->status[j] == FEWIN_NOT_ENTERED && enter(r, j)) return -1;
         } else if (r->status[j] == FEWIN_OPEN && lo > r->sec_end[j] + FEWIN_EDGE) {
             for (i = 0; i < FEWIN_MAX_OPEN; i++)
-                if (r->slot_sec[i] == j) r->slot_sec[i] = -1;
+                if (r->slot_sec[i] == j) {
+                    fewin_route_clear(&r->slot[i]);
+                    r->slot_sec[i] = -1;
+                }
             r->status[j] = FEWIN_LEFT;
         }
     }
     while (r->first < r->n_sections && r->status[r->first] == FEWIN_LEFT) r->first++;
+    for (j = r->first; j < r->n_sections && r->status[j] != FEWIN_NOT_ENTERED; j++) {
+    }
+    if (j < r->n_sections && r->sec_start[j] - hi < r->windows[r->sec_window[j]].span) warm(r, j);
     return 0;
 }
 

@@ -13,8 +13,11 @@
 
 #include "fewin.h"
 
+#include <stddef.h>
+
 #define FEWIN_MAX_OPEN 4 /* windows open at once (sections under the pantographs) */
 #define FEWIN_EDGE 1e-9  /* m, a section holds x within its supports and this */
+#define FEWIN_WARM_BYTES 16384
 
 enum { FEWIN_NOT_ENTERED = 0, FEWIN_OPEN = 1, FEWIN_LEFT = 2 };
 
@@ -36,8 +39,17 @@ typedef struct {
     int64_t slot_sec[FEWIN_MAX_OPEN];   /* section of each slot, -1: free */
     int64_t assign[FEWIN_MAX_CONTACTS][2]; /* section of wire 1 and 2 of each contact point, -1: none */
     double per[FEWIN_MAX_OPEN][FEWIN_MAX_CONTACTS]; /* forces of a step per slot (work) */
+    /* the next section's step data read ahead, FEWIN_WARM_BYTES a step, once the leading contact point is
+     * within a span of it: its first step finds them in the cache (an end configuration the open windows
+     * last used long ago, or not at all) */
+    int64_t warm_sec;
+    size_t warm_done;
+    unsigned warm_sink;
 } FewinRoute;
 
+/* Zero a slot's state wherever it has slid to and point it at the start of its memory (u0, v0, acc0):
+ * a free slot is at rest, ready for a section to enter. */
+void fewin_route_clear(Fewin *w);
 /* Enter the sections a contact point holds, let go those every contact point is past. Returns 0, or
  * -1 when a section would enter with every window slot taken. */
 int fewin_route_update(FewinRoute *r);
