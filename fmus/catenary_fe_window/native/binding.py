@@ -234,19 +234,22 @@ class NativeRouteWindow:
         nn = max(s.mesh.n_nodes for s in windows)
         nd = max(window.window_spans * s.droppers_per_span for s in windows)
         room = max(s.max_start_span for s in windows)
+        nps = max(s.nodes_per_span for s in windows)
+        # scratch of a step (rhs, p, q and the slack system) shared: the windows step one after the other
+        shared = {name: np.zeros(size, dtype=t) for name, size, t in (
+            ("rhs", n, np.float64), ("p", n, np.float64), ("q", n, np.float64), ("wA", nd * nd, np.float64),
+            ("wg", nd, np.float64), ("widx", nd, np.int64))}
         self._work = []
         for i in range(MAX_OPEN):
             w = r.slot[i]
             r.slot_sec[i] = -1
             arrays = {name: np.zeros(size, dtype=t) for name, size, t in (
-                ("u0", n + room * 4 * max(s.nodes_per_span for s in windows), np.float64),
-                ("v0", n + room * 4 * max(s.nodes_per_span for s in windows), np.float64),
-                ("acc0", n + room * 4 * max(s.nodes_per_span for s in windows), np.float64),
-                ("seg", nd, np.int64), ("zs_w", nn, np.float64), ("zs_t", nn, np.float64), ("T0", nd, np.float64),
-                ("e0", nd, np.float64), ("seg0", nd, np.int64), ("rhs", n, np.float64), ("p", n, np.float64),
-                ("q", n, np.float64), ("wA", nd * nd, np.float64), ("wg", nd, np.float64),
-                ("widx", nd, np.int64))}
+                ("u0", n + room * 4 * nps, np.float64), ("v0", n + room * 4 * nps, np.float64),
+                ("acc0", n + room * 4 * nps, np.float64), ("seg", nd, np.int64), ("zs_w", nn, np.float64),
+                ("zs_t", nn, np.float64), ("T0", nd, np.float64), ("e0", nd, np.float64), ("seg0", nd, np.int64))}
+            arrays.update(shared)
             for name, a in arrays.items():
+                a.fill(0)  # its pages mapped now, not in the step
                 setattr(w, name, a.ctypes.data)
             w.u, w.v, w.acc, w.room = w.u0, w.v0, w.acc0, room
             self._work.append(arrays)

@@ -49,27 +49,34 @@ static unsigned touch_part(const void *p, size_t bytes, size_t base, size_t from
     return s;
 }
 
-/* the next FEWIN_WARM_BYTES of what section j's first step reads (its entry configuration's matrices, its
- * static slices at the first support), one byte a cache line */
+/* the next FEWIN_WARM_BYTES of what section j's first step reads (its entry configuration's banded
+ * matrices and factor, dropper influence G, dof maps, its static slices at the first support, the free
+ * slot's state), one byte a cache line; Z is read only for slack droppers and left out */
 static void warm(FewinRoute *r, int64_t j) {
     const FewinData *d = &r->windows[r->sec_window[j]];
     const int c = 2 + (d->pinned_ends || d->max_start_span == 0);
     const size_t F = sizeof(double), I = sizeof(int64_t), n = (size_t)d->n, nd = (size_t)d->nd, nn = (size_t)d->nn,
                  rb = (size_t)d->rb_n[c], from = r->warm_done, to = from + FEWIN_WARM_BYTES;
-    const void *p[] = {d->Z[c], d->tw_L[c], d->rb_M[c], d->rb_K[c], d->rb_c[c], d->G[c], d->dw[c], d->dt[c],
-                       d->z_lo[c], d->z_hi[c], d->zs_w_full, d->zs_t_full, d->T0_full, d->e0_full, d->seg0_full};
-    const size_t len[] = {nd * n * F, 6 * n * F, 6 * rb * F, 6 * rb * F, rb * F, nd * nd * F, nn * I, nn * I, nd * I,
-                          nd * I, nn * F, nn * F, nd * F, nd * F, nd * I};
+    const Fewin *w = 0;
     size_t base = 0, i;
     unsigned s = 0;
+    for (i = 0; i < FEWIN_MAX_OPEN && !w; i++)
+        if (r->slot_sec[i] < 0) w = &r->slot[i];
     if (r->warm_sec != j) {
         r->warm_sec = j;
         r->warm_done = 0;
         return;
     }
-    for (i = 0; i < sizeof(len) / sizeof(len[0]); i++) {
-        s += touch_part(p[i], len[i], base, from, to);
-        base += len[i];
+    {
+        const void *p[] = {d->tw_L[c], d->rb_M[c], d->rb_K[c], d->rb_c[c], d->tw_iface[c], d->G[c], d->dw[c],
+                           d->dt[c], d->zs_w_full, d->zs_t_full, d->T0_full, d->e0_full, d->seg0_full,
+                           w ? w->u0 : 0, w ? w->v0 : 0, w ? w->acc0 : 0};
+        const size_t len[] = {6 * n * F, 6 * rb * F, 6 * rb * F, rb * F, 125 * F, nd * nd * F, nn * I, nn * I,
+                              nn * F, nn * F, nd * F, nd * F, nd * I, n * F, n * F, n * F};
+        for (i = 0; i < sizeof(len) / sizeof(len[0]); i++) {
+            s += touch_part(p[i], len[i], base, from, to);
+            base += len[i];
+        }
     }
     if (from < base) r->warm_done = to;
     r->warm_sink += s;
