@@ -380,12 +380,16 @@ def test_an_ssp_export_on_a_route_holds_the_second_wires_connections_or_is_refus
         ssp.connections(single, {})
 
 
-def test_rt_bench_refuses_a_route_with_overlaps_naming_the_second_wire(tmp_path):
+def test_rt_bench_refuses_a_route_with_overlaps_naming_the_fmu_without_the_second_wire():
     from orchestrator import rtbench
 
-    with pytest.raises(rtbench.RtBenchError, match=r"route 'en50318-3sections' has 2 overlap\(s\) .* not the second "
-                                                   r"wire's contact\[k\].z2/vz2/force2"):
-        rtbench.write_input(_route_scenario(), tmp_path / "none.fmu", tmp_path, steps=10)
+    cat = {p.name: p for p in ports.catenary_ports() + ports.catenary_route_ports()}
+    pan = {p.name: p for p in ports.pantograph_ports()}
+    with pytest.raises(rtbench.RtBenchError, match=r"route 'en50318-3sections' has 2 overlap\(s\) .*; the pantograph FMU "
+                                                   r"does not declare the second wire's ports \(contact\[k\].z2/vz2/force2"):
+        rtbench.second_wire(_route_scenario(), cat, pan, 1)
+    pan.update({p.name: p for p in ports.pantograph_wire2_ports()})
+    assert rtbench.second_wire(_route_scenario(), cat, pan, 1)  # both declare it: the runner couples it
 
 
 def test_another_tools_pantograph_may_map_the_second_wire_by_its_port_map():

@@ -146,6 +146,24 @@ def _parameter_lines(prefix: str, variables: dict, role: str, fmu_name: str, par
     return lines
 
 
+def second_wire(sc, cat_vars: dict, pan_vars: dict, K: int) -> bool:
+    """Whether the runner couples the second wire (ports.WIRE2_LINKS): when both FMUs declare its ports.
+    A route with overlaps (a strip touches two wires there) is refused when either does not."""
+    def declares(names, variables):
+        return all(n in variables for k in range(1, K + 1) for n in names(k))
+
+    cat = declares(lambda k: [ports.contact(k, c) for c, _, _ in ports.WIRE2_LINKS], cat_vars)
+    pan = declares(lambda k: [ports.strip(k, p) for _, p, _ in ports.WIRE2_LINKS], pan_vars)
+    route = sc.route_obj()
+    if route is not None and route.overlaps() and not (cat and pan):
+        lacking = " and ".join(w for w, ok in (("the catenary FMU", cat), ("the pantograph FMU", pan)) if not ok)
+        raise RtBenchError(f"scenario {sc.name!r}: route {route.name!r} has {len(route.overlaps())} overlap(s) where a "
+                           f"strip touches two contact wires; {lacking} does not declare the second wire's ports "
+                           f"(contact[k].z2/vz2/force2, strip[s].z_wire2/vz_wire2/force2), so the runner cannot couple "
+                           f"it (run it with catenary-hil run)")
+    return cat and pan
+
+
 def write_input(sc, fmu_path: Path, work: Path, steps: int, realtime: bool = True, trace: bool = False,
                 cpu: int | None = None, priority: int = DEFAULT_PRIORITY, pantograph: Path | None = None) -> Path:
     """The runner's input file for scenario sc (one pantograph) with the catenary FMU at fmu_path and
@@ -154,16 +172,12 @@ def write_input(sc, fmu_path: Path, work: Path, steps: int, realtime: bool = Tru
     if len(sc.pantographs) != 1:
         raise RtBenchError(f"scenario {sc.name!r}: the runner couples one pantograph, the scenario has "
                            f"{len(sc.pantographs)}")
-    route = sc.route_obj()
-    if route is not None and route.overlaps():  # its strip would pass through the second wire
-        raise RtBenchError(f"scenario {sc.name!r}: route {route.name!r} has {len(route.overlaps())} overlap(s) where a "
-                           f"strip touches two contact wires; the runner couples contact[k].z/vz/force only, not the "
-                           f"second wire's contact[k].z2/vz2/force2 (run it with catenary-hil run)")
     work = Path(work)
     md, vars_ = _unpack(Path(fmu_path), work / "fmu")
     pan_path = Path(pantograph) if pantograph is not None else pantograph_fmu(sc)
     pmd, pvars = _unpack(pan_path, work / "pantograph_fmu")
     K = len(sc.contacts())
+    wire2 = second_wire(sc, vars_, pvars, K)
     lines = [f"fmu_dir {(work / 'fmu').resolve()}", f"model_identifier {md.coSimulation.modelIdentifier}",
              f"guid {md.guid}", f"pan_fmu_dir {(work / 'pantograph_fmu').resolve()}",
              f"pan_model_identifier {pmd.coSimulation.modelIdentifier}", f"pan_guid {pmd.guid}",
@@ -177,6 +191,11 @@ def write_input(sc, fmu_path: Path, work: Path, steps: int, realtime: bool = Tru
                                                   for f in ("force", "z", "vz")))
         lines.append(f"pan_vr_strip {k} " + " ".join(str(pvars[ports.strip(k, f)].valueReference)
                                                      for f in ("z_wire", "vz_wire", "force", "in_contact")))
+        if wire2:
+            lines.append(f"vr_contact2 {k} " + " ".join(str(vars_[ports.contact(k, f)].valueReference)
+                                                       for f in ("force2", "z2", "vz2")))
+            lines.append(f"pan_vr_strip2 {k} " + " ".join(str(pvars[ports.strip(k, f)].valueReference)
+                                                         for f in ("z_wire2", "vz_wire2", "force2")))
     # as the master: a catenary parameter the FMU does not declare is dropped
     cat = {n: v for n, v in sc.catenary_fmu_parameters().items()
            if n in vars_ and vars_[n].causality in ("parameter", "local")}

@@ -13,7 +13,9 @@
  * holding the strip forces of time t, then the pantograph steps holding the wire height of time t+h
  * (its extrapolate_wire = false, set by the input file), and its forces go back to the catenary.
  * At initialisation the catenary starts unloaded, the pantograph at static equilibrium on the wire
- * the catenary reports, and its forces are the catenary's first inputs.
+ * the catenary reports, and its forces are the catenary's first inputs. With `vr_contact2` and
+ * `pan_vr_strip2` lines (both FMUs declare the second wire) the same holds for wire 2: contact[k].z2,
+ * vz2 go to strip[k].z_wire2, vz_wire2 in the same calls, strip[k].force2 back to contact[k].force2.
  *
  * Schedule: step n is released at T0 + n h (clock_nanosleep on CLOCK_MONOTONIC, TIMER_ABSTIME) and
  * its deadline is the next release. Per step it records the wake-up latency (the time the thread
@@ -71,6 +73,11 @@ typedef struct {
     fmi2ValueReference pvr_speed, pvr_z_wire[MAX_STRIPS], pvr_vz_wire[MAX_STRIPS], pvr_force[MAX_STRIPS],
         pvr_in_contact[MAX_STRIPS];
     int n_pan_strips;
+    /* the second wire (contact[k].z2, vz2, force2 and strip[s].z_wire2, vz_wire2, force2), when both FMUs declare
+     * it: W = 2 wires coupled, else 1 */
+    fmi2ValueReference vr_force2[MAX_STRIPS], vr_z2[MAX_STRIPS], vr_vz2[MAX_STRIPS], pvr_z_wire2[MAX_STRIPS],
+        pvr_vz_wire2[MAX_STRIPS], pvr_force2[MAX_STRIPS];
+    int n_wire2, n_pan_wire2;
 } input;
 
 static char fmu_message[1024] = "";
@@ -156,6 +163,24 @@ static int read_input(const char *path, input *in) {
             in->vr_force[k - 1] = a;
             in->vr_z[k - 1] = b;
             in->vr_vz[k - 1] = c;
+        } else if (IS("vr_contact2")) {  /* k force2 z2 vz2 */
+            unsigned k, a, b, c;
+            if (sscanf(val, "%u %u %u %u", &k, &a, &b, &c) != 4 || k < 1 || k > MAX_STRIPS)
+                return die("%s:%d: vr_contact2 needs k (1..%d) and the force2, z2, vz2 references", path, lineno,
+                           MAX_STRIPS);
+            in->vr_force2[k - 1] = a;
+            in->vr_z2[k - 1] = b;
+            in->vr_vz2[k - 1] = c;
+            if ((int)k > in->n_wire2) in->n_wire2 = (int)k;
+        } else if (IS("pan_vr_strip2")) {  /* s z_wire2 vz_wire2 force2 */
+            unsigned k, a, b, c;
+            if (sscanf(val, "%u %u %u %u", &k, &a, &b, &c) != 4 || k < 1 || k > MAX_STRIPS)
+                return die("%s:%d: pan_vr_strip2 needs s (1..%d) and the z_wire2, vz_wire2, force2 references", path,
+                           lineno, MAX_STRIPS);
+            in->pvr_z_wire2[k - 1] = a;
+            in->pvr_vz_wire2[k - 1] = b;
+            in->pvr_force2[k - 1] = c;
+            if ((int)k > in->n_pan_wire2) in->n_pan_wire2 = (int)k;
         } else if (IS("pan_vr_strip")) {  /* s z_wire vz_wire force in_contact */
             unsigned k, a, b, c, d;
             if (sscanf(val, "%u %u %u %u %u", &k, &a, &b, &c, &d) != 5 || k < 1 || k > MAX_STRIPS)
@@ -339,10 +364,13 @@ int main(int argc, char **argv) {
     api a = {0}, pa = {0};
     fmi2Component c, pc;
     fmi2CallbackFunctions cb = {fmi_logger, calloc, free, NULL, NULL};
-    double zv[2 * MAX_STRIPS], forces[MAX_STRIPS];
+    /* per wire w (0, 1) and contact point k: z, vz at 2 (w K + k); the pantograph's forces at w K + k */
+    double zv[4 * MAX_STRIPS], forces[2 * MAX_STRIPS];
     double x_train = 0.0;
-    fmi2ValueReference vr_zv[2 * MAX_STRIPS], vr_in[1 + MAX_STRIPS], pvr_in[1 + 2 * MAX_STRIPS];
-    double in_vals[1 + MAX_STRIPS], pin_vals[1 + 2 * MAX_STRIPS];
+    fmi2ValueReference vr_zv[4 * MAX_STRIPS], vr_in[1 + 2 * MAX_STRIPS], pvr_in[1 + 4 * MAX_STRIPS],
+        pvr_forces[2 * MAX_STRIPS];
+    double in_vals[1 + 2 * MAX_STRIPS], pin_vals[1 + 4 * MAX_STRIPS];
+    int W, KW;
     fmi2Boolean touching[MAX_STRIPS], touched[MAX_STRIPS];
     long losses = 0;
     int64_t *wake, *compute, period_ns, t0, release;
@@ -360,6 +388,12 @@ int main(int argc, char **argv) {
     }
     if (read_input(argv[1], &in)) return 2;
     K = in.n_contacts;
+    if ((in.n_wire2 && in.n_wire2 != K) || (in.n_pan_wire2 && in.n_pan_wire2 != K) ||
+        (in.n_wire2 > 0) != (in.n_pan_wire2 > 0))
+        return die("%s: the second wire needs vr_contact2 and pan_vr_strip2 for each of the %d contact points (%d, %d)",
+                   argv[1], K, in.n_wire2, in.n_pan_wire2);
+    W = in.n_wire2 ? 2 : 1;
+    KW = K * W;
     period_ns = (int64_t)(in.period * 1e9 + 0.5);
 
     /* ---- the FMUs: load, instantiate, parameters, initialisation ----------------------------- */
@@ -377,22 +411,32 @@ int main(int argc, char **argv) {
         vr_zv[2 * k + 1] = in.vr_vz[k];
         pvr_in[1 + 2 * k] = in.pvr_z_wire[k];
         pvr_in[2 + 2 * k] = in.pvr_vz_wire[k];
+        pvr_forces[k] = in.pvr_force[k];
+        if (W == 2) {
+            vr_in[1 + K + k] = in.vr_force2[k];
+            in_vals[1 + K + k] = 0.0;
+            vr_zv[2 * (K + k)] = in.vr_z2[k];
+            vr_zv[2 * (K + k) + 1] = in.vr_vz2[k];
+            pvr_in[1 + 2 * (K + k)] = in.pvr_z_wire2[k];
+            pvr_in[2 + 2 * (K + k)] = in.pvr_vz_wire2[k];
+            pvr_forces[K + k] = in.pvr_force2[k];
+        }
     }
-    if (a.set_real(c, vr_in, (size_t)(1 + K), in_vals) > fmi2Warning) return die("fmi2SetReal (inputs) failed: %s",
+    if (a.set_real(c, vr_in, (size_t)(1 + KW), in_vals) > fmi2Warning) return die("fmi2SetReal (inputs) failed: %s",
                                                                                  fmu_message);
     if (a.enter(c) > fmi2Warning || a.exit_init(c) > fmi2Warning) return die("catenary initialisation failed: %s",
                                                                              fmu_message);
-    if (a.get_real(c, vr_zv, (size_t)(2 * K), zv) > fmi2Warning) return die("fmi2GetReal failed: %s", fmu_message);
-    for (k = 0; k < 2 * K; k++) pin_vals[1 + k] = zv[k];
-    if (pa.set_real(pc, pvr_in, (size_t)(1 + 2 * K), pin_vals) > fmi2Warning)
+    if (a.get_real(c, vr_zv, (size_t)(2 * KW), zv) > fmi2Warning) return die("fmi2GetReal failed: %s", fmu_message);
+    for (k = 0; k < 2 * KW; k++) pin_vals[1 + k] = zv[k];
+    if (pa.set_real(pc, pvr_in, (size_t)(1 + 2 * KW), pin_vals) > fmi2Warning)
         return die("pantograph fmi2SetReal (inputs) failed: %s", fmu_message);
     if (pa.enter(pc) > fmi2Warning || pa.exit_init(pc) > fmi2Warning)
         return die("pantograph initialisation failed: %s", fmu_message);
-    if (pa.get_real(pc, in.pvr_force, (size_t)K, forces) > fmi2Warning ||
+    if (pa.get_real(pc, pvr_forces, (size_t)KW, forces) > fmi2Warning ||
         pa.get_boolean(pc, in.pvr_in_contact, (size_t)K, touched) > fmi2Warning)
         return die("pantograph fmi2GetReal failed: %s", fmu_message);
-    for (k = 0; k < K; k++) in_vals[1 + k] = forces[k];
-    if (a.set_real(c, vr_in, (size_t)(1 + K), in_vals) > fmi2Warning) return die("fmi2SetReal failed: %s", fmu_message);
+    for (k = 0; k < KW; k++) in_vals[1 + k] = forces[k];
+    if (a.set_real(c, vr_in, (size_t)(1 + KW), in_vals) > fmi2Warning) return die("fmi2SetReal failed: %s", fmu_message);
 
     /* ---- buffers, touched before the loop so no page fault falls into it --------------------- */
     wake = calloc((size_t)in.steps, sizeof(int64_t));
@@ -450,26 +494,26 @@ int main(int argc, char **argv) {
             status = "error";
             break;
         }
-        if (a.get_real(c, vr_zv, (size_t)(2 * K), zv) > fmi2Warning) {
+        if (a.get_real(c, vr_zv, (size_t)(2 * KW), zv) > fmi2Warning) {
             snprintf(err, sizeof(err), "catenary fmi2GetReal at step %ld: %s", n, fmu_message);
             status = "error";
             break;
         }
-        for (k = 0; k < 2 * K; k++) pin_vals[1 + k] = zv[k];
-        if (pa.set_real(pc, pvr_in, (size_t)(1 + 2 * K), pin_vals) > fmi2Warning ||
+        for (k = 0; k < 2 * KW; k++) pin_vals[1 + k] = zv[k];
+        if (pa.set_real(pc, pvr_in, (size_t)(1 + 2 * KW), pin_vals) > fmi2Warning ||
             pa.do_step(pc, t, in.period, fmi2True) > fmi2Warning ||
-            pa.get_real(pc, in.pvr_force, (size_t)K, forces) > fmi2Warning ||
+            pa.get_real(pc, pvr_forces, (size_t)KW, forces) > fmi2Warning ||
             pa.get_boolean(pc, in.pvr_in_contact, (size_t)K, touching) > fmi2Warning) {
             snprintf(err, sizeof(err), "pantograph step %ld (t = %.6g s): %s", n, t, fmu_message);
             status = "error";
             break;
         }
+        for (k = 0; k < KW; k++) in_vals[1 + k] = forces[k];
         for (k = 0; k < K; k++) {
-            in_vals[1 + k] = forces[k];
             if (touched[k] && !touching[k]) losses++;
             touched[k] = touching[k];
         }
-        if (a.set_real(c, vr_in, (size_t)(1 + K), in_vals) > fmi2Warning) {
+        if (a.set_real(c, vr_in, (size_t)(1 + KW), in_vals) > fmi2Warning) {
             snprintf(err, sizeof(err), "catenary fmi2SetReal at step %ld: %s", n, fmu_message);
             status = "error";
             break;
