@@ -112,8 +112,9 @@ def _modal_native_options(sc, p: int | None = None) -> dict:
 
 
 def _fe_window_native_options(sc, p: int | None = None) -> dict:
-    """The line, the window's parameters and the step (no model preset)."""
-    return {"overrides": {"line": sc.line_parameter(), "step": float(sc.step_s), **sc.catenary_parameters}}
+    """The line (or the route), the window's parameters and the step (no model preset)."""
+    where = {"route": sc.route_parameter()} if sc.route is not None else {"line": sc.line_parameter()}
+    return {"overrides": {**where, "step": float(sc.step_s), **sc.catenary_parameters}}
 
 
 def _pantograph_native_options(sc, p: int | None = 1) -> dict:
@@ -163,7 +164,6 @@ class Model:
 
 # why a catenary refuses a route (Model.no_route)
 _PERIODIC = "it is periodic by construction: one modal basis of identical spans shifted span by span, so it cannot hold a route's sections, overlaps and varying spans"
-_WINDOW = "the C window is built for one line's identical spans; its sections do not enter and leave it yet (use fe-window or fe)"
 
 MODELS: tuple[Model, ...] = (
     Model("modal", "catenary_modal", "catenary",
@@ -183,8 +183,8 @@ MODELS: tuple[Model, ...] = (
     # the build fixes its line, window and step; --preset/--set reach it only when it is named with --only
     Model("fe-window-native", "catenary_fe_window_native", "catenary",
           NativeFmu("fmus.catenary_fe_window.native.build", sources=("catenary_fe_window",)),
-          "the FE moving window in C (Python-free)", native="fe-window-native", options=_fe_window_native_options,
-          no_route=_WINDOW),
+          "the FE moving window in C (Python-free), on a line or a route", native="fe-window-native",
+          options=_fe_window_native_options, routes=True),
     Model("lumped", "pantograph_lumped", "pantograph",
           PythonFmu("pantograph_lumped", "PantographLumped", exclude=("native",)),
           "lumped-mass pantograph (pythonfmu)", preset=True, native="native"),

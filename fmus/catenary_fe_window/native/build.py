@@ -30,15 +30,18 @@ from ...common.line import LineError, presets as line_presets
 from ...common.native import codegen
 from ...common.native.codegen import PLATFORMS, NativeBuildError
 from ...common.native.spec import NativeSpec
-from ...common.ports import LINE_OVERRIDES, MAX_CONTACTS, Port, catenary_ports
+from ...common.fe.parameters import FEParameters
+from ...common.ports import LINE_OVERRIDES, MAX_CONTACTS, Port, catenary_ports, catenary_route_ports
+from ...common.route import load as load_route
 from ..assembly import WindowAssemblyError, assemble_window
 from ..fmu import CatenaryFEWindow
 from ..model import TRAILING_MARGIN_SPANS, FEWindowError
-from ..parameters import WindowParameterError, preset as window_preset
+from ..parameters import WindowParameterError, WindowParameters, preset as window_preset
 from ..route_model import section_window_system
 
 HERE = Path(__file__).resolve().parent
-SPEC = NativeSpec(identifier="catenary_fe_window_native", folder=HERE, sources=("fewin.c", "fewin_model.c", "fewin.h"),
+SPEC = NativeSpec(identifier="catenary_fe_window_native", folder=HERE, sources=("fewin.c", "fewin_route.c", "fewin_model.c", "fewin.h",
+                                                                           "fewin_route.h"),
                   stepdata_file="catenary_fe_window.bin", prefix="catfew_",
                   runtime=("n_contacts", "x_start", "step") + tuple(f"contact[{k}].offset"
                                                                     for k in range(1, MAX_CONTACTS + 1)),
@@ -61,7 +64,7 @@ def window_ports() -> list[Port]:
     """The pythonfmu FMU's ports (catenary_ports() and the window's parameters), value-reference order."""
     from ..fmu import WINDOW_PORTS
 
-    return catenary_ports() + list(WINDOW_PORTS)
+    return catenary_ports() + list(WINDOW_PORTS) + catenary_route_ports()
 
 
 # --- parameters ------------------------------------------------------------------------------
@@ -98,6 +101,8 @@ def parameters(overrides: dict | None = None, port_list: list[Port] | None = Non
 
 def fixed_value(name: str, line, fe, window):
     """The build's value of parameter port `name` (a constant of the build)."""
+    if name == "route":  # a line build's; a route build sets its own (model())
+        return ""
     if name == "line":  # a preset by its name, any other line by its TOML text (what the scenario sets)
         return line.name if line.name in line_presets() else line.to_toml()
     if name in {n for n, *_ in LINE_OVERRIDES}:
@@ -121,10 +126,11 @@ def fixed_value(name: str, line, fe, window):
 
 # --- step data and limits --------------------------------------------------------------------
 
-def step_data(line, fe, window) -> tuple[dict, dict]:
-    """(arrays the C model reads, {port: (min, max, rule)}), from the Python assembly."""
+def step_data(line, fe, window, system=None) -> tuple[dict, dict]:
+    """(arrays the C model reads, {port: (min, max, rule)}), from the Python assembly (or the assembled
+    window `system`: a route's section window)."""
     try:
-        sysw = assemble_window(line, fe, window)
+        sysw = assemble_window(line, fe, window) if system is None else system
     except (WindowAssemblyError, ValueError) as e:
         raise NativeBuildError(f"line {line.name!r}, window {window.window_spans} spans: {e}") from None
     L = float(line.span_length)
@@ -134,7 +140,7 @@ def step_data(line, fe, window) -> tuple[dict, dict]:
     i64 = np.int64
     f64 = np.ascontiguousarray
     out = {
-        "n": i64(n), "nn": i64(nn), "nd": i64(nd), "nps": i64(sysw.nodes_per_span),
+        "is_route": i64(0), "n": i64(n), "nn": i64(nn), "nd": i64(nd), "nps": i64(sysw.nodes_per_span),
         "ndps": i64(sysw.droppers_per_span), "n_spans": i64(line.n_spans), "spans_behind": i64(window.spans_behind),
         "max_start_span": i64(sysw.max_start_span), "max_it": i64(fe.max_slack_iterations),
         "nseg": i64(law.eb.size), "pinned_ends": i64(window.window_ends == "pinned"),
@@ -201,6 +207,58 @@ def route_windows(route, fe, window):
     return systems, np.asarray(index, dtype=np.int64)
 
 
+def route_parameters(overrides: dict, port_list: list[Port]):
+    """(route, fe, window, runtime values) of a route build (`route` set), as FESlave.route_and_fe reads
+    them: the route's sections carry their lines, so line overrides and n_spans are refused; step,
+    element_length and newmark_gamma apply to every section."""
+    value = codegen.parameter_values(port_list, overrides, "FE window catenary")
+    lined = [n for n, *_ in LINE_OVERRIDES if n in overrides] + [n for n in ("line", "n_spans") if n in overrides]
+    shown = str(value["route"])[:60]
+    if lined:
+        raise NativeBuildError(f"route = {shown!r} with {', '.join(lined)} set: a route's sections carry their own "
+                               "lines and spans (the route file); these parameters apply to `line` only")
+    try:
+        route = load_route(str(value["route"]))
+    except ValueError as e:
+        raise NativeBuildError(f"route = {shown!r}: {e}") from None
+    fe_over = {"step": float(value["step"])}
+    if "element_length" in overrides:
+        fe_over["element_length"] = float(overrides["element_length"])
+    if "newmark_gamma" in overrides:
+        g = float(overrides["newmark_gamma"])
+        fe_over["newmark_gamma"], fe_over["newmark_beta"] = g, 0.25 * (g + 0.5) ** 2
+    try:
+        fe = replace(FEParameters(), **fe_over)
+        window = WindowParameters(**{k: int(overrides[k]) for k in ("window_spans", "spans_ahead") if k in overrides})
+    except (ValueError, TypeError, WindowParameterError) as e:
+        raise NativeBuildError(f"overrides {overrides}: {e}") from None
+    return route, fe, window, value
+
+
+def route_step_data(route, fe, window) -> tuple[dict, dict]:
+    """(arrays the C route model reads, limits): every distinct section window's step data under
+    `w<i>:` (step_data's names), each section's span along the route and its window."""
+    systems, index = route_windows(route, fe, window)
+    out = {"is_route": np.int64(1), "n_sections": np.int64(len(route.sections)), "n_windows": np.int64(len(systems)),
+           "sec_start": np.array([s.start for s in route.sections]), "sec_end": np.array([s.end for s in route.sections]),
+           "sec_window": index}
+    for i, sysw in enumerate(systems):
+        arrays, _ = step_data(sysw.line, fe, window, system=sysw)
+        out.update({f"w{i}:{k}": a for k, a in arrays.items() if k not in ("is_route", "room", "x_start_default")})
+    first = route.sections[0]
+    c = min(s.line.wave_speed() for s in route.sections)
+    # route_model.FERouteWindowCatenary: where contact points may be, their spread, the default start
+    out.update({"x_min": np.float64(route.start), "x_max": np.float64(route.end - route.sections[-1].spans[-1]),
+                "room": np.float64(max((window.spans_behind - TRAILING_MARGIN_SPANS)
+                                       * min(min(s.spans) for s in route.sections), 0.0)),
+                "x_start_default": np.float64(route.start + sum(first.spans[:2])), "wave_speed": np.float64(c)})
+    _, limits = step_data(systems[0].line, fe, window, system=systems[0])
+    limits["speed"] = (0.0, float(np.nextafter(c, 0.0)),
+                       f"finite, >= 0 (the window moves forward only) and below the lowest contact-wire wave speed of "
+                       f"the route's sections {c:.4g} m/s (sqrt(T / rho A))")
+    return out, limits
+
+
 # --- the FMU ---------------------------------------------------------------------------------
 
 def model(preset: str | None = None, overrides: dict | None = None) -> codegen.NativeModel:
@@ -211,6 +269,8 @@ def model(preset: str | None = None, overrides: dict | None = None) -> codegen.N
             raise NativeBuildError(f"preset = {preset!r} and override line = {overrides['line']!r} disagree")
         overrides["line"] = preset
     port_list = window_ports()
+    if overrides.get("route"):
+        return route_model(overrides, port_list)
     line, fe, window, value = parameters(overrides, port_list)
     arrays, limits = step_data(line, fe, window)
     constants, starts = SPEC.split(port_list, lambda port: fixed_value(port.name, line, fe, window),
@@ -218,6 +278,24 @@ def model(preset: str | None = None, overrides: dict | None = None) -> codegen.N
     description = (f"FE moving-window catenary, native C build: line {line.name} ({line.n_spans}-span section), window "
                    f"of {window.window_spans} spans ({window.spans_ahead} ahead), elements <= {fe.element_length:g} m, "
                    f"{int(arrays['n'])} dofs, step {fe.step:g} s")
+    return SPEC.model(description=description, ports=port_list, constants=constants, starts=starts, arrays=arrays,
+                      limits=limits, cflags=EXTRA_CFLAGS)
+
+
+def route_model(overrides: dict, port_list: list[Port]) -> codegen.NativeModel:
+    """The native model of a route build: the route and the window's parameters fixed, a line's
+    parameters at their declared starts (a route's sections carry their own)."""
+    route, fe, window, value = route_parameters(overrides, port_list)
+    arrays, limits = route_step_data(route, fe, window)
+    fixed = {"route": str(value["route"]), "window_spans": int(window.window_spans),
+             "spans_ahead": int(window.spans_ahead), "element_length": float(fe.element_length),
+             "newmark_gamma": float(fe.newmark_gamma)}
+    constants, starts = SPEC.split(port_list, lambda port: fixed.get(port.name, port.start),
+                                   lambda port: float(fe.step) if port.name == "step" else value[port.name])
+    description = (f"FE moving-window catenary, native C build: route {route.name} ({len(route.sections)} sections, "
+                   f"{int(arrays['n_windows'])} distinct section windows), a window of {window.window_spans} spans "
+                   f"({window.spans_ahead} ahead) per section under the pantograph, elements <= {fe.element_length:g} m, "
+                   f"step {fe.step:g} s")
     return SPEC.model(description=description, ports=port_list, constants=constants, starts=starts, arrays=arrays,
                       limits=limits, cflags=EXTRA_CFLAGS)
 

@@ -10,6 +10,7 @@
 #endif
 
 #include "fewin.h"
+#include "fewin_route.h"
 #include "fmu_model.h"
 
 #include <math.h>
@@ -21,7 +22,8 @@
 #endif
 
 /* error codes of model_advance */
-enum { ERR_SPEED = 1, ERR_WAVE_SPEED, ERR_END, ERR_NOT_FINITE, ERR_FORCE /* + contact index */ };
+enum { ERR_SPEED = 1, ERR_WAVE_SPEED, ERR_END, ERR_NOT_FINITE, ERR_SLOTS, ERR_FORCE /* + contact index */,
+       ERR_FORCE2 = ERR_FORCE + FEWIN_MAX_CONTACTS /* + contact index */ };
 
 typedef struct {
     Fewin w;
@@ -29,7 +31,14 @@ typedef struct {
     double x_start_default; /* m, where a negative x_start puts the train (two spans into the line) */
     size_t bytes;           /* of this model's memory, Model and work */
     unsigned sink;          /* the bytes read when the step data are brought into the cache */
+    /* a route build (step data is_route = 1): a window per section under the pantograph (fewin_route.h) */
+    int is_route;
+    FewinRoute r;
+    double x_min, x_max;    /* m, where a route's contact points may be */
+    double route_c;         /* m/s, the lowest wave speed of a route's sections */
 } Model;
+
+#define MAX_WINDOWS 256 /* distinct section windows of a route build */
 
 /* spans the state may slide before it is copied back (fewin.h): every shift of a run on sections up to
  * this many spans longer than the window */
@@ -44,6 +53,8 @@ static const char *CONFIG_TAGS[4] = {"c0:", "c1:", "c2:", "c3:"};
 static size_t round8(size_t n) { return (n + 7u) / 8u * 8u; }
 
 #define sd_array CFG_PREFIX(sd_data)
+/* step-data name `s` of the window tagged `tag` ("" on a line, "w<i>:" for a route's section window i) */
+#define TN(s) (snprintf(nm, sizeof(nm), "%s%s", tag, s), nm)
 
 static int sd_int(const StepData *sd, const char *name, long lo, long hi, int64_t *out, char *err, size_t errlen) {
     int v;
@@ -52,10 +63,11 @@ static int sd_int(const StepData *sd, const char *name, long lo, long hi, int64_
     return 0;
 }
 
-static int read_sizes(FewinData *d, const StepData *sd, char *err, size_t errlen) {
-    if (sd_int(sd, "n", 8, 10000000, &d->n, err, errlen) || sd_int(sd, "nn", 2, 2500000, &d->nn, err, errlen) ||
-        sd_int(sd, "nd", 0, 100000, &d->nd, err, errlen) || sd_int(sd, "nps", 1, 2500000, &d->nps, err, errlen) ||
-        sd_int(sd, "ndps", 0, 100000, &d->ndps, err, errlen))
+static int read_sizes(FewinData *d, const StepData *sd, const char *tag, char *err, size_t errlen) {
+    char nm[SD_NAME_BYTES];
+    if (sd_int(sd, TN("n"), 8, 10000000, &d->n, err, errlen) || sd_int(sd, TN("nn"), 2, 2500000, &d->nn, err, errlen) ||
+        sd_int(sd, TN("nd"), 0, 100000, &d->nd, err, errlen) || sd_int(sd, TN("nps"), 1, 2500000, &d->nps, err, errlen) ||
+        sd_int(sd, TN("ndps"), 0, 100000, &d->ndps, err, errlen))
         return -1;
     if (d->n != 4 * d->nn || d->nn < 2 * d->nps || d->nd < d->ndps || d->n < 4 * d->nps + FEWIN_BW + 1) {
         snprintf(err, errlen, "step data sizes disagree: n %lld, nodes %lld, droppers %lld, per span %lld nodes and "
@@ -78,11 +90,53 @@ static size_t work_words(const FewinData *d, int64_t room) {
            6u * line_words(d->nd) + line_words(d->nd * d->nd);
 }
 
+typedef struct {
+    int64_t n, nn, nd, nps, room, n_sections, n_windows;
+} RouteSizes;
+
+/* the largest window of a route build's step data (every slot holds any of them) */
+static int route_sizes(const StepData *sd, RouteSizes *z, char *err, size_t errlen) {
+    int64_t i, mss;
+    memset(z, 0, sizeof(*z));
+    if (sd_int(sd, "n_sections", 1, 1000000, &z->n_sections, err, errlen) ||
+        sd_int(sd, "n_windows", 1, MAX_WINDOWS, &z->n_windows, err, errlen))
+        return -1;
+    for (i = 0; i < z->n_windows; i++) {
+        char tag[16], nm[SD_NAME_BYTES];
+        FewinData d;
+        memset(&d, 0, sizeof(d));
+        snprintf(tag, sizeof(tag), "w%d:", (int)i);
+        if (read_sizes(&d, sd, tag, err, errlen) || sd_int(sd, TN("max_start_span"), 0, 100000, &mss, err, errlen))
+            return -1;
+        d.max_start_span = mss;
+        if (d.n > z->n) z->n = d.n;
+        if (d.nn > z->nn) z->nn = d.nn;
+        if (d.nd > z->nd) z->nd = d.nd;
+        if (d.nps > z->nps) z->nps = d.nps;
+        if (slide_spans(&d) > z->room) z->room = slide_spans(&d);
+    }
+    return 0;
+}
+
+/* doubles of a route build's memory: the windows' FewinData, each slot's state and static slices, the
+ * step's scratch (shared: the windows step one after the other), the sections' status */
+static size_t route_words(const RouteSizes *z) {
+    const size_t slot = 3u * line_words(z->n + z->room * 4 * z->nps) + 2u * line_words(z->nn) + 4u * line_words(z->nd);
+    return line_words((int64_t)(((size_t)z->n_windows * sizeof(FewinData) + 7u) / 8u)) + FEWIN_MAX_OPEN * slot +
+           3u * line_words(z->n) + 2u * line_words(z->nd) + line_words(z->nd * z->nd) + line_words(z->n_sections);
+}
+
 size_t CFG_PREFIX(model_bytes)(const StepData *sd, char *err, size_t errlen) {
     FewinData d;
-    int64_t mss;
+    int64_t mss, is_route;
     memset(&d, 0, sizeof(d));
-    if (read_sizes(&d, sd, err, errlen) || sd_int(sd, "max_start_span", 0, 100000, &mss, err, errlen)) return 0;
+    if (sd_int(sd, "is_route", 0, 1, &is_route, err, errlen)) return 0;
+    if (is_route) {
+        RouteSizes z;
+        if (route_sizes(sd, &z, err, errlen)) return 0;
+        return round8(sizeof(Model)) + ALIGN + route_words(&z) * 8u;
+    }
+    if (read_sizes(&d, sd, "", err, errlen) || sd_int(sd, "max_start_span", 0, 100000, &mss, err, errlen)) return 0;
     d.max_start_span = mss;
     return round8(sizeof(Model)) + ALIGN + work_words(&d, slide_spans(&d)) * 8u;
 }
@@ -139,10 +193,10 @@ static void prefault(Model *m, int lock) {
     m->sink = s;
 }
 
-static int bind_config(FewinData *d, const StepData *sd, int c, char *err, size_t errlen) {
+static int bind_config(FewinData *d, const StepData *sd, const char *tag, int c, char *err, size_t errlen) {
     char name[SD_NAME_BYTES];
     const int64_t n = d->n, nd = d->nd, nn = d->nn;
-#define NAME(s) (snprintf(name, sizeof(name), "%s%s", CONFIG_TAGS[c], s), name)
+#define NAME(s) (snprintf(name, sizeof(name), "%s%s%s", tag, CONFIG_TAGS[c], s), name)
     const int64_t P = 4 * d->nps, nspan = n / P;
     if (sd_int(sd, NAME("rb_n"), 1, 10000000, &d->rb_n[c], err, errlen)) return -1;
     if (!(d->rb_M[c] = sd_array(sd, NAME("rb_M"), 'f', 2, FEWIN_BW + 1, d->rb_n[c], err, errlen)) ||
@@ -195,26 +249,23 @@ static int bind_config(FewinData *d, const StepData *sd, int c, char *err, size_
     return 0;
 }
 
-int CFG_PREFIX(model_bind)(void *mem, const StepData *sd, char *err, size_t errlen) {
-    Model *m = (Model *)mem;
-    FewinData *d = &m->w.d;
+/* the step data of one window (tag: see TN) */
+static int bind_data(FewinData *d, const StepData *sd, const char *tag, char *err, size_t errlen) {
+    char nm[SD_NAME_BYTES];
     const int64_t *has;
     int64_t j, nfull, ndfull, s;
-    double *w;
-    if (read_sizes(d, sd, err, errlen)) return -1;
-    if (sd_int(sd, "n_spans", 1, 100000, &d->n_spans, err, errlen) ||
-        sd_int(sd, "spans_behind", 0, 6, &d->spans_behind, err, errlen) ||
-        sd_int(sd, "max_start_span", 0, 100000, &d->max_start_span, err, errlen) ||
-        sd_int(sd, "max_it", 1, 1000, &d->max_it, err, errlen) || sd_int(sd, "nseg", 1, 1000, &d->nseg, err, errlen) ||
-        sd_int(sd, "pinned_ends", 0, 1, &d->pinned_ends, err, errlen))
+    if (read_sizes(d, sd, tag, err, errlen)) return -1;
+    if (sd_int(sd, TN("n_spans"), 1, 100000, &d->n_spans, err, errlen) ||
+        sd_int(sd, TN("spans_behind"), 0, 6, &d->spans_behind, err, errlen) ||
+        sd_int(sd, TN("max_start_span"), 0, 100000, &d->max_start_span, err, errlen) ||
+        sd_int(sd, TN("max_it"), 1, 1000, &d->max_it, err, errlen) || sd_int(sd, TN("nseg"), 1, 1000, &d->nseg, err, errlen) ||
+        sd_int(sd, TN("pinned_ends"), 0, 1, &d->pinned_ends, err, errlen))
         return -1;
-    if (CFG_PREFIX(sd_real)(sd, "span", &d->span, err, errlen) ||
-        CFG_PREFIX(sd_real)(sd, "alpha", &d->alpha, err, errlen) ||
-        CFG_PREFIX(sd_real)(sd, "wave_speed", &d->wave_speed, err, errlen) ||
-        CFG_PREFIX(sd_real)(sd, "x_max", &d->x_max, err, errlen) ||
-        CFG_PREFIX(sd_real)(sd, "step", &d->step, err, errlen) ||
-        CFG_PREFIX(sd_real)(sd, "room", &m->room, err, errlen) ||
-        CFG_PREFIX(sd_real)(sd, "x_start_default", &m->x_start_default, err, errlen))
+    if (CFG_PREFIX(sd_real)(sd, TN("span"), &d->span, err, errlen) ||
+        CFG_PREFIX(sd_real)(sd, TN("alpha"), &d->alpha, err, errlen) ||
+        CFG_PREFIX(sd_real)(sd, TN("wave_speed"), &d->wave_speed, err, errlen) ||
+        CFG_PREFIX(sd_real)(sd, TN("x_max"), &d->x_max, err, errlen) ||
+        CFG_PREFIX(sd_real)(sd, TN("step"), &d->step, err, errlen))
         return -1;
     if (!(d->span > 0.0) || !(d->wave_speed > 0.0) || !(d->x_max > 0.0) || !(d->step > 0.0)) {
         snprintf(err, errlen, "step data out of range: span %g m, wave speed %g m/s, x_max %g m, step %g s", d->span,
@@ -222,25 +273,25 @@ int CFG_PREFIX(model_bind)(void *mem, const StepData *sd, char *err, size_t errl
         return -1;
     }
     {
-        const double *a = sd_array(sd, "newmark_a", 'f', 1, 6, 0, err, errlen);
+        const double *a = sd_array(sd, TN("newmark_a"), 'f', 1, 6, 0, err, errlen);
         if (!a) return -1;
         memcpy(d->a, a, sizeof(d->a));
     }
     nfull = d->max_start_span * d->nps + d->nn;
     ndfull = d->max_start_span * d->ndps + d->nd;
-    if (!(d->xn = sd_array(sd, "xn", 'f', 1, d->nn, 0, err, errlen)) ||
-        !(d->drop_c = sd_array(sd, "drop_c", 'i', 1, d->nd, 0, err, errlen)) ||
-        !(d->drop_m = sd_array(sd, "drop_m", 'i', 1, d->nd, 0, err, errlen)) ||
-        !(d->kj = sd_array(sd, "kj", 'f', 1, d->nd, 0, err, errlen)) ||
-        !(d->eb = sd_array(sd, "eb", 'f', 1, d->nseg, 0, err, errlen)) ||
-        !(d->Fb = sd_array(sd, "Fb", 'f', 1, d->nseg, 0, err, errlen)) ||
-        !(d->ks = sd_array(sd, "ks", 'f', 1, d->nseg, 0, err, errlen)) ||
-        !(d->zs_w_full = sd_array(sd, "zs_w_full", 'f', 1, nfull, 0, err, errlen)) ||
-        !(d->zs_t_full = sd_array(sd, "zs_t_full", 'f', 1, nfull, 0, err, errlen)) ||
-        !(d->T0_full = sd_array(sd, "T0_full", 'f', 1, ndfull, 0, err, errlen)) ||
-        !(d->e0_full = sd_array(sd, "e0_full", 'f', 1, ndfull, 0, err, errlen)) ||
-        !(d->seg0_full = sd_array(sd, "seg0_full", 'i', 1, ndfull, 0, err, errlen)) ||
-        !(has = sd_array(sd, "configs", 'i', 1, 4, 0, err, errlen)))
+    if (!(d->xn = sd_array(sd, TN("xn"), 'f', 1, d->nn, 0, err, errlen)) ||
+        !(d->drop_c = sd_array(sd, TN("drop_c"), 'i', 1, d->nd, 0, err, errlen)) ||
+        !(d->drop_m = sd_array(sd, TN("drop_m"), 'i', 1, d->nd, 0, err, errlen)) ||
+        !(d->kj = sd_array(sd, TN("kj"), 'f', 1, d->nd, 0, err, errlen)) ||
+        !(d->eb = sd_array(sd, TN("eb"), 'f', 1, d->nseg, 0, err, errlen)) ||
+        !(d->Fb = sd_array(sd, TN("Fb"), 'f', 1, d->nseg, 0, err, errlen)) ||
+        !(d->ks = sd_array(sd, TN("ks"), 'f', 1, d->nseg, 0, err, errlen)) ||
+        !(d->zs_w_full = sd_array(sd, TN("zs_w_full"), 'f', 1, nfull, 0, err, errlen)) ||
+        !(d->zs_t_full = sd_array(sd, TN("zs_t_full"), 'f', 1, nfull, 0, err, errlen)) ||
+        !(d->T0_full = sd_array(sd, TN("T0_full"), 'f', 1, ndfull, 0, err, errlen)) ||
+        !(d->e0_full = sd_array(sd, TN("e0_full"), 'f', 1, ndfull, 0, err, errlen)) ||
+        !(d->seg0_full = sd_array(sd, TN("seg0_full"), 'i', 1, ndfull, 0, err, errlen)) ||
+        !(has = sd_array(sd, TN("configs"), 'i', 1, 4, 0, err, errlen)))
         return -1;
     for (j = 0; j < d->nd; j++)
         if (d->drop_c[j] < 0 || d->drop_c[j] >= d->n || d->drop_m[j] < 0 || d->drop_m[j] >= d->n) {
@@ -255,7 +306,7 @@ int CFG_PREFIX(model_bind)(void *mem, const StepData *sd, char *err, size_t errl
             return -1;
         }
     for (j = 0; j < 4; j++)
-        if (has[j] && bind_config(d, sd, (int)j, err, errlen)) return -1;
+        if (has[j] && bind_config(d, sd, tag, (int)j, err, errlen)) return -1;
     for (s = 0; s <= d->max_start_span; s++) {
         const int64_t c = 2 * (d->pinned_ends || s == 0) + (d->pinned_ends || s == d->max_start_span);
         if (!has[c]) {
@@ -264,6 +315,102 @@ int CFG_PREFIX(model_bind)(void *mem, const StepData *sd, char *err, size_t errl
             return -1;
         }
     }
+    return 0;
+}
+
+static int bind_route(Model *m, const StepData *sd, char *err, size_t errlen) {
+    FewinRoute *r = &m->r;
+    RouteSizes z;
+    FewinData *wins;
+    double *w;
+    int64_t i, j;
+    uintptr_t a = (uintptr_t)((char *)m + round8(sizeof(Model)));
+    if (route_sizes(sd, &z, err, errlen)) return -1;
+    a += (ALIGN - a % ALIGN) % ALIGN;
+    m->bytes = round8(sizeof(Model)) + ALIGN + route_words(&z) * 8u;
+    memset((void *)a, 0, route_words(&z) * 8u); /* every page of the work memory faulted in here */
+    wins = (FewinData *)(void *)a;
+    w = (double *)(void *)a + line_words((int64_t)(((size_t)z.n_windows * sizeof(FewinData) + 7u) / 8u));
+    for (i = 0; i < z.n_windows; i++) {
+        char tag[16];
+        snprintf(tag, sizeof(tag), "w%d:", (int)i);
+        if (bind_data(&wins[i], sd, tag, err, errlen)) return -1;
+        if (wins[i].step != wins[0].step) {
+            snprintf(err, errlen, "step data: window %lld steps %g s, window 0 %g s", (long long)i, wins[i].step,
+                     wins[0].step);
+            return -1;
+        }
+    }
+    r->n_sections = z.n_sections;
+    r->n_windows = z.n_windows;
+    r->windows = wins;
+    if (!(r->sec_start = sd_array(sd, "sec_start", 'f', 1, z.n_sections, 0, err, errlen)) ||
+        !(r->sec_end = sd_array(sd, "sec_end", 'f', 1, z.n_sections, 0, err, errlen)) ||
+        !(r->sec_window = sd_array(sd, "sec_window", 'i', 1, z.n_sections, 0, err, errlen)) ||
+        CFG_PREFIX(sd_real)(sd, "room", &m->room, err, errlen) ||
+        CFG_PREFIX(sd_real)(sd, "x_start_default", &m->x_start_default, err, errlen) ||
+        CFG_PREFIX(sd_real)(sd, "x_min", &m->x_min, err, errlen) ||
+        CFG_PREFIX(sd_real)(sd, "x_max", &m->x_max, err, errlen) ||
+        CFG_PREFIX(sd_real)(sd, "wave_speed", &m->route_c, err, errlen))
+        return -1;
+    for (j = 0; j < z.n_sections; j++)
+        if (r->sec_window[j] < 0 || r->sec_window[j] >= z.n_windows || !(r->sec_end[j] > r->sec_start[j]) ||
+            (j > 0 && !(r->sec_start[j] >= r->sec_start[j - 1]))) {
+            snprintf(err, errlen, "step data: section %lld (window %lld, %g..%g m) out of order or range", (long long)j,
+                     (long long)r->sec_window[j], r->sec_start[j], r->sec_end[j]);
+            return -1;
+        }
+    r->no_wire = CFG_MAX_WIRE_HEIGHT;
+    for (i = 0; i < FEWIN_MAX_OPEN; i++) {
+        Fewin *s = &r->slot[i];
+        const size_t ns = line_words(z.n + z.room * 4 * z.nps);
+        s->u0 = w;
+        s->v0 = s->u0 + ns;
+        s->acc0 = s->v0 + ns;
+        s->zs_w = s->acc0 + ns;
+        s->zs_t = s->zs_w + line_words(z.nn);
+        s->T0 = s->zs_t + line_words(z.nn);
+        s->e0 = s->T0 + line_words(z.nd);
+        s->seg = (int64_t *)(void *)(s->e0 + line_words(z.nd));
+        s->seg0 = s->seg + line_words(z.nd);
+        w = (double *)(void *)(s->seg0 + line_words(z.nd));
+        s->room = z.room;
+        s->d = wins[0];
+        fewin_slide_reset(s, 0);
+        r->slot_sec[i] = -1;
+    }
+    for (i = 0; i < FEWIN_MAX_OPEN; i++) { /* the step's scratch, shared */
+        Fewin *s = &r->slot[i];
+        s->rhs = w;
+        s->p = w + line_words(z.n);
+        s->q = s->p + line_words(z.n);
+        s->wg = s->q + line_words(z.n);
+        s->wA = s->wg + line_words(z.nd);
+        s->widx = (int64_t *)(void *)(s->wA + line_words(z.nd * z.nd));
+    }
+    r->status = r->slot[0].widx + line_words(z.nd);
+    m->w.d = wins[0];
+    for (i = 0; i < z.n_windows; i++) { /* every window's step data mapped, cached, locked where permitted */
+        m->w.d = wins[i];
+        prefault(m, 1);
+    }
+    m->w.d = wins[0];
+    return 0;
+}
+
+int CFG_PREFIX(model_bind)(void *mem, const StepData *sd, char *err, size_t errlen) {
+    Model *m = (Model *)mem;
+    FewinData *d = &m->w.d;
+    double *w;
+    {
+        int64_t is_route;
+        if (sd_int(sd, "is_route", 0, 1, &is_route, err, errlen)) return -1;
+        m->is_route = (int)is_route;
+    }
+    if (m->is_route) return bind_route(m, sd, err, errlen);
+    if (bind_data(d, sd, "", err, errlen) || CFG_PREFIX(sd_real)(sd, "room", &m->room, err, errlen) ||
+        CFG_PREFIX(sd_real)(sd, "x_start_default", &m->x_start_default, err, errlen))
+        return -1;
     {
         const int64_t room = slide_spans(d);
         const size_t ns = line_words(d->n + room * 4 * d->nps), n1 = line_words(d->n), nn1 = line_words(d->nn),
@@ -307,6 +454,8 @@ static void outputs(const Model *m, FmuValues *v) {
         v->r.contact_x[k] = on ? w->x_train + w->offsets[k] : 0.0;
         v->r.contact_z[k] = on ? z[k] : 0.0;
         v->r.contact_vz[k] = on ? vz[k] : 0.0;
+        v->r.contact_z2[k] = CFG_MAX_WIRE_HEIGHT; /* a line has one contact wire */
+        v->r.contact_vz2[k] = 0.0;
     }
     /* support nearest to contact point 1 (round half to even, as Python's round) */
     xi = rint((w->x_train + w->offsets[0]) / d->span);
@@ -330,12 +479,115 @@ static void off_range(const FmuValues *v, double *lo, double *hi) {
     }
 }
 
+/* a route's outputs (route_model.py: FERouteWindowCatenary.outputs); -1 when more sections than window slots
+ * would be open */
+static int route_outputs(Model *m, FmuValues *v) {
+    FewinRoute *r = &m->r;
+    double z[FEWIN_MAX_CONTACTS], vz[FEWIN_MAX_CONTACTS], z2[FEWIN_MAX_CONTACTS], vz2[FEWIN_MAX_CONTACTS];
+    int64_t k, i, nslack = 0;
+    if (fewin_route_contact(r, z, vz, z2, vz2)) return -1;
+    v->r.x_train = r->x_train;
+    for (k = 0; k < CFG_LEN_contact_force; k++) {
+        const int on = k < r->n_contacts;
+        v->r.contact_x[k] = on ? r->x_train + r->offsets[k] : 0.0;
+        v->r.contact_z[k] = on ? z[k] : 0.0;
+        v->r.contact_vz[k] = on ? vz[k] : 0.0;
+        v->r.contact_z2[k] = on ? z2[k] : CFG_MAX_WIRE_HEIGHT;
+        v->r.contact_vz2[k] = on ? vz2[k] : 0.0;
+    }
+    v->r.x_support = v->r.uplift_support = 0.0;
+    for (i = 0; i < FEWIN_MAX_OPEN; i++) {
+        const Fewin *w = &r->slot[i];
+        const int64_t j = r->slot_sec[i];
+        if (j < 0) continue;
+        for (k = 0; k < w->d.nd; k++) nslack += w->seg[k] < 0;
+        if (j == r->assign[0][0]) { /* the support nearest to contact point 1 on its wire 1's section */
+            const FewinData *d = &w->d;
+            int64_t s = (int64_t)rint((r->x_train + r->offsets[0] - r->sec_start[j]) / d->span), node;
+            if (s < 0) s = 0;
+            if (s > d->n_spans) s = d->n_spans;
+            node = (s - w->s0) * d->nps;
+            v->r.x_support = (double)s * d->span + r->sec_start[j];
+            if (node >= 0 && node < d->nn && d->dw[w->cfg][node] >= 0) v->r.uplift_support = w->u[d->dw[w->cfg][node]];
+        }
+    }
+    v->i.n_slack = (int32_t)nslack;
+    return 0;
+}
+
+static int route_start(Model *m, FmuValues *v, char *err, size_t errlen) {
+    FewinRoute *r = &m->r;
+    double lo, hi, x0, room = m->room > 0.0 ? m->room : 0.0;
+    int64_t k, i;
+    off_range(v, &lo, &hi);
+    if (hi - lo > room) {
+        snprintf(err, errlen, "contact points %.3f m apart do not fit one window of this build (every trailing contact "
+                 "point keeps 1.5 spans of window behind itself), so the spread may be %.1f m; give each pantograph "
+                 "its own catenary or use the full FE (fe)", hi - lo, room);
+        return -1;
+    }
+    if (!(v->r.speed >= 0.0 && v->r.speed < m->route_c)) {
+        snprintf(err, errlen, "speed = %g m/s must be finite, >= 0 (the window moves forward only) and below the "
+                 "lowest wave speed of the route's sections %.4g m/s", v->r.speed, m->route_c);
+        return -1;
+    }
+    x0 = v->r.x_start < 0 ? m->x_start_default : v->r.x_start;
+    for (k = 0; k < v->i.n_contacts; k++) {
+        const double x = x0 + v->r.contact_offset[k];
+        if (!(x >= m->x_min - 1e-9 && x <= m->x_max + 1e-9)) {
+            snprintf(err, errlen, "contact point %lld at x = %.3f m at the start is outside [%g, %g] m: a run on the "
+                     "build's route stays between its first support and the last span of its last section",
+                     (long long)(k + 1), x, m->x_min, m->x_max);
+            return -1;
+        }
+    }
+    for (i = 0; i < FEWIN_MAX_OPEN; i++) {
+        fewin_route_clear(&r->slot[i]);
+        r->slot_sec[i] = -1;
+    }
+    for (k = 0; k < r->n_sections; k++) r->status[k] = FEWIN_NOT_ENTERED;
+    r->first = r->entries = r->unconverged = r->nonfinite = 0;
+    r->warm_sec = -1;
+    r->warm_done = 0;
+    r->n_contacts = v->i.n_contacts;
+    for (k = 0; k < FEWIN_MAX_CONTACTS; k++) r->offsets[k] = k < r->n_contacts ? v->r.contact_offset[k] : 0.0;
+    r->off_max = hi;
+    r->x_train = x0;
+    r->time = 0.0;
+    r->speed = v->r.speed;
+    if (route_outputs(m, v)) {
+        snprintf(err, errlen, "more than %d sections under the contact points at the start", FEWIN_MAX_OPEN);
+        return -1;
+    }
+    for (i = 0; i < FEWIN_MAX_OPEN; i++) /* the step's code loaded and its data in the cache for the first step */
+        if (r->slot_sec[i] >= 0) fewin_warm(&r->slot[i], WARM_STEPS);
+    return 0;
+}
+
+static int route_advance(Model *m, FmuValues *v, long n_sub) {
+    FewinRoute *r = &m->r;
+    const double speed = v->r.speed, h = r->windows[0].step;
+    int64_t k, bad;
+    if (!isfinite(speed) || speed < 0.0) return ERR_SPEED;
+    if (speed >= m->route_c) return ERR_WAVE_SPEED;
+    for (k = 0; k < r->n_contacts; k++) {
+        if (!isfinite(v->r.contact_force[k])) return ERR_FORCE + (int)k;
+        if (!isfinite(v->r.contact_force2[k])) return ERR_FORCE2 + (int)k;
+    }
+    if (r->x_train + r->off_max + (double)n_sub * speed * h > m->x_max + 1e-9) return ERR_END;
+    bad = fewin_route_advance(r, (int64_t)n_sub, speed, v->r.contact_force, v->r.contact_force2);
+    if (bad < 0) return ERR_FORCE2 + (int)(-1 - bad);
+    if (r->nonfinite) return ERR_NOT_FINITE;
+    return route_outputs(m, v) ? ERR_SLOTS : 0;
+}
+
 int CFG_PREFIX(model_start)(void *model, FmuValues *v, char *err, size_t errlen) {
     Model *m = (Model *)model;
     Fewin *w = &m->w;
     const FewinData *d = &w->d;
     double lo, hi, x0, room = m->room > 0.0 ? m->room : 0.0;
     int64_t k;
+    if (m->is_route) return route_start(m, v, err, errlen);
     off_range(v, &lo, &hi);
     if (d->max_start_span > 0 && hi - lo > room) {
         snprintf(err, errlen,
@@ -385,6 +637,7 @@ int CFG_PREFIX(model_advance)(void *model, FmuValues *v, long n_sub) {
     const FewinData *d = &w->d;
     const double speed = v->r.speed;
     int64_t k;
+    if (m->is_route) return route_advance(m, v, n_sub);
     if (!isfinite(speed) || speed < 0.0) return ERR_SPEED;
     if (speed >= d->wave_speed) return ERR_WAVE_SPEED;
     for (k = 0; k < w->n_contacts; k++)
@@ -405,6 +658,20 @@ void CFG_PREFIX(model_explain)(const void *model, const FmuValues *v, int code, 
         snprintf(err, errlen,
                  "speed = %g m/s: must stay below the contact wire's wave speed sqrt(T / rho A) = %.4g m/s", v->r.speed,
                  d->wave_speed);
+    else if (code == ERR_WAVE_SPEED && m->is_route)
+        snprintf(err, errlen, "speed = %g m/s: must stay below the lowest wave speed of the route's sections %.4g m/s",
+                 v->r.speed, m->route_c);
+    else if (code == ERR_END && m->is_route)
+        snprintf(err, errlen,
+                 "the leading contact point would pass x = %g m after t = %g s (x_train %.3f m, speed %g m/s): a run on "
+                 "the build's route stays before the last span of its last section", m->x_max, t, m->r.x_train,
+                 v->r.speed);
+    else if (code == ERR_SLOTS)
+        snprintf(err, errlen, "more than %d sections under the contact points after t = %g s", FEWIN_MAX_OPEN, t);
+    else if (code >= ERR_FORCE2 && code < ERR_FORCE2 + FEWIN_MAX_CONTACTS)
+        snprintf(err, errlen, "contact[%d].force2 = %g N: finite, and 0 where one contact wire only reaches the contact "
+                 "point (contact[%d].z2 = %g m)", code - ERR_FORCE2 + 1, v->r.contact_force2[code - ERR_FORCE2],
+                 code - ERR_FORCE2 + 1, v->r.contact_z2[code - ERR_FORCE2]);
     else if (code == ERR_END)
         snprintf(err, errlen,
                  "the leading contact point would pass x = %.1f m after t = %g s (x_train %.3f m, speed %g m/s): the "
@@ -425,6 +692,7 @@ void CFG_PREFIX(model_explain)(const void *model, const FmuValues *v, int code, 
 
 size_t CFG_PREFIX(model_state_doubles)(const void *model) {
     const FewinData *d = &((const Model *)model)->w.d;
+    if (((const Model *)model)->is_route) return HEAD; /* not restored (model_state_check) */
     return HEAD + 3u * (size_t)d->n + (size_t)d->nd;
 }
 
@@ -432,6 +700,10 @@ void CFG_PREFIX(model_state_save)(const void *model, double *out) {
     const Fewin *w = &((const Model *)model)->w;
     const size_t n = (size_t)w->d.n;
     int64_t k;
+    if (((const Model *)model)->is_route) {
+        memset(out, 0, HEAD * sizeof(double));
+        return;
+    }
     out[0] = (double)w->s0;
     out[1] = (double)w->shifts;
     out[2] = (double)w->unconverged;
@@ -457,6 +729,11 @@ int CFG_PREFIX(model_state_check)(const void *model, const FmuValues *v, const d
     const size_t n = (size_t)d->n;
     double s0, lo, hi;
     int64_t k;
+    if (m->is_route) {
+        snprintf(err, errlen, "a route build does not restore FMU states (its sections' windows are not saved); use "
+                 "fe-window for a run that needs them");
+        return -1;
+    }
     s0 = in[0];
     if (!whole(s0, 0.0, (double)d->max_start_span)) {
         snprintf(err, errlen, "the FMU state's window first span %g is not a whole number in 0..%lld", s0,
