@@ -117,3 +117,73 @@ def test_a_section_of_other_spans_than_its_line_is_refused_by_the_build_naming_i
     with pytest.raises(BuildRefusal, match=r"route 'mixed': section 'B': spans \[58.0, 60.0\] m differ from the span "
                                            r"of its line 'en50318' \(60 m\)"):
         build.route_windows(R.from_table(t), *pair_parameters())
+
+
+# --- the FMU on a route ------------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def route_fmu(tmp_path_factory):
+    from fmus.common.compiler import CompilerError, host_compiler
+    try:
+        host_compiler()
+    except CompilerError as e:
+        pytest.skip(str(e))
+    return build.build(tmp_path_factory.mktemp("route-fmu"), overrides={"route": "en50318-3sections"},
+                       platforms=("linux64",))
+
+
+def test_the_route_fmu_steps_as_the_numba_route_window_through_an_entry_and_overlap_ab(route_fmu, tmp_path):
+    from fmpy import extract
+
+    from fmu_instance import Instance
+    from fmus.catenary_fe_window.parameters import WindowParameters as W
+
+    c = Instance(extract(str(route_fmu), str(tmp_path / "a")))
+    assert c.vr["route"].variability == "constant" and c.vr["route"].start == "en50318-3sections"
+    c.init(x_start=500.0, speed=V)
+    py = FERouteWindowCatenary("en50318-3sections", window=W(), x_start=500.0, speed=V)
+    names = ["contact[1].z", "contact[1].vz", "contact[1].z2", "contact[1].vz2", "uplift_support"]
+    scale, worst = np.zeros(5), np.zeros(5)
+    both = 0
+    for i in range(int((735.0 - 500.0) / V / 5e-3)):
+        o = py.outputs()
+        got = np.array([c.get(n) for n in (*names, "x_support")])
+        want = np.array([o[n] for n in names])
+        assert got[-1] == o["x_support"]
+        second = o["contact[1].z2"] < MAX_WIRE_HEIGHT
+        both += int(second)
+        scale = np.maximum(scale, np.abs(np.where([1, 1, second, second, 1], want, 0.0)))
+        worst = np.maximum(worst, np.abs(got[:-1] - want))
+        f1, f2 = 150.0, 40.0 if second and o["contact[1].z2"] - o["contact[1].z"] < 0.05 else 0.0
+        py.advance(5e-3, V, [f1], [f2])
+        c.setv("contact[1].force", f1)
+        c.setv("contact[1].force2", f2)
+        c.step(5e-3)
+    assert both > 20 and sorted(py.windows) == [1]
+    # round-off of two operation orders, as the C core's own parity (z 1e-10, rates 1e-9 of their scale)
+    assert np.all(worst[[0, 2, 4]] <= 1e-10 * np.maximum(scale[[0, 2, 4]], 1e-3)), (worst, scale)
+    assert np.all(worst[[1, 3]] <= 1e-9 * np.maximum(scale[[1, 3]], 1e-2)), (worst, scale)
+    c.close()
+
+
+def test_the_route_fmu_refuses_as_the_numba_route_window_does(route_fmu, tmp_path):
+    from fmpy import extract
+
+    from fmu_instance import Instance as Logged
+
+    c = Logged(extract(str(route_fmu), str(tmp_path / "a")))
+    c.init(x_start=300.0, speed=V)
+    assert c.get("contact[1].z2") == MAX_WIRE_HEIGHT  # section A alone: no second wire
+    c.setv("contact[1].force", 100.0)
+    c.setv("contact[1].force2", 10.0)
+    assert c.status(c.step, 5e-3) == 3
+    assert "contact[1].force2 = 10 N: finite, and 0 where one contact wire only reaches" in c.errors()
+    c.close()
+    c = Logged(extract(str(route_fmu), str(tmp_path / "b")))
+    assert c.status(c.init, x_start=1750.0, speed=V) == 3
+    assert "contact point 1 at x = 1750.000 m at the start is outside [0, 1740] m" in c.errors()
+    c.close()
+    c = Logged(extract(str(route_fmu), str(tmp_path / "c")))  # the numba window's spread refusal
+    assert c.status(c.init, n_contacts=2, **{"contact[2].offset": -200.0}, x_start=400.0, speed=V) == 3
+    assert "contact points 200.000 m apart do not fit one window" in c.errors()
+    c.close()
