@@ -105,6 +105,8 @@ def _run_commands(sub, catenaries: list[str]) -> None:
     rb.add_argument("--seconds", type=float, default=10.0, help="run length (s, default 10)")
     rb.add_argument("--out", default="out/rt-bench", help="output folder (rt.json, rt_hist.png)")
     rb.add_argument("--scenario", default=None, help="scenario (one pantograph; default: the shipped default)")
+    rb.add_argument("--catenary", default=None,
+                    help="native catenary (default: the default catenary's native build; fe-window-native takes routes)")
 
 
 def _line_commands(sub) -> None:

@@ -77,17 +77,28 @@ def build(work: Path) -> Path:
     return exe
 
 
-def scenario(name: str | None = None, seconds: float | None = None):
-    """The rt-bench system: a scenario (default: the shipped `default`) with the native catenary,
-    run for `seconds` (statistics over the whole run), checked as the master checks it."""
+def native_catenaries() -> list[str]:
+    """The scenario words of the native catenaries rt-bench may run (fmus/registry.py)."""
+    return [m.word for m in registry.models("catenary") if m.is_native]
+
+
+def scenario(name: str | None = None, seconds: float | None = None, catenary: str | None = None):
+    """The rt-bench system: a scenario (default: the shipped `default`) with a native catenary
+    (`catenary`, default the default catenary's native build), run for `seconds` (statistics over the
+    whole run), checked as the master checks it."""
     from ..scenario import check, load
-    sc = load(name).with_changes(catenary=CATENARY)
+    word = CATENARY if catenary is None else catenary
+    if word not in native_catenaries():
+        raise RtBenchError(f"--catenary = {word!r}: the runner loads native FMUs only; known: "
+                           f"{', '.join(native_catenaries())}")
+    sc = load(name).with_changes(catenary=word)
     if len(sc.pantographs) != 1:
         raise RtBenchError(f"scenario {sc.name!r}: the runner couples one pantograph, the scenario has "
                            f"{len(sc.pantographs)}")
     if seconds is not None:
         sc.duration_s, sc.x_end_m = float(seconds), None
         sc.analysis_from_m = sc.analysis_to_m = None
+        sc.analysis_windows = type(sc.analysis_windows)()  # statistics over the whole run only
     check(sc)
     return sc
 
@@ -230,14 +241,14 @@ def _kernel_info() -> dict:
 
 def run(seconds: float, out: Path, scenario_name: str | None = None, realtime: bool = True, trace: bool = False,
         cpu: int | None = -1, priority: int = DEFAULT_PRIORITY, fmu: Path | None = None, system=None,
-        pantograph: Path | None = None) -> dict:
+        pantograph: Path | None = None, catenary: str | None = None) -> dict:
     """Build and run the runner for `seconds` of simulated (and, in real time, wall) time; write
     out/rt.json (returned) and out/rt_hist.png. cpu = -1 pins to the last CPU this process may use,
-    None pins nowhere. system: a Scenario to run instead of scenario(scenario_name, seconds);
+    None pins nowhere. system: a Scenario to run instead of scenario(scenario_name, seconds, catenary);
     pantograph: a native pantograph FMU instead of pantograph_fmu(system)."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    sc = scenario(scenario_name, seconds) if system is None else system
+    sc = scenario(scenario_name, seconds, catenary) if system is None else system
     if fmu is None:
         fmu = catenary_fmu(sc)
     steps = sc.n_steps
@@ -349,14 +360,15 @@ def table(res: dict) -> str:
 
 
 def main(args) -> int:
-    """`catenary-hil rt-bench [--seconds S] [--out DIR] [--scenario NAME]`."""
+    """`catenary-hil rt-bench [--seconds S] [--out DIR] [--scenario NAME] [--catenary WORD]`."""
     from ..cosim.master import MasterError
     from ..scenario import ScenarioError, check_out
     if not (args.seconds > 0 and np.isfinite(args.seconds)):
         print(f"error: --seconds = {args.seconds!r} must be a positive number of seconds", file=sys.stderr)
         return 2
     try:
-        res = run(args.seconds, check_out(args.out), scenario_name=args.scenario)
+        res = run(args.seconds, check_out(args.out), scenario_name=args.scenario,
+                  catenary=getattr(args, "catenary", None))
     except (RtBenchError, ScenarioError, MasterError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
