@@ -170,3 +170,32 @@ def test_the_closed_loop_runs_past_the_tension_section(tmp_path):
     tr40 = rtbench.read_trace(tmp_path / "rt40")
     np.testing.assert_array_equal(tr40["contact[1].force"], F)
     np.testing.assert_array_equal(tr40["contact[1].z"], tr["contact[1].z"])
+
+
+# --- a route: the native FE window, the second wire coupled --------------------------------------
+
+def test_the_reference_route_through_overlap_ab_with_the_second_wire_equals_the_masters(tmp_path):
+    """en50318-route on fe-window-native from 500 m over section B's entry and overlap AB (3 s,
+    free-running): the runner couples contact[1].z2/vz2/force2 with the native pantograph's second
+    wire, and its wire-1 contact force is the master's run of the same FMUs' (a strip touching both
+    wires: without the second wire the force would differ there)."""
+    sc = rtbench.scenario("en50318-route", seconds=3.0, catenary="fe-window-native")
+    sc.x_start_m = 500.0
+    res = rtbench.run(3.0, tmp_path / "rt", realtime=False, trace=True, cpu=None, system=sc)
+    assert res["status"] == "completed" and res["steps"] == 6000
+    inp = (tmp_path / "rt" / "input.txt").read_text()
+    assert "vr_contact2 1 " in inp and "pan_vr_strip2 1 " in inp
+    tr = rtbench.read_trace(tmp_path / "rt")
+    rep = master.run(sc, ensure_fmus(sc), out=tmp_path / "m", progress=False)
+    assert rep.ok, rep.reason
+    d = results.read(tmp_path / "m")
+    F2 = d["pantograph1.strip[1].force2"]
+    assert np.count_nonzero(F2) > 100  # the strip on both wires in the overlap
+    F = d["pantograph1.strip[1].force"]
+    assert np.max(np.abs(tr["contact[1].force"] - F[1:])) <= 1e-9 * np.max(np.abs(F))
+
+
+def test_rt_bench_refuses_a_catenary_that_is_not_native():
+    with pytest.raises(rtbench.RtBenchError, match=r"--catenary = 'fe-window': the runner loads native FMUs only; "
+                                                   r"known: native, fe-window-native"):
+        rtbench.scenario("en50318-route", seconds=1.0, catenary="fe-window")
