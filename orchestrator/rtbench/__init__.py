@@ -77,17 +77,28 @@ def build(work: Path) -> Path:
     return exe
 
 
-def scenario(name: str | None = None, seconds: float | None = None):
-    """The rt-bench system: a scenario (default: the shipped `default`) with the native catenary,
-    run for `seconds` (statistics over the whole run), checked as the master checks it."""
+def native_catenaries() -> list[str]:
+    """The scenario words of the native catenaries rt-bench may run (fmus/registry.py)."""
+    return [m.word for m in registry.models("catenary") if m.is_native]
+
+
+def scenario(name: str | None = None, seconds: float | None = None, catenary: str | None = None):
+    """The rt-bench system: a scenario (default: the shipped `default`) with a native catenary
+    (`catenary`, default the default catenary's native build), run for `seconds` (statistics over the
+    whole run), checked as the master checks it."""
     from ..scenario import check, load
-    sc = load(name).with_changes(catenary=CATENARY)
+    word = CATENARY if catenary is None else catenary
+    if word not in native_catenaries():
+        raise RtBenchError(f"--catenary = {word!r}: the runner loads native FMUs only; known: "
+                           f"{', '.join(native_catenaries())}")
+    sc = load(name).with_changes(catenary=word)
     if len(sc.pantographs) != 1:
         raise RtBenchError(f"scenario {sc.name!r}: the runner couples one pantograph, the scenario has "
                            f"{len(sc.pantographs)}")
     if seconds is not None:
         sc.duration_s, sc.x_end_m = float(seconds), None
         sc.analysis_from_m = sc.analysis_to_m = None
+        sc.analysis_windows = type(sc.analysis_windows)()  # statistics over the whole run only
     check(sc)
     return sc
 
@@ -146,6 +157,24 @@ def _parameter_lines(prefix: str, variables: dict, role: str, fmu_name: str, par
     return lines
 
 
+def second_wire(sc, cat_vars: dict, pan_vars: dict, K: int) -> bool:
+    """Whether the runner couples the second wire (ports.WIRE2_LINKS): when both FMUs declare its ports.
+    A route with overlaps (a strip touches two wires there) is refused when either does not."""
+    def declares(names, variables):
+        return all(n in variables for k in range(1, K + 1) for n in names(k))
+
+    cat = declares(lambda k: [ports.contact(k, c) for c, _, _ in ports.WIRE2_LINKS], cat_vars)
+    pan = declares(lambda k: [ports.strip(k, p) for _, p, _ in ports.WIRE2_LINKS], pan_vars)
+    route = sc.route_obj()
+    if route is not None and route.overlaps() and not (cat and pan):
+        lacking = " and ".join(w for w, ok in (("the catenary FMU", cat), ("the pantograph FMU", pan)) if not ok)
+        raise RtBenchError(f"scenario {sc.name!r}: route {route.name!r} has {len(route.overlaps())} overlap(s) where a "
+                           f"strip touches two contact wires; {lacking} does not declare the second wire's ports "
+                           f"(contact[k].z2/vz2/force2, strip[s].z_wire2/vz_wire2/force2), so the runner cannot couple "
+                           f"it (run it with catenary-hil run)")
+    return cat and pan
+
+
 def write_input(sc, fmu_path: Path, work: Path, steps: int, realtime: bool = True, trace: bool = False,
                 cpu: int | None = None, priority: int = DEFAULT_PRIORITY, pantograph: Path | None = None) -> Path:
     """The runner's input file for scenario sc (one pantograph) with the catenary FMU at fmu_path and
@@ -154,16 +183,12 @@ def write_input(sc, fmu_path: Path, work: Path, steps: int, realtime: bool = Tru
     if len(sc.pantographs) != 1:
         raise RtBenchError(f"scenario {sc.name!r}: the runner couples one pantograph, the scenario has "
                            f"{len(sc.pantographs)}")
-    route = sc.route_obj()
-    if route is not None and route.overlaps():  # its strip would pass through the second wire
-        raise RtBenchError(f"scenario {sc.name!r}: route {route.name!r} has {len(route.overlaps())} overlap(s) where a "
-                           f"strip touches two contact wires; the runner couples contact[k].z/vz/force only, not the "
-                           f"second wire's contact[k].z2/vz2/force2 (run it with catenary-hil run)")
     work = Path(work)
     md, vars_ = _unpack(Path(fmu_path), work / "fmu")
     pan_path = Path(pantograph) if pantograph is not None else pantograph_fmu(sc)
     pmd, pvars = _unpack(pan_path, work / "pantograph_fmu")
     K = len(sc.contacts())
+    wire2 = second_wire(sc, vars_, pvars, K)
     lines = [f"fmu_dir {(work / 'fmu').resolve()}", f"model_identifier {md.coSimulation.modelIdentifier}",
              f"guid {md.guid}", f"pan_fmu_dir {(work / 'pantograph_fmu').resolve()}",
              f"pan_model_identifier {pmd.coSimulation.modelIdentifier}", f"pan_guid {pmd.guid}",
@@ -177,6 +202,11 @@ def write_input(sc, fmu_path: Path, work: Path, steps: int, realtime: bool = Tru
                                                   for f in ("force", "z", "vz")))
         lines.append(f"pan_vr_strip {k} " + " ".join(str(pvars[ports.strip(k, f)].valueReference)
                                                      for f in ("z_wire", "vz_wire", "force", "in_contact")))
+        if wire2:
+            lines.append(f"vr_contact2 {k} " + " ".join(str(vars_[ports.contact(k, f)].valueReference)
+                                                       for f in ("force2", "z2", "vz2")))
+            lines.append(f"pan_vr_strip2 {k} " + " ".join(str(pvars[ports.strip(k, f)].valueReference)
+                                                         for f in ("z_wire2", "vz_wire2", "force2")))
     # as the master: a catenary parameter the FMU does not declare is dropped
     cat = {n: v for n, v in sc.catenary_fmu_parameters().items()
            if n in vars_ and vars_[n].causality in ("parameter", "local")}
@@ -211,14 +241,14 @@ def _kernel_info() -> dict:
 
 def run(seconds: float, out: Path, scenario_name: str | None = None, realtime: bool = True, trace: bool = False,
         cpu: int | None = -1, priority: int = DEFAULT_PRIORITY, fmu: Path | None = None, system=None,
-        pantograph: Path | None = None) -> dict:
+        pantograph: Path | None = None, catenary: str | None = None) -> dict:
     """Build and run the runner for `seconds` of simulated (and, in real time, wall) time; write
     out/rt.json (returned) and out/rt_hist.png. cpu = -1 pins to the last CPU this process may use,
-    None pins nowhere. system: a Scenario to run instead of scenario(scenario_name, seconds);
+    None pins nowhere. system: a Scenario to run instead of scenario(scenario_name, seconds, catenary);
     pantograph: a native pantograph FMU instead of pantograph_fmu(system)."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    sc = scenario(scenario_name, seconds) if system is None else system
+    sc = scenario(scenario_name, seconds, catenary) if system is None else system
     if fmu is None:
         fmu = catenary_fmu(sc)
     steps = sc.n_steps
@@ -330,14 +360,15 @@ def table(res: dict) -> str:
 
 
 def main(args) -> int:
-    """`catenary-hil rt-bench [--seconds S] [--out DIR] [--scenario NAME]`."""
+    """`catenary-hil rt-bench [--seconds S] [--out DIR] [--scenario NAME] [--catenary WORD]`."""
     from ..cosim.master import MasterError
     from ..scenario import ScenarioError, check_out
     if not (args.seconds > 0 and np.isfinite(args.seconds)):
         print(f"error: --seconds = {args.seconds!r} must be a positive number of seconds", file=sys.stderr)
         return 2
     try:
-        res = run(args.seconds, check_out(args.out), scenario_name=args.scenario)
+        res = run(args.seconds, check_out(args.out), scenario_name=args.scenario,
+                  catenary=getattr(args, "catenary", None))
     except (RtBenchError, ScenarioError, MasterError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
