@@ -64,6 +64,21 @@ class Instance:
         self.fmu.doStep(currentCommunicationPoint=self.t, communicationStepSize=dt)
         self.t += dt
 
+    def again_from_state(self, name: str, steps: int = 1, dt: float = 0.005) -> tuple[float, float]:
+        """`name` after `steps` steps of `dt`, then again after the same steps from the FMU state saved
+        before them: (first, again), equal when the state restores the run."""
+        state, t0 = self.fmu.getFMUstate(), self.t
+        for _ in range(steps):
+            self.step(dt)
+        first = self.get(name)
+        self.fmu.setFMUstate(state)
+        self.t = t0
+        for _ in range(steps):
+            self.step(dt)
+        again = self.get(name)
+        self.fmu.freeFMUstate(state)
+        return first, again
+
     def errors(self):
         return " | ".join(m for s, m in self.log if s >= 3)
 

@@ -69,17 +69,8 @@ def test_fmu_state_restores_the_model_arrays(unzipped):
         a.init(line="en50318", element_length=1.0, n_spans=5)
         for _ in range(20):
             a.step(0.005)
-        state = a.fmu.getFMUstate()
-        t0 = a.t
-        for _ in range(20):
-            a.step(0.005)
-        z1 = a.get("contact[1].z")
-        a.fmu.setFMUstate(state)
-        a.t = t0
-        for _ in range(20):
-            a.step(0.005)
-        assert a.get("contact[1].z") == z1
-        a.fmu.freeFMUstate(state)
+        first, again = a.again_from_state("contact[1].z", steps=20)
+        assert again == first
     finally:
         a.close()
 
@@ -139,15 +130,8 @@ def test_fmu_on_a_route_gives_the_same_numbers_as_the_model_with_both_wires(unzi
             for name in ("contact[1].z", "contact[1].vz", "contact[1].z2", "contact[1].vz2", "uplift_support"):
                 assert a.get(name) == pytest.approx(o[name], rel=1e-12, abs=1e-15), (i, name)
         assert a.get("contact[1].z2") < 1.0 and a.get("contact[2].z2") == MAX_WIRE_HEIGHT
-        state = a.fmu.getFMUstate()
-        t0 = a.t
-        a.step(0.005)
-        z2 = a.get("contact[1].z2")
-        a.fmu.setFMUstate(state)
-        a.t = t0
-        a.step(0.005)
-        assert a.get("contact[1].z2") == z2
-        a.fmu.freeFMUstate(state)
+        first, again = a.again_from_state("contact[1].z2")  # the state restores the run
+        assert again == first
     finally:
         a.close()
 
@@ -167,15 +151,8 @@ def test_fmu_on_a_stitched_route_gives_the_models_numbers_and_restores_its_state
             a.step(0.005)
             m.advance(0.005, V, [150.0])
             assert a.get("contact[1].z") == pytest.approx(m.outputs()["contact[1].z"], rel=1e-12, abs=1e-15), i
-        state = a.fmu.getFMUstate()  # the restored state's range check reads the dofs by kind
-        t0 = a.t
-        a.step(0.005)
-        z = a.get("contact[1].z")
-        a.fmu.setFMUstate(state)
-        a.t = t0
-        a.step(0.005)
-        assert a.get("contact[1].z") == z
-        a.fmu.freeFMUstate(state)
+        first, again = a.again_from_state("contact[1].z")  # the state restores the run
+        assert again == first
     finally:
         a.close()
 

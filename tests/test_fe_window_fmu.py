@@ -242,14 +242,7 @@ def test_fmu_on_a_route_gives_the_route_windows_numbers_and_restores_its_state(u
             for name in ("contact[1].z", "contact[1].vz", "contact[1].z2", "contact[1].vz2", "uplift_support"):
                 assert a.get(name) == pytest.approx(o[name], rel=1e-12, abs=1e-15), (i, name)
         assert sorted(m.windows) == [0, 1] and a.get("contact[1].z2") < 1.0
-        state = a.fmu.getFMUstate()
-        t0 = a.t
-        a.step(0.005)
-        z2 = a.get("contact[1].z2")
-        a.fmu.setFMUstate(state)
-        a.t = t0
-        a.step(0.005)
-        assert a.get("contact[1].z2") == z2
-        a.fmu.freeFMUstate(state)
+        first, again = a.again_from_state("contact[1].z2")  # the state restores the run
+        assert again == first
     finally:
         a.close()

@@ -21,7 +21,7 @@ import math
 import numpy as np
 
 from ..common.fe.assembly import TC, WC, WM, System, assemble
-from ..common.fe.contacts import ContactOutputs, checked_speed, read_forces
+from ..common.fe.contacts import ContactOutputs, checked_contact_points, checked_speed, read_forces
 from ..common.fe.kernels_loader import kernels
 from ..common.fe.newmark import build_integrator
 from ..common.fe.parameters import FEParameters, preset as fe_preset
@@ -54,16 +54,7 @@ class FECatenary(ContactOutputs):
             params = preset_params if params is None else params
         params = FEParameters() if params is None else params
         self.line, self.params = line, params
-        if int(n_contacts) != n_contacts or not 1 <= n_contacts <= MAX_CONTACTS:
-            raise FECatenaryError(f"n_contacts = {n_contacts!r} must be a whole number in 1..{MAX_CONTACTS}")
-        self.n_contacts = int(n_contacts)
-        offsets = np.zeros(self.n_contacts) if offsets is None else np.asarray(offsets, dtype=float).ravel()
-        if offsets.size != self.n_contacts or not np.all(np.isfinite(offsets)):
-            raise FECatenaryError(f"offsets = {offsets.tolist()} must be {self.n_contacts} finite numbers (m), "
-                                  "one per active contact point")
-        self.offsets = offsets
-        if not np.isfinite(x_start):
-            raise FECatenaryError(f"x_start = {x_start!r} m must be finite")
+        self.n_contacts, self.offsets = checked_contact_points(n_contacts, offsets, x_start, FECatenaryError)
         self.x_train = 2.0 * line.span_length if x_start < 0 else float(x_start)
         self.x_max = (line.n_spans - 1) * line.span_length
         self._check_positions(self.x_train + self.offsets, "at the start")

@@ -34,7 +34,7 @@ import numpy as np
 
 from ..catenary_fe.route import section_statics
 from ..common.fe.assembly import Statics
-from ..common.fe.contacts import checked_speed, read_forces
+from ..common.fe.contacts import checked_contact_points, checked_speed, read_forces
 from ..common.fe.parameters import FEParameters
 from ..common.ports import MAX_CONTACTS, MAX_WIRE_HEIGHT, contact
 from ..common.route import Route, load as load_route
@@ -97,14 +97,7 @@ class FERouteWindowCatenary:
         self.route = route = load_route(route)
         self.params = fe = FEParameters() if fe is None else fe
         self.window = window = WindowParameters() if window is None else window
-        if isinstance(n_contacts, bool) or int(n_contacts) != n_contacts or not 1 <= n_contacts <= MAX_CONTACTS:
-            raise FEWindowError(f"n_contacts = {n_contacts!r} must be a whole number in 1..{MAX_CONTACTS}")
-        self.n_contacts = int(n_contacts)
-        self.offsets = np.zeros(self.n_contacts) if offsets is None else np.asarray(offsets, dtype=float).ravel()
-        if self.offsets.size != self.n_contacts or not np.all(np.isfinite(self.offsets)):
-            raise FEWindowError(f"offsets = {self.offsets.tolist()} must be {self.n_contacts} finite numbers (m)")
-        if not math.isfinite(x_start):
-            raise FEWindowError(f"x_start = {x_start!r} m must be finite")
+        self.n_contacts, self.offsets = checked_contact_points(n_contacts, offsets, x_start, FEWindowError)
         first = route.sections[0]
         self.x_train = route.start + sum(first.spans[:2]) if x_start < 0 else float(x_start)
         self.x_min, self.x_max = route.start, route.end - route.sections[-1].spans[-1]

@@ -251,15 +251,13 @@ class Instance:
                     value = (value - v.shift) / v.scale
             self._set_one(kind, vr, value)
 
+    # the FMI setter and the cast of each variable type (Instance3 has FMI 3.0's names)
+    SETTERS = {"Real": ("setReal", float), "Integer": ("setInteger", int), "Boolean": ("setBoolean", bool),
+               "String": ("setString", str)}
+
     def _set_one(self, kind: str, vr: list, value) -> None:
-        if kind == "Real":
-            self.fmu.setReal(vr, [float(value)])
-        elif kind == "Integer":
-            self.fmu.setInteger(vr, [int(value)])
-        elif kind == "Boolean":
-            self.fmu.setBoolean(vr, [bool(value)])
-        else:
-            self.fmu.setString(vr, [str(value)])
+        setter, cast = self.SETTERS.get(kind, self.SETTERS["String"])
+        getattr(self.fmu, setter)(vr, [cast(value)])
 
     def do_step(self, t: float, h: float) -> None:
         try:
@@ -321,15 +319,8 @@ class Instance3(Instance):
     def enter_initialization(self) -> None:
         self.fmu.enterInitializationMode(startTime=0.0, stopTime=self._stop_time)
 
-    def _set_one(self, kind: str, vr: list, value) -> None:
-        if kind == "Real":
-            self.fmu.setFloat64(vr, [float(value)])
-        elif kind == "Integer":
-            self.fmu.setInt32(vr, [int(value)])
-        elif kind == "Boolean":
-            self.fmu.setBoolean(vr, [bool(value)])
-        else:
-            self.fmu.setString(vr, [str(value)])
+    SETTERS = {"Real": ("setFloat64", float), "Integer": ("setInt32", int), "Boolean": ("setBoolean", bool),
+               "String": ("setString", str)}
 
     def do_step(self, t: float, h: float) -> None:
         try:

@@ -15,6 +15,21 @@ import numpy as np
 from ..ports import MAX_CONTACTS, contact
 
 
+def checked_contact_points(n_contacts, offsets, x_start: float, error: type[Exception]) -> tuple[int, np.ndarray]:
+    """(n_contacts, offsets as an array) of a catenary's active contact points: a whole number in
+    1..MAX_CONTACTS, one finite offset (m) each (all 0 when None), and a finite x_start; `error`
+    naming the value and the rule otherwise."""
+    if isinstance(n_contacts, bool) or int(n_contacts) != n_contacts or not 1 <= n_contacts <= MAX_CONTACTS:
+        raise error(f"n_contacts = {n_contacts!r} must be a whole number in 1..{MAX_CONTACTS}")
+    n = int(n_contacts)
+    offsets = np.zeros(n) if offsets is None else np.asarray(offsets, dtype=float).ravel()
+    if offsets.size != n or not np.all(np.isfinite(offsets)):
+        raise error(f"offsets = {offsets.tolist()} must be {n} finite numbers (m), one per active contact point")
+    if not np.isfinite(x_start):
+        raise error(f"x_start = {x_start!r} m must be finite")
+    return n, offsets
+
+
 def checked_speed(speed, wave_speed: float, line_name: str, error: type[Exception], forward_only: str = "") -> float:
     """`speed` as a float, or `error` naming it: finite, below the contact wire's wave speed in size and,
     when `forward_only` (the reason) is given, >= 0."""
