@@ -204,7 +204,7 @@ def _main(argv: list[str]) -> int:
     try:
         code = int(module.main(args) or 0)
         held = stop.pending()
-        if held is not None and code == 0 and args.command not in HOLD_SIGNALS:  # held in an FMU call, not acted on
+        if held is not None and code == 0:  # held (in an FMU call, or for a loop) and never acted on
             raise stop.Interrupted(held)
         return code
     except KeyboardInterrupt as e:

@@ -185,3 +185,28 @@ def test_importing_an_fmu_module_is_no_fmu_call():
                           "fmus/common/fmi.py", "exec")
     exec(module_code, {"__name__": "fmus.common.fmi", "seen": seen, "in_call": stop._in_fmu_call, "_sys": _sys})
     assert seen == {"module": False, "function": True}
+
+
+def test_a_signal_arriving_while_the_loop_installs_its_handler_is_not_lost(monkeypatch):
+    """CPython runs a pending signal's handler inside `signal.signal`, before the new handler is set:
+    a signal arriving as the loop starts reaches the process handler there (held), and the loop must
+    still see it and stop before its first step."""
+    from orchestrator.cosim import stop
+
+    real = signal.signal
+    arrived = []
+
+    def signal_with_one_pending(sig, handler):
+        if not arrived:  # the signal came in just before the first install: the old handler runs now
+            arrived.append(sig)
+            stop._process_handler(signal.SIGINT, sys._getframe())
+        return real(sig, handler)
+
+    stop.install(hold=True)
+    try:
+        monkeypatch.setattr(stop.signal, "signal", signal_with_one_pending)
+        with stop.StopRequest() as req:
+            assert arrived and req.requested(0) == "SIGINT (Ctrl-C), received while the FMUs started,"
+        monkeypatch.setattr(stop.signal, "signal", real)
+    finally:
+        stop.uninstall()

@@ -106,14 +106,16 @@ class StopRequest:
 
     def __enter__(self) -> "StopRequest":
         global _hold
-        if self.signal is None and _pending is not None:
-            self.signal, self.before_loop = _pending, True  # received while the run started: stop before stepping
+        # this handler first, then the held signal: a signal arriving in between reaches one of the two
+        # (read the other way round, one arriving between the read and the install would be held unseen)
         for sig in NAMES:
             try:
                 self._old[sig] = signal.signal(sig, self._handler)
             except ValueError:  # not the main thread
                 pass
         _hold = False  # after the loop a signal outside an FMU call interrupts at once
+        if self.signal is None and _pending is not None:
+            self.signal, self.before_loop = _pending, True  # received while the run started: stop before stepping
         return self
 
     def __exit__(self, *exc) -> None:
