@@ -5,7 +5,8 @@ and the pythonfmu FMUs in a host without Python.
   not exist, the wrong sub-folder), a wrong GUID, a model-exchange fmuType and missing callbacks
   are refused: NULL from fmi2Instantiate with a log message naming the argument, never a crash
   (each FMU's cases run in a child process, so a crash fails the test and not the session). The
-  FMU's own location and GUID instantiate (the control).
+  FMU's own location and GUID instantiate (the control), as file:///, file:/ and file://localhost/;
+  a native FMU takes and refuses the same locations (one parser, fmus/common/native/file_uri.h).
 - A plain C host (tests/c/plain_host.c, not linked with libpython, run with an empty environment)
   runs the pantograph FMU: the guard loads the build's libpython; its outputs equal those of the
   same FMU in a Python host (fmpy), bit for bit: the same interpreter runs the same code.
@@ -30,6 +31,7 @@ from fmus import build
 from fmus.common.compiler import host_compiler
 
 PYTHONFMU = [n for n, b in build.REGISTRY.items() if isinstance(b, build.PythonFmu) and b.missing() is None]
+NATIVE = [n for n, b in build.REGISTRY.items() if not isinstance(b, build.PythonFmu) and b.missing() is None]
 PLAIN_HOST = Path(__file__).resolve().parent / "c" / "plain_host.c"
 
 CHILD = textwrap.dedent(r'''
@@ -73,6 +75,11 @@ CHILD = textwrap.dedent(r'''
         "no allocateMemory": (1, md.guid, own, no_alloc),
         "no callbacks": (1, md.guid, own, None),
         "name not UTF-8": (1, md.guid, own, cb, b"\xff\xfe"),
+        "localhost": (1, md.guid, own.replace("file:///", "file://localhost/", 1), cb),
+        "one slash": (1, md.guid, own.replace("file:///", "file:/", 1), cb),
+        "another host": (1, md.guid, own.replace("file:///", "file://otherhost/", 1), cb),
+        "a path, no URI": (1, md.guid, str(pathlib.Path(unz, "resources")), cb),
+        "NUL escape": (1, md.guid, own + "%00", cb),
         "own again": (1, md.guid, own, cb),
     }
     out = {}
@@ -94,21 +101,44 @@ def unzipped(tmp_path_factory):
 
 @pytest.mark.parametrize("name", PYTHONFMU)
 def test_instantiate_refuses_a_foreign_resource_location_and_a_wrong_guid(unzipped, name, tmp_path):
-    script = tmp_path / "child.py"
-    script.write_text(CHILD)
-    res = subprocess.run([sys.executable, str(script), unzipped[name]], capture_output=True, text=True, timeout=300)
-    assert res.returncode == 0, f"exit {res.returncode}: {res.stderr[-3000:]}"
-    out = json.loads(res.stdout.strip().splitlines()[-1])
-    assert out["own"]["instance"] and out["own again"]["instance"], out["own"]
+    out = _instantiate_cases(unzipped[name], tmp_path)
+    assert all(out[case]["instance"] for case in TAKEN), {case: out[case] for case in TAKEN}
     words = {"/tmp": "fmuResourceLocation", "empty": "fmuResourceLocation", "not a URI": "fmuResourceLocation",
              "missing folder": "not an existing folder", "sub-folder": "does not hold this FMU's resources",
              "http": "not a file URI", "bad escape": "not a file URI", "wrong GUID": "fmuGUID",
              "model exchange": "co-simulation only", "no allocateMemory": "allocateMemory",
-             "name not UTF-8": "instanceName is not UTF-8"}
+             "name not UTF-8": "instanceName is not UTF-8", "another host": "not a file URI",
+             "a path, no URI": "not a file URI", "NUL escape": "not a file URI"}
     assert not out["no callbacks"]["instance"]
     for case, word in words.items():
         assert not out[case]["instance"], f"{name}: {case} was accepted"
         assert any(word in m for m in out[case]["log"]), f"{name}: {case}: {out[case]['log']}"
+
+
+# the resource locations both parsers take (the guard's and the native core's: fmus/common/native/file_uri.h)
+TAKEN = {"own", "own again", "localhost", "one slash"}
+
+
+def _instantiate_cases(folder: str, tmp_path) -> dict:
+    script = tmp_path / "child.py"
+    script.write_text(CHILD)
+    res = subprocess.run([sys.executable, str(script), folder], capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, f"exit {res.returncode}: {res.stderr[-3000:]}"
+    return json.loads(res.stdout.strip().splitlines()[-1])
+
+
+@pytest.mark.parametrize("name", [n for n in NATIVE if n.startswith("pantograph")][:1])
+def test_a_native_fmu_takes_the_resource_locations_the_guard_takes(unzipped, name, tmp_path_factory, tmp_path):
+    """One file-URI rule for every FMU: the native core and the pythonfmu guard accept the same
+    locations (the FMU's own, as file:///, file:/ and file://localhost/) and refuse the same others
+    (another host's, a bare path, a NUL or malformed escape, another folder), with a log line."""
+    native = extract(str(build.ensure([name], tmp_path_factory.mktemp("native"))[name]), str(tmp_path / "n"))
+    guarded = _instantiate_cases(unzipped[PYTHONFMU[0]], tmp_path)
+    theirs = _instantiate_cases(native, tmp_path)
+    for case in ("own", "localhost", "one slash", "another host", "a path, no URI", "NUL escape", "bad escape", "/tmp", "empty",
+                 "not a URI", "http", "missing folder"):
+        assert guarded[case]["instance"] == theirs[case]["instance"] == (case in TAKEN), (case, guarded[case], theirs[case])
+        assert case in TAKEN or theirs[case]["log"], (case, theirs[case])
 
 
 def _compile_host(tmp_path) -> Path:

@@ -41,6 +41,7 @@
 
 #include "fmi2Functions.h"
 #include "guard_config.h"
+#include "native/file_uri.h"
 
 #define INNER_LIB "pythonfmu-export.so"
 
@@ -85,6 +86,7 @@ typedef struct {
     int failed;                   /* the slave logged an error during the current call */
     int dead;                     /* pythonfmu reported a fatal error: never call it again */
     char name[256];               /* instance name, for this layer's own messages */
+    char resources[3 * 4096 + 8]; /* the resource location as file:///path (resources_ok decoded it to < 4096 bytes) */
     int debug;                    /* the importer asked for debug logging */
     fmi2CallbackFunctions outer;  /* the importer's callbacks */
     fmi2CallbackFunctions mine;   /* given to pythonfmu: our logger, environment = this struct */
@@ -301,45 +303,6 @@ static void guard_logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Stat
     g->outer.logger(g->outer.componentEnvironment, name, status == fmi2Fatal ? fmi2Error : status, category, "%s", buf);
 }
 
-/* file URI (file:///a/b, file:/a/b, file://localhost/a/b, %XX escapes) to a path: 1, or 0 */
-static int hexval(char ch) {
-    if (ch >= '0' && ch <= '9') return ch - '0';
-    if (ch >= 'a' && ch <= 'f') return ch - 'a' + 10;
-    if (ch >= 'A' && ch <= 'F') return ch - 'A' + 10;
-    return -1;
-}
-
-static int uri_to_path(const char *uri, char *out, size_t outlen) {
-    const char *p = uri;
-    size_t n = 0;
-    if (strncmp(p, "file://", 7) == 0) {
-        p += 7;
-        if (strncmp(p, "localhost/", 10) == 0) p += 9;
-        if (*p != '/') return 0; /* another host's file */
-    } else if (strncmp(p, "file:", 5) == 0) {
-        p += 5;
-        if (*p != '/') return 0;
-    } else {
-        return 0;
-    }
-    while (*p) {
-        char ch = *p;
-        if (ch == '%') {
-            if (hexval(p[1]) < 0 || hexval(p[2]) < 0) return 0;
-            ch = (char)(hexval(p[1]) * 16 + hexval(p[2]));
-            if (!ch) return 0;
-            p += 3;
-        } else {
-            p++;
-        }
-        if (n + 1 >= outlen) return 0;
-        out[n++] = ch;
-    }
-    while (n > 1 && out[n - 1] == '/') n--;
-    out[n] = '\0';
-    return 1;
-}
-
 /* Is `resources` a file URI of a folder that holds this FMU's resources (its slavemodule.txt names
  * this build's slave module, whose script is beside it)? 1, or 0 and the reason in why. */
 static int resources_ok(const char *resources, char *why, size_t whylen) {
@@ -347,7 +310,7 @@ static int resources_ok(const char *resources, char *why, size_t whylen) {
     struct stat st;
     FILE *f;
     size_t n;
-    if (!uri_to_path(resources, dir, sizeof dir)) {
+    if (!file_uri_to_path(resources, dir, sizeof dir)) {
         snprintf(why, whylen, "fmuResourceLocation \"%.300s\" is not a file URI of a local folder (file:///...)",
                  resources);
         return 0;
@@ -443,7 +406,9 @@ FMI2_Export fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuT
     g->debug = loggingOn ? 1 : 0;
     snprintf(g->name, sizeof g->name, "%s", instanceName ? instanceName : "");
     /* pythonfmu always logs to us; guard_logger filters by status and the importer's wish */
-    g->inner = R.Instantiate(instanceName, fmuType, guid, resources, &g->mine, visible, fmi2True);
+    /* pythonfmu reads only the file:///path form (file://localhost/path and file:/path crash it) */
+    snprintf(g->resources, sizeof g->resources, "file://%s", file_uri_path_part(resources));
+    g->inner = R.Instantiate(instanceName, fmuType, guid, g->resources, &g->mine, visible, fmi2True);
     if (!g->inner) {
         free(g);
         return NULL;

@@ -46,7 +46,7 @@ from . import stepdata
 
 HERE = Path(__file__).resolve().parent
 LAYER_SOURCES = ("fmi2_layer.c", "fmu_core.c", "stepdata.c")
-LAYER_HEADERS = ("fmu_core.h", "fmu_model.h", "fmu_vars.h", "stepdata.h")
+LAYER_HEADERS = ("file_uri.h", "fmu_core.h", "fmu_model.h", "fmu_vars.h", "stepdata.h")
 FMI_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
 # FMI 3.0 front end over the same core: its sources, headers and platform folders
 LAYER_SOURCES_3 = ("fmi3_layer.c", "fmu_core.c", "stepdata.c")
