@@ -47,7 +47,8 @@ def words(name: str) -> str:
     text = WORDS.get(last, last.replace("_", " "))
     where = [m.group(1) + " " + m.group(2) for m in (re.fullmatch(r"(pantograph)(\d+)", q) for q in parts[:-1]) if m]
     wire = [q.replace("_", " ") for q in parts[:-1] if q in ("contact_wire", "messenger")]
-    text = " ".join([*wire, text]) + (f", {where[0]}" if where else "")
+    window = [parts[i + 1] for i, q in enumerate(parts[:-2]) if q == "windows"]  # <prefix>.windows.<name>.<stat>
+    text = " ".join([*wire, text]) + (f", {where[0]}" if where else "") + (f", window {window[0]}" if window else "")
     return f"{text} ({unit})" if unit else text
 
 
@@ -167,29 +168,46 @@ def _panel_random(ax, table, key, stat):
     ax.plot(x, y, ".", ms=4, color="C0")
 
 
+WINDOW_STAT = re.compile(r"^(?P<prefix>.+)\.windows\.(?P<window>[^.]+)\.(?P<stat>[^.]+)$")
+
+
+def _figures(stats: list[str]) -> list[tuple[str, list[str]]]:
+    """The figures to draw: (file stem, its statistics, one row of panels each). A statistic of an
+    analysis window (`<prefix>.windows.<name>.<stat>`) shares one figure with the same statistic of
+    the other windows, a row per window in their order; any other statistic has a figure of its own."""
+    figures: dict[str, list[str]] = {}
+    for stat in stats:
+        m = WINDOW_STAT.match(stat)
+        figures.setdefault(f"{m['prefix']}.windows.{m['stat']}" if m else stat, []).append(stat)
+    return list(figures.items())
+
+
 def plot_all(study, table: list[dict], folder: Path) -> list[Path]:
+    """One PNG per statistic (per statistic over all analysis windows), a panel per varied key."""
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     keys = [k for k in study.varied if _numeric([r[k] for r in table]) or k in study.grid]
     files = []
     if not keys or not table:
         return files
-    for stat in statistics(study, table):
-        fig, axes = plt.subplots(1, len(keys), figsize=(4.2 * len(keys), 3.6), squeeze=False)
-        for ax, key in zip(axes[0], keys):
-            if key in study.grid:
-                _panel_grid(ax, study, table, key, stat)
-            else:
-                _panel_random(ax, table, key, stat)
-            if key == "run.speed_kmh":
-                _limits(ax, study, table, stat)
-            ax.set_xlabel(words(key), fontsize=8)
-            ax.set_ylabel(words(stat), fontsize=8)
-            ax.grid(alpha=0.3)
+    for stem, rows in _figures(statistics(study, table)):
+        fig, axes = plt.subplots(len(rows), len(keys), figsize=(4.2 * len(keys), 0.4 + 3.2 * len(rows)),
+                                 squeeze=False)
+        for ax_row, stat in zip(axes, rows):
+            for ax, key in zip(ax_row, keys):
+                if key in study.grid:
+                    _panel_grid(ax, study, table, key, stat)
+                else:
+                    _panel_random(ax, table, key, stat)
+                if key == "run.speed_kmh":
+                    _limits(ax, study, table, stat)  # the section's limits; none drawn for a window
+                ax.set_xlabel(words(key), fontsize=8)
+                ax.set_ylabel(words(stat), fontsize=8)
+                ax.grid(alpha=0.3)
         band = " (bands: min-max and mean +- 1 sigma of the samples)" if study.samples > 1 else ""
-        fig.suptitle(f"{study.name}: {words(stat)}{band}", fontsize=10)
+        fig.suptitle(f"{study.name}: {words(stem)}{band}", fontsize=10)
         fig.tight_layout()
-        path = folder / (re.sub(r"[^A-Za-z0-9_.-]+", "_", stat) + ".png")
+        path = folder / (re.sub(r"[^A-Za-z0-9_.-]+", "_", stem) + ".png")
         fig.savefig(path, dpi=110)
         plt.close(fig)
         files.append(path)
