@@ -19,7 +19,8 @@ Conventions (SI, upward positive):
   wire (`contact[k].z2` / `vz2` out, `contact[k].force2` in; wire 1 is the lower of the two).
 - The HIL rig (`rig_ports()`) goes between them, one per pantograph: towards the catenary it has a
   pantograph's strip ports, towards the pantograph a catenary's contact ports (contact[s] faces
-  strip[s]); `rig_connections()` lists the links as data.
+  strip[s]); `rig_connections()` lists the links as data. Its optional `rig_wire2_ports()` take both
+  wires from the catenary and give the pantograph one surface (its second wire out of reach).
 - A pantograph that touches two wires declares `pantograph_wire2_ports()` (`strip[s].z_wire2`,
   `vz_wire2` in, `strip[s].force2` out): they take the catenary's `contact[k].z2`, `vz2` and feed its
   `contact[k].force2` (`WIRE2_LINKS`). Both sets are optional: a model without them touches wire 1.
@@ -338,6 +339,38 @@ def rig_ports() -> list[Port]:
                  f"lateral position of contact {s} across the head (the slider's stagger), from the head's centre", initial="calculated"),
         ]
     ports.append(Port("n_strips", "parameter", "Integer", "", 1, f"number of active actuators, 1..{MAX_STRIPS}"))
+    return ports
+
+
+def rig_wire2_ports() -> list[Port]:
+    """The rig's second-wire ports (declared after its diagnostics, so the value references of its
+    other ports stay). Towards the catenary a two-wire pantograph's (`strip[s].z_wire2`, `vz_wire2`
+    in, `strip[s].force2` out: the measured force's share on wire 2); towards the pantograph a
+    catenary's whose second wire is never in reach (`contact[s].z2` = MAX_WIRE_HEIGHT, `vz2` = 0: the
+    shoe is the one surface the strip meets; `contact[s].force2` in, carried by the same shoe). The
+    master links them like a pantograph's and a catenary's (WIRE2_LINKS); unlinked, the rig is the
+    single-wire rig bit for bit."""
+    ports = []
+    for s in range(1, MAX_STRIPS + 1):
+        ports += [
+            Port(strip(s, "z_wire2"), "input", "Real", "m", MAX_WIRE_HEIGHT, f"catenary's second contact wire height "
+                 f"at strip {s} (the higher; {MAX_WIRE_HEIGHT:g} m: none in reach), |z_wire2| <= {MAX_WIRE_HEIGHT:g} m",
+                 min=-MAX_WIRE_HEIGHT, max=MAX_WIRE_HEIGHT),
+            Port(strip(s, "vz_wire2"), "input", "Real", "m/s", 0.0, f"catenary's second contact wire vertical "
+                 f"velocity at strip {s}, |vz_wire2| <= {MAX_WIRE_VELOCITY:g} m/s", min=-MAX_WIRE_VELOCITY,
+                 max=MAX_WIRE_VELOCITY),
+            Port(contact(s, "force2"), "input", "Real", "N", 0.0, f"pantograph strip {s}'s force on a second wire "
+                 f"(none is in reach on the rig: 0; the shoe carries it), |force2| <= {MAX_CONTACT_FORCE:g} N",
+                 min=-MAX_CONTACT_FORCE, max=MAX_CONTACT_FORCE),
+        ]
+    for s in range(1, MAX_STRIPS + 1):
+        ports += [
+            Port(strip(s, "force2"), "output", "Real", "N", 0.0, f"measured force {s}'s share on the second wire, by "
+                 f"the contact law at the strip (strip[{s}].force: the share on the first)", initial="calculated"),
+            Port(contact(s, "z2"), "output", "Real", "m", MAX_WIRE_HEIGHT, f"second wire at actuator {s}'s shoe: "
+                 f"none, {MAX_WIRE_HEIGHT:g} m (out of reach)"),
+            Port(contact(s, "vz2"), "output", "Real", "m/s", 0.0, f"second wire velocity at actuator {s}'s shoe: 0"),
+        ]
     return ports
 
 

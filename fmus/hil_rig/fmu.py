@@ -27,7 +27,7 @@ from pythonfmu.default_experiment import DefaultExperiment
 
 from ..common.fmi import FmuError, PortSlave, step_count
 from ..common.line import LineError, preset as line_preset
-from ..common.ports import MAX_STRIPS, Port, contact, rig_ports, strip
+from ..common.ports import MAX_STRIPS, MAX_WIRE_HEIGHT, Port, contact, rig_ports, rig_wire2_ports, strip
 from .model import HilRig, RigSafetyStop
 from .parameters import DEFAULT_SOURCES, RigParameters
 
@@ -37,7 +37,8 @@ _UNITS = {"sample_rate": "Hz", "actuator_frequency": "Hz", "nominal_frequency": 
           "stagger_amplitude": "m", "span_length": "m", "stagger_x0": "m", "velocity_limit": "m/s",
           "shoe_mass": "kg", "nominal_shoe_mass": "kg", "load_cell_stiffness": "N/m", "force_full_scale": "N",
           "force_noise": "N", "force_limit": "N", "velocity_trip": "m/s", "tracking_limit": "m",
-          "observer_window": "s", "start_force": "N", "saturation_time": "s", "identify_amplitude": "m", "identify_time": "s"}
+          "observer_window": "s", "start_force": "N", "saturation_time": "s", "identify_amplitude": "m", "identify_time": "s",
+          "contact_stiffness": "N/m"}
 _NOMINAL = {"nominal_frequency": "actuator_frequency", "nominal_damping": "actuator_damping",
             "nominal_delay": "transport_delay", "nominal_shoe_mass": "shoe_mass"}
 
@@ -85,7 +86,7 @@ DIAGNOSTICS += [Port("loop.stable", "output", "Boolean", "", True,
 class HilRigFmu(PortSlave):
     """Virtual HIL rig: actuators in stroke control, load cells, A/D and D/A, slider, safety, compensation."""
 
-    PORTS = rig_ports() + RIG_PORTS + DIAGNOSTICS
+    PORTS = rig_ports() + RIG_PORTS + DIAGNOSTICS + rig_wire2_ports()
     description = ("Virtual hardware-in-the-loop test rig between a catenary and a pantograph: A/D and D/A at the "
                    "board's rate, servo actuators in stroke control, load cells with shoe mass, stagger slider, "
                    "safety limits, switchable compensation")
@@ -105,14 +106,16 @@ class HilRigFmu(PortSlave):
         return RigParameters(n_strips=self.values["n_strips"], **over)
 
     def _inputs(self, n):
+        """(z_wire, vz_wire, contact force, z_wire2, vz_wire2, contact force2), one value per strip each."""
         v = self.values
-        return ([v[strip(s, "z_wire")] for s in range(1, n + 1)], [v[strip(s, "vz_wire")] for s in range(1, n + 1)],
-                [v[contact(s, "force")] for s in range(1, n + 1)])
+        return tuple([v[name(s, f)] for s in range(1, n + 1)] for name, f in
+                     ((strip, "z_wire"), (strip, "vz_wire"), (contact, "force"), (strip, "z_wire2"),
+                      (strip, "vz_wire2"), (contact, "force2")))
 
     def setup(self) -> None:
         p = self.parameters()
-        z, vz, f = self._inputs(p.n_strips)
-        self.model = HilRig(p, z, vz, f, self.values["x_train"])
+        z, vz, f, z2, vz2, _ = self._inputs(p.n_strips)
+        self.model = HilRig(p, z, vz, f, self.values["x_train"], z2, vz2)
         self._outputs()
         self.log_info(f"hil_rig: {p.n_strips} actuator(s), {p.sample_rate:g} Hz, servo {p.actuator_frequency:g} Hz / "
                       f"{p.actuator_damping:g}, delay {p.transport_delay * 1e3:g} ms + {p.computation_delay} sample(s); "
@@ -127,10 +130,12 @@ class HilRigFmu(PortSlave):
     def _outputs(self) -> None:
         m, v = self.model, self.values
         y = m.y_contact
-        zc, vc, fo = m.z_contact, m.vz_contact, m.force
+        zc, vc, fo, fo2 = m.z_contact, m.vz_contact, m.force, m.force2
         for s in range(1, MAX_STRIPS + 1):
             on = s <= m.ns
             v[strip(s, "force")] = float(fo[s - 1]) if on else 0.0
+            v[strip(s, "force2")] = float(fo2[s - 1]) if on else 0.0
+            v[contact(s, "z2")], v[contact(s, "vz2")] = MAX_WIRE_HEIGHT, 0.0
             v[contact(s, "z")] = float(zc[s - 1]) if on else 0.0
             v[contact(s, "vz")] = float(vc[s - 1]) if on else 0.0
             v[contact(s, "y")] = y if on else 0.0
@@ -155,9 +160,9 @@ class HilRigFmu(PortSlave):
             raise FmuError(f"communication step {dt!r} s is not a whole number of rig samples (sample_rate = "
                            f"{m.p.sample_rate:g} Hz, 1 / sample_rate = {m.T:.6g} s): set sample_rate to a multiple of "
                            f"1 / step") from None
-        z, vz, f = self._inputs(m.ns)
+        z, vz, f, z2, vz2, f2 = self._inputs(m.ns)
         try:
-            m.advance(n, z, vz, f, self.values["x_train"], self.values["speed"])
+            m.advance(n, z, vz, f, self.values["x_train"], self.values["speed"], z2, vz2, f2)
         except RigSafetyStop as e:
             self._outputs()
             raise FmuError(str(e)) from None
@@ -201,7 +206,8 @@ class HilRigFmu(PortSlave):
                   "nom_v": (v_lim, ms), "v_prev": (v_lim, ms), "vn_prev": (v_lim, ms), "vz_prev": (v_wire, ms),
                   "a_prev": (a_max, "m/s2"), "an_prev": (a_max, "m/s2"), "lp_in": (c_max, m_),
                   "lp_out": (2 * c_max, m_), "f_c": (f_max, n_), "f_lc": (f_max, n_), "f_out": (f_max, n_),
-                  "pipe": (f_max, n_), "obs_w_real": (w_max, j_), "obs_w_virtual": (w_max, j_)}
+                  "pipe": (f_max, n_), "pipe2": (f_max, n_), "f_out2": (f_max, n_),
+                  "z2_prev": (MAX_WIRE_HEIGHT, m_), "obs_w_real": (w_max, j_), "obs_w_virtual": (w_max, j_)}
         for name, (hi, unit) in bounds.items():
             big = float(np.max(np.abs(st[name]))) if np.size(st[name]) else 0.0
             if big > hi * (1 + 1e-9):

@@ -50,7 +50,7 @@ import numpy as np
 from scipy.linalg import expm
 
 from ..common.numba_cache import load_kernels
-from ..common.ports import strip_values
+from ..common.ports import MAX_WIRE_HEIGHT, strip_values
 from .parameters import IDENTIFY_PERIOD_HZ, RigParameterError, RigParameters
 
 _kernels = None
@@ -163,6 +163,29 @@ def rolloff_response(f, fc: float, zeta: float, T: float):
     b, a = biquad_lowpass(fc, zeta, T)
     zi = np.exp(-2j * np.pi * np.asarray(f, dtype=float) * T)
     return (b[0] + b[1] * zi + b[2] * zi * zi) / (a[0] + a[1] * zi + a[2] * zi * zi)
+
+
+# ---- two contact wires ---------------------------------------------------------------------------
+def two_wire_surface(z1: float, vz1: float, z2: float, vz2: float, force: float, k: float) -> tuple[float, float]:
+    """(height, rate) of the one surface a strip pressing with `force` (N) meets on wires at z1 and
+    z2 (m) under the penalty law force_i = k (z_strip - z_i) where positive: the lower wire while
+    force / k <= |z2 - z1| (the strip reaches only it); else the strip rests at z_strip = (force / k
+    + z1 + z2) / 2 on both, and the single surface giving it that height under the same law is
+    z_strip - force / k = (z1 + z2) / 2 - force / (2 k), moving at (vz1 + vz2) / 2."""
+    if force / k > abs(z2 - z1):
+        return 0.5 * (z1 + z2) - 0.5 * force / k, 0.5 * (vz1 + vz2)
+    return (z1, vz1) if z1 <= z2 else (z2, vz2)
+
+
+def split_force(force: float, z1: float, z2: float, k: float) -> tuple[float, float]:
+    """(on wire 1, on wire 2) of a strip's total `force` (N) on wires at z1 and z2 (m) by the penalty
+    law force_i = k (z_strip - z_i) where positive, z_strip where the two sum to `force`: all on the
+    lower wire while force / k <= |z2 - z1|, else (force + k (z2 - z1)) / 2 and (force - k (z2 - z1)) / 2."""
+    d = z2 - z1
+    if force / k > abs(d):
+        f2 = 0.5 * (force - k * d)
+        return force - f2, f2
+    return (force, 0.0) if d >= 0 else (0.0, force)
 
 
 # ---- actuator ----------------------------------------------------------------------------------
@@ -337,8 +360,10 @@ class StabilityObserver:
         self.i, self.gen, self.gross, self.fsum, self.f2sum, self.nloss, self.nsat = 0, 0.0, 0.0, 0.0, 0.0, 0, 0
 
     def book(self, f_c: np.ndarray, dz_c: np.ndarray, f_cat: np.ndarray, dz_w: np.ndarray,
-             saturated: bool = False) -> None:
-        wr, wv = f_c * dz_c, f_cat * dz_w
+             saturated: bool = False, f_cat2: np.ndarray | None = None, dz_w2: np.ndarray | None = None) -> None:
+        """One sample; `f_cat2`, `dz_w2`: the force held on the second wire and its displacement."""
+        wr = f_c * dz_c
+        wv = f_cat * dz_w if f_cat2 is None else f_cat * dz_w + f_cat2 * dz_w2
         self.w_real += wr
         self.w_virtual += wv
         self.gen += float(np.sum(wv - wr))
@@ -402,7 +427,8 @@ class StabilityObserver:
 class HilRig:
     """The rig between a catenary (z, vz in; measured force out) and a pantograph (force in; stroke out)."""
 
-    def __init__(self, params: RigParameters, z_wire, vz_wire, force, x_train: float = 0.0):
+    def __init__(self, params: RigParameters, z_wire, vz_wire, force, x_train: float = 0.0, z_wire2=None,
+                 vz_wire2=None):
         kernels()  # compiled or loaded from the cache here, not in the first sample
         self.identified = None
         if params.identify:
@@ -431,14 +457,25 @@ class HilRig:
         self.f_c = np.zeros(n)
         if p.start_force is not None:
             force = [p.start_force] * n
-        self.reset(z_wire, vz_wire, force, x_train)
+        self.reset(z_wire, vz_wire, force, x_train, z_wire2, vz_wire2)
 
     def _arr(self, name, values) -> np.ndarray:
         return strip_values(f"rig: {name}", values, self.ns, RigParameterError)
 
-    def reset(self, z_wire, vz_wire, force, x_train: float = 0.0) -> None:
-        """Static state: each shoe at its wire height at rest, its cell carrying `force`."""
-        zw, vz, f = self._arr("z_wire", z_wire), self._arr("vz_wire", vz_wire), self._arr("force", force)
+    def _wire2(self, z_wire2, vz_wire2) -> tuple[np.ndarray, np.ndarray]:
+        """The second wire per strip (None: out of reach, at rest)."""
+        z2 = np.full(self.ns, MAX_WIRE_HEIGHT) if z_wire2 is None else self._arr("z_wire2", z_wire2)
+        return z2, np.zeros(self.ns) if vz_wire2 is None else self._arr("vz_wire2", vz_wire2)
+
+    def reset(self, z_wire, vz_wire, force, x_train: float = 0.0, z_wire2=None, vz_wire2=None) -> None:
+        """Static state: each shoe at rest at the surface its wires make (two_wire_surface; the wire
+        where the strip reaches one), its cell carrying `force`, split over the wires by split_force."""
+        zw1, vz1, f = self._arr("z_wire", z_wire), self._arr("vz_wire", vz_wire), self._arr("force", force)
+        zw2, vz2 = self._wire2(z_wire2, vz_wire2)
+        k = self.p.contact_stiffness
+        surf = [two_wire_surface(zw1[s], vz1[s], zw2[s], vz2[s], f[s], k) for s in range(self.ns)]
+        zw, vz = np.array([a for a, _ in surf]), np.array([b for _, b in surf])
+        split = np.array([split_force(f[s], zw1[s], zw2[s], k) for s in range(self.ns)]).reshape(self.ns, 2)
         self.z0 = zw.copy()
         kc = self.p.load_cell_stiffness
         for s in range(self.ns):
@@ -446,8 +483,8 @@ class HilRig:
             self.nom.rest(s, zw[s] - f[s] / kc)
         self.u[:] = zw - f / kc
         self.z_off = f / kc  # cell deflection at rest, carried by the command's reference
-        self.vz_prev = vz.copy()
-        self.z_prev = zw.copy()
+        self.vz_prev = vz.copy()  # the rate of the surface the shoe follows
+        self.z_prev, self.z2_prev = zw1.copy(), zw2.copy()  # the wires, for the split and the observer
         self.v_prev, self.vn_prev = np.zeros(self.ns), np.zeros(self.ns)
         self.a_prev, self.an_prev = np.zeros(self.ns), np.zeros(self.ns)
         self.lp_in, self.lp_out = np.zeros((self.ns, 2)), np.zeros((self.ns, 2))  # roll-off's last two in / out
@@ -455,8 +492,9 @@ class HilRig:
         self.saturated = np.zeros(self.ns, dtype=np.int64)  # samples in a row at the velocity limit
         self.f_lc = f.copy()
         d = self.p.computation_delay
-        self.pipe = np.tile(f, (d, 1))  # A/D samples waiting for the catenary, oldest first
-        self.f_out = f.copy()
+        # A/D samples waiting for the catenary, oldest first: the share on wire 1, on wire 2
+        self.pipe, self.pipe2 = np.tile(split[:, 0], (d, 1)), np.tile(split[:, 1], (d, 1))
+        self.f_out, self.f_out2 = split[:, 0].copy(), split[:, 1].copy()
         self.zc_prev = self.z_contact
         self.obs = StabilityObserver(self.ns, self.T, self.p.observer_window)
         self.x_train = float(x_train)
@@ -499,18 +537,25 @@ class HilRig:
         yo[1], yo[0] = yo[0], y
         return y
 
-    def sample(self, z_wire, vz_wire, f_contact, x_train: float) -> None:
-        p, T = self.p, self.T
-        f_sent = self.f_out.copy()  # what the catenary held over the step that gave z_wire
-        self.f_c[:] = f_contact
+    def sample(self, z_wire, vz_wire, f_contact, x_train: float, z_wire2=None, vz_wire2=None, f_contact2=None) -> None:
+        """One sample; the second wire None: out of reach; `f_contact2` None: 0."""
+        p, T, k = self.p, self.T, self.p.contact_stiffness
+        if z_wire2 is None:
+            z_wire2, vz_wire2 = self._wire2(None, None)
+        f_contact2 = np.zeros(self.ns) if f_contact2 is None else f_contact2
+        f_sent, f_sent2 = self.f_out.copy(), self.f_out2.copy()  # what the catenary held over the step that gave z_wire
+        self.f_c[:] = f_contact + f_contact2  # the shoe is the one surface: it carries both
+        f_new = self.pipe[-1] + self.pipe2[-1]  # the board's newest force estimate, for the surface
+        z1_k, z2_k = self.z_prev.copy(), self.z2_prev.copy()  # the wires the pantograph's force answers
         r = self.ramp(self.time)
-        dz_w = np.empty(self.ns)
+        dz_w, dz_w2 = np.empty(self.ns), np.empty(self.ns)
         for s in range(self.ns):
-            z, vz = float(z_wire[s]), float(vz_wire[s])
+            z1, z2 = float(z_wire[s]), float(z_wire2[s])
+            z, vz = two_wire_surface(z1, float(vz_wire[s]), z2, float(vz_wire2[s]), float(f_new[s]), k)
             az = (vz - self.vz_prev[s]) / T
             self.vz_prev[s] = vz
-            dz_w[s] = z - self.z_prev[s]
-            self.z_prev[s] = z
+            dz_w[s], dz_w2[s] = z1 - self.z_prev[s], z2 - self.z2_prev[s]
+            self.z_prev[s], self.z2_prev[s] = z1, z2
             u = z + self._rolled_off(s, self.a1 * vz + self.a2 * az)
             u = self.z0[s] + r * (u - self.z0[s]) - self.z_off[s]
             self.u[s] = quantise(u, p.stroke_bits, p.stroke_full_scale)
@@ -519,22 +564,30 @@ class HilRig:
         self.k += 1
         self.time = self.k * T
         self.x_train = float(x_train)
-        self.pipe[:-1] = self.pipe[1:]
-        self.pipe[-1] = self._adc(self.f_c)
-        self.f_out[:] = self.pipe[0]
+        self.pipe[:-1], self.pipe2[:-1] = self.pipe[1:], self.pipe2[1:]
+        meas = self._adc(self.f_c)
+        for s in range(self.ns):
+            self.pipe[-1, s], self.pipe2[-1, s] = split_force(float(meas[s]), z1_k[s], z2_k[s], k)
+        self.f_out[:], self.f_out2[:] = self.pipe[0], self.pipe2[0]
         zc = self.z_contact
         self.obs.book(self.f_c, zc - self.zc_prev, f_sent, dz_w, bool(np.any(
-            np.abs(self.act.v) >= p.velocity_limit * (1 - 1e-12))))
+            np.abs(self.act.v) >= p.velocity_limit * (1 - 1e-12))), f_sent2, dz_w2)
         self.zc_prev = zc
         self._check()
 
-    def advance(self, n_samples: int, z_wire, vz_wire, f_contact, x_train: float, speed: float = 0.0) -> None:
-        """n samples with the inputs held (the train moving at `speed` for the slider)."""
+    def advance(self, n_samples: int, z_wire, vz_wire, f_contact, x_train: float, speed: float = 0.0,
+                z_wire2=None, vz_wire2=None, f_contact2=None) -> None:
+        """n samples with the inputs held (the train moving at `speed` for the slider); the second
+        wire None: out of reach; `f_contact2` None: 0."""
         zw = self._arr("z_wire", z_wire)
         vz = self._arr("vz_wire", vz_wire)
         fc = self._arr("contact force", f_contact)
+        zw2, vz2 = self._wire2(z_wire2, vz_wire2)
+        fc2 = np.zeros(self.ns) if f_contact2 is None else self._arr("contact force2", f_contact2)
         for j in range(n_samples):
-            self.sample(zw + vz * (j * self.T) if j else zw, vz, fc, x_train + speed * (j + 1) * self.T)
+            t = j * self.T
+            self.sample(zw + vz * t if j else zw, vz, fc, x_train + speed * (j + 1) * self.T,
+                        zw2 + vz2 * t if j else zw2, vz2, fc2)
 
     def _check(self) -> None:
         """The safety chain on the rig's own sensors (stroke, rod speed, cell force, stroke against
@@ -579,6 +632,11 @@ class HilRig:
         return self.f_out.copy()
 
     @property
+    def force2(self) -> np.ndarray:
+        """The force handed to the catenary's second wire (N)."""
+        return self.f_out2.copy()
+
+    @property
     def y_contact(self) -> float:
         p = self.p
         return float(stagger(self.x_train, p.stagger_amplitude, p.span_length, p.stagger_x0))
@@ -616,4 +674,4 @@ class HilRig:
         self.rng.bit_generator.state = g
 
     _ARRAYS = ("u", "vz_prev", "z_prev", "v_prev", "vn_prev", "a_prev", "an_prev", "lp_in", "lp_out", "f_c", "f_lc",
-               "f_out", "zc_prev", "z0", "z_off", "pipe", "saturated")
+               "f_out", "zc_prev", "z0", "z_off", "pipe", "saturated", "z2_prev", "f_out2", "pipe2")

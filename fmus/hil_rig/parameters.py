@@ -64,6 +64,9 @@ DEFAULT_SOURCES = {
     "identify_amplitude": "assumption: 2 mm peak stroke of the identification's multisine",
     "identify_time": "assumption: 3 s of identification: one settling period and two measured periods of 1 s",
     "ramp_time": "assumption: 0.5 s smooth ramp-in of the stroke command from the static state",
+    "contact_stiffness": "50 000 N/m, the penalty contact of EN 50318 (the pantograph's contact_stiffness): the law "
+                         "that splits the measured force over two wires and shapes the shoe where the strip presses "
+                         "on both",
     "stagger_amplitude": "0.2 m, the usual zig-zag of a high-speed line (paper: triangular wave over two spans)",
 }
 
@@ -104,6 +107,10 @@ class RigParameters:
         at inverse_rolloff times the nominal frequency, at most 1 times without the inertia
         compensation (model.rolloff_frequency; 0: none);
     nominal_*: the actuator and shoe model the compensation uses (defaults: the actual ones).
+    contact_stiffness (N/m): the penalty law of the strip on a contact wire, force k (z_strip -
+        z_wire) where positive, as the pantograph's (its contact_stiffness): where the strip reaches
+        two wires (an overlap) the shoe follows the surface that law makes of them and the measured
+        force is split over them by it (model.two_wire_surface, model.split_force).
     identify: before the test the rig drives each actuator with a multisine (identify_amplitude peak
         stroke, within the velocity limit, over identify_time), fits the servo's frequency, damping
         and delay from the measured stroke (model.identify_servo) and gives the compensation those.
@@ -149,6 +156,7 @@ class RigParameters:
     nominal_damping: float | None = None
     nominal_delay: float | None = None
     nominal_shoe_mass: float | None = None
+    contact_stiffness: float = 50000.0
 
     def __post_init__(self):
         self.validate()
@@ -216,7 +224,7 @@ class RigParameters:
         whole("n_strips", 1, MAX_STRIPS)
         for n in ("sample_rate", "actuator_frequency", "actuator_damping", "stroke_limit", "velocity_limit",
                   "load_cell_stiffness", "force_full_scale", "stroke_full_scale", "force_limit", "span_length",
-                  "tracking_limit", "observer_window", "identify_amplitude", "identify_time", "saturation_time"):
+                  "tracking_limit", "observer_window", "contact_stiffness", "identify_amplitude", "identify_time", "saturation_time"):
             positive(n)
         for n in ("transport_delay", "shoe_mass", "force_noise", "ramp_time", "stagger_amplitude", "inverse_rolloff"):
             non_negative(n)

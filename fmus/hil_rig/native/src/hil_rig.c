@@ -35,6 +35,7 @@ static int read_data(const StepData *sd, RigData *d, char *err, size_t errlen) {
         SD_INT("servo_substeps", 1, 1000, &d->substeps) || SD_INT("computation_delay", 1, 100, &d->delay_samples) ||
         SD_REAL("a1", &d->a1) || SD_REAL("a2", &d->a2) || SD_INT("has_rolloff", 0, 1, &d->has_lp) ||
         SD_REAL("m_nom", &d->m_nom) || SD_REAL("shoe_mass", &d->shoe_mass) || SD_REAL("load_cell_stiffness", &d->kc) ||
+        SD_REAL("contact_stiffness", &d->kp) ||
         SD_INT("inertia_from_model", 0, 1, &d->inertia_from_model) || SD_INT("force_bits", 0, 32, &d->force_bits) ||
         SD_INT("stroke_bits", 0, 32, &d->stroke_bits) || SD_REAL("force_full_scale", &d->force_fs) ||
         SD_REAL("stroke_full_scale", &d->stroke_fs) || SD_REAL("ramp_time", &d->ramp_time) ||
@@ -54,13 +55,13 @@ static int read_data(const StepData *sd, RigData *d, char *err, size_t errlen) {
     memcpy(d->lp_b, lp, 3 * sizeof(double));
     memcpy(d->lp_a, lp + 3, 3 * sizeof(double));
     memcpy(d->identified, ide, 6 * sizeof(double));
-    if (!(d->T > 0.0) || !(d->h > 0.0) || !(d->v_max > 0.0) || !(d->kc > 0.0) || !(d->force_fs > 0.0) ||
+    if (!(d->T > 0.0) || !(d->h > 0.0) || !(d->v_max > 0.0) || !(d->kc > 0.0) || !(d->kp > 0.0) || !(d->force_fs > 0.0) ||
         !(d->stroke_fs > 0.0) || !(d->span > 0.0) || !(d->ramp_time >= 0.0) || !(d->velocity_trip >= 0.0)) {
         snprintf(err, errlen,
                  "step data out of range: sample_period %g s, servo_step %g s, velocity_limit %g m/s, "
-                 "load_cell_stiffness %g N/m, full scales %g N / %g m, span_length %g m, ramp_time %g s, velocity_trip "
+                 "load_cell_stiffness %g N/m, contact_stiffness %g N/m, full scales %g N / %g m, span_length %g m, ramp_time %g s, velocity_trip "
                  "%g m/s",
-                 d->T, d->h, d->v_max, d->kc, d->force_fs, d->stroke_fs, d->span, d->ramp_time, d->velocity_trip);
+                 d->T, d->h, d->v_max, d->kc, d->kp, d->force_fs, d->stroke_fs, d->span, d->ramp_time, d->velocity_trip);
         return -1;
     }
     return 0;
@@ -73,7 +74,7 @@ static size_t line_doubles(const RigData *d) {
 size_t CFG_PREFIX(model_bytes)(const StepData *sd, char *err, size_t errlen) {
     RigData d;
     if (read_data(sd, &d, err, errlen)) return 0;
-    return sizeof(Model) + (line_doubles(&d) + (size_t)d.delay_samples * RG_MAX_STRIPS) * sizeof(double);
+    return sizeof(Model) + (line_doubles(&d) + 2 * (size_t)d.delay_samples * RG_MAX_STRIPS) * sizeof(double);
 }
 
 int CFG_PREFIX(model_bind)(void *mem, const StepData *sd, char *err, size_t errlen) {
@@ -83,6 +84,7 @@ int CFG_PREFIX(model_bind)(void *mem, const StepData *sd, char *err, size_t errl
     m->line = tail;
     m->line_nom = tail + (size_t)RG_MAX_STRIPS * ((size_t)m->d.act.nd + 1);
     m->pipe = tail + line_doubles(&m->d);
+    m->pipe2 = m->pipe + (size_t)m->d.delay_samples * RG_MAX_STRIPS;
     return 0;
 }
 
@@ -97,7 +99,8 @@ int CFG_PREFIX(model_start)(void *model, FmuValues *v, char *err, size_t errlen)
     }
     m->ns = ns;
     for (s = 0; s < RG_MAX_STRIPS; s++) force[s] = m->d.has_start_force ? m->d.start_force : v->r.contact_force[s];
-    CFG_PREFIX(rg_reset)(m, v->r.strip_z_wire, v->r.strip_vz_wire, force, v->r.x_train);
+    CFG_PREFIX(rg_reset)(m, v->r.strip_z_wire, v->r.strip_vz_wire, force, v->r.x_train, v->r.strip_z_wire2,
+                         v->r.strip_vz_wire2);
     CFG_PREFIX(rg_outputs)(m, v);
     return 0;
 }
@@ -167,13 +170,13 @@ void CFG_PREFIX(model_explain)(const void *model, const FmuValues *v, int code, 
     }
 }
 
-/* ---- FMU state: the scalars, the per-strip arrays, the observer, then the delay lines and the pipe ---- */
+/* ---- FMU state: the scalars, the per-strip arrays, the observer, then the delay lines and the pipes ---- */
 
-#define N_BLOCKS 21
+#define N_BLOCKS 23
 #define SCALARS 20
-#define BLOCK_DOUBLES (24 * RG_MAX_STRIPS) /* 20 per-strip arrays (with saturated) and the roll-off's 2 x 2 per strip */
+#define BLOCK_DOUBLES (26 * RG_MAX_STRIPS) /* 22 per-strip arrays (with saturated) and the roll-off's 2 x 2 per strip */
 
-static size_t tail_doubles(const RigData *d) { return line_doubles(d) + (size_t)d->delay_samples * RG_MAX_STRIPS; }
+static size_t tail_doubles(const RigData *d) { return line_doubles(d) + 2 * (size_t)d->delay_samples * RG_MAX_STRIPS; }
 
 size_t CFG_PREFIX(model_state_doubles)(const void *model) {
     const Model *m = (const Model *)model;
@@ -184,7 +187,8 @@ size_t CFG_PREFIX(model_state_doubles)(const void *model) {
 static void blocks(Model *m, double **a, size_t *n) {
     double *list[N_BLOCKS] = {m->x,       m->v,        m->xn,     m->vn,     m->u,         m->vz_prev,  m->z_prev,
                               m->v_prev,  m->vn_prev,  m->a_prev, m->an_prev, m->lp_in[0], m->lp_out[0], m->f_c,
-                              m->f_lc,    m->f_out,    m->zc_prev, m->z0,    m->z_off,     m->w_real,   m->w_virtual};
+                              m->f_lc,    m->f_out,    m->zc_prev, m->z0,    m->z_off,     m->w_real,   m->w_virtual,
+                              m->z2_prev, m->f_out2};
     int i;
     memcpy(a, list, sizeof(list));
     for (i = 0; i < N_BLOCKS; i++) n[i] = (i == 11 || i == 12) ? 2 * RG_MAX_STRIPS : RG_MAX_STRIPS;
@@ -300,7 +304,8 @@ int CFG_PREFIX(model_state_check)(const void *model, const FmuValues *v, const d
     if (beyond(t.x, RG_MAX_STRIPS, d->stroke_limit) || beyond(t.xn, RG_MAX_STRIPS, 2 * d->stroke_fs) ||
         beyond(t.u, RG_MAX_STRIPS, d->stroke_fs) || beyond(tail, nl + nn, 2 * d->stroke_fs) ||
         beyond(t.z0, RG_MAX_STRIPS, 2 * d->stroke_fs) || beyond(t.z_prev, RG_MAX_STRIPS, 2 * d->stroke_fs) ||
-        beyond(t.zc_prev, RG_MAX_STRIPS, 2 * d->stroke_fs) || beyond(t.z_off, RG_MAX_STRIPS, d->force_fs / d->kc))
+        beyond(t.zc_prev, RG_MAX_STRIPS, 2 * d->stroke_fs) || beyond(t.z_off, RG_MAX_STRIPS, d->force_fs / d->kc) ||
+        beyond(t.z2_prev, RG_MAX_STRIPS, CFG_MAX_WIRE_HEIGHT))
         REFUSE("the FMU state holds a stroke, command or height beyond the rig's ranges (stroke_limit %g m, full scale %g m)",
                d->stroke_limit, d->stroke_fs);
     if (beyond(t.v, RG_MAX_STRIPS, d->v_max) || beyond(t.vn, RG_MAX_STRIPS, d->v_max) ||
@@ -308,7 +313,8 @@ int CFG_PREFIX(model_state_check)(const void *model, const FmuValues *v, const d
         beyond(t.a_prev, RG_MAX_STRIPS, a_max) || beyond(t.an_prev, RG_MAX_STRIPS, a_max))
         REFUSE("the FMU state holds a rod speed beyond velocity_limit %g m/s or an acceleration beyond %g m/s2", d->v_max, a_max);
     if (beyond(t.f_c, RG_MAX_STRIPS, f_max) || beyond(t.f_lc, RG_MAX_STRIPS, f_max) ||
-        beyond(t.f_out, RG_MAX_STRIPS, f_max) || beyond(tail + nl + nn, (size_t)d->delay_samples * RG_MAX_STRIPS, f_max))
+        beyond(t.f_out, RG_MAX_STRIPS, f_max) || beyond(t.f_out2, RG_MAX_STRIPS, f_max) ||
+        beyond(tail + nl + nn, 2 * (size_t)d->delay_samples * RG_MAX_STRIPS, f_max))
         REFUSE("the FMU state holds a force beyond the %g N the load cells and the shoes' inertia can give", f_max);
     for (s = 0; s < RG_MAX_STRIPS; s++)
         if (!(t.saturated[s] >= 0 && t.saturated[s] == floor(t.saturated[s]) &&

@@ -31,6 +31,7 @@ typedef struct {
     int has_lp;                               /* the inverse's roll-off is on */
     double lp_b[3], lp_a[3];                  /* biquad_lowpass (lp_a[0] = 1) */
     double m_nom, shoe_mass, kc;              /* kg, kg, N/m */
+    double kp;                                /* contact_stiffness: the strip's penalty law on a wire (N/m) */
     int inertia_from_model;
     int force_bits, stroke_bits;
     double force_fs, stroke_fs;               /* N, m */
@@ -54,11 +55,13 @@ typedef struct {
     double x[RG_MAX_STRIPS], v[RG_MAX_STRIPS], xn[RG_MAX_STRIPS], vn[RG_MAX_STRIPS]; /* actual and nominal */
     int pos, pos_nom;        /* last-written slot of the delay lines */
     double *line, *line_nom; /* (RG_MAX_STRIPS, nd + 1) each, in the model's storage */
-    double *pipe;            /* (delay_samples, RG_MAX_STRIPS): A/D samples waiting for the catenary, oldest first */
+    double *pipe, *pipe2;    /* (delay_samples, RG_MAX_STRIPS) each: A/D samples waiting for the catenary, oldest
+                                first, their shares on wire 1 and on wire 2 */
     double u[RG_MAX_STRIPS], vz_prev[RG_MAX_STRIPS], z_prev[RG_MAX_STRIPS], v_prev[RG_MAX_STRIPS],
         vn_prev[RG_MAX_STRIPS], a_prev[RG_MAX_STRIPS], an_prev[RG_MAX_STRIPS];
     double lp_in[RG_MAX_STRIPS][2], lp_out[RG_MAX_STRIPS][2];
     double f_c[RG_MAX_STRIPS], f_lc[RG_MAX_STRIPS], f_out[RG_MAX_STRIPS], zc_prev[RG_MAX_STRIPS];
+    double z2_prev[RG_MAX_STRIPS], f_out2[RG_MAX_STRIPS]; /* the second wire, the force handed to it */
     double z0[RG_MAX_STRIPS], z_off[RG_MAX_STRIPS];
     double saturated[RG_MAX_STRIPS]; /* samples in a row at the velocity limit */
     /* the stability observer (model.StabilityObserver) */
@@ -78,11 +81,13 @@ enum { STOP_STROKE = 1, STOP_VELOCITY_TRIP, STOP_SATURATION, STOP_FORCE, STOP_TR
 /* the observer's verdicts */
 enum { OBS_GROWS = 1, OBS_LOSS, OBS_VALVE };
 
-/* The rest state: each shoe at its wire height, its cell carrying force[s] (HilRig.reset). */
-void CFG_PREFIX(rg_reset)(Model *m, const double *z_wire, const double *vz_wire, const double *force, double x_train);
+/* The rest state: each shoe at the surface of its wires, its cell carrying force[s] (HilRig.reset). */
+void CFG_PREFIX(rg_reset)(Model *m, const double *z_wire, const double *vz_wire, const double *force, double x_train,
+                          const double *z_wire2, const double *vz_wire2);
 /* n samples with the inputs held, the train moving at speed (HilRig.advance): 0 or a STOP_* code. */
 int CFG_PREFIX(rg_advance)(Model *m, long n, const double *z_wire, const double *vz_wire, const double *f_contact,
-                           double x_train, double speed);
+                           double x_train, double speed, const double *z_wire2, const double *vz_wire2,
+                           const double *f_contact2);
 /* The outputs in v from the state (fmu.HilRigFmu._outputs). */
 void CFG_PREFIX(rg_outputs)(const Model *m, FmuValues *v);
 

@@ -45,6 +45,36 @@ static int servo_advance(const Servo *sv, int ns, double *x, double *v, double *
     return pos;
 }
 
+/* model.two_wire_surface: the one surface a strip pressing with force meets on wires z1, z2 */
+static void two_wire_surface(double z1, double vz1, double z2, double vz2, double force, double k, double *z,
+                             double *vz) {
+    if (force / k > fabs(z2 - z1)) {
+        *z = 0.5 * (z1 + z2) - 0.5 * force / k;
+        *vz = 0.5 * (vz1 + vz2);
+    } else if (z1 <= z2) {
+        *z = z1;
+        *vz = vz1;
+    } else {
+        *z = z2;
+        *vz = vz2;
+    }
+}
+
+/* model.split_force: a strip's total force over wires z1, z2 by the penalty law */
+static void split_force(double force, double z1, double z2, double k, double *f1, double *f2) {
+    const double d = z2 - z1;
+    if (force / k > fabs(d)) {
+        *f2 = 0.5 * (force - k * d);
+        *f1 = force - *f2;
+    } else if (d >= 0) {
+        *f1 = force;
+        *f2 = 0.0;
+    } else {
+        *f1 = 0.0;
+        *f2 = force;
+    }
+}
+
 static double ramp(const RigData *d, double t) {
     double r;
     if (t >= d->ramp_time) return 1.0;
@@ -138,11 +168,12 @@ static void verdict(Model *m) {
 }
 
 /* StabilityObserver.book of one sample */
-static void book(Model *m, const double *dz_c, const double *f_cat, const double *dz_w, int saturated) {
+static void book(Model *m, const double *dz_c, const double *f_cat, const double *dz_w, int saturated,
+                 const double *f_cat2, const double *dz_w2) {
     double sum_gen = 0.0, sum_gross = 0.0, ft = 0.0;
     int s, r, c;
     for (s = 0; s < m->ns; s++) {
-        const double wr = m->f_c[s] * dz_c[s], wv = f_cat[s] * dz_w[s];
+        const double wr = m->f_c[s] * dz_c[s], wv = f_cat[s] * dz_w[s] + f_cat2[s] * dz_w2[s];
         m->w_real[s] += wr;
         m->w_virtual[s] += wv;
         sum_gen = s ? sum_gen + (wv - wr) : wv - wr;
@@ -201,20 +232,34 @@ static void z_contact(const Model *m, double *zc) {
 }
 
 /* HilRig.sample: t_k to t_k+1 */
-static int sample(Model *m, const double *z_wire, const double *vz_wire, const double *f_contact, double x_train) {
+static int sample(Model *m, const double *z_wire, const double *vz_wire, const double *f_contact, double x_train,
+                  const double *z_wire2, const double *vz_wire2, const double *f_contact2) {
     const RigData *d = &m->d;
-    double f_sent[RG_MAX_STRIPS], dz_w[RG_MAX_STRIPS], zc[RG_MAX_STRIPS], dz_c[RG_MAX_STRIPS];
-    double *last = m->pipe + (size_t)(d->delay_samples - 1) * RG_MAX_STRIPS;
+    double f_sent[RG_MAX_STRIPS], f_sent2[RG_MAX_STRIPS], dz_w[RG_MAX_STRIPS], dz_w2[RG_MAX_STRIPS];
+    double zc[RG_MAX_STRIPS], dz_c[RG_MAX_STRIPS], f_new[RG_MAX_STRIPS], z1_k[RG_MAX_STRIPS], z2_k[RG_MAX_STRIPS];
+    double meas[RG_MAX_STRIPS];
+    const size_t last = (size_t)(d->delay_samples - 1) * RG_MAX_STRIPS;
+    const size_t moved = (size_t)(d->delay_samples - 1) * RG_MAX_STRIPS * sizeof(double);
     const double r = ramp(d, m->time);
     int s, saturated = 0;
     memcpy(f_sent, m->f_out, sizeof(f_sent));
-    for (s = 0; s < m->ns; s++) m->f_c[s] = f_contact[s];
+    memcpy(f_sent2, m->f_out2, sizeof(f_sent2));
+    for (s = 0; s < m->ns; s++) m->f_c[s] = f_contact[s] + f_contact2[s];
     for (s = 0; s < m->ns; s++) {
-        const double z = z_wire[s], vz = vz_wire[s], az = (vz - m->vz_prev[s]) / d->T;
-        double u;
+        f_new[s] = m->pipe[last + (size_t)s] + m->pipe2[last + (size_t)s];
+        z1_k[s] = m->z_prev[s];
+        z2_k[s] = m->z2_prev[s];
+    }
+    for (s = 0; s < m->ns; s++) {
+        const double z1 = z_wire[s], z2 = z_wire2[s];
+        double z, vz, az, u;
+        two_wire_surface(z1, vz_wire[s], z2, vz_wire2[s], f_new[s], d->kp, &z, &vz);
+        az = (vz - m->vz_prev[s]) / d->T;
         m->vz_prev[s] = vz;
-        dz_w[s] = z - m->z_prev[s];
-        m->z_prev[s] = z;
+        dz_w[s] = z1 - m->z_prev[s];
+        dz_w2[s] = z2 - m->z2_prev[s];
+        m->z_prev[s] = z1;
+        m->z2_prev[s] = z2;
         u = z + rolled_off(m, s, d->a1 * vz + d->a2 * az);
         u = m->z0[s] + r * (u - m->z0[s]) - m->z_off[s];
         m->u[s] = quantise(u, d->stroke_bits, d->stroke_fs);
@@ -224,39 +269,54 @@ static int sample(Model *m, const double *z_wire, const double *vz_wire, const d
     m->k += 1;
     m->time = (double)m->k * d->T;
     m->x_train = x_train;
-    memmove(m->pipe, m->pipe + RG_MAX_STRIPS, (size_t)(d->delay_samples - 1) * RG_MAX_STRIPS * sizeof(double));
-    adc(m, last);
-    for (s = 0; s < m->ns; s++) m->f_out[s] = m->pipe[s];
+    memmove(m->pipe, m->pipe + RG_MAX_STRIPS, moved);
+    memmove(m->pipe2, m->pipe2 + RG_MAX_STRIPS, moved);
+    adc(m, meas);
+    for (s = 0; s < m->ns; s++) split_force(meas[s], z1_k[s], z2_k[s], d->kp, m->pipe + last + s, m->pipe2 + last + s);
+    for (s = 0; s < m->ns; s++) {
+        m->f_out[s] = m->pipe[s];
+        m->f_out2[s] = m->pipe2[s];
+    }
     z_contact(m, zc);
     for (s = 0; s < m->ns; s++) {
         dz_c[s] = zc[s] - m->zc_prev[s];
         saturated = saturated || fabs(m->v[s]) >= d->v_max * (1 - 1e-12);
     }
-    book(m, dz_c, f_sent, dz_w, saturated);
+    book(m, dz_c, f_sent, dz_w, saturated, f_sent2, dz_w2);
     memcpy(m->zc_prev, zc, sizeof(zc));
     return check(m);
 }
 
 int CFG_PREFIX(rg_advance)(Model *m, long n, const double *z_wire, const double *vz_wire, const double *f_contact,
-                           double x_train, double speed) {
-    double zw[RG_MAX_STRIPS];
+                           double x_train, double speed, const double *z_wire2, const double *vz_wire2,
+                           const double *f_contact2) {
+    double zw[RG_MAX_STRIPS], zw2[RG_MAX_STRIPS];
     long j;
     int s, rc;
     for (j = 0; j < n; j++) {
-        for (s = 0; s < m->ns; s++) zw[s] = j ? z_wire[s] + vz_wire[s] * ((double)j * m->d.T) : z_wire[s];
-        rc = sample(m, zw, vz_wire, f_contact, x_train + speed * (double)(j + 1) * m->d.T);
+        for (s = 0; s < m->ns; s++) {
+            const double t = (double)j * m->d.T;
+            zw[s] = j ? z_wire[s] + vz_wire[s] * t : z_wire[s];
+            zw2[s] = j ? z_wire2[s] + vz_wire2[s] * t : z_wire2[s];
+        }
+        rc = sample(m, zw, vz_wire, f_contact, x_train + speed * (double)(j + 1) * m->d.T, zw2, vz_wire2, f_contact2);
         if (rc) return rc;
     }
     return 0;
 }
 
-void CFG_PREFIX(rg_reset)(Model *m, const double *z_wire, const double *vz_wire, const double *force, double x_train) {
+void CFG_PREFIX(rg_reset)(Model *m, const double *z_wire, const double *vz_wire, const double *force, double x_train,
+                          const double *z_wire2, const double *vz_wire2) {
     const RigData *d = &m->d;
     const int nd1 = d->act.nd + 1, nn1 = d->nom.nd + 1;
     int s, i;
     for (s = 0; s < RG_MAX_STRIPS; s++) {
         const int on = s < m->ns;
-        const double f = on ? force[s] : 0.0, zw = on ? z_wire[s] : 0.0, rest = zw - f / d->kc;
+        const double f = on ? force[s] : 0.0, z1 = on ? z_wire[s] : 0.0, z2 = on ? z_wire2[s] : CFG_MAX_WIRE_HEIGHT;
+        double zw, vz, f1, f2, rest;
+        two_wire_surface(z1, on ? vz_wire[s] : 0.0, z2, on ? vz_wire2[s] : 0.0, f, d->kp, &zw, &vz);
+        split_force(f, z1, z2, d->kp, &f1, &f2);
+        rest = zw - f / d->kc;
         m->z0[s] = zw;
         m->x[s] = m->xn[s] = rest;
         m->v[s] = m->vn[s] = 0.0;
@@ -264,13 +324,19 @@ void CFG_PREFIX(rg_reset)(Model *m, const double *z_wire, const double *vz_wire,
         for (i = 0; i < nn1; i++) m->line_nom[(size_t)s * (size_t)nn1 + (size_t)i] = rest;
         m->u[s] = zw - f / d->kc;
         m->z_off[s] = f / d->kc;
-        m->vz_prev[s] = on ? vz_wire[s] : 0.0;
-        m->z_prev[s] = zw;
+        m->vz_prev[s] = vz;
+        m->z_prev[s] = z1;
+        m->z2_prev[s] = z2;
         m->v_prev[s] = m->vn_prev[s] = m->a_prev[s] = m->an_prev[s] = 0.0;
         m->lp_in[s][0] = m->lp_in[s][1] = m->lp_out[s][0] = m->lp_out[s][1] = 0.0;
-        m->f_c[s] = m->f_lc[s] = m->f_out[s] = f;
+        m->f_c[s] = m->f_lc[s] = f;
+        m->f_out[s] = f1;
+        m->f_out2[s] = f2;
         m->saturated[s] = 0.0;
-        for (i = 0; i < d->delay_samples; i++) m->pipe[(size_t)i * RG_MAX_STRIPS + (size_t)s] = f;
+        for (i = 0; i < d->delay_samples; i++) {
+            m->pipe[(size_t)i * RG_MAX_STRIPS + (size_t)s] = f1;
+            m->pipe2[(size_t)i * RG_MAX_STRIPS + (size_t)s] = f2;
+        }
         m->w_real[s] = m->w_virtual[s] = 0.0;
     }
     z_contact(m, m->zc_prev);
@@ -301,6 +367,9 @@ void CFG_PREFIX(rg_outputs)(const Model *m, FmuValues *v) {
     for (s = 0; s < RG_MAX_STRIPS; s++) {
         const int on = s < m->ns;
         v->r.strip_force[s] = on ? m->f_out[s] : 0.0;
+        v->r.strip_force2[s] = on ? m->f_out2[s] : 0.0;
+        v->r.contact_z2[s] = CFG_MAX_WIRE_HEIGHT;
+        v->r.contact_vz2[s] = 0.0;
         v->r.contact_z[s] = on ? m->x[s] + m->f_lc[s] / m->d.kc : 0.0;
         v->r.contact_vz[s] = on ? m->v[s] : 0.0;
         v->r.contact_y[s] = on ? y : 0.0;
@@ -322,7 +391,8 @@ void CFG_PREFIX(rg_outputs)(const Model *m, FmuValues *v) {
 int CFG_PREFIX(model_advance)(void *model, FmuValues *v, long n_sub) {
     Model *m = (Model *)model;
     int s, rc = CFG_PREFIX(rg_advance)(m, n_sub, v->r.strip_z_wire, v->r.strip_vz_wire, v->r.contact_force,
-                                       v->r.x_train, v->r.speed);
+                                       v->r.x_train, v->r.speed, v->r.strip_z_wire2, v->r.strip_vz_wire2,
+                                       v->r.contact_force2);
     for (s = 0; s < m->ns && !rc; s++)
         if (!isfinite(m->x[s]) || !isfinite(m->v[s]) || !isfinite(m->f_out[s])) rc = ERR_NOT_FINITE;
     CFG_PREFIX(rg_outputs)(m, v);
