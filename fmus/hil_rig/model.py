@@ -475,7 +475,6 @@ class HilRig:
         k = self.p.contact_stiffness
         surf = [two_wire_surface(zw1[s], vz1[s], zw2[s], vz2[s], f[s], k) for s in range(self.ns)]
         zw, vz = np.array([a for a, _ in surf]), np.array([b for _, b in surf])
-        split = np.array([split_force(f[s], zw1[s], zw2[s], k) for s in range(self.ns)]).reshape(self.ns, 2)
         self.z0 = zw.copy()
         kc = self.p.load_cell_stiffness
         for s in range(self.ns):
@@ -492,9 +491,10 @@ class HilRig:
         self.saturated = np.zeros(self.ns, dtype=np.int64)  # samples in a row at the velocity limit
         self.f_lc = f.copy()
         d = self.p.computation_delay
-        # A/D samples waiting for the catenary, oldest first: the share on wire 1, on wire 2
-        self.pipe, self.pipe2 = np.tile(split[:, 0], (d, 1)), np.tile(split[:, 1], (d, 1))
-        self.f_out, self.f_out2 = split[:, 0].copy(), split[:, 1].copy()
+        self.pipe = np.tile(f, (d, 1))  # A/D samples waiting for the catenary, oldest first
+        self.f_out, self.f_out2 = np.empty(self.ns), np.empty(self.ns)
+        for s in range(self.ns):
+            self.f_out[s], self.f_out2[s] = split_force(float(f[s]), zw1[s], zw2[s], k)
         self.zc_prev = self.z_contact
         self.obs = StabilityObserver(self.ns, self.T, self.p.observer_window)
         self.x_train = float(x_train)
@@ -545,8 +545,7 @@ class HilRig:
         f_contact2 = np.zeros(self.ns) if f_contact2 is None else f_contact2
         f_sent, f_sent2 = self.f_out.copy(), self.f_out2.copy()  # what the catenary held over the step that gave z_wire
         self.f_c[:] = f_contact + f_contact2  # the shoe is the one surface: it carries both
-        f_new = self.pipe[-1] + self.pipe2[-1]  # the board's newest force estimate, for the surface
-        z1_k, z2_k = self.z_prev.copy(), self.z2_prev.copy()  # the wires the pantograph's force answers
+        f_new = self.pipe[-1]  # the board's newest force estimate, for the surface
         r = self.ramp(self.time)
         dz_w, dz_w2 = np.empty(self.ns), np.empty(self.ns)
         for s in range(self.ns):
@@ -564,11 +563,10 @@ class HilRig:
         self.k += 1
         self.time = self.k * T
         self.x_train = float(x_train)
-        self.pipe[:-1], self.pipe2[:-1] = self.pipe[1:], self.pipe2[1:]
-        meas = self._adc(self.f_c)
-        for s in range(self.ns):
-            self.pipe[-1, s], self.pipe2[-1, s] = split_force(float(meas[s]), z1_k[s], z2_k[s], k)
-        self.f_out[:], self.f_out2[:] = self.pipe[0], self.pipe2[0]
+        self.pipe[:-1] = self.pipe[1:]
+        self.pipe[-1] = self._adc(self.f_c)
+        for s in range(self.ns):  # over the wires as the catenary names them now, which it applies the forces to
+            self.f_out[s], self.f_out2[s] = split_force(float(self.pipe[0, s]), self.z_prev[s], self.z2_prev[s], k)
         zc = self.z_contact
         self.obs.book(self.f_c, zc - self.zc_prev, f_sent, dz_w, bool(np.any(
             np.abs(self.act.v) >= p.velocity_limit * (1 - 1e-12))), f_sent2, dz_w2)
@@ -674,4 +672,4 @@ class HilRig:
         self.rng.bit_generator.state = g
 
     _ARRAYS = ("u", "vz_prev", "z_prev", "v_prev", "vn_prev", "a_prev", "an_prev", "lp_in", "lp_out", "f_c", "f_lc",
-               "f_out", "zc_prev", "z0", "z_off", "pipe", "saturated", "z2_prev", "f_out2", "pipe2")
+               "f_out", "zc_prev", "z0", "z_off", "pipe", "saturated", "z2_prev", "f_out2")

@@ -54,7 +54,7 @@ class Record:
     x: np.ndarray
     force: np.ndarray
     z: np.ndarray
-    force_catenary: np.ndarray
+    force_catenary: np.ndarray  # on both wires where the second is linked (a route with overlaps)
     status: str
     reason: str = ""
     cell_max_N: float = float("nan")  # largest |force| in a load cell, with the rig
@@ -63,6 +63,7 @@ class Record:
     energy_virtual: np.ndarray | None = None  # J: work of the rig's forces on the catenary since the start
     stable: bool = True  # false when the rig's stability observer found the loop running away
     identified: dict | None = None  # the servo the rig identified: {name: value, name_std: value}
+    force_catenary2: np.ndarray | None = None  # N: of force_catenary, the part on the second wire (where linked)
 
 
 # --- the rig in the coupling plan ---------------------------------------------------------------
@@ -117,9 +118,12 @@ def rig_fmu(system: System, fmus: dict[str, Path], rig: dict) -> Path:
 
 def rig_settings(system: System, rig: dict) -> dict:
     """The rig FMU's parameters: its pantograph's strip count, the span of the system's line for the
-    stagger (unless the rig table sets span_length), then `rig`."""
+    stagger (unless the rig table sets span_length), the pantograph's contact_stiffness where the
+    scenario sets it (the rig's two-wire contact law must be the pantograph's), then `rig`."""
     span = {} if "span_length" in rig else {"span_length": system.span_length_m}
-    return {"n_strips": int(_pantograph(system).n_active), **span, **rig}
+    comp = _pantograph(system)
+    kp = {"contact_stiffness": comp.parameters["contact_stiffness"]} if "contact_stiffness" in comp.parameters else {}
+    return {"n_strips": int(comp.n_active), **span, **kp, **rig}
 
 
 def rest_force(system: System) -> float:
@@ -235,23 +239,26 @@ def couple(system: System, fmus: dict[str, Path], rig: dict | None = None, out: 
         meta = results.read_meta(d)
         cols = schema.pantograph_columns(meta, 1)
         ks = [c["k"] for c in meta["contacts"] if c["pantograph"] == 1]
+        wire2 = bool(meta.get("second_wire"))
         names = [schema.TIME, cols["x"], *cols["force"], schema.column("pantograph", ports.strip(1, "z"), 1),
                  *[schema.contact_column(k, "force") for k in ks]]
+        names += cols.get("force2", []) + ([schema.contact_column(k, "force2") for k in ks] if wire2 else [])
         if rig is not None:
             names += [f"{RIG}.load_cell[{s}].force" for s in range(1, ns + 1)]
             names += [f"{RIG}.{ports.contact(s, 'vz')}" for s in range(1, ns + 1)]
             names += [f"{RIG}.interface[{s}].energy_{w}" for s in range(1, ns + 1) for w in ("real", "virtual")]
             names += [f"{RIG}.loop.stable"] + [f"{RIG}.identified.{n}{sd}" for n in IDENTIFIED for sd in ("", "_std")]
         data = results.read(d, list(dict.fromkeys(names)))
-    force = sum(data[c] for c in cols["force"])
-    fc = sum(data[schema.contact_column(k, "force")] for k in ks)
+    force = sum(data[c] for c in cols["force"] + cols.get("force2", []))
+    fc2 = sum(data[schema.contact_column(k, "force2")] for k in ks) if wire2 else None
+    fc = sum(data[schema.contact_column(k, "force")] for k in ks) + (0.0 if fc2 is None else fc2)
     cell_max = acc_max = float("nan")
     if rig is not None and len(data) > 1:
         cell_max = float(max(np.max(np.abs(data[f"{RIG}.load_cell[{s}].force"][1:])) for s in range(1, ns + 1)))
         acc_max = float(max(np.max(np.abs(np.diff(data[f"{RIG}.{ports.contact(s, 'vz')}"]))) for s in range(1, ns + 1))
                         / system.clock.step_s)
     rec = Record(data[schema.TIME], data[cols["x"]], force, data[schema.column("pantograph", ports.strip(1, "z"), 1)],
-                 fc, rep.status, rep.reason, cell_max, acc_max)
+                 fc, rep.status, rep.reason, cell_max, acc_max, force_catenary2=fc2)
     if rig is not None and len(data):
         rec.energy_real = sum(np.asarray(data[f"{RIG}.interface[{s}].energy_real"]) for s in range(1, ns + 1))
         rec.energy_virtual = sum(np.asarray(data[f"{RIG}.interface[{s}].energy_virtual"]) for s in range(1, ns + 1))

@@ -74,7 +74,7 @@ static size_t line_doubles(const RigData *d) {
 size_t CFG_PREFIX(model_bytes)(const StepData *sd, char *err, size_t errlen) {
     RigData d;
     if (read_data(sd, &d, err, errlen)) return 0;
-    return sizeof(Model) + (line_doubles(&d) + 2 * (size_t)d.delay_samples * RG_MAX_STRIPS) * sizeof(double);
+    return sizeof(Model) + (line_doubles(&d) + (size_t)d.delay_samples * RG_MAX_STRIPS) * sizeof(double);
 }
 
 int CFG_PREFIX(model_bind)(void *mem, const StepData *sd, char *err, size_t errlen) {
@@ -84,7 +84,6 @@ int CFG_PREFIX(model_bind)(void *mem, const StepData *sd, char *err, size_t errl
     m->line = tail;
     m->line_nom = tail + (size_t)RG_MAX_STRIPS * ((size_t)m->d.act.nd + 1);
     m->pipe = tail + line_doubles(&m->d);
-    m->pipe2 = m->pipe + (size_t)m->d.delay_samples * RG_MAX_STRIPS;
     return 0;
 }
 
@@ -170,13 +169,13 @@ void CFG_PREFIX(model_explain)(const void *model, const FmuValues *v, int code, 
     }
 }
 
-/* ---- FMU state: the scalars, the per-strip arrays, the observer, then the delay lines and the pipes ---- */
+/* ---- FMU state: the scalars, the per-strip arrays, the observer, then the delay lines and the pipe ---- */
 
 #define N_BLOCKS 23
 #define SCALARS 20
 #define BLOCK_DOUBLES (26 * RG_MAX_STRIPS) /* 22 per-strip arrays (with saturated) and the roll-off's 2 x 2 per strip */
 
-static size_t tail_doubles(const RigData *d) { return line_doubles(d) + 2 * (size_t)d->delay_samples * RG_MAX_STRIPS; }
+static size_t tail_doubles(const RigData *d) { return line_doubles(d) + (size_t)d->delay_samples * RG_MAX_STRIPS; }
 
 size_t CFG_PREFIX(model_state_doubles)(const void *model) {
     const Model *m = (const Model *)model;
@@ -314,7 +313,7 @@ int CFG_PREFIX(model_state_check)(const void *model, const FmuValues *v, const d
         REFUSE("the FMU state holds a rod speed beyond velocity_limit %g m/s or an acceleration beyond %g m/s2", d->v_max, a_max);
     if (beyond(t.f_c, RG_MAX_STRIPS, f_max) || beyond(t.f_lc, RG_MAX_STRIPS, f_max) ||
         beyond(t.f_out, RG_MAX_STRIPS, f_max) || beyond(t.f_out2, RG_MAX_STRIPS, f_max) ||
-        beyond(tail + nl + nn, 2 * (size_t)d->delay_samples * RG_MAX_STRIPS, f_max))
+        beyond(tail + nl + nn, (size_t)d->delay_samples * RG_MAX_STRIPS, f_max))
         REFUSE("the FMU state holds a force beyond the %g N the load cells and the shoes' inertia can give", f_max);
     for (s = 0; s < RG_MAX_STRIPS; s++)
         if (!(t.saturated[s] >= 0 && t.saturated[s] == floor(t.saturated[s]) &&

@@ -55,8 +55,7 @@ typedef struct {
     double x[RG_MAX_STRIPS], v[RG_MAX_STRIPS], xn[RG_MAX_STRIPS], vn[RG_MAX_STRIPS]; /* actual and nominal */
     int pos, pos_nom;        /* last-written slot of the delay lines */
     double *line, *line_nom; /* (RG_MAX_STRIPS, nd + 1) each, in the model's storage */
-    double *pipe, *pipe2;    /* (delay_samples, RG_MAX_STRIPS) each: A/D samples waiting for the catenary, oldest
-                                first, their shares on wire 1 and on wire 2 */
+    double *pipe;            /* (delay_samples, RG_MAX_STRIPS): A/D samples waiting for the catenary, oldest first */
     double u[RG_MAX_STRIPS], vz_prev[RG_MAX_STRIPS], z_prev[RG_MAX_STRIPS], v_prev[RG_MAX_STRIPS],
         vn_prev[RG_MAX_STRIPS], a_prev[RG_MAX_STRIPS], an_prev[RG_MAX_STRIPS];
     double lp_in[RG_MAX_STRIPS][2], lp_out[RG_MAX_STRIPS][2];

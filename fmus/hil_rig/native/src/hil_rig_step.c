@@ -236,24 +236,17 @@ static int sample(Model *m, const double *z_wire, const double *vz_wire, const d
                   const double *z_wire2, const double *vz_wire2, const double *f_contact2) {
     const RigData *d = &m->d;
     double f_sent[RG_MAX_STRIPS], f_sent2[RG_MAX_STRIPS], dz_w[RG_MAX_STRIPS], dz_w2[RG_MAX_STRIPS];
-    double zc[RG_MAX_STRIPS], dz_c[RG_MAX_STRIPS], f_new[RG_MAX_STRIPS], z1_k[RG_MAX_STRIPS], z2_k[RG_MAX_STRIPS];
-    double meas[RG_MAX_STRIPS];
-    const size_t last = (size_t)(d->delay_samples - 1) * RG_MAX_STRIPS;
-    const size_t moved = (size_t)(d->delay_samples - 1) * RG_MAX_STRIPS * sizeof(double);
+    double zc[RG_MAX_STRIPS], dz_c[RG_MAX_STRIPS];
+    double *last = m->pipe + (size_t)(d->delay_samples - 1) * RG_MAX_STRIPS;
     const double r = ramp(d, m->time);
     int s, saturated = 0;
     memcpy(f_sent, m->f_out, sizeof(f_sent));
     memcpy(f_sent2, m->f_out2, sizeof(f_sent2));
     for (s = 0; s < m->ns; s++) m->f_c[s] = f_contact[s] + f_contact2[s];
     for (s = 0; s < m->ns; s++) {
-        f_new[s] = m->pipe[last + (size_t)s] + m->pipe2[last + (size_t)s];
-        z1_k[s] = m->z_prev[s];
-        z2_k[s] = m->z2_prev[s];
-    }
-    for (s = 0; s < m->ns; s++) {
         const double z1 = z_wire[s], z2 = z_wire2[s];
         double z, vz, az, u;
-        two_wire_surface(z1, vz_wire[s], z2, vz_wire2[s], f_new[s], d->kp, &z, &vz);
+        two_wire_surface(z1, vz_wire[s], z2, vz_wire2[s], last[s], d->kp, &z, &vz); /* the newest A/D sample */
         az = (vz - m->vz_prev[s]) / d->T;
         m->vz_prev[s] = vz;
         dz_w[s] = z1 - m->z_prev[s];
@@ -269,14 +262,10 @@ static int sample(Model *m, const double *z_wire, const double *vz_wire, const d
     m->k += 1;
     m->time = (double)m->k * d->T;
     m->x_train = x_train;
-    memmove(m->pipe, m->pipe + RG_MAX_STRIPS, moved);
-    memmove(m->pipe2, m->pipe2 + RG_MAX_STRIPS, moved);
-    adc(m, meas);
-    for (s = 0; s < m->ns; s++) split_force(meas[s], z1_k[s], z2_k[s], d->kp, m->pipe + last + s, m->pipe2 + last + s);
-    for (s = 0; s < m->ns; s++) {
-        m->f_out[s] = m->pipe[s];
-        m->f_out2[s] = m->pipe2[s];
-    }
+    memmove(m->pipe, m->pipe + RG_MAX_STRIPS, (size_t)(d->delay_samples - 1) * RG_MAX_STRIPS * sizeof(double));
+    adc(m, last);
+    /* over the wires as the catenary names them now, which it applies the forces to */
+    for (s = 0; s < m->ns; s++) split_force(m->pipe[s], m->z_prev[s], m->z2_prev[s], d->kp, m->f_out + s, m->f_out2 + s);
     z_contact(m, zc);
     for (s = 0; s < m->ns; s++) {
         dz_c[s] = zc[s] - m->zc_prev[s];
@@ -333,10 +322,7 @@ void CFG_PREFIX(rg_reset)(Model *m, const double *z_wire, const double *vz_wire,
         m->f_out[s] = f1;
         m->f_out2[s] = f2;
         m->saturated[s] = 0.0;
-        for (i = 0; i < d->delay_samples; i++) {
-            m->pipe[(size_t)i * RG_MAX_STRIPS + (size_t)s] = f1;
-            m->pipe2[(size_t)i * RG_MAX_STRIPS + (size_t)s] = f2;
-        }
+        for (i = 0; i < d->delay_samples; i++) m->pipe[(size_t)i * RG_MAX_STRIPS + (size_t)s] = f;
         m->w_real[s] = m->w_virtual[s] = 0.0;
     }
     z_contact(m, m->zc_prev);
