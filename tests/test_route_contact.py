@@ -2,8 +2,8 @@
 
 - Coupling: on a route with overlaps the master links the second wire (contact[k].z2/vz2/force2 <->
   strip[s].z_wire2/vz_wire2/force2) where both sides declare it, and refuses, in one line naming the
-  FMU and the port, a chain that lacks it (a third-party single-wire pantograph, the HIL rig); on a
-  single line the plan is today's.
+  FMU and the port, a chain that lacks it (a third-party single-wire pantograph or catenary); on a
+  single line the plan is today's. The HIL rig's two wires: tests/test_rig_overlap.py.
 - Statistics per part of the route on a crafted record, against a hand computation: windows, loss
   of contact on the total force, the force on each wire, the handover where the two wires cross,
   the uplift over the supports inside a window.
@@ -18,7 +18,6 @@ from fmus.common import ports, route
 from orchestrator.analysis import schema, stats
 from orchestrator.cosim import master
 from orchestrator.cosim.coupling import plan_for
-from orchestrator.cosim.hil_coupling import rig_plan
 from orchestrator.cosim.system import compile_system
 from orchestrator.scenario import load as load_scenario
 
@@ -79,15 +78,6 @@ def test_a_single_wire_pantograph_on_a_route_with_overlaps_is_refused_naming_the
     msg = _refusal(sc, plan_for(sc.contacts(), sc.speed), _declared({p.name for p in ports.pantograph_ports()}))
     assert msg.startswith("pantograph1 does not declare port strip[1].z_wire2")
     assert "'en50318-3sections' has 2 overlap(s) (the first 540 - 720 m)" in msg
-
-
-def test_the_hil_rig_on_a_route_with_overlaps_is_refused_naming_its_port():
-    sc = _route_scenario()
-    pan = _two_wire_pantograph()
-    plan = rig_plan(compile_system(sc, {}), {"span_length": 60.0}, {n for n in pan})
-    declared = {**_declared(pan), "rig": {p.name for p in ports.rig_ports()}}
-    msg = _refusal(sc, plan, declared)
-    assert msg.startswith("rig does not declare port strip[1].z_wire2"), msg
 
 
 def test_a_single_wire_catenary_on_a_route_with_overlaps_is_refused_naming_its_port():

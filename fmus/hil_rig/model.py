@@ -544,7 +544,7 @@ class HilRig:
             z_wire2, vz_wire2 = self._wire2(None, None)
         f_contact2 = np.zeros(self.ns) if f_contact2 is None else f_contact2
         f_sent, f_sent2 = self.f_out.copy(), self.f_out2.copy()  # what the catenary held over the step that gave z_wire
-        self.f_c[:] = f_contact + f_contact2  # the shoe is the one surface: it carries both
+        self.f_c[:] = np.asarray(f_contact, dtype=float) + np.asarray(f_contact2, dtype=float)  # the shoe carries both
         f_new = self.pipe[-1]  # the board's newest force estimate, for the surface
         r = self.ramp(self.time)
         dz_w, dz_w2 = np.empty(self.ns), np.empty(self.ns)
