@@ -206,7 +206,7 @@ class HilRigFmu(PortSlave):
                   "nom_v": (v_lim, ms), "v_prev": (v_lim, ms), "vn_prev": (v_lim, ms), "vz_prev": (v_wire, ms),
                   "a_prev": (a_max, "m/s2"), "an_prev": (a_max, "m/s2"), "lp_in": (c_max, m_),
                   "lp_out": (2 * c_max, m_), "f_c": (f_max, n_), "f_lc": (f_max, n_), "f_out": (f_max, n_),
-                  "pipe": (f_max, n_), "f_out2": (f_max, n_),
+                  "pipe": (f_max, n_), "f_out2": (f_max, n_), "f_est": (f_max, n_),
                   "z2_prev": (MAX_WIRE_HEIGHT, m_), "obs_w_real": (w_max, j_), "obs_w_virtual": (w_max, j_)}
         for name, (hi, unit) in bounds.items():
             big = float(np.max(np.abs(st[name]))) if np.size(st[name]) else 0.0

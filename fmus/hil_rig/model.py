@@ -492,6 +492,7 @@ class HilRig:
         self.f_lc = f.copy()
         d = self.p.computation_delay
         self.pipe = np.tile(f, (d, 1))  # A/D samples waiting for the catenary, oldest first
+        self.f_est = f.copy()
         self.f_out, self.f_out2 = np.empty(self.ns), np.empty(self.ns)
         for s in range(self.ns):
             self.f_out[s], self.f_out2[s] = split_force(float(f[s]), zw1[s], zw2[s], k)
@@ -506,8 +507,12 @@ class HilRig:
         """A/D of the cells. The contact force held over the sample is the pantograph's of t_k, which
         it gave for the shoe's motion up to t_k: the converter pairs it with the shoe's mean
         acceleration over the sample that ended at t_k (from the shoe's velocities), so that the
-        inertia term reaches the catenary with the same computation delay as the contact force."""
+        inertia term reaches the catenary with the same computation delay as the contact force. The
+        board's contact-force estimate for the two-wire surface (`f_est`) always adds the nominal
+        shoe's inertia back: the raw cell would close a loop of gain m_shoe w_n^2 / (2 k) through the
+        surface (3.8 on the defaults)."""
         p, T, out = self.p, self.T, np.empty(self.ns)
+        m_est = p.nominal("shoe_mass")
         for s in range(self.ns):
             a = (self.act.v[s] - self.v_prev[s]) / T
             a_nom = (self.nom.v[s] - self.vn_prev[s]) / T
@@ -516,7 +521,9 @@ class HilRig:
             meas = f_c[s] - p.shoe_mass * self.a_prev[s]
             meas += p.force_noise * self.rng.standard_normal() if p.force_noise > 0 else 0.0
             meas = quantise(meas, p.force_bits, p.force_full_scale)
-            out[s] = meas + self.m_nom * (self.an_prev[s] if p.inertia_from_model else self.a_prev[s])
+            a_board = self.an_prev[s] if p.inertia_from_model else self.a_prev[s]
+            out[s] = meas + self.m_nom * a_board
+            self.f_est[s] = meas + m_est * a_board
             self.a_prev[s], self.an_prev[s] = a, a_nom
         return out
 
@@ -545,7 +552,7 @@ class HilRig:
         f_contact2 = np.zeros(self.ns) if f_contact2 is None else f_contact2
         f_sent, f_sent2 = self.f_out.copy(), self.f_out2.copy()  # what the catenary held over the step that gave z_wire
         self.f_c[:] = np.asarray(f_contact, dtype=float) + np.asarray(f_contact2, dtype=float)  # the shoe carries both
-        f_new = self.pipe[-1]  # the board's newest force estimate, for the surface
+        f_new = self.f_est.copy()  # the board's newest contact-force estimate, for the surface
         r = self.ramp(self.time)
         dz_w, dz_w2 = np.empty(self.ns), np.empty(self.ns)
         for s in range(self.ns):
@@ -672,4 +679,4 @@ class HilRig:
         self.rng.bit_generator.state = g
 
     _ARRAYS = ("u", "vz_prev", "z_prev", "v_prev", "vn_prev", "a_prev", "an_prev", "lp_in", "lp_out", "f_c", "f_lc",
-               "f_out", "zc_prev", "z0", "z_off", "pipe", "saturated", "z2_prev", "f_out2")
+               "f_out", "zc_prev", "z0", "z_off", "pipe", "saturated", "z2_prev", "f_out2", "f_est")

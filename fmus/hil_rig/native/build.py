@@ -103,7 +103,7 @@ def step_data(p: RigParameters) -> dict:
         sample_period=np.float64(rig.T), servo_step=np.float64(q.servo_step), velocity_limit=np.float64(rig.act.v_max),
         servo_substeps=np.int64(q.servo_substeps), computation_delay=np.int64(q.computation_delay),
         a1=np.float64(rig.a1), a2=np.float64(rig.a2), has_rolloff=np.int64(rig.lp is not None), rolloff=lp,
-        m_nom=np.float64(rig.m_nom), shoe_mass=np.float64(q.shoe_mass),
+        m_nom=np.float64(rig.m_nom), m_est=np.float64(q.nominal("shoe_mass")), shoe_mass=np.float64(q.shoe_mass),
         load_cell_stiffness=np.float64(q.load_cell_stiffness), contact_stiffness=np.float64(q.contact_stiffness),
         inertia_from_model=np.int64(q.inertia_from_model),
         force_bits=np.int64(q.force_bits), stroke_bits=np.int64(q.stroke_bits),

@@ -35,7 +35,7 @@ static int read_data(const StepData *sd, RigData *d, char *err, size_t errlen) {
         SD_INT("servo_substeps", 1, 1000, &d->substeps) || SD_INT("computation_delay", 1, 100, &d->delay_samples) ||
         SD_REAL("a1", &d->a1) || SD_REAL("a2", &d->a2) || SD_INT("has_rolloff", 0, 1, &d->has_lp) ||
         SD_REAL("m_nom", &d->m_nom) || SD_REAL("shoe_mass", &d->shoe_mass) || SD_REAL("load_cell_stiffness", &d->kc) ||
-        SD_REAL("contact_stiffness", &d->kp) ||
+        SD_REAL("contact_stiffness", &d->kp) || SD_REAL("m_est", &d->m_est) ||
         SD_INT("inertia_from_model", 0, 1, &d->inertia_from_model) || SD_INT("force_bits", 0, 32, &d->force_bits) ||
         SD_INT("stroke_bits", 0, 32, &d->stroke_bits) || SD_REAL("force_full_scale", &d->force_fs) ||
         SD_REAL("stroke_full_scale", &d->stroke_fs) || SD_REAL("ramp_time", &d->ramp_time) ||
@@ -171,9 +171,9 @@ void CFG_PREFIX(model_explain)(const void *model, const FmuValues *v, int code, 
 
 /* ---- FMU state: the scalars, the per-strip arrays, the observer, then the delay lines and the pipe ---- */
 
-#define N_BLOCKS 23
+#define N_BLOCKS 24
 #define SCALARS 20
-#define BLOCK_DOUBLES (26 * RG_MAX_STRIPS) /* 22 per-strip arrays (with saturated) and the roll-off's 2 x 2 per strip */
+#define BLOCK_DOUBLES (27 * RG_MAX_STRIPS) /* 23 per-strip arrays (with saturated) and the roll-off's 2 x 2 per strip */
 
 static size_t tail_doubles(const RigData *d) { return line_doubles(d) + (size_t)d->delay_samples * RG_MAX_STRIPS; }
 
@@ -187,7 +187,7 @@ static void blocks(Model *m, double **a, size_t *n) {
     double *list[N_BLOCKS] = {m->x,       m->v,        m->xn,     m->vn,     m->u,         m->vz_prev,  m->z_prev,
                               m->v_prev,  m->vn_prev,  m->a_prev, m->an_prev, m->lp_in[0], m->lp_out[0], m->f_c,
                               m->f_lc,    m->f_out,    m->zc_prev, m->z0,    m->z_off,     m->w_real,   m->w_virtual,
-                              m->z2_prev, m->f_out2};
+                              m->z2_prev, m->f_out2,  m->f_est};
     int i;
     memcpy(a, list, sizeof(list));
     for (i = 0; i < N_BLOCKS; i++) n[i] = (i == 11 || i == 12) ? 2 * RG_MAX_STRIPS : RG_MAX_STRIPS;
@@ -313,6 +313,7 @@ int CFG_PREFIX(model_state_check)(const void *model, const FmuValues *v, const d
         REFUSE("the FMU state holds a rod speed beyond velocity_limit %g m/s or an acceleration beyond %g m/s2", d->v_max, a_max);
     if (beyond(t.f_c, RG_MAX_STRIPS, f_max) || beyond(t.f_lc, RG_MAX_STRIPS, f_max) ||
         beyond(t.f_out, RG_MAX_STRIPS, f_max) || beyond(t.f_out2, RG_MAX_STRIPS, f_max) ||
+        beyond(t.f_est, RG_MAX_STRIPS, f_max) ||
         beyond(tail + nl + nn, (size_t)d->delay_samples * RG_MAX_STRIPS, f_max))
         REFUSE("the FMU state holds a force beyond the %g N the load cells and the shoes' inertia can give", f_max);
     for (s = 0; s < RG_MAX_STRIPS; s++)

@@ -32,6 +32,7 @@ typedef struct {
     double lp_b[3], lp_a[3];                  /* biquad_lowpass (lp_a[0] = 1) */
     double m_nom, shoe_mass, kc;              /* kg, kg, N/m */
     double kp;                                /* contact_stiffness: the strip's penalty law on a wire (N/m) */
+    double m_est;                             /* kg: the nominal shoe mass of the board's contact-force estimate */
     int inertia_from_model;
     int force_bits, stroke_bits;
     double force_fs, stroke_fs;               /* N, m */
@@ -61,6 +62,7 @@ typedef struct {
     double lp_in[RG_MAX_STRIPS][2], lp_out[RG_MAX_STRIPS][2];
     double f_c[RG_MAX_STRIPS], f_lc[RG_MAX_STRIPS], f_out[RG_MAX_STRIPS], zc_prev[RG_MAX_STRIPS];
     double z2_prev[RG_MAX_STRIPS], f_out2[RG_MAX_STRIPS]; /* the second wire, the force handed to it */
+    double f_est[RG_MAX_STRIPS]; /* the board's contact-force estimate of the newest A/D sample (N) */
     double z0[RG_MAX_STRIPS], z_off[RG_MAX_STRIPS];
     double saturated[RG_MAX_STRIPS]; /* samples in a row at the velocity limit */
     /* the stability observer (model.StabilityObserver) */

@@ -108,7 +108,11 @@ static void adc(Model *m, double *out) {
         meas = m->f_c[s] - d->shoe_mass * m->a_prev[s];
         meas += 0.0; /* force_noise: the native build has none */
         meas = quantise(meas, d->force_bits, d->force_fs);
-        out[s] = meas + d->m_nom * (d->inertia_from_model ? m->an_prev[s] : m->a_prev[s]);
+        {
+            const double a_board = d->inertia_from_model ? m->an_prev[s] : m->a_prev[s];
+            out[s] = meas + d->m_nom * a_board;
+            m->f_est[s] = meas + d->m_est * a_board;
+        }
         m->a_prev[s] = a;
         m->an_prev[s] = a_nom;
     }
@@ -236,17 +240,18 @@ static int sample(Model *m, const double *z_wire, const double *vz_wire, const d
                   const double *z_wire2, const double *vz_wire2, const double *f_contact2) {
     const RigData *d = &m->d;
     double f_sent[RG_MAX_STRIPS], f_sent2[RG_MAX_STRIPS], dz_w[RG_MAX_STRIPS], dz_w2[RG_MAX_STRIPS];
-    double zc[RG_MAX_STRIPS], dz_c[RG_MAX_STRIPS];
+    double zc[RG_MAX_STRIPS], dz_c[RG_MAX_STRIPS], f_new[RG_MAX_STRIPS];
     double *last = m->pipe + (size_t)(d->delay_samples - 1) * RG_MAX_STRIPS;
     const double r = ramp(d, m->time);
     int s, saturated = 0;
     memcpy(f_sent, m->f_out, sizeof(f_sent));
     memcpy(f_sent2, m->f_out2, sizeof(f_sent2));
     for (s = 0; s < m->ns; s++) m->f_c[s] = f_contact[s] + f_contact2[s];
+    memcpy(f_new, m->f_est, sizeof(f_new)); /* the board's newest contact-force estimate, for the surface */
     for (s = 0; s < m->ns; s++) {
         const double z1 = z_wire[s], z2 = z_wire2[s];
         double z, vz, az, u;
-        two_wire_surface(z1, vz_wire[s], z2, vz_wire2[s], last[s], d->kp, &z, &vz); /* the newest A/D sample */
+        two_wire_surface(z1, vz_wire[s], z2, vz_wire2[s], f_new[s], d->kp, &z, &vz);
         az = (vz - m->vz_prev[s]) / d->T;
         m->vz_prev[s] = vz;
         dz_w[s] = z1 - m->z_prev[s];
@@ -318,7 +323,7 @@ void CFG_PREFIX(rg_reset)(Model *m, const double *z_wire, const double *vz_wire,
         m->z2_prev[s] = z2;
         m->v_prev[s] = m->vn_prev[s] = m->a_prev[s] = m->an_prev[s] = 0.0;
         m->lp_in[s][0] = m->lp_in[s][1] = m->lp_out[s][0] = m->lp_out[s][1] = 0.0;
-        m->f_c[s] = m->f_lc[s] = f;
+        m->f_c[s] = m->f_lc[s] = m->f_est[s] = f;
         m->f_out[s] = f1;
         m->f_out2[s] = f2;
         m->saturated[s] = 0.0;
