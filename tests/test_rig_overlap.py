@@ -36,7 +36,9 @@ from orchestrator.study import hil
 
 K = RigParameters().contact_stiffness
 SCENARIO = Path(scenario.__file__).with_name("scenarios") / "en50318-route.toml"
-X0, X1 = 600.0, 660.0  # the middle span of overlap A-B: A rises from 0 to 0.15 m, B comes down from 0.15 m to 0
+# in the middle span of overlap A-B (600-660 m: A rises from 0 to 0.15 m, B comes down from 0.15 m to 0),
+# around the handover (near 623.6 m)
+X0, X1 = 610.0, 650.0
 # no converters, no shoe mass, no transport delay, a 2 kHz servo, a stiff cell: what is left is the
 # one-sample force path, which the predictor takes out (tests/test_hil_study.py's ideal rig)
 IDEAL = {"force_bits": 0, "stroke_bits": 0, "shoe_mass": 0.0, "transport_delay": 0.0, "actuator_frequency": 2000.0,
@@ -154,7 +156,8 @@ def _handover(w: dict, folder) -> float:
 def overlap_runs(tmp_path_factory):
     """The direct coupling, the pythonfmu and the native ideal rig over overlap A-B's middle span."""
     out = {}
-    for case, model, rig in (("direct", "python", None), ("python", "python", IDEAL), ("native", "native", IDEAL)):
+    for case, model, rig in (("direct", "python", None), ("python", "python", IDEAL), ("native", "native", IDEAL),
+                             ("uncompensated", "python", {"ramp_time": 0.0})):
         sc = _overlap_scenario(model)
         fmus = hil.ensure_fmus(sc)
         d = tmp_path_factory.mktemp(f"overlap-{case}")
@@ -183,6 +186,19 @@ def test_the_ideal_rig_on_overlap_ab_gives_the_direct_couplings_force_on_each_wi
     # the shoe is the one surface: the pantograph on the rig touches no second wire
     data = results.read(fr, ["pantograph1.strip[1].force2", "rig.contact[1].z2"])
     assert not np.any(data["pantograph1.strip[1].force2"]) and np.all(data["rig.contact[1].z2"] == ports.MAX_WIRE_HEIGHT)
+
+
+def test_the_rig_with_its_shoe_mass_passes_the_handover_stable(overlap_runs):
+    """The default (uncompensated) rig: 1.5 kg of shoe on an 80 Hz servo. The surface takes the
+    contact-force estimate; had it taken the raw cell, the shoe's inertia would close a loop of gain
+    m w_n^2 / (2 k) = 3.8 through it and the rig stop at the handover (load cell beyond force_limit).
+    The cell stays within a few times the direct coupling's largest contact force."""
+    rec, w, _ = overlap_runs["uncompensated"]
+    direct, _, _ = overlap_runs["direct"]
+    assert rec.stable and w["force2"].max() > 50.0
+    p = RigParameters()
+    assert p.shoe_mass * (2 * math.pi * p.actuator_frequency) ** 2 / (2 * p.contact_stiffness) > 1
+    assert rec.cell_max_N < 3 * direct.force.max()
 
 
 def test_the_pythonfmu_and_the_native_rig_agree_to_the_bit_on_the_overlap(overlap_runs):
