@@ -6,7 +6,9 @@ halves of the open loop.
 catenary-pantograph links by `rig_plan` (Plan.insert with `rig_routes`, derived from
 fmus.common.ports.rig_connections(), plus the two links the rig adds: x_train in, the lateral
 contact position out). The master steps catenary, rig, pantograph Gauss-Seidel and knows nothing
-of the rig but its ports. The record is read back from the run's results (`Record`).
+of the rig but its ports; on a route with overlaps it links the second wire through the rig as it
+does to a pantograph (the rig's `ports.rig_wire2_ports()`: both wires in, a force per wire out, one
+surface to the pantograph). The record is read back from the run's results (`Record`).
 The rig FMU is the system's `[rig] model` (fmus/registry.py): the pythonfmu rig, or the native
 rig built for the rig parameters of the run (`rig_fmu`; one build per distinct table, cached).
 `catenary_alone` and `pantograph_on_rig` are the open loop's halves (a recorded force played to
