@@ -4,7 +4,9 @@ Ports: `fmus.common.ports.rig_ports()` (the coupling ports: a pantograph's towar
 a catenary's towards the pantograph), then the rig's parameters (RIG_PORTS, one per field of
 RigParameters, applied only when the importer set them; their start values are the defaults),
 then diagnostics outputs per actuator (`actuator[s].command`, the D/A value; `actuator[s].stroke`;
-`load_cell[s].force`, the cell's force before the A/D).
+`load_cell[s].force`, the cell's force before the A/D), then the second-wire ports
+(`ports.rig_wire2_ports()`: the catenary's second wire in, the force's share on it out; towards the
+pantograph a second wire never in reach).
 
 Initialisation puts every actuator at rest with its shoe at the `strip[s].z_wire` input, its cell
 carrying `start_force` when the importer set it (the co-simulation master initialises the rig

@@ -36,6 +36,12 @@ t_k to t_k+1, per strip s:
    model gives for the same commands, and (stability_stop) a loop the StabilityObserver finds
    running away stop the test (RigSafetyStop, with the watch, strip, time and value).
 
+Two contact wires (an overlap; wire 2 out of reach on a single line): the shoe follows the one
+surface the strip's penalty law makes of them (`two_wire_surface`, with the board's newest
+contact-force estimate: the A/D sample plus the nominal shoe's inertia), and the force handed to
+the catenary is split over the wires it names at that step by the same law (`split_force`); the
+observer books the work on each wire. README.md, "Two contact wires", gives the reasoning.
+
 Closed forms the tests check: `servo_response` (G(jw) e^(-jw tau)), `zoh_response`, `stagger`,
 `quantise`, `rolloff_response`. `identify_servo` fits the servo from a multisine through the rig.
 """
