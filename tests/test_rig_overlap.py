@@ -225,3 +225,20 @@ def test_on_a_single_line_the_rigs_second_wire_is_unlinked_and_carries_nothing(t
     data = results.read(tmp_path)
     assert not any(n.endswith(("force2", "z_wire2", "vz_wire2", "].z2", "].vz2")) for n in data.dtype.names)
     assert np.array_equal(data["rig.strip[1].force"], data["catenary.contact[1].force"])
+
+
+def test_a_rig_runs_statistics_give_each_wire_the_force_the_catenary_received(overlap_runs):
+    """Behind the rig the pantograph meets one surface (its own wire-2 force is 0), so stats.json's
+    force on each wire is the share the rig gave the catenary (wire 2 carries force in the overlap),
+    and the handover is the direct run's within one sample of travel."""
+    _, r, fr = overlap_runs["python"]
+    _, _, fd = overlap_runs["direct"]
+    st, _ = stats.of_folder(fr)
+    sd, _ = stats.of_folder(fd)
+    p = st["pantograph1"]
+    a, b = st["analysis"]["x_from_m"], st["analysis"]["x_to_m"]
+    sel = (r["x"] >= a) & (r["x"] <= b)
+    assert p["wire2_max_N"] == pytest.approx(float(r["force2"][sel].max()), rel=1e-12) and p["wire2_max_N"] > 50.0
+    assert p["wire1_mean_N"] == pytest.approx(float(r["force"][sel].mean()), rel=1e-12)
+    (ov,), (ovd,) = p["overlaps"], sd["pantograph1"]["overlaps"]
+    assert abs(ov["handover_m"] - ovd["handover_m"]) <= 300.0 / 3.6 * 0.5e-3

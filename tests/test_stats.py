@@ -165,3 +165,14 @@ def test_the_results_schema_names_columns_and_finds_a_pantographs_signals():
         "time", "x_train", "catenary.uplift_support", "pantograph1.strip[1].force", "pantograph1.strip[2].force",
         "pantograph2.strip[1].force", "catenary.contact[1].x", "catenary.contact[1].z", "catenary.contact[3].x",
         "catenary.contact[3].z"}
+
+
+def test_a_force_below_zero_is_no_contact_and_no_handover():
+    """A measured force dips below 0 where contact is lost: a wire that has lost contact (f < 0)
+    never 'exceeds' one that has too, so the handover is where the incoming wire really takes over."""
+    from orchestrator.analysis.stats import handover
+
+    x = np.arange(10.0)
+    f_out = np.array([100.0, 0.0, -0.5, 80.0, 60.0, 40.0, 20.0, 10.0, 0.0, 0.0])
+    f_in = np.array([0.0, -0.03, -0.2, 0.0, 20.0, 40.0, 60.0, 80.0, 90.0, 100.0])
+    assert handover(x, f_out, f_in) == pytest.approx(5.0)  # not at 1 or 2, where both are out of contact

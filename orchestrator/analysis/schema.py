@@ -22,6 +22,7 @@ from fmus.common import ports
 
 TIME, X_TRAIN = "time", "x_train"
 CATENARY = "catenary"
+RIG = "rig"  # the HIL rig's role, between the catenary and a pantograph (orchestrator/cosim/hil_coupling.py)
 UPLIFT = "catenary.uplift_support"
 SUPPORT = "catenary.x_support"
 
@@ -60,7 +61,8 @@ def pantograph_columns(meta: dict, p: int) -> dict:
     """The columns of pantograph p's signals: 'force' (its strips' force on wire 1, summed), 'x' and
     'z' (the contact point of its first strip); with the second wire linked (run.json
     `second_wire`) also 'force2' (its strips' force on wire 2) and 'z2', 'vz', 'vz2' (the wires at its
-    first strip's contact point)."""
+    first strip's contact point). Behind a HIL rig the forces on each wire are those the catenary
+    receives from the rig."""
     cs = [c for c in meta["contacts"] if c["pantograph"] == p]
     if not cs:
         raise KeyError(f"the run has no pantograph {p}; it has {pantographs(meta)}")
@@ -70,6 +72,10 @@ def pantograph_columns(meta: dict, p: int) -> dict:
     if meta.get("second_wire"):
         out.update(force2=[column("pantograph", ports.strip(c["strip"], "force2"), p) for c in cs],
                    z2=contact_column(k, "z2"), vz=contact_column(k, "vz"), vz2=contact_column(k, "vz2"))
+        if RIG in meta.get("fmus", {}):  # the pantograph meets the rig's one surface: each wire's force is
+            # the share the rig gives the catenary (their sum is the rig's measured force)
+            out.update(force=[contact_column(c["k"], "force") for c in cs],
+                       force2=[contact_column(c["k"], "force2") for c in cs])
     return out
 
 

@@ -359,8 +359,9 @@ def outgoing_is_wire1(wires: dict, sel: np.ndarray, outgoing_lower_at_entry: boo
 
 def handover(x: np.ndarray, f_out: np.ndarray, f_in: np.ndarray) -> float | None:
     """First position where the incoming wire's force exceeds the outgoing one's (m, linear between
-    the two samples around it), or None when it never does."""
-    d = np.asarray(f_in, dtype=float) - np.asarray(f_out, dtype=float)
+    the two samples around it), or None when it never does. A force below 0 (a measured force where
+    contact is lost) counts as 0: no contact is no handover."""
+    d = np.maximum(np.asarray(f_in, dtype=float), 0.0) - np.maximum(np.asarray(f_out, dtype=float), 0.0)
     above = np.flatnonzero(d > 0)
     if above.size == 0:
         return None

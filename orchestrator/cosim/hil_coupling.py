@@ -39,7 +39,7 @@ from ..scenario import ScenarioError
 from .session import Session
 from .system import Component, System
 
-RIG = "rig"
+RIG = schema.RIG
 IDENTIFIED = ("frequency", "damping", "delay")  # the rig FMU's identified.* outputs
 RUNAWAY = "the loop runs away"  # how the rig's stability observer begins its reason
 
