@@ -115,11 +115,18 @@ def test_on_an_overlap_route_the_rig_takes_both_wires_and_gives_the_pantograph_o
             ("rig", "contact[1].z2", "pantograph1", "strip[1].z_wire2"),
             ("pantograph1", "strip[1].force2", "rig", "contact[1].force2")} <= links
     assert not any(lk.source == "catenary" and lk.target == "pantograph1" for lk in linked.links)
-    # a single-wire pantograph (another tool's) behind the rig: refused as without the rig, in one line
+    # a single-wire pantograph (another tool's) behind the rig: the shoe is the one surface it meets, so
+    # the rig takes both wires from the catenary and the pantograph gets no second wire
     single = {p.name for p in ports.pantograph_ports()}
+    alone = master.second_wire_plan(system, rig_plan(system, {"span_length": 60.0}, single),
+                                    {"catenary": cat, "pantograph1": single, "rig": {p.name for p in HilRigFmu.PORTS}})
+    links = {(lk.source, lk.output, lk.target, lk.input) for lk in alone.links}
+    assert ("catenary", "contact[1].z2", "rig", "strip[1].z_wire2") in links
+    assert ("rig", "strip[1].force2", "catenary", "contact[1].force2") in links
+    assert not any("wire2" in lk.input or "force2" in lk.output for lk in alone.links if "pantograph1" in (lk.source, lk.target))
+    # without the rig the same pantograph is refused on this route, in one line
     with pytest.raises(master.MasterError) as e:
-        master.second_wire_plan(system, rig_plan(system, {"span_length": 60.0}, single),
-                                {"catenary": cat, "pantograph1": single, "rig": {p.name for p in HilRigFmu.PORTS}})
+        master.second_wire_plan(system, system.plan, {"catenary": cat, "pantograph1": single})
     assert str(e.value).startswith("pantograph1 does not declare port strip[1].z_wire2") and "\n" not in str(e.value)
 
 

@@ -122,7 +122,8 @@ def second_wire(plan: Plan, declared: dict[str, set], two_wires: bool) -> Plan:
     X.contact[k].z -> Y.strip[s].z_wire (catenary to pantograph, or through an inserted rig), when the
     run meets two contact wires somewhere (`two_wires`: a route with overlaps). On a single line the
     second wire is never in reach: its ports stay at their start (out of reach), unlinked. `declared`:
-    {role: its port names}. An FMU of the chain without one of the ports raises SecondWireMissing."""
+    {role: its port names}. An FMU of the chain without one of the ports raises SecondWireMissing,
+    except a pantograph behind a HIL rig, whose shoe is the one surface it meets."""
     if not two_wires:
         return plan
     extra = []
@@ -130,6 +131,9 @@ def second_wire(plan: Plan, declared: dict[str, set], two_wires: bool) -> Plan:
         if not (lk.output.startswith("contact[") and lk.output.endswith("].z") and lk.input.endswith("].z_wire")):
             continue
         k, s = _index_of(lk.output), _index_of(lk.input)
+        if lk.source == schema.RIG and not all(ports.strip(s, f) in declared.get(lk.target, set())
+                                               for _, f, _ in ports.WIRE2_LINKS):
+            continue  # the rig's shoe is one surface: a single-wire pantograph behind it needs no second wire
         for cat_field, pan_field, direction in ports.WIRE2_LINKS:
             a, b = ports.contact(k, cat_field), ports.strip(s, pan_field)
             for role, port in ((lk.source, a), (lk.target, b)):
