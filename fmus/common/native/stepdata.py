@@ -16,7 +16,9 @@ compiled into the sources and indexed in place. Layout, all little-endian:
                  4 x int64 shape (unused dimensions 1)
                  uint64    byte offset of the data from the start of the file (multiple of 8)
                  uint64    byte count of the data
-          then the data blocks, each 8-byte aligned, C (row-major) order.
+          then the data blocks, each 8-byte aligned, C (row-major) order. Arrays of equal dtype and
+          bytes share one block (entries may point at the same offset): a route's section windows
+          carry the same matrices once.
 
 Version 4 (current): besides the model's arrays, the generic layer's tables: `fmu:start`,
 `fmu:min`, `fmu:max` (one float64 per variable, value-reference order: start values and the
@@ -97,13 +99,17 @@ def encode(arrays: dict[str, np.ndarray | float | int | str]) -> bytes:
             raise StepDataError(f"step data array {name!r} holds non-finite values")
         items.append((raw, code, a))
     offset = HEADER.size + ENTRY_SIZE * len(items)
-    entries, blobs = [], []
+    entries, blobs, placed = [], [], {}
     for raw, code, a in items:
-        offset = (offset + 7) // 8 * 8
+        data = a.tobytes()
+        at = placed.get((code, data)) if data else None
+        if at is None:
+            offset = (offset + 7) // 8 * 8
+            at = placed[(code, data)] = offset
+            blobs.append((offset, data))
+            offset += a.nbytes
         shape = list(a.shape) + [1] * (MAX_NDIM - a.ndim)
-        entries.append(ENTRY.pack(raw, code, a.ndim, *shape, offset, a.nbytes))
-        blobs.append((offset, a.tobytes()))
-        offset += a.nbytes
+        entries.append(ENTRY.pack(raw, code, a.ndim, *shape, at, a.nbytes))
     total = (offset + 7) // 8 * 8
     buf = bytearray(total)
     buf[:HEADER.size] = HEADER.pack(MAGIC, FORMAT_VERSION, len(items), total)
