@@ -112,9 +112,15 @@ def _modal_native_options(sc, p: int | None = None) -> dict:
 
 
 def _fe_window_native_options(sc, p: int | None = None) -> dict:
-    """The line (or the route), the window's parameters and the step (no model preset)."""
+    """The line (or the route), the window's parameters and the step (no model preset), and the
+    contact points where there are several: the build sizes its window for their spread."""
+    from .common.ports import contact
+
     where = {"route": sc.route_parameter()} if sc.route is not None else {"line": sc.line_parameter()}
-    return {"overrides": {**where, "step": float(sc.step_s), **sc.catenary_parameters}}
+    contacts = sc.contacts()
+    held = {"n_contacts": len(contacts), **{contact(k, "offset"): float(off)
+                                            for k, (_, _, off) in enumerate(contacts, 1)}} if len(contacts) > 1 else {}
+    return {"overrides": {**where, "step": float(sc.step_s), **held, **sc.catenary_parameters}}
 
 
 def _pantograph_native_options(sc, p: int | None = 1) -> dict:

@@ -7,6 +7,7 @@ reference route's section B entering and overlap AB, and the numba window's refu
 from __future__ import annotations
 
 import math
+import struct
 
 import numpy as np
 import pytest
@@ -187,3 +188,151 @@ def test_the_route_fmu_refuses_as_the_numba_route_window_does(route_fmu, tmp_pat
     assert c.status(c.init, n_contacts=2, **{"contact[2].offset": -200.0}, x_start=400.0, speed=V) == 3
     assert "contact points 200.000 m apart do not fit one window" in c.errors()
     c.close()
+
+
+# --- two pantographs 200 m apart: a build sized for its contact points ---------------------------
+
+SPREAD = {"n_contacts": 2, "contact[2].offset": -200.0}
+
+
+def two_pantograph_scenario():
+    """The reference route's scenario with a trailing pantograph 200 m behind and a 5 / 2 window."""
+    from dataclasses import replace
+
+    from orchestrator.scenario import load
+
+    sc = load("en50318-route")
+    return replace(sc, pantographs=[sc.pantographs[0], replace(sc.pantographs[0], position_m=-200.0)],
+                   catenary_parameters={"window_spans": 5, "spans_ahead": 2})
+
+
+@pytest.fixture(scope="module")
+def spread_fmu(tmp_path_factory):
+    """The route build the registry makes for two pantographs 200 m apart, extracted."""
+    from fmpy import extract
+
+    from fmus import registry
+    from fmus.common.compiler import CompilerError, host_compiler
+    try:
+        host_compiler()
+    except CompilerError as e:
+        pytest.skip(str(e))
+    options = registry.by_fmu("catenary_fe_window_native").build_options(two_pantograph_scenario())
+    assert {k: options["overrides"][k] for k in SPREAD} == SPREAD  # the build is given its contact points
+    out = tmp_path_factory.mktemp("spread-fmu")
+    path = build.build(out, overrides=options["overrides"], platforms=("linux64",))
+    return extract(str(path), str(out / "x"))
+
+
+def spread_instance(folder, name="spread", x_start=500.0):
+    from fmu_instance import Instance
+
+    c = Instance(folder, name)
+    c.init(x_start=x_start, speed=V, **SPREAD)
+    return c
+
+
+def test_two_pantographs_200_m_apart_run_in_a_native_route_build_sized_for_them_as_the_numba_window(spread_fmu):
+    """The default build refuses them (test above); the build for them grows every section's 5 / 2 window behind
+    by ceil(200 / 60) = 4 spans as the numba window grows, so both see each other's waves, and steps as the
+    numba window does (which is within 2 % of the full route FE in std for each pantograph:
+    tests/test_route_fe_window.py) from the leader at 500 m through B's entry to 800 m."""
+    c = spread_instance(spread_fmu)
+    assert c.vr["window_spans"].start == "5" and c.get("contact[2].x") == 300.0
+    py = FERouteWindowCatenary("en50318-3sections", window=WINDOW, n_contacts=2, offsets=[0.0, -200.0],
+                               x_start=500.0, speed=V)
+    names = [f"contact[{k}].{f}" for k in (1, 2) for f in ("z", "vz")]
+    worst, scale = np.zeros(4), np.zeros(4)
+    for i in range(int(300.0 / V / 5e-3)):
+        o = py.outputs()
+        want = np.array([o[n] for n in names])
+        worst = np.maximum(worst, np.abs(np.array([c.get(n) for n in names]) - want))
+        scale = np.maximum(scale, np.abs(want))
+        f = [150.0 + 30.0 * math.sin(0.05 * i), 120.0 + 20.0 * math.sin(0.031 * i)]
+        py.advance(5e-3, V, f, [0.0, 0.0])
+        for k in (1, 2):
+            c.setv(f"contact[{k}].force", f[k - 1])
+        c.step(5e-3)
+    assert {j: w.window.window_spans for j, w in py.windows.items()} == {0: 9, 1: 9} and py.entered[1][0] == 1
+    # round-off of two operation orders over 3600 steps of two 9-span windows: measured 3e-11 - 1.1e-10 of the
+    # scale for z, 2e-10 - 5e-10 for vz (the line window's parity over shorter runs: 1e-10, 1e-9)
+    assert np.all(worst <= 1e-9 * np.maximum(scale, [1e-3, 1e-2, 1e-3, 1e-2])), (worst, scale)
+    c.close()
+
+
+# --- FMU state of a route build --------------------------------------------------------------------
+
+def state_run(c, n, f0=150.0):
+    rows = []
+    for i in range(n):
+        for k in (1, 2):
+            c.setv(f"contact[{k}].force", f0 + 20.0 * math.sin(0.07 * i + k))
+        c.step(5e-3)
+        rows.append([c.get(f"contact[{k}].{f}") for k in (1, 2) for f in ("z", "vz", "z2")] + [c.get("x_support")])
+    return np.array(rows)
+
+
+def test_a_serialised_state_of_a_route_build_repeats_the_run_across_a_section_entry_bit_for_bit(spread_fmu):
+    s = spread_instance(spread_fmu)
+    state_run(s, 60)  # the leader at 525 m, section A alone
+    blob = bytes(s.fmu.serializeFMUstate(s.fmu.getFMUstate()))
+    t = s.t
+    first = state_run(s, 60)  # B enters at 540 m: two windows, the leader on both wires in the overlap
+    assert first[0, 2] == MAX_WIRE_HEIGHT and np.any(first[:, 2] < MAX_WIRE_HEIGHT)
+    st = s.fmu.deSerializeFMUstate(blob)
+    s.fmu.setFMUstate(st)
+    s.fmu.freeFMUstate(st)
+    s.t = t
+    assert np.array_equal(state_run(s, 60), first)
+    b = spread_instance(spread_fmu, "b", x_start=900.0)  # another instance, elsewhere on the route
+    st = b.fmu.deSerializeFMUstate(blob)
+    b.fmu.setFMUstate(st)
+    b.fmu.freeFMUstate(st)
+    b.t = t
+    assert np.array_equal(state_run(b, 60), first)
+    b.close()
+    s.close()
+
+
+def model_doubles(folder):
+    """(the route's model doubles, which close a state, n_sections, slot size, the slots' dofs) of the build
+    (fewin_model.c: the route's head of 23 doubles, the sections' status, 4 slots of 6 + 3 n + nd)."""
+    from fmus.common.native import stepdata
+
+    sd = stepdata.read(f"{folder}/resources/catenary_fe_window.bin")
+    nw = int(sd["n_windows"])
+    n, nd = (max(int(sd[f"w{i}:{k}"]) for i in range(nw)) for k in ("n", "nd"))
+    ns = int(sd["n_sections"])
+    head = 7 + 3 * 4 + 4
+    slot = 6 + 3 * n + nd
+    return head + ns + 4 * slot, ns, slot, n
+
+
+@pytest.mark.parametrize("where,value,message", [
+    ("slot0", -1.0, "has 1 open sections and 0 windows"),
+    ("slot0", 2.0, "holds section 2, which is not open"),
+    ("status0", 3.0, "section 0 status 3 is not one of"),
+    ("s0", 0.5, "first span 0.5 (a whole number"),
+    ("seg", 9.0, "law segment 9 is not a whole number"),
+])
+def test_a_crafted_state_of_a_route_build_is_refused_and_changes_nothing(spread_fmu, where, value, message):
+    from fmpy.fmi1 import FMICallException
+
+    from test_fe_window_native_fmu import reseal
+
+    s = spread_instance(spread_fmu)
+    state_run(s, 20)
+    blob = bytearray(s.fmu.serializeFMUstate(s.fmu.getFMUstate()))
+    total, ns, slot, n = model_doubles(spread_fmu)
+    first = len(blob) - 8 * total
+    assert struct.unpack_from("<d", blob, first + 8 * (7 + 12))[0] == 0.0  # slot 0 holds section A
+    at = {"slot0": 7 + 12, "status0": 23, "s0": 23 + ns, "seg": 23 + ns + 6 + 3 * n}[where]
+    struct.pack_into("<d", blob, first + 8 * at, value)
+    names = [f"contact[{k}].{f}" for k in (1, 2) for f in ("z", "vz")] + ["x_train"]
+    before = [s.get(n) for n in names]
+    with pytest.raises(FMICallException):
+        s.fmu.deSerializeFMUstate(reseal(blob))
+    assert message in s.errors(), s.errors()
+    assert [s.get(n) for n in names] == before
+    assert np.all(np.isfinite(state_run(s, 2)))  # the instance steps on
+    s.close()

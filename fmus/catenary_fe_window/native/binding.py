@@ -215,7 +215,8 @@ class NativeRouteWindow:
                 keep.append(a)
             return seen[key].ctypes.data
 
-        datas = (FewinData * len(windows))(*[fewin_data(s, fe, window, ptr) for s in windows])
+        # each system's own window (grown behind for the contact points' spread: build.route_windows)
+        datas = (FewinData * len(windows))(*[fewin_data(s, fe, s.window, ptr) for s in windows])
         r = FewinRoute()
         r.n_sections, r.n_windows = len(route.sections), len(windows)
         r.windows = ctypes.addressof(datas)
@@ -232,7 +233,7 @@ class NativeRouteWindow:
         r.status = self.status.ctypes.data
         n = max(s.n for s in windows)
         nn = max(s.mesh.n_nodes for s in windows)
-        nd = max(window.window_spans * s.droppers_per_span for s in windows)
+        nd = max(s.window.window_spans * s.droppers_per_span for s in windows)
         room = max(s.max_start_span for s in windows)
         nps = max(s.nodes_per_span for s in windows)
         # scratch of a step (rhs, p, q and the slack system) shared: the windows step one after the other

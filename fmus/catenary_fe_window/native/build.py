@@ -16,7 +16,10 @@ element_length and newmark_gamma shape the matrices, so they are constants of th
 (causality="local" variability="constant", the pythonfmu FMU's names, the build's values; the
 value itself is accepted on set, any other refused with the rebuild command). The internal step
 is factorised into the matrices too: it stays the `step` parameter the layer needs, with the
-range [step, step]. Runtime parameters: n_contacts, contact[k].offset, x_start.
+range [step, step]. Runtime parameters: n_contacts, contact[k].offset, x_start. The window is
+sized for the contact points the build is given (n_contacts and contact[k].offset set at build
+time, their start values then): spread wider than the chosen window holds, it grows behind as the
+numba window grows for them (parameters.holding), and the FMU holds any spread up to that.
 """
 
 from __future__ import annotations
@@ -30,13 +33,13 @@ from ...common.line import LineError, presets as line_presets
 from ...common.native import codegen
 from ...common.native.codegen import PLATFORMS, NativeBuildError
 from ...common.native.spec import NativeSpec
-from ...common.fe.parameters import FEParameters
+from ...common.fe.parameters import FEParameterError, FEParameters
 from ...common.ports import LINE_OVERRIDES, MAX_CONTACTS, Port, catenary_ports, catenary_route_ports
 from ...common.route import load as load_route
 from ..assembly import WindowAssemblyError, assemble_window
 from ..fmu import CatenaryFEWindow
 from ..model import TRAILING_MARGIN_SPANS, FEWindowError
-from ..parameters import WindowParameterError, WindowParameters, preset as window_preset
+from ..parameters import WindowParameterError, WindowParameters, check_size, holding, preset as window_preset
 from ..route_model import section_window_system
 
 HERE = Path(__file__).resolve().parent
@@ -116,12 +119,38 @@ def fixed_value(name: str, line, fe, window):
         return float(obj)
     if name == "n_spans":
         return int(line.n_spans)
-    if name in ("window_spans", "spans_ahead"):
-        return int(getattr(window, name))
+    if name == "window_spans":  # the chosen window; the spans grown behind for the contact points are the build's
+        return int(window.chosen_spans)
+    if name == "spans_ahead":
+        return int(window.spans_ahead)
     if name in ("element_length", "newmark_gamma"):
         return float(getattr(fe, name))
     raise NativeBuildError(f"parameter port {name!r}: the native build does not know which model parameter it is; "
                            f"add it to fmus/catenary_fe_window/native/build.py:fixed_value")
+
+
+def contact_spread(value: dict) -> float:
+    """m, first to last of the build's contact points (n_contacts and contact[k].offset as set at build
+    time, else their starts): the spread the build's window holds."""
+    n = int(value["n_contacts"])
+    if not 1 <= n <= MAX_CONTACTS:
+        raise NativeBuildError(f"n_contacts = {value['n_contacts']!r}: a whole number of active contact points, "
+                               f"1..{MAX_CONTACTS}")
+    off = [float(value[f"contact[{k}].offset"]) for k in range(1, n + 1)]
+    if not all(np.isfinite(off)):
+        raise NativeBuildError(f"contact offsets {off} m must be finite")
+    return max(off) - min(off)
+
+
+def sized(line, fe, window, spread: float, where: str):
+    """The window holding contact points `spread` m apart on `line` (parameters.holding), its size checked
+    (parameters.check_size); NativeBuildError naming `where` and the rule."""
+    grown = holding(window, spread, float(line.span_length), int(line.n_spans))
+    try:
+        check_size(line, fe, grown)
+    except FEParameterError as e:
+        raise NativeBuildError(f"{where}, contact points {spread:g} m apart: {e}") from None
+    return grown
 
 
 # --- step data and limits --------------------------------------------------------------------
@@ -190,17 +219,20 @@ def step_data(line, fe, window, system=None) -> tuple[dict, dict]:
 
 # --- a route's step data ----------------------------------------------------------------------
 
-def route_windows(route, fe, window):
+def route_windows(route, fe, window, spread: float = 0.0):
     """(window systems, each section's index into them): the distinct section windows of `route`
     (route_model.section_window_system: the line's window matrices, the section's own static design),
-    each assembled once; sections equal but for their name and position share one."""
+    each assembled once and grown behind for contact points `spread` m apart as FERouteWindowCatenary
+    grows them; sections equal but for their name and position share one."""
     systems, keys, index = [], [], []
     for sec in route.sections:
         key = replace(sec, name="", position=0.0)
         if key not in keys:
             keys.append(key)
             try:
-                systems.append(section_window_system(sec, fe, window))
+                grown = sized(sec.line.with_overrides(n_spans=sec.n_spans), fe, window, spread,
+                              f"route {route.name!r}, section {sec.name!r}")
+                systems.append(section_window_system(sec, fe, grown))
             except (FEWindowError, WindowAssemblyError) as e:
                 raise NativeBuildError(f"route {route.name!r}: {e}") from None
         index.append(keys.index(key))
@@ -235,24 +267,26 @@ def route_parameters(overrides: dict, port_list: list[Port]):
     return route, fe, window, value
 
 
-def route_step_data(route, fe, window) -> tuple[dict, dict]:
+def route_step_data(route, fe, window, spread: float = 0.0) -> tuple[dict, dict]:
     """(arrays the C route model reads, limits): every distinct section window's step data under
-    `w<i>:` (step_data's names), each section's span along the route and its window."""
-    systems, index = route_windows(route, fe, window)
+    `w<i>:` (step_data's names; each window grown for contact points `spread` m apart), each section's
+    span along the route and its window."""
+    systems, index = route_windows(route, fe, window, spread)
     out = {"is_route": np.int64(1), "n_sections": np.int64(len(route.sections)), "n_windows": np.int64(len(systems)),
            "sec_start": np.array([s.start for s in route.sections]), "sec_end": np.array([s.end for s in route.sections]),
            "sec_window": index}
     for i, sysw in enumerate(systems):
-        arrays, _ = step_data(sysw.line, fe, window, system=sysw)
+        arrays, _ = step_data(sysw.line, fe, sysw.window, system=sysw)
         out.update({f"w{i}:{k}": a for k, a in arrays.items() if k not in ("is_route", "room", "x_start_default")})
     first = route.sections[0]
     c = min(s.line.wave_speed() for s in route.sections)
     # route_model.FERouteWindowCatenary: where contact points may be, their spread, the default start
     out.update({"x_min": np.float64(route.start), "x_max": np.float64(route.end - route.sections[-1].spans[-1]),
-                "room": np.float64(max((window.spans_behind - TRAILING_MARGIN_SPANS)
-                                       * min(min(s.spans) for s in route.sections), 0.0)),
+                # the spread every section's window holds
+                "room": np.float64(min(max((systems[i].window.spans_behind - TRAILING_MARGIN_SPANS) * min(s.spans), 0.0)
+                                       for s, i in zip(route.sections, index))),
                 "x_start_default": np.float64(route.start + sum(first.spans[:2])), "wave_speed": np.float64(c)})
-    _, limits = step_data(systems[0].line, fe, window, system=systems[0])
+    _, limits = step_data(systems[0].line, fe, systems[0].window, system=systems[0])
     limits["speed"] = (0.0, float(np.nextafter(c, 0.0)),
                        f"finite, >= 0 (the window moves forward only) and below the lowest contact-wire wave speed of "
                        f"the route's sections {c:.4g} m/s (sqrt(T / rho A))")
@@ -272,6 +306,7 @@ def model(preset: str | None = None, overrides: dict | None = None) -> codegen.N
     if overrides.get("route"):
         return route_model(overrides, port_list)
     line, fe, window, value = parameters(overrides, port_list)
+    window = sized(line, fe, window, contact_spread(value), f"line {line.name!r}")
     arrays, limits = step_data(line, fe, window)
     constants, starts = SPEC.split(port_list, lambda port: fixed_value(port.name, line, fe, window),
                                    lambda port: float(fe.step) if port.name == "step" else value[port.name])
@@ -286,7 +321,7 @@ def route_model(overrides: dict, port_list: list[Port]) -> codegen.NativeModel:
     """The native model of a route build: the route and the window's parameters fixed, a line's
     parameters at their declared starts (a route's sections carry their own)."""
     route, fe, window, value = route_parameters(overrides, port_list)
-    arrays, limits = route_step_data(route, fe, window)
+    arrays, limits = route_step_data(route, fe, window, contact_spread(value))
     fixed = {"route": str(value["route"]), "window_spans": int(window.window_spans),
              "spans_ahead": int(window.spans_ahead), "element_length": float(fe.element_length),
              "newmark_gamma": float(fe.newmark_gamma)}

@@ -36,6 +36,7 @@ typedef struct {
     FewinRoute r;
     double x_min, x_max;    /* m, where a route's contact points may be */
     double route_c;         /* m/s, the lowest wave speed of a route's sections */
+    int64_t route_n, route_nd; /* the largest window's dofs and droppers: a saved slot's size */
 } Model;
 
 #define MAX_WINDOWS 256 /* distinct section windows of a route build */
@@ -256,7 +257,7 @@ static int bind_data(FewinData *d, const StepData *sd, const char *tag, char *er
     int64_t j, nfull, ndfull, s;
     if (read_sizes(d, sd, tag, err, errlen)) return -1;
     if (sd_int(sd, TN("n_spans"), 1, 100000, &d->n_spans, err, errlen) ||
-        sd_int(sd, TN("spans_behind"), 0, 6, &d->spans_behind, err, errlen) ||
+        sd_int(sd, TN("spans_behind"), 0, 100000, &d->spans_behind, err, errlen) ||
         sd_int(sd, TN("max_start_span"), 0, 100000, &d->max_start_span, err, errlen) ||
         sd_int(sd, TN("max_it"), 1, 1000, &d->max_it, err, errlen) || sd_int(sd, TN("nseg"), 1, 1000, &d->nseg, err, errlen) ||
         sd_int(sd, TN("pinned_ends"), 0, 1, &d->pinned_ends, err, errlen))
@@ -343,6 +344,8 @@ static int bind_route(Model *m, const StepData *sd, char *err, size_t errlen) {
     }
     r->n_sections = z.n_sections;
     r->n_windows = z.n_windows;
+    m->route_n = z.n;
+    m->route_nd = z.nd;
     r->windows = wins;
     if (!(r->sec_start = sd_array(sd, "sec_start", 'f', 1, z.n_sections, 0, err, errlen)) ||
         !(r->sec_end = sd_array(sd, "sec_end", 'f', 1, z.n_sections, 0, err, errlen)) ||
@@ -522,8 +525,9 @@ static int route_start(Model *m, FmuValues *v, char *err, size_t errlen) {
     off_range(v, &lo, &hi);
     if (hi - lo > room) {
         snprintf(err, errlen, "contact points %.3f m apart do not fit one window of this build (every trailing contact "
-                 "point keeps 1.5 spans of window behind itself), so the spread may be %.1f m; give each pantograph "
-                 "its own catenary or use the full FE (fe)", hi - lo, room);
+                 "point keeps 1.5 spans of window behind itself), so the spread may be %.1f m; build it for these "
+                 "contact points (n_contacts and contact[k].offset set at build time: the window grows behind for "
+                 "them)", hi - lo, room);
         return -1;
     }
     if (!(v->r.speed >= 0.0 && v->r.speed < m->route_c)) {
@@ -593,7 +597,8 @@ int CFG_PREFIX(model_start)(void *model, FmuValues *v, char *err, size_t errlen)
         snprintf(err, errlen,
                  "contact points %.3f m apart do not fit one window of this build (%lld span(s) behind the leading "
                  "contact point's span; every other contact point must keep 1.5 spans of window behind itself), so "
-                 "the spread may be %.1f m; rebuild with more window_spans or fewer spans_ahead",
+                 "the spread may be %.1f m; build it for these contact points (n_contacts and contact[k].offset set "
+                 "at build time: the window grows behind for them)",
                  hi - lo, (long long)d->spans_behind, room);
         return -1;
     }
@@ -690,10 +695,113 @@ void CFG_PREFIX(model_explain)(const void *model, const FmuValues *v, int code, 
 /* state: s0, shifts, unconverged, time, x_train, speed, n_contacts, offsets[4], forces[4], u, v, acc (n), seg (nd) */
 #define HEAD (7u + 2u * FEWIN_MAX_CONTACTS)
 
+/* a route's state: x_train, time, speed, n_contacts, unconverged, entries, first, offsets[4], assign[4][2],
+ * slot_sec[4], the sections' status, then every slot: s0, shifts, unconverged, time, x_train, speed, u, v, acc
+ * (route_n each, its window's n used), seg (route_nd, its window's nd used); a free slot all 0 */
+#define RHEAD (7u + 3u * FEWIN_MAX_CONTACTS + FEWIN_MAX_OPEN)
+#define RSLOT 6u
+
+static size_t route_slot_doubles(const Model *m) { return RSLOT + 3u * (size_t)m->route_n + (size_t)m->route_nd; }
+
+static size_t route_state_doubles(const Model *m) {
+    return RHEAD + (size_t)m->r.n_sections + FEWIN_MAX_OPEN * route_slot_doubles(m);
+}
+
 size_t CFG_PREFIX(model_state_doubles)(const void *model) {
     const FewinData *d = &((const Model *)model)->w.d;
-    if (((const Model *)model)->is_route) return HEAD; /* not restored (model_state_check) */
+    if (((const Model *)model)->is_route) return route_state_doubles((const Model *)model);
     return HEAD + 3u * (size_t)d->n + (size_t)d->nd;
+}
+
+/* the slot's u, v, acc wherever they have slid to, and its segments */
+static void route_save(const Model *m, double *out) {
+    const FewinRoute *r = &m->r;
+    const size_t ns = route_slot_doubles(m), nm = (size_t)m->route_n;
+    double *sl = out + RHEAD + (size_t)r->n_sections;
+    int64_t i, k;
+    memset(out, 0, route_state_doubles(m) * sizeof(double));
+    out[0] = r->x_train;
+    out[1] = r->time;
+    out[2] = r->speed;
+    out[3] = (double)r->n_contacts;
+    out[4] = (double)r->unconverged;
+    out[5] = (double)r->entries;
+    out[6] = (double)r->first;
+    for (k = 0; k < FEWIN_MAX_CONTACTS; k++) {
+        out[7 + k] = r->offsets[k];
+        out[7 + FEWIN_MAX_CONTACTS + 2 * k] = (double)r->assign[k][0];
+        out[8 + FEWIN_MAX_CONTACTS + 2 * k] = (double)r->assign[k][1];
+    }
+    for (i = 0; i < FEWIN_MAX_OPEN; i++) out[7 + 3 * FEWIN_MAX_CONTACTS + i] = (double)r->slot_sec[i];
+    for (k = 0; k < r->n_sections; k++) out[RHEAD + (size_t)k] = (double)r->status[k];
+    for (i = 0; i < FEWIN_MAX_OPEN; i++, sl += ns) {
+        const Fewin *w = &r->slot[i];
+        const size_t n = (size_t)w->d.n;
+        if (r->slot_sec[i] < 0) continue;
+        sl[0] = (double)w->s0;
+        sl[1] = (double)w->shifts;
+        sl[2] = (double)w->unconverged;
+        sl[3] = w->time;
+        sl[4] = w->x_train;
+        sl[5] = w->speed;
+        memcpy(sl + RSLOT, w->u, n * sizeof(double));
+        memcpy(sl + RSLOT + nm, w->v, n * sizeof(double));
+        memcpy(sl + RSLOT + 2 * nm, w->acc, n * sizeof(double));
+        for (k = 0; k < w->d.nd; k++) sl[RSLOT + 3 * nm + (size_t)k] = (double)w->seg[k];
+    }
+}
+
+/* every slot cleared (a free slot is at rest), the saved ones bound to their sections' windows and loaded */
+static void route_load(Model *m, const double *in) {
+    FewinRoute *r = &m->r;
+    const size_t ns = route_slot_doubles(m), nm = (size_t)m->route_n;
+    const double *sl = in + RHEAD + (size_t)r->n_sections;
+    int64_t i, k;
+    r->x_train = in[0];
+    r->time = in[1];
+    r->speed = in[2];
+    r->n_contacts = (int64_t)in[3];
+    r->unconverged = (int64_t)in[4];
+    r->entries = (int64_t)in[5];
+    r->first = (int64_t)in[6];
+    r->off_max = in[7];
+    for (k = 0; k < FEWIN_MAX_CONTACTS; k++) {
+        r->offsets[k] = in[7 + k];
+        if (k < r->n_contacts && r->offsets[k] > r->off_max) r->off_max = r->offsets[k];
+        r->assign[k][0] = (int64_t)in[7 + FEWIN_MAX_CONTACTS + 2 * k];
+        r->assign[k][1] = (int64_t)in[8 + FEWIN_MAX_CONTACTS + 2 * k];
+    }
+    for (k = 0; k < r->n_sections; k++) r->status[k] = (int64_t)in[RHEAD + (size_t)k];
+    r->warm_sec = -1;
+    r->warm_done = 0;
+    r->nonfinite = 0;
+    for (i = 0; i < FEWIN_MAX_OPEN; i++, sl += ns) {
+        Fewin *w = &r->slot[i];
+        const int64_t j = (int64_t)in[7 + 3 * FEWIN_MAX_CONTACTS + i];
+        size_t n;
+        fewin_route_clear(w);
+        r->slot_sec[i] = j;
+        if (j < 0) continue;
+        w->d = r->windows[r->sec_window[j]];
+        n = (size_t)w->d.n;
+        w->n_contacts = r->n_contacts;
+        for (k = 0; k < FEWIN_MAX_CONTACTS; k++) {
+            w->offsets[k] = r->offsets[k];
+            w->forces[k] = w->xc[k] = 0.0;
+        }
+        w->off_max = r->off_max;
+        fewin_place(w, (int64_t)sl[0]);
+        w->shifts = (int64_t)sl[1];
+        w->unconverged = (int64_t)sl[2];
+        w->time = sl[3];
+        w->x_train = sl[4];
+        w->speed = sl[5];
+        w->nonfinite = 0;
+        memcpy(w->u, sl + RSLOT, n * sizeof(double));
+        memcpy(w->v, sl + RSLOT + nm, n * sizeof(double));
+        memcpy(w->acc, sl + RSLOT + 2 * nm, n * sizeof(double));
+        for (k = 0; k < w->d.nd; k++) w->seg[k] = (int64_t)sl[RSLOT + 3 * nm + (size_t)k];
+    }
 }
 
 void CFG_PREFIX(model_state_save)(const void *model, double *out) {
@@ -701,7 +809,7 @@ void CFG_PREFIX(model_state_save)(const void *model, double *out) {
     const size_t n = (size_t)w->d.n;
     int64_t k;
     if (((const Model *)model)->is_route) {
-        memset(out, 0, HEAD * sizeof(double));
+        route_save((const Model *)model, out);
         return;
     }
     out[0] = (double)w->s0;
@@ -723,17 +831,167 @@ void CFG_PREFIX(model_state_save)(const void *model, double *out) {
 
 static int whole(double x, double lo, double hi) { return x >= lo && x <= hi && x == floor(x); }
 
+/* u, v, acc of window d (n values each, `stride` apart) within what a wire reaches: deflections and slopes
+ * within |z| <= CFG_MAX_WIRE_HEIGHT (a slope of 5 is 79 degrees, beyond any wire); rates within
+ * CFG_MAX_WIRE_VELOCITY, a slope's rate within twice that over the shortest element; an acceleration changes
+ * a rate by at most twice its bound in one internal step. `who` names the window in the message. */
+static int check_motion(const FewinData *d, const double *in, size_t stride, const char *who, char *err,
+                        size_t errlen) {
+    const char *what[3] = {"displacement u", "velocity v", "acceleration acc"}, *sym[3] = {"u", "v", "acc"};
+    const size_t n = (size_t)d->n;
+    double h_min = d->span, bound[3];
+    size_t i;
+    for (i = 1; i < (size_t)d->nn; i++)
+        if (d->xn[i] - d->xn[i - 1] > 0.0 && d->xn[i] - d->xn[i - 1] < h_min) h_min = d->xn[i] - d->xn[i - 1];
+    bound[0] = CFG_MAX_WIRE_HEIGHT;
+    bound[1] = CFG_MAX_WIRE_VELOCITY * (2.0 / h_min > 1.0 ? 2.0 / h_min : 1.0);
+    bound[2] = 2.0 * bound[1] / d->step;
+    for (i = 0; i < 3 * n; i++) {
+        const double x = in[(i / n) * stride + i % n];
+        if (!(fabs(x) <= bound[i / n])) {
+            snprintf(err, errlen, "the FMU state's %s%s[%d] = %g is beyond what the wire reaches (|%s| <= %g)", who,
+                     what[i / n], (int)(i % n), x, sym[i / n], bound[i / n]);
+            return -1;
+        }
+    }
+    return 0;
+}
+
+/* the droppers' law segments of window d */
+static int check_segments(const FewinData *d, const double *in, const char *who, char *err, size_t errlen) {
+    int64_t k;
+    for (k = 0; k < d->nd; k++)
+        if (!whole(in[k], -1.0, (double)(d->nseg - 1))) {
+            snprintf(err, errlen, "the FMU state's %sdropper %d law segment %g is not a whole number in -1..%lld", who,
+                     (int)k + 1, in[k], (long long)(d->nseg - 1));
+            return -1;
+        }
+    return 0;
+}
+
+#define REFUSE(...) return (snprintf(err, errlen, __VA_ARGS__), -1)
+
+/* a route's head: its clock and counters within a run, its contact points those of its variables, inside the
+ * route and within the spread its windows hold */
+static int route_check_head(const Model *m, const FmuValues *v, const double *in, char *err, size_t errlen) {
+    const FewinRoute *r = &m->r;
+    const double steps = floor(in[1] / r->windows[0].step + 0.5) + 1.0, ns = (double)r->n_sections;
+    double lo, hi;
+    int64_t k;
+    if (!(in[1] >= 0.0 && in[1] <= CFG_MAX_RUN_TIME))
+        REFUSE("the FMU state's model time %g s is not in [0, %g] s", in[1], CFG_MAX_RUN_TIME);
+    if (!whole(in[4], 0.0, steps) || !whole(in[5], 0.0, ns) || !whole(in[6], 0.0, ns))
+        REFUSE("the FMU state's unconverged-step count %g, entry count %g or first open section %g is not a whole "
+               "number within a run (0..%.0f steps in %g s; 0..%lld sections)", in[4], in[5], in[6], steps, in[1],
+               (long long)r->n_sections);
+    if (in[3] != (double)v->i.n_contacts || in[0] != v->r.x_train)
+        REFUSE("the FMU state's n_contacts %g and x_train %g m disagree with its variables (%d, %g m)", in[3], in[0],
+               (int)v->i.n_contacts, v->r.x_train);
+    for (k = 0; k < v->i.n_contacts; k++) {
+        const double x = in[0] + in[7 + k];
+        if (in[7 + k] != v->r.contact_offset[k])
+            REFUSE("the FMU state's contact[%d].offset %g m disagrees with its variable (%g m)", (int)k + 1, in[7 + k],
+                   v->r.contact_offset[k]);
+        if (!(x >= m->x_min - 1e-9 && x <= m->x_max + 1e-9))
+            REFUSE("the FMU state puts contact point %d at x = %g m, outside the route [%g, %g] m", (int)k + 1, x,
+                   m->x_min, m->x_max);
+    }
+    off_range(v, &lo, &hi);
+    if (hi - lo > (m->room > 0.0 ? m->room : 0.0))
+        REFUSE("the FMU state's contact points spread over %g m, more than this build's windows hold (%g m)", hi - lo,
+               m->room);
+    if (!(in[2] >= 0.0 && in[2] < m->route_c))
+        REFUSE("the FMU state's speed %g m/s is not in [0, %g) m/s", in[2], m->route_c);
+    return 0;
+}
+
+/* the sections' status, the slots' sections and the wires' assignment agree: sections before the first open one
+ * have left, every slot's section is open and in one slot only, every open section has a slot, a wire is an open
+ * section's or none */
+static int route_check_sections(const Model *m, const double *in, char *err, size_t errlen) {
+    const FewinRoute *r = &m->r;
+    const double *slot = in + 7 + 3 * FEWIN_MAX_CONTACTS, *status = in + RHEAD;
+    int64_t i, k, open = 0, held = 0;
+    for (k = 0; k < r->n_sections; k++) {
+        if (!whole(status[k], FEWIN_NOT_ENTERED, FEWIN_LEFT) || (k < (int64_t)in[6] && status[k] != FEWIN_LEFT))
+            REFUSE("the FMU state's section %lld status %g is not one of 0 (not entered), 1 (open), 2 (left), or the "
+                   "section is before the first open one (%g) and has not left", (long long)k, status[k], in[6]);
+        open += status[k] == FEWIN_OPEN;
+    }
+    for (i = 0; i < FEWIN_MAX_OPEN; i++) {
+        if (!whole(slot[i], -1.0, (double)(r->n_sections - 1)))
+            REFUSE("the FMU state's window slot %lld holds section %g, not -1 (free) or a section 0..%lld", (long long)i,
+                   slot[i], (long long)(r->n_sections - 1));
+        if (slot[i] < 0) continue;
+        held++;
+        for (k = 0; k < i; k++)
+            if (slot[k] == slot[i]) REFUSE("the FMU state holds section %g in two window slots", slot[i]);
+        if (status[(int64_t)slot[i]] != FEWIN_OPEN)
+            REFUSE("the FMU state's window slot %lld holds section %g, which is not open", (long long)i, slot[i]);
+    }
+    if (held != open) REFUSE("the FMU state has %lld open sections and %lld windows", (long long)open, (long long)held);
+    for (k = 0; k < 2 * FEWIN_MAX_CONTACTS; k++) {
+        const double j = in[7 + FEWIN_MAX_CONTACTS + k];
+        if (!whole(j, -1.0, (double)(r->n_sections - 1)) || (j >= 0 && status[(int64_t)j] != FEWIN_OPEN))
+            REFUSE("the FMU state puts wire %d of contact point %d on section %g, which is not open", (int)(k % 2) + 1,
+                   (int)(k / 2) + 1, j);
+    }
+    return 0;
+}
+
+/* each open section's window: its first span, counters, clock and motion those of a run on that section */
+static int route_check_slots(const Model *m, const FmuValues *v, const double *in, char *err, size_t errlen) {
+    const FewinRoute *r = &m->r;
+    const size_t ns = route_slot_doubles(m), nm = (size_t)m->route_n;
+    const double *slot = in + 7 + 3 * FEWIN_MAX_CONTACTS, *sl = in + RHEAD + (size_t)r->n_sections;
+    char who[48];
+    int64_t i, k;
+    for (i = 0; i < FEWIN_MAX_OPEN; i++, sl += ns) {
+        const int64_t j = (int64_t)slot[i];
+        const FewinData *d;
+        if (j < 0) continue;
+        d = &r->windows[r->sec_window[j]];
+        if (!whole(sl[0], 0.0, (double)d->max_start_span) || !whole(sl[1], 0.0, sl[0]) ||
+            !whole(sl[2], 0.0, floor(sl[3] / d->step + 0.5) + 1.0) || !(sl[3] >= 0.0 && sl[3] <= in[1] + 1e-9))
+            REFUSE("the FMU state's window of section %lld: first span %g (a whole number in 0..%lld), shift count %g "
+                   "(0..first span), unconverged steps %g or time %g s (0..%g s) out of range", (long long)j, sl[0],
+                   (long long)d->max_start_span, sl[1], sl[2], sl[3], in[1]);
+        if (fabs(sl[4] - (in[0] - r->sec_start[j])) > 1e-6 || sl[5] != in[2])
+            REFUSE("the FMU state's window of section %lld is at x_train %g m, speed %g m/s; the route at %g m from the "
+                   "section's first support, %g m/s", (long long)j, sl[4], sl[5], in[0] - r->sec_start[j], in[2]);
+        for (k = 0; k < v->i.n_contacts; k++) {
+            const double x = in[0] + in[7 + k] - r->sec_start[j], s = x - sl[0] * d->span;
+            if (x >= -FEWIN_EDGE && x <= r->sec_end[j] - r->sec_start[j] + FEWIN_EDGE &&
+                !(s >= -FEWIN_EDGE && s <= d->xn[d->nn - 1] + FEWIN_EDGE))
+                REFUSE("the FMU state puts contact point %d of section %lld at %g m from its first support, outside its "
+                       "window [%g, %g] m", (int)k + 1, (long long)j, x, sl[0] * d->span,
+                       sl[0] * d->span + d->xn[d->nn - 1]);
+        }
+        snprintf(who, sizeof(who), "section %lld window's ", (long long)j);
+        if (check_motion(d, sl + RSLOT, nm, who, err, errlen) || check_segments(d, sl + RSLOT + 3 * nm, who, err, errlen))
+            return -1;
+    }
+    return 0;
+}
+
+static int route_check(const Model *m, const FmuValues *v, const double *in, char *err, size_t errlen) {
+    if (v->i.n_slack < 0 || v->i.n_slack > FEWIN_MAX_OPEN * m->route_nd)
+        REFUSE("the FMU state's n_slack = %d is not a count of the open windows' droppers", (int)v->i.n_slack);
+    return route_check_head(m, v, in, err, errlen) || route_check_sections(m, in, err, errlen) ||
+                   route_check_slots(m, v, in, err, errlen)
+               ? -1
+               : 0;
+}
+
+#undef REFUSE
+
 int CFG_PREFIX(model_state_check)(const void *model, const FmuValues *v, const double *in, char *err, size_t errlen) {
     const Model *m = (const Model *)model;
     const FewinData *d = &m->w.d;
     const size_t n = (size_t)d->n;
     double s0, lo, hi;
     int64_t k;
-    if (m->is_route) {
-        snprintf(err, errlen, "a route build does not restore FMU states (its sections' windows are not saved); use "
-                 "fe-window for a run that needs them");
-        return -1;
-    }
+    if (m->is_route) return route_check(m, v, in, err, errlen);
     s0 = in[0];
     if (!whole(s0, 0.0, (double)d->max_start_span)) {
         snprintf(err, errlen, "the FMU state's window first span %g is not a whole number in 0..%lld", s0,
@@ -758,25 +1016,7 @@ int CFG_PREFIX(model_state_check)(const void *model, const FmuValues *v, const d
                      (int)k + 1, in[7 + FEWIN_MAX_CONTACTS + k], CFG_MAX_CONTACT_FORCE);
             return -1;
         }
-    {
-        /* deflections and slopes within |z| <= CFG_MAX_WIRE_HEIGHT (a slope of 5 is 79 degrees, beyond any
-         * wire); rates within CFG_MAX_WIRE_VELOCITY, a slope's rate within twice that over the shortest
-         * element; an acceleration changes a rate by at most twice its bound in one internal step */
-        const char *what[3] = {"displacement u", "velocity v", "acceleration acc"}, *sym[3] = {"u", "v", "acc"};
-        double h_min = d->span, bound[3];
-        size_t i;
-        for (i = 1; i < (size_t)d->nn; i++)
-            if (d->xn[i] - d->xn[i - 1] > 0.0 && d->xn[i] - d->xn[i - 1] < h_min) h_min = d->xn[i] - d->xn[i - 1];
-        bound[0] = CFG_MAX_WIRE_HEIGHT;
-        bound[1] = CFG_MAX_WIRE_VELOCITY * (2.0 / h_min > 1.0 ? 2.0 / h_min : 1.0);
-        bound[2] = 2.0 * bound[1] / d->step;
-        for (i = 0; i < 3 * n; i++)
-            if (!(fabs(in[HEAD + i]) <= bound[i / n])) {
-                snprintf(err, errlen, "the FMU state's %s[%d] = %g is beyond what the wire reaches (|%s| <= %g)",
-                         what[i / n], (int)(i % n), in[HEAD + i], sym[i / n], bound[i / n]);
-                return -1;
-            }
-    }
+    if (check_motion(d, in + HEAD, n, "", err, errlen)) return -1;
     if (v->i.n_slack < 0 || v->i.n_slack > d->nd) {
         snprintf(err, errlen, "the FMU state's n_slack = %d is not a count of this window's %lld droppers",
                  (int)v->i.n_slack, (long long)d->nd);
@@ -812,19 +1052,17 @@ int CFG_PREFIX(model_state_check)(const void *model, const FmuValues *v, const d
             return -1;
         }
     }
-    for (k = 0; k < d->nd; k++)
-        if (!whole(in[HEAD + 3 * n + (size_t)k], -1.0, (double)(d->nseg - 1))) {
-            snprintf(err, errlen, "the FMU state's dropper %d law segment %g is not a whole number in -1..%lld",
-                     (int)k + 1, in[HEAD + 3 * n + (size_t)k], (long long)(d->nseg - 1));
-            return -1;
-        }
-    return 0;
+    return check_segments(d, in + HEAD + 3 * n, "", err, errlen);
 }
 
 void CFG_PREFIX(model_state_load)(void *model, const double *in) {
     Fewin *w = &((Model *)model)->w;
     const size_t n = (size_t)w->d.n;
     int64_t k;
+    if (((Model *)model)->is_route) {
+        route_load((Model *)model, in);
+        return;
+    }
     fewin_place(w, (int64_t)in[0]);
     fewin_slide_reset(w, 0);
     w->shifts = (int64_t)in[1];
