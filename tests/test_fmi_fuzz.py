@@ -42,6 +42,9 @@ NATIVE_VARIANTS = {
     "modal_fmi3": ("catenary_modal_native", {"fmi_version": 3, "platforms": ["linux64"]}, ["--fmi3"]),
     "modal_embedded": ("catenary_modal_native", {"embedded": True, "platforms": ["linux64"]}, []),
     "fe_window_fmi3": ("catenary_fe_window_native", {"fmi_version": 3, "platforms": ["linux64"]}, ["--fmi3"]),
+    # a route build: its FMU states (every open section's window) saved, restored and fuzzed with junk
+    "fe_window_route": ("catenary_fe_window_native", {"overrides": {"route": "en50318-3sections"},
+                                                      "platforms": ["linux64"]}, []),
     "rig": ("hil_rig_native", {"platforms": ["linux64"]}, []),
     "rig_fmi3": ("hil_rig_native", {"fmi_version": 3, "platforms": ["linux64"]}, ["--fmi3"]),
 }
