@@ -1,6 +1,11 @@
 """The C route window (fmus/catenary_fe_window/native/src/fewin_route.c) per 0.5 ms step over a route:
-a plain step (one section's window), a step in an overlap (two windows), a shifting step and the step
-at which a section enters, as fractions of the 0.5 ms budget.
+a plain step (one section's window), a step in an overlap (two windows), a shifting step, the step at
+which a section enters and the one at which a section leaves, as fractions of the 0.5 ms budget.
+
+An entry comes in an overlap (the entering window steps beside the one the pantograph is on) and a
+shift on one window, so the two are compared by what each adds: entry - overlap against shift - plain
+(medians), printed as their ratio beside the plain ratio entry / shift; the goal is an entry that adds
+no more than a shift (ratio <= 1).
 
 The C core is called through its ctypes binding (binding.NativeRouteWindow), one contact-output call
 and one advance per step as the FMU's doStep does, at 300 km/h with 150 N on wire 1 and 40 N on wire 2
@@ -50,12 +55,12 @@ def measure(route, window: WindowParameters, x0: float, x1: float):
     lib = load_library(compile_library(tempfile.mkdtemp()))
     c = NativeRouteWindow(route, py.params, py.window, systems, index, lib, x_start=x0, speed=V,
                           no_wire=MAX_WIRE_HEIGHT)
-    kinds = {"plain": [], "overlap": [], "shift": [], "entry": []}
+    kinds = {"plain": [], "overlap": [], "shift": [], "entry": [], "leave": []}
     c.contact_wires()  # the first section enters at the start, not in a step
     f1, f2 = [150.0], [0.0]
     n = int((x1 - x0) / V / STEP)
     for _ in range(n):
-        entries = c.r.entries
+        entries, before = c.r.entries, len(c.open_sections())
         shifts = sum(c.r.slot[i].shifts for i in range(4) if c.r.slot_sec[i] >= 0)
         t0 = time.perf_counter_ns()
         z, _, z2, _, _ = c.contact_wires()
@@ -64,7 +69,8 @@ def measure(route, window: WindowParameters, x0: float, x1: float):
         dt = (time.perf_counter_ns() - t0) * 1e-6
         open_ = c.open_sections()
         shifted = sum(c.r.slot[i].shifts for i in range(4) if c.r.slot_sec[i] >= 0) > shifts
-        kind = "entry" if c.r.entries > entries else "shift" if shifted else "overlap" if len(open_) > 1 else "plain"
+        kind = ("entry" if c.r.entries > entries else "shift" if shifted else "leave" if len(open_) < before
+                else "overlap" if len(open_) > 1 else "plain")
         kinds[kind].append(dt)
     return kinds, t_build, len(systems), int(systems[0].n)
 
@@ -94,9 +100,20 @@ def main(argv=None) -> int:
         out[k] = row
         print(f"{k:<9}{v.size:>7}{row['median_ms']:>11.4f}{row['p99_ms']:>9.4f}{row['max_ms']:>9.4f}"
               f"{row['median_ms'] / 0.5:>14.3f}{row['max_ms'] / 0.5:>11.3f}")
+    ratios = {}
+    if all(k in out for k in ("plain", "overlap", "shift", "entry")):
+        med = {k: out[k]["median_ms"] for k in out}
+        ratios = {"entry_over_shift": med["entry"] / med["shift"],
+                  "entry_added_over_shift_added": (med["entry"] - med["overlap"]) / (med["shift"] - med["plain"]),
+                  "entry_over_budget": med["entry"] / 0.5, "shift_over_budget": med["shift"] / 0.5}
+        print(f"entry / shift {ratios['entry_over_shift']:.2f}; what an entry adds to an overlap step over what a shift "
+              f"adds to a plain one: ({med['entry']:.4f} - {med['overlap']:.4f}) / ({med['shift']:.4f} - "
+              f"{med['plain']:.4f}) = {ratios['entry_added_over_shift_added']:.2f} (goal <= 1); over the 0.5 ms budget: "
+              f"entry {ratios['entry_over_budget']:.3f}, shift {ratios['shift_over_budget']:.3f}")
     if a.json:
         with open(a.json, "w") as f:
-            json.dump({"route": route.name, "sections": len(route.sections), "steps": out}, f, indent=1)
+            json.dump({"route": route.name, "sections": len(route.sections), "steps": out, "ratios": ratios}, f,
+                      indent=1)
     return 0
 
 

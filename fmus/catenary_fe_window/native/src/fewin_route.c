@@ -7,9 +7,13 @@ static int holds(const FewinRoute *r, int64_t j, double x) {
     return r->sec_start[j] - FEWIN_EDGE <= x && x <= r->sec_end[j] + FEWIN_EDGE;
 }
 
+/* values of each of u0, v0, acc0 the slot's state has been through since it was last at its start */
+static size_t slid_extent(const Fewin *w) { return (size_t)(w->d.n + w->slide * 4 * w->d.nps); }
+
 /* section j's window at its first support at rest: its step data bound, placed as FEWindowCatenary places
- * a window starting at x_train - start. A free slot's state is zero already (zeroed when its section left,
- * by the caller at the start), so an entry writes what a shift writes: the static slices and the segments. */
+ * a window starting at x_train - start. A free slot's state is zero already (zeroed by the read-ahead while
+ * the section approached, by the caller at the start), so an entry writes what a shift writes: the static
+ * slices and the segments. */
 static int enter(FewinRoute *r, int64_t j) {
     int64_t i, k;
     Fewin *w;
@@ -18,6 +22,10 @@ static int enter(FewinRoute *r, int64_t j) {
     }
     if (i == FEWIN_MAX_OPEN) return -1;
     w = &r->slot[i];
+    if (r->dirty[i]) { /* entered before the read-ahead zeroed it */
+        fewin_route_clear(w);
+        r->dirty[i] = 0;
+    }
     w->d = r->windows[r->sec_window[j]];
     w->n_contacts = r->n_contacts;
     for (k = 0; k < FEWIN_MAX_CONTACTS; k++) {
@@ -49,41 +57,69 @@ static unsigned touch_part(const void *p, size_t bytes, size_t base, size_t from
     return s;
 }
 
+/* zero [from, to) of array p (bytes), offsets counted from `base` */
+static void zero_part(void *p, size_t bytes, size_t base, size_t from, size_t to) {
+    size_t lo = from > base ? from - base : 0, hi = to - base < bytes ? to - base : bytes;
+    if (!p || to <= base || lo >= bytes) return;
+    memset((unsigned char *)p + lo, 0, hi - lo);
+}
+
 /* the next FEWIN_WARM_BYTES of what section j's first step reads (its entry configuration's banded
  * matrices and factor, dropper influence G, dof maps, its static slices at the first support, the free
- * slot's state), one byte a cache line; Z is read only for slack droppers and left out */
+ * slot's state), one byte a cache line, pass after pass, so that the entry's step finds them recently read;
+ * Z is read only for slack droppers and left out. A free slot still dirty has its state zeroed in the pass
+ * (all it has slid through) instead of read. */
 static void warm(FewinRoute *r, int64_t j) {
     const FewinData *d = &r->windows[r->sec_window[j]];
     const int c = 2 + (d->pinned_ends || d->max_start_span == 0);
     const size_t F = sizeof(double), I = sizeof(int64_t), n = (size_t)d->n, nd = (size_t)d->nd, nn = (size_t)d->nn,
                  rb = (size_t)d->rb_n[c], from = r->warm_done, to = from + FEWIN_WARM_BYTES;
-    const Fewin *w = 0;
-    size_t base = 0, i;
+    Fewin *w = 0;
+    size_t base = 0, i, ns;
+    int64_t fi = -1;
     unsigned s = 0;
     for (i = 0; i < FEWIN_MAX_OPEN && !w; i++)
-        if (r->slot_sec[i] < 0) w = &r->slot[i];
+        if (r->slot_sec[i] < 0) w = &r->slot[fi = (int64_t)i];
     if (r->warm_sec != j) {
         r->warm_sec = j;
         r->warm_done = 0;
         return;
     }
+    ns = w ? (r->dirty[fi] && slid_extent(w) > n ? slid_extent(w) : n) * F : 0;
     {
         const void *p[] = {d->tw_L[c], d->rb_M[c], d->rb_K[c], d->rb_c[c], d->tw_iface[c], d->G[c], d->dw[c],
                            d->dt[c], d->zs_w_full, d->zs_t_full, d->T0_full, d->e0_full, d->seg0_full,
                            w ? w->u0 : 0, w ? w->v0 : 0, w ? w->acc0 : 0};
+        double *st[3];
         const size_t len[] = {6 * n * F, 6 * rb * F, 6 * rb * F, rb * F, 125 * F, nd * nd * F, nn * I, nn * I,
-                              nn * F, nn * F, nd * F, nd * F, nd * I, n * F, n * F, n * F};
+                              nn * F, nn * F, nd * F, nd * F, nd * I, ns, ns, ns}, state = 13;
+        if (w) {
+            st[0] = w->u0;
+            st[1] = w->v0;
+            st[2] = w->acc0;
+        }
         for (i = 0; i < sizeof(len) / sizeof(len[0]); i++) {
-            s += touch_part(p[i], len[i], base, from, to);
+            if (i >= state && w && r->dirty[fi])
+                zero_part(st[i - state], len[i], base, from, to);
+            else
+                s += touch_part(p[i], len[i], base, from, to);
             base += len[i];
         }
     }
-    if (from < base) r->warm_done = to;
+    if (from < base) {
+        r->warm_done = to;
+    } else { /* a pass done: the free slot at rest at its start; the next pass reads everything again */
+        if (w && r->dirty[fi]) {
+            fewin_slide_reset(w, 0);
+            r->dirty[fi] = 0;
+        }
+        r->warm_done = 0;
+    }
     r->warm_sink += s;
 }
 
 void fewin_route_clear(Fewin *w) {
-    const size_t n = (size_t)(w->d.n + w->slide * 4 * w->d.nps); /* all the state has slid through */
+    const size_t n = slid_extent(w); /* all the state has slid through */
     memset(w->u0, 0, n * sizeof(double));
     memset(w->v0, 0, n * sizeof(double));
     memset(w->acc0, 0, n * sizeof(double));
@@ -106,8 +142,8 @@ int fewin_route_update(FewinRoute *r) {
             if (r->status[j] == FEWIN_NOT_ENTERED && enter(r, j)) return -1;
         } else if (r->status[j] == FEWIN_OPEN && lo > r->sec_end[j] + FEWIN_EDGE) {
             for (i = 0; i < FEWIN_MAX_OPEN; i++)
-                if (r->slot_sec[i] == j) {
-                    fewin_route_clear(&r->slot[i]);
+                if (r->slot_sec[i] == j) { /* zeroed by the read-ahead before the next entry, not in this step */
+                    r->dirty[i] = 1;
                     r->slot_sec[i] = -1;
                 }
             r->status[j] = FEWIN_LEFT;

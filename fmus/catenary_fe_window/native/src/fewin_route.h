@@ -40,15 +40,19 @@ typedef struct {
     int64_t assign[FEWIN_MAX_CONTACTS][2]; /* section of wire 1 and 2 of each contact point, -1: none */
     double per[FEWIN_MAX_OPEN][FEWIN_MAX_CONTACTS]; /* forces of a step per slot (work) */
     /* the next section's step data read ahead, FEWIN_WARM_BYTES a step, once the leading contact point is
-     * within a span of it: its first step finds them in the cache (an end configuration the open windows
-     * last used long ago, or not at all) */
+     * within a span of it, pass after pass: its first step finds them in the cache (an end configuration the
+     * open windows last used long ago, or not at all) */
     int64_t warm_sec;
     size_t warm_done;
     unsigned warm_sink;
+    /* 1: the slot's state is not yet at rest. A section leaving leaves its slot so; the read-ahead zeroes
+     * the free slot's state with the next section's data (so the entry finds it zeroed and in the cache),
+     * an entry into a slot still dirty zeroes it then */
+    int64_t dirty[FEWIN_MAX_OPEN];
 } FewinRoute;
 
 /* Zero a slot's state wherever it has slid to and point it at the start of its memory (u0, v0, acc0):
- * a free slot is at rest, ready for a section to enter. */
+ * a free slot is at rest, ready for a section to enter (its dirty flag is the caller's). */
 void fewin_route_clear(Fewin *w);
 /* Enter the sections a contact point holds, let go those every contact point is past. Returns 0, or
  * -1 when a section would enter with every window slot taken. */
