@@ -100,6 +100,39 @@ def test_c_route_window_steps_as_the_numba_one_through_an_entry_and_overlap_ab(l
     assert c.r.entries == 2  # A at the start, B at its first support
 
 
+def test_a_left_sections_slot_is_zeroed_before_the_next_entry_not_in_the_step_it_leaves(lib):
+    """A leaves at 720 m (its state left in its slot: the leave step writes nothing), the read-ahead within a
+    span of C's first support (1080 m) zeroes the slot, and C enters it at rest: the outputs through C's entry
+    are the numba window's to round-off."""
+    x0, dt = 600.0, 5e-3  # A carries the strip until the handover in the overlap's middle span
+    py, c = pair(lib, x0)
+    zmax = vmax = 0.0
+    left = zeroed = None
+    rested = 0
+    for i in range(int((1090.0 - x0) / V / dt)):
+        before = c.open_sections()
+        _, z, vz, _, _, assign = py.contact_wires()
+        py._assign = assign
+        cz, cvz, _, _, _ = c.contact_wires()
+        if before == [0, 1] and c.open_sections() == [1]:  # A left in this step's update
+            left = c.r.x_train
+            assert c.r.dirty[0] == 1 and np.any(c._work[0]["u0"] != 0.0)
+        if before == [1] and c.open_sections() == [1, 2]:  # C entered the slot A left, zeroed beforehand
+            zeroed = [bool(np.all(c._work[0][a] == 0.0)) for a in ("v0", "acc0")]
+            assert c.r.slot_sec[0] == 2 and c.r.dirty[0] == 0
+        if before == [1] and c.r.warm_sec == 2 and c.r.dirty[0] == 0 and zeroed is None:
+            assert all(np.all(c._work[0][a] == 0.0) for a in ("u0", "v0", "acc0"))  # at rest before the entry
+            rested += 1
+        zmax, vmax = max(zmax, np.abs(z).max()), max(vmax, np.abs(vz).max())
+        np.testing.assert_allclose(cz, z, rtol=0, atol=1e-10 * max(zmax, 1e-3))
+        np.testing.assert_allclose(cvz, vz, rtol=0, atol=1e-9 * max(vmax, 1e-2))
+        f1 = [150.0 + 50.0 * math.sin(2 * math.pi * 2 * i * dt)]
+        py.advance(dt, V, f1, [0.0])
+        c.advance(dt, V, f1, [0.0])
+    assert left is not None and 720.0 <= left < 725.0 and zeroed == [True, True] and rested > 0
+    assert sorted(py.windows) == c.open_sections() == [1, 2]
+
+
 def test_a_force_on_a_second_wire_where_none_reaches_is_refused_as_the_numba_window_refuses_it(lib):
     py, c = pair(lib, 300.0)
     py.outputs()
