@@ -365,3 +365,18 @@ def test_fmi3_build_validates_and_gives_the_fmi2_numbers_bit_for_bit(fmu, tmp_pa
     assert a.dtype.names == b.dtype.names
     for name in b.dtype.names:
         assert np.array_equal(a[name], b[name]), name
+
+
+def test_a_line_build_for_contact_points_200_m_apart_grows_its_window_as_the_numba_window_does():
+    """n_contacts and contact[k].offset set at build time size the window (parameters.holding): the step data
+    are the numba window's for those contact points, the window_spans constant stays the chosen one."""
+    over = {"n_spans": 12, "element_length": 1.0, "window_spans": 5, "spans_ahead": 2}
+    spread = {"n_contacts": 2, "contact[2].offset": -200.0}
+    m = native.model(overrides={**over, **spread})
+    py = FEWindowCatenary(preset("c270").with_overrides(n_spans=12), FEParameters(element_length=1.0),
+                          WindowParameters(window_spans=5, spans_ahead=2), n_contacts=2, offsets=[0.0, -200.0],
+                          x_start=300.0)
+    assert py.window.window_spans == 9 and int(m.arrays["n"]) == py.system.n
+    assert int(m.arrays["spans_behind"]) == py.window.spans_behind and float(m.arrays["room"]) >= 200.0
+    assert m.constants["window_spans"] == 5
+    assert int(native.model(overrides=over).arrays["n"]) < py.system.n  # one pantograph: the chosen window
