@@ -2,10 +2,10 @@
 a plain step (one section's window), a step in an overlap (two windows), a shifting step, the step at
 which a section enters and the one at which a section leaves, as fractions of the 0.5 ms budget.
 
-An entry comes in an overlap (the entering window steps beside the one the pantograph is on) and a
-shift on one window, so the two are compared by what each adds: entry - overlap against shift - plain
-(medians), printed as their ratio beside the plain ratio entry / shift; the goal is an entry that adds
-no more than a shift (ratio <= 1).
+The goal is an entry step that costs no more than a shift step (entry / shift <= 1, medians). An
+entering window is at rest and carries no force until the strip reaches its wire, and then it only
+moves its clock (fewin_route.h: `rest`), so an entry step is a plain step plus the entry itself; the
+ratio of what each adds to a plain step, (entry - plain) / (shift - plain), is printed beside it.
 
 The C core is called through its ctypes binding (binding.NativeRouteWindow), one contact-output call
 and one advance per step as the FMU's doStep does, at 300 km/h with 150 N on wire 1 and 40 N on wire 2
@@ -101,15 +101,15 @@ def main(argv=None) -> int:
         print(f"{k:<9}{v.size:>7}{row['median_ms']:>11.4f}{row['p99_ms']:>9.4f}{row['max_ms']:>9.4f}"
               f"{row['median_ms'] / 0.5:>14.3f}{row['max_ms'] / 0.5:>11.3f}")
     ratios = {}
-    if all(k in out for k in ("plain", "overlap", "shift", "entry")):
+    if all(k in out for k in ("plain", "shift", "entry")):
         med = {k: out[k]["median_ms"] for k in out}
         ratios = {"entry_over_shift": med["entry"] / med["shift"],
-                  "entry_added_over_shift_added": (med["entry"] - med["overlap"]) / (med["shift"] - med["plain"]),
+                  "entry_added_over_shift_added": (med["entry"] - med["plain"]) / (med["shift"] - med["plain"]),
                   "entry_over_budget": med["entry"] / 0.5, "shift_over_budget": med["shift"] / 0.5}
-        print(f"entry / shift {ratios['entry_over_shift']:.2f}; what an entry adds to an overlap step over what a shift "
-              f"adds to a plain one: ({med['entry']:.4f} - {med['overlap']:.4f}) / ({med['shift']:.4f} - "
-              f"{med['plain']:.4f}) = {ratios['entry_added_over_shift_added']:.2f} (goal <= 1); over the 0.5 ms budget: "
-              f"entry {ratios['entry_over_budget']:.3f}, shift {ratios['shift_over_budget']:.3f}")
+        print(f"entry / shift {ratios['entry_over_shift']:.2f} (goal <= 1); what each adds to a plain step: "
+              f"({med['entry']:.4f} - {med['plain']:.4f}) / ({med['shift']:.4f} - {med['plain']:.4f}) = "
+              f"{ratios['entry_added_over_shift_added']:.2f}; over the 0.5 ms budget: entry "
+              f"{ratios['entry_over_budget']:.3f}, shift {ratios['shift_over_budget']:.3f}")
     if a.json:
         with open(a.json, "w") as f:
             json.dump({"route": route.name, "sections": len(route.sections), "steps": out, "ratios": ratios}, f,

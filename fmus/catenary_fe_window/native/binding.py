@@ -63,7 +63,8 @@ class FewinRoute(ctypes.Structure):
                 ("nonfinite", I64), ("status", P), ("first", I64), ("slot", Fewin * MAX_OPEN),
                 ("slot_sec", I64 * MAX_OPEN), ("assign", (I64 * 2) * MAX_CONTACTS),
                 ("per", (F * MAX_CONTACTS) * MAX_OPEN), ("warm_sec", I64), ("warm_done", ctypes.c_size_t),
-                ("warm_sink", ctypes.c_uint), ("dirty", I64 * MAX_OPEN)]
+                ("warm_sink", ctypes.c_uint), ("dirty", I64 * MAX_OPEN),
+                ("warm_slot", I64), ("rest", I64 * MAX_OPEN)]
 
 
 def fewin_data(sysw, fe, window, ptr, x_max: float = 1e300) -> FewinData:

@@ -548,7 +548,7 @@ static int route_start(Model *m, FmuValues *v, char *err, size_t errlen) {
     for (i = 0; i < FEWIN_MAX_OPEN; i++) {
         fewin_route_clear(&r->slot[i]);
         r->slot_sec[i] = -1;
-        r->dirty[i] = 0;
+        r->dirty[i] = r->rest[i] = 0;
     }
     for (k = 0; k < r->n_sections; k++) r->status[k] = FEWIN_NOT_ENTERED;
     r->first = r->entries = r->unconverged = r->nonfinite = 0;
@@ -781,7 +781,7 @@ static void route_load(Model *m, const double *in) {
         const int64_t j = (int64_t)in[7 + 3 * FEWIN_MAX_CONTACTS + i];
         size_t n;
         fewin_route_clear(w);
-        r->dirty[i] = 0;
+        r->dirty[i] = r->rest[i] = 0; /* a restored window steps (from rest too: the same zeros) */
         r->slot_sec[i] = j;
         if (j < 0) continue;
         w->d = r->windows[r->sec_window[j]];

@@ -1,6 +1,7 @@
 /* The FE moving window over a route stepped in C; see fewin_route.h. */
 #include "fewin_route.h"
 
+#include <math.h>
 #include <string.h>
 
 static int holds(const FewinRoute *r, int64_t j, double x) {
@@ -43,8 +44,36 @@ static int enter(FewinRoute *r, int64_t j) {
     w->shifts = w->unconverged = w->nonfinite = 0;
     r->slot_sec[i] = j;
     r->status[j] = FEWIN_OPEN;
+    r->rest[i] = 1;
     r->entries++;
     return 0;
+}
+
+/* fewin_advance for a window at rest under no force: the same steps, clock and shifts, without the kernel,
+ * whose every step would give the zero state again (the state stays +0.0, the segments static) */
+static void advance_at_rest(Fewin *m, int64_t n_sub, double speed) {
+    const FewinData *d = &m->d;
+    const double h = d->step, L = d->span, dx_step = speed * h;
+    int64_t k, left = n_sub;
+    for (k = 0; k < m->n_contacts; k++) m->forces[k] = 0.0;
+    m->speed = speed;
+    m->nonfinite = 0;
+    while (left > 0) {
+        int64_t steps = left;
+        if (m->s0 < d->max_start_span && dx_step > 0.0) {
+            double xb = (double)(m->s0 + d->spans_behind + 1) * L;
+            double c = ceil((xb - (m->x_train + m->off_max)) / dx_step - 1e-9) - 1.0;
+            if (c < 0.0) c = 0.0;
+            if (c < (double)steps) steps = (int64_t)c;
+        }
+        if (steps == 0) {
+            fewin_shift(m);
+            continue;
+        }
+        m->x_train += (double)steps * dx_step;
+        m->time += (double)steps * h;
+        left -= steps;
+    }
 }
 
 /* read one byte a cache line of [from, to) of array p (bytes), offsets counted from `base` */
@@ -85,6 +114,7 @@ static void warm(FewinRoute *r, int64_t j) {
         r->warm_done = 0;
         return;
     }
+    if (from == 0) r->warm_slot = fi;
     ns = w ? (r->dirty[fi] && slid_extent(w) > n ? slid_extent(w) : n) * F : 0;
     {
         const void *p[] = {d->tw_L[c], d->rb_M[c], d->rb_K[c], d->rb_c[c], d->tw_iface[c], d->G[c], d->dw[c],
@@ -108,8 +138,8 @@ static void warm(FewinRoute *r, int64_t j) {
     }
     if (from < base) {
         r->warm_done = to;
-    } else { /* a pass done: the free slot at rest at its start; the next pass reads everything again */
-        if (w && r->dirty[fi]) {
+    } else { /* a pass done: the free slot, zeroed from its start, at rest; the next pass reads everything again */
+        if (w && r->dirty[fi] && fi == r->warm_slot) {
             fewin_slide_reset(w, 0);
             r->dirty[fi] = 0;
         }
@@ -206,11 +236,17 @@ int64_t fewin_route_advance(FewinRoute *r, int64_t n_sub, double speed, const do
         }
     }
     r->nonfinite = 0;
-    for (i = 0; i < FEWIN_MAX_OPEN; i++)
-        if (r->slot_sec[i] >= 0) {
-            bad += fewin_advance(&r->slot[i], n_sub, speed, r->per[i]);
-            r->nonfinite |= r->slot[i].nonfinite;
+    for (i = 0; i < FEWIN_MAX_OPEN; i++) {
+        if (r->slot_sec[i] < 0) continue;
+        for (k = 0; k < r->n_contacts && r->rest[i]; k++)
+            if (r->per[i][k] != 0.0) r->rest[i] = 0;
+        if (r->rest[i]) {
+            advance_at_rest(&r->slot[i], n_sub, speed);
+            continue;
         }
+        bad += fewin_advance(&r->slot[i], n_sub, speed, r->per[i]);
+        r->nonfinite |= r->slot[i].nonfinite;
+    }
     r->unconverged += bad;
     r->speed = speed;
     r->x_train += (double)n_sub * speed * h;

@@ -49,6 +49,11 @@ typedef struct {
      * the free slot's state with the next section's data (so the entry finds it zeroed and in the cache),
      * an entry into a slot still dirty zeroes it then */
     int64_t dirty[FEWIN_MAX_OPEN];
+    int64_t warm_slot; /* the free slot at the start of the read-ahead's pass: the one a whole pass zeroed */
+    /* 1: the slot's window has been at rest since its section entered (no force on it yet). Such a window
+     * stays exactly at rest (zero state, zero force: every step gives zeros, the static segments), so its
+     * steps only move its clock and its placement; the first force steps it */
+    int64_t rest[FEWIN_MAX_OPEN];
 } FewinRoute;
 
 /* Zero a slot's state wherever it has slid to and point it at the start of its memory (u0, v0, acc0):
