@@ -98,6 +98,7 @@ def test_c_route_window_steps_as_the_numba_one_through_an_entry_and_overlap_ab(l
         np.testing.assert_allclose(u, w.u, rtol=0, atol=1e-10 * np.abs(w.u).max())
         np.testing.assert_allclose(v, w.v, rtol=0, atol=1e-9 * np.abs(w.v).max())
     assert c.r.entries == 2  # A at the start, B at its first support
+    assert [c.r.rest[i] for i in range(4) if c.r.slot_sec[i] == 1] == [0]  # B stepped once the strip reached it
 
 
 def test_a_left_sections_slot_is_zeroed_before_the_next_entry_not_in_the_step_it_leaves(lib):
@@ -131,6 +132,10 @@ def test_a_left_sections_slot_is_zeroed_before_the_next_entry_not_in_the_step_it
         c.advance(dt, V, f1, [0.0])
     assert left is not None and 720.0 <= left < 725.0 and zeroed == [True, True] and rested > 0
     assert sorted(py.windows) == c.open_sections() == [1, 2]
+    # C's wire is raised at its first support: no force on it yet, so its window only moved its clock (the
+    # numba window stepped it: exactly at rest too); B, carrying the strip, steps
+    assert c.r.rest[0] == 1 and c.r.rest[1] == 0
+    assert np.all(py.windows[2].u == 0.0) and np.all(c.state(2)[1] == 0.0) and c.state(2)[0] == py.windows[2].s0
 
 
 def test_a_force_on_a_second_wire_where_none_reaches_is_refused_as_the_numba_window_refuses_it(lib):
