@@ -4,8 +4,8 @@
  * (fewin.h): every section under the pantograph has its own window (a Fewin on that section's step
  * data, which the Python build assembled: sections of equal static design share one FewinData). A
  * section enters when a contact point reaches its first support (its window placed there at rest, a
- * pointer copy and the state zeroed, no assembly) and leaves once every contact point is past its
- * last support. Wire 1 of a contact point is the lower of the wires reaching it, wire 2 the other
+ * pointer copy into a slot whose state was zeroed ahead, no assembly; it steps from the first force on
+ * it) and leaves once every contact point is past its last support. Wire 1 of a contact point is the lower of the wires reaching it, wire 2 the other
  * (z2 = FEWIN_NO_WIRE where there is none); the forces go to the wires of the step's start, a force
  * dropped where its contact point would leave that wire's section within the step. */
 #ifndef CATHIL_FEWIN_ROUTE_H
