@@ -16,6 +16,16 @@ zero). Up to four end configurations (absorbing/pinned at each end) are factoris
 For the C step each also carries K_eff factorised from both ends (`TwistedFactor`) and its bands
 stored span by span (`SpanBlocks`).
 
+Stitch wires (a route section's, fmus/common/route.py Stitch, at every interior support): the FE
+library's strings (assembly.add_strings, as the full FE's sections) on the window's mesh, one at
+every window support that is a stitched support of the section. A stitch wire at a window end that
+lies inside the section is cut there, at its support, and hinged to the messenger there (the
+part beyond is outside the window, as the wires beyond an absorbing end). Every node then carries
+4 + 1 dofs (w_c, theta_c, w_s the stitch wire's deflection, w_m, theta_m: half-bandwidth 6 with a
+stitch wire hinged at a node beside it), w_s a dummy (decoupled: zero in M, a unit diagonal in K) where no stitch wire passes, so every window
+position still has the same layout and the shift is a copy of 5 x nodes per span. The strings
+depend on which window ends are section ends, so each end configuration assembles its own.
+
 The static design is the FE model's (`design_statics`) on the whole section, so that the static
 contact-wire profile, dropper tensions and elongations under the window are the full model's at
 every position; the window holds a copy of the slice it covers.
@@ -30,13 +40,18 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from ..common.fe.assembly import NDOF_NODE, TC, WC, WM, Statics, _assemble_wires, add_supports, design_statics
+from ..common.fe.assembly import (NDOF_NODE, TC, TM, WC, WM, Statics, System, _assemble_wires, add_strings, add_supports,
+                                  design_statics)
 from ..common.fe.droppers import DropperLaw
-from ..common.fe.mesh import Mesh, build_mesh
+from ..common.fe.mesh import Mesh, build_mesh, mesh_on
 from ..common.fe.newmark import BANDWIDTH, Integrator, make_integrator, to_lower_band
 from ..common.fe.parameters import FEParameters
 from ..common.line import Line
 from .parameters import WindowParameters, check_size
+
+
+WS = 2  # offset in a node of a stitch wire's deflection (a stitched window's layout STITCHED_LAYOUT)
+STITCHED_LAYOUT = (WC, TC, 3, 4)
 
 
 class WindowAssemblyError(ValueError):
@@ -52,8 +67,10 @@ class EndConfig:
     integ: Integrator
     dw: np.ndarray  # (n_nodes,) dof of w_c per window node, -1 where pinned
     dt: np.ndarray  # (n_nodes,) dof of theta_c per window node
-    twisted: "TwistedFactor"  # the same K_eff factorised from both ends (the C step's solve)
-    blocks: "SpanBlocks"  # M, beta K_wires and c span by span, each distinct span once (the C step's product)
+    twisted: "TwistedFactor | None"  # the same K_eff factorised from both ends (the C step's solve; None stitched)
+    blocks: "SpanBlocks | None"  # M, beta K_wires and c span by span, each distinct span once (the C step's product)
+    dead: np.ndarray  # dummy dofs (no stitch wire there), held at rest
+    drop_m: np.ndarray  # window dof of each dropper's upper end (the messenger's or a stitch wire's)
 
 
 @dataclass
@@ -167,21 +184,26 @@ class WindowSystem:
     nodes_per_span: int
     droppers_per_span: int
     drop_c: np.ndarray  # window dof of w_c at each window dropper
-    drop_m: np.ndarray  # window dof of w_m at each window dropper
+    drop_m: np.ndarray  # window dof of w_m at each window dropper (a stitched window: EndConfig.drop_m)
     dropper_law: DropperLaw
     dropper_e0: np.ndarray  # (whole section) static elongation of each dropper
     dropper_seg0: np.ndarray  # (whole section) its segment of the law
     dropper_k: np.ndarray  # (window) tangent stiffness of each window dropper (in K)
-    M: sp.csc_matrix  # window matrices, every dof free (no end condition)
+    M: sp.csc_matrix  # window matrices, every dof free (no end condition); stitched: the wires' alone, 4 dofs per node
     K_wires: sp.csc_matrix
     K: sp.csc_matrix
     c_disc: np.ndarray  # discrete dampers (support dampers), diagonal
     absorber: np.ndarray  # (2,) dashpot on w_c and on w_m at an absorbing end (N s/m)
     configs: dict  # (left_pinned, right_pinned) -> EndConfig
+    stitch: object = None  # the section's Stitch (fmus/common/route.py), None for a line
+    dofs_per_node: int = NDOF_NODE  # 4, or 5 with stitch wires (module docstring)
+    layout: tuple = (WC, TC, WM, TM)  # offset in a node of w_c, theta_c, w_m, theta_m (a stitch wire's w_s: WS)
+    stitch_statics: tuple = ()  # the section's FE static design of each stitch wire: (node x, height)
+    k_disc: np.ndarray = None  # the supports' stiffness on the 4-dof layout (diagonal)
 
     @property
     def n(self) -> int:
-        return NDOF_NODE * self.mesh.n_nodes
+        return self.dofs_per_node * self.mesh.n_nodes
 
     def ends_pinned(self, s0: int) -> tuple[bool, bool]:
         """(left, right) pinned of the window whose first span is s0: a section end is pinned, any other
@@ -203,13 +225,40 @@ def _span_periodic(name: str, values: np.ndarray, per_span: int, n_spans: int, l
                                   "span; the moving window needs a line that repeats span by span")
 
 
-def assemble_window(line: Line, fe: FEParameters, window: WindowParameters) -> WindowSystem:
+def _clamps(stitch, supports: np.ndarray) -> list:
+    """Stitch clamp positions at every one of `supports`, as mesh points."""
+    return [] if stitch is None else [x + h * 0.5 * stitch.length for x in supports for h in (-1.0, 1.0)]
+
+
+def _check_stitch(line: Line, window: WindowParameters, stitch) -> None:
+    interior = tuple(range(1, line.n_spans))
+    if tuple(sorted(stitch.supports)) != interior:
+        raise WindowAssemblyError(f"stitch.supports = {list(stitch.supports)}: the moving window repeats span by span, "
+                                  f"so it needs a stitch wire at every interior support ({list(interior)}); use the "
+                                  "full FE (fe)")
+    if stitch.length >= line.span_length:
+        raise WindowAssemblyError(f"stitch.length = {stitch.length:g} m: the window holds one stitch wire over a node, "
+                                  f"so stitch wires of neighbouring supports must not overlap (length < span "
+                                  f"{line.span_length:g} m); use the full FE (fe)")
+    if window.window_ends != "absorbing":
+        raise WindowAssemblyError(f"window_ends = {window.window_ends!r}: a pinned window end would cut a stitch wire "
+                                  "at a held messenger; a stitched section takes absorbing window ends")
+
+
+def assemble_window(line: Line, fe: FEParameters, window: WindowParameters, stitch=None) -> WindowSystem:
+    """The window system of `line`'s tension section; `stitch`: its stitch wires (a route section's, module
+    docstring), None for none."""
     N = window.window_spans
     if N > line.n_spans:
         raise WindowAssemblyError(f"window_spans = {N} exceeds the {line.n_spans} spans of line {line.name!r}'s tension "
                                   "section; use a smaller window or the full FE model (catenary_fe)")
     check_size(line, fe, window)  # before anything is allocated
-    full = build_mesh(line, fe.element_length)
+    if stitch is not None:
+        _check_stitch(line, window, stitch)
+        sx = line.support_positions()
+        full = mesh_on(sx, line.dropper_x(), fe.element_length, _clamps(stitch, sx[1:-1]))
+    else:
+        full = build_mesh(line, fe.element_length)
     nps = np.diff(full.support_nodes)
     if np.any(nps != nps[0]):
         raise WindowAssemblyError(f"line {line.name!r}: the spans are meshed with different node counts {set(nps.tolist())}")
@@ -223,10 +272,22 @@ def assemble_window(line: Line, fe: FEParameters, window: WindowParameters) -> W
     _span_periodic("dropper law segments at the static elongation", seg0, ndps, line.n_spans, line)
     _span_periodic("dropper stiffnesses at the static elongation", law.tangent(seg0), ndps, line.n_spans, line)
 
-    mesh = build_mesh(line.with_overrides(n_spans=N), fe.element_length)
+    wline = line.with_overrides(n_spans=N)
+    if stitch is not None:  # a clamp point at every window support: the mesh of the section's interior spans
+        wsx = wline.support_positions()
+        mesh = mesh_on(wsx, wline.dropper_x(), fe.element_length, [x for x in _clamps(stitch, wsx) if 0 < x < wsx[-1]])
+    else:
+        mesh = build_mesh(wline, fe.element_length)
     if mesh.n_nodes != N * nps + 1:
         raise WindowAssemblyError(f"line {line.name!r}: a {N}-span window meshes to {mesh.n_nodes} nodes, not "
                                   f"{N} x {nps} + 1 as the section's spans")
+    if stitch is not None:
+        for s0 in range(line.n_spans - N + 1):
+            if not np.allclose(full.x[s0 * nps:s0 * nps + mesh.n_nodes] - full.x[s0 * nps], mesh.x, atol=1e-9):
+                raise WindowAssemblyError(f"line {line.name!r}, element_length = {fe.element_length:g} m: the section's "
+                                          f"spans {s0 + 1}..{s0 + N} mesh differently from the window (a stitch clamp "
+                                          "between nodes of the unstitched end span); take an element length that "
+                                          "divides the clamp's distances to its droppers")
     nn = mesh.n_nodes
     n = NDOF_NODE * nn
     K_w, M_w, _ = _assemble_wires(mesh, line)
@@ -254,10 +315,15 @@ def assemble_window(line: Line, fe: FEParameters, window: WindowParameters) -> W
                                                      for w in (line.contact_wire, line.messenger)])
     else:
         absorber = np.zeros(2)
+    D = NDOF_NODE
+    if stitch is not None:  # the 5-dof layout; each end configuration hangs droppers from its stitch wires
+        D = NDOF_NODE + 1
+        drop_c, drop_m = D * dn + STITCHED_LAYOUT[WC], D * dn + STITCHED_LAYOUT[WM]
     sysw = WindowSystem(line=line, fe=fe, window=window, mesh=mesh, full_mesh=full, statics=statics,
                         nodes_per_span=nps, droppers_per_span=ndps, drop_c=drop_c, drop_m=drop_m, dropper_law=law,
                         dropper_e0=e0, dropper_seg0=seg0, dropper_k=kj, M=M, K_wires=K_w.tocsc(), K=K, c_disc=c_disc,
-                        absorber=absorber, configs={})
+                        absorber=absorber, configs={}, stitch=stitch, dofs_per_node=D, k_disc=k_disc,
+                        layout=(WC, TC, WM, TM) if stitch is None else STITCHED_LAYOUT)
     for s0 in range(sysw.max_start_span + 1):
         key = sysw.ends_pinned(s0)
         if key not in sysw.configs:
@@ -265,20 +331,74 @@ def assemble_window(line: Line, fe: FEParameters, window: WindowParameters) -> W
     return sysw
 
 
+def stitched_matrices(sysw: WindowSystem, left_end: bool, right_end: bool):
+    """(M, K, K_wires, c_disc, dead dofs) of the window with its stitch wires (module docstring) on the
+    5-dof layout; left_end / right_end: that window end is the section's own (no stitch wire there).
+    The strings are the FE library's (assembly.add_strings on the window's wires, supports, droppers)."""
+    mesh, line, st = sysw.mesh, sysw.line, sysw.stitch
+    nn, D = mesh.n_nodes, sysw.dofs_per_node
+    n4 = NDOF_NODE * nn
+    dn, sn, x = mesh.dropper_nodes, mesh.support_nodes, mesh.x
+    d4c, d4m = NDOF_NODE * dn + WC, NDOF_NODE * dn + WM
+    ident = np.arange(n4)
+    base = System(line=line, params=sysw.fe, mesh=mesh, free=ident, dof=ident.reshape(nn, NDOF_NODE), M=sysw.M,
+                  K_wires=sysw.K_wires, K=sysw.K, C=sysw.K, drop_c=d4c, drop_m=d4m, dropper_law=sysw.dropper_law,
+                  dropper_e0=sysw.dropper_e0, dropper_k=sysw.dropper_k, dropper_seg0=sysw.dropper_seg0,
+                  statics=sysw.statics)
+    strings = []
+    for k, node in enumerate(sn):
+        if (k == 0 and left_end) or (k == sn.size - 1 and right_end):
+            continue
+        a, b = np.searchsorted(x, [x[node] - 0.5 * st.length - 1e-9, x[node] + 0.5 * st.length - 1e-9])
+        a, b = max(int(a), 0), min(int(b), nn - 1)  # a stitch wire cut at a window end: hinged at its support
+        carried = np.flatnonzero(np.abs(x[dn] - x[node]) < 0.5 * st.length)
+        strings.append((np.arange(a, b + 1), st.tension, st.mass_per_length, carried))
+    mm = np.tile(line.clamp_masses()[1], sn.size - 1)
+    s = add_strings(base, strings, mm)
+    # each add_strings dof to its place on the 5-dof layout
+    place = np.empty(s.n, dtype=np.int64)
+    for c in range(NDOF_NODE):
+        place[s.dof[:, c]] = D * np.arange(nn) + sysw.layout[c]
+    for nodes, d in s.strings:
+        place[d[1:-1]] = D * nodes[1:-1] + WS
+    n = D * nn
+
+    def laid(A):
+        A = A.tocoo()
+        return sp.coo_matrix((A.data, (place[A.row], place[A.col])), shape=(n, n)).tocsc()
+
+    M, Kw = laid(s.M), laid(s.K_wires)
+    dc, dm = place[s.drop_c], place[s.drop_m]
+    Kd = sp.coo_matrix((np.concatenate([sysw.dropper_k] * 2 + [-sysw.dropper_k] * 2),
+                        (np.concatenate([dc, dm, dc, dm]), np.concatenate([dc, dm, dm, dc]))), shape=(n, n)).tocsc()
+    # the window's supports (its ends' too) and dampers, as for a line, on the node dofs
+    k_disc, c_disc = np.zeros(n), np.zeros(n)
+    node_dof = D * (ident // NDOF_NODE) + np.asarray(sysw.layout)[ident % NDOF_NODE]
+    k_disc[node_dof] = sysw.k_disc
+    c_disc[node_dof] = sysw.c_disc
+    K = (Kw + Kd + sp.diags(k_disc)).tocsc()
+    dead = np.setdiff1d(np.arange(n), place)
+    return M, K, Kw, c_disc, dead, dm
+
+
 def end_config(sysw: WindowSystem, left_pinned: bool, right_pinned: bool) -> EndConfig:
     """Integrator of the window with these end conditions (pinned or absorbing at each end)."""
     mesh, line, fe = sysw.mesh, sysw.line, sysw.fe
+    D = sysw.dofs_per_node
     ends = (mesh.support_nodes[0], mesh.support_nodes[-1])
-    c_diag = sysw.c_disc.copy()
-    pinned = []
+    if sysw.stitch is None:
+        M, K, Kw, c_disc, dead, drop_m = sysw.M, sysw.K, sysw.K_wires, sysw.c_disc, np.zeros(0, dtype=np.int64), sysw.drop_m
+    else:  # absorbing window ends (checked): a pinned end is the section's own
+        M, K, Kw, c_disc, dead, drop_m = stitched_matrices(sysw, left_pinned, right_pinned)
+    c_diag = c_disc.copy()
+    pinned = [int(i) for i in dead]
     for node, is_pinned in zip(ends, (left_pinned, right_pinned)):
-        wc, wm = NDOF_NODE * node + WC, NDOF_NODE * node + WM
+        wc, wm = D * node + sysw.layout[WC], D * node + sysw.layout[WM]
         if is_pinned:
             pinned += [wc, wm]
         else:
             c_diag[wc] += sysw.absorber[0]
             c_diag[wm] += sysw.absorber[1]
-    M, K, Kw = sysw.M, sysw.K, sysw.K_wires
     if pinned:
         keep = np.ones(sysw.n)
         keep[pinned] = 0.0
@@ -287,17 +407,21 @@ def end_config(sysw: WindowSystem, left_pinned: bool, right_pinned: bool) -> End
         M, Kw = (P @ M @ P).tocsc(), (P @ Kw @ P).tocsc()
         K = (P @ K @ P + unit).tocsc()
         c_diag[pinned] = 0.0
-    integ = make_integrator(M, K, Kw, c_diag, line.damping_alpha, line.damping_beta, sysw.drop_c, sysw.drop_m,
+    integ = make_integrator(M, K, Kw, c_diag, line.damping_alpha, line.damping_beta, sysw.drop_c, drop_m,
                             fe.step, fe.newmark_beta, fe.newmark_gamma)
     a = integ.a  # K_eff as make_integrator forms it
     K_eff = K + a[0] * M + a[1] * (line.damping_alpha * M + line.damping_beta * Kw + sp.diags(c_diag))
     nodes = np.arange(mesh.n_nodes)
-    dw = NDOF_NODE * nodes + WC
+    dw = D * nodes + sysw.layout[WC]
     if left_pinned:
         dw[ends[0]] = -1
     if right_pinned:
         dw[ends[1]] = -1
+    native = sysw.stitch is None  # the C step solves half-bandwidth 5 only
     return EndConfig(left_pinned=left_pinned, right_pinned=right_pinned, integ=integ,
                      dw=np.ascontiguousarray(dw, dtype=np.int64),
-                     dt=np.ascontiguousarray(NDOF_NODE * nodes + TC, dtype=np.int64), twisted=twisted_factor(K_eff),
-                     blocks=span_blocks(integ.M_band, integ.KwB_band, integ.c_diag, NDOF_NODE * sysw.nodes_per_span))
+                     dt=np.ascontiguousarray(D * nodes + sysw.layout[TC], dtype=np.int64),
+                     twisted=twisted_factor(K_eff) if native else None,
+                     blocks=span_blocks(integ.M_band, integ.KwB_band, integ.c_diag, NDOF_NODE * sysw.nodes_per_span)
+                     if native else None, dead=np.ascontiguousarray(dead, dtype=np.int64),
+                     drop_m=np.ascontiguousarray(drop_m, dtype=np.int64))

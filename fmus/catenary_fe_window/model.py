@@ -172,7 +172,7 @@ class FEWindowCatenary(ContactOutputs):
         self._kargs_a = (ig.a, self.u, self.v, self.acc, ig.M_band, ig.KwB_band, ig.c_diag, self.line.damping_alpha,
                          ig.chol_R, ig.chol_C, ig.chol_invd, self._xn, cfg.dw, cfg.dt)
         self._law = (self._T0, self._e0, self._kj, law.eb, law.Fb, law.ks, self._seg0)
-        self._kargs_b = (sysw.drop_c, sysw.drop_m, *self._law, ig.Z, ig.z_lo, ig.z_hi, ig.G, self.seg,
+        self._kargs_b = (sysw.drop_c, cfg.drop_m, *self._law, ig.Z, ig.z_lo, ig.z_hi, ig.G, self.seg,
                          self.params.max_slack_iterations, self._rhs, self._p, self._q, self._widx, self._wA, self._wg)
 
     def shift(self) -> None:
@@ -180,8 +180,10 @@ class FEWindowCatenary(ContactOutputs):
         if self.s0 >= self._smax:
             raise FEWindowError(f"the window already ends at the section's last support (first span {self.s0})")
         sysw = self.system
-        self._kw.shift_state(NDOF_NODE * sysw.nodes_per_span, self.u, self.v, self.acc)
+        self._kw.shift_state(sysw.dofs_per_node * sysw.nodes_per_span, self.u, self.v, self.acc)
         self._place(self.s0 + 1)
+        dead = self.config.dead  # a stitch wire cut at the window's end: its dof there is held at rest
+        self.u[dead], self.v[dead], self.acc[dead] = 0.0, 0.0, 0.0
         self._kw.shift_droppers(sysw.droppers_per_span, self.seg, self._seg0)
         self.shifts += 1
 
@@ -259,14 +261,15 @@ class FEWindowCatenary(ContactOutputs):
         """Displacement from the static design (m) of a wire at positions x along the line; 0 outside the window."""
         if wire not in ("contact", "messenger"):
             raise FEWindowError(f"wire = {wire!r} must be 'contact' or 'messenger'")
-        off = 0 if wire == "contact" else 2
+        off = self.system.layout[0 if wire == "contact" else 2]
         xl = np.atleast_1d(np.asarray(x, dtype=float)) - self.s0 * self.L
         xn = self._xn
         out = np.zeros(xl.size)
         inside = (xl >= 0) & (xl <= xn[-1])
         e, N = shape_at(xn, xl)
+        D = self.system.dofs_per_node
         for Nm, nodes, c in zip(N, (e, e, e + 1, e + 1), (0, 1, 0, 1)):
-            out += Nm * self.u[NDOF_NODE * nodes + off + c]
+            out += Nm * self.u[D * nodes + off + c]
         return np.where(inside, out, 0.0)
 
     # --- FMU state ---------------------------------------------------------------------------------

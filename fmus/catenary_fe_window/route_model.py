@@ -38,7 +38,7 @@ from ..common.fe.contacts import checked_contact_points, checked_speed, read_for
 from ..common.fe.parameters import FEParameters
 from ..common.ports import MAX_CONTACTS, MAX_WIRE_HEIGHT, contact
 from ..common.route import Route, load as load_route
-from .assembly import assemble_window
+from .assembly import WindowAssemblyError, assemble_window
 from ..common.fe.kernels_loader import kernels as fe_kernels
 from .model import FEWindowCatenary, FEWindowError, window_kernels
 from .parameters import WindowParameters, check_size, holding
@@ -55,14 +55,14 @@ def geometry_key(sec) -> tuple:
 def section_window_system(sec, fe: FEParameters, window: WindowParameters):
     """The window system of a route section: the line's window matrices, the section's static design."""
     line = sec.line
-    if sec.stitch is not None:
-        raise FEWindowError(f"section {sec.name!r}: stitch = {sec.stitch.length:g} m at supports {list(sec.stitch.supports)}: "
-                            "the moving window shifts 4 dofs per node and a stitch wire adds its own; use the full FE (fe)")
     if any(abs(L - line.span_length) > 1e-9 for L in sec.spans):
         raise FEWindowError(f"section {sec.name!r}: spans {sorted(set(sec.spans))} m differ from the span of its line "
                             f"{line.name!r} ({line.span_length:g} m): the moving window repeats the line's span; use the "
                             "full FE (fe)")
-    sysw = assemble_window(line.with_overrides(n_spans=sec.n_spans), fe, window)
+    try:
+        sysw = assemble_window(line.with_overrides(n_spans=sec.n_spans), fe, window, sec.stitch)
+    except WindowAssemblyError as e:
+        raise FEWindowError(f"section {sec.name!r}: {e}") from None
     st = section_statics(sec, fe)
     if st.mesh.n_nodes != sysw.full_mesh.n_nodes or not np.allclose(st.mesh.x - sec.start, sysw.full_mesh.x, atol=1e-9):
         raise FEWindowError(f"section {sec.name!r}: its mesh differs from the line's; the window cannot hold it")
@@ -71,6 +71,7 @@ def section_window_system(sec, fe: FEParameters, window: WindowParameters):
     sysw.statics = Statics(contact=st.contact, messenger=st.messenger, dropper_tension=st.dropper_tension,
                            dropper_length=st.dropper_length, steady_arm_force=st.steady_arm_force,
                            messenger_support_force=st.messenger_support_force)
+    sysw.stitch_statics = tuple((x - sec.start, z) for x, z in st.stitches)
     sysw.dropper_e0 = e0
     sysw.dropper_seg0 = law.segment(e0).astype(np.int64)
     return sysw
