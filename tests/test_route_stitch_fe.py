@@ -4,7 +4,7 @@ linear elements are exact at the nodes, so the check holds to round-off at any e
 the dynamics' system (its mass, its string stiffness, the droppers it carries, the kernels' band
 solve at half-bandwidth 6, the stitch wire's own frequencies as a taut string's at second order in
 the element length); the static stiffness evened at the supports; the full FE on a stitched
-route at rest and under a force; the window's refusal."""
+route at rest and under a force (the FE window on stitched routes: tests/test_stitched_window.py)."""
 
 from __future__ import annotations
 
@@ -147,14 +147,6 @@ def test_the_full_fe_on_a_stitched_route_rests_and_lifts_the_stitch_wire_under_a
     # and the stitch wire above it rises with it: its own dofs move
     own = np.concatenate([d[1:-1] for _, d in m2.sections[0].system.strings])
     assert np.max(m2.u[own]) > 0
-
-
-def test_the_fe_window_refuses_a_stitched_section_with_the_reason():
-    from fmus.catenary_fe_window.model import FEWindowError
-    from fmus.catenary_fe_window.route_model import FERouteWindowCatenary
-
-    with pytest.raises(FEWindowError, match=r"section 'S': stitch = 18 m .* a stitch wire adds its own; use the full FE"):
-        FERouteWindowCatenary("en50318-stitched", n_contacts=1, x_start=60.0, speed=80.0)
 
 
 def test_the_stitch_wire_between_held_clamps_vibrates_as_a_taut_string_converging_at_second_order():

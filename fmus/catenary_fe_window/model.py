@@ -41,7 +41,7 @@ from ..common.fe.parameters import FEParameters
 from ..common.line import Line
 from ..common.numba_cache import load_kernels
 from ..common.ports import MAX_CONTACTS, contact
-from .assembly import NDOF_NODE, WindowSystem, assemble_window
+from .assembly import WS, WindowSystem, assemble_window
 from .parameters import TRAILING_MARGIN_SPANS, WindowParameters, default_fe, holding, preset as window_preset  # noqa: F401
 
 
@@ -271,6 +271,25 @@ class FEWindowCatenary(ContactOutputs):
         for Nm, nodes, c in zip(N, (e, e, e + 1, e + 1), (0, 1, 0, 1)):
             out += Nm * self.u[D * nodes + off + c]
         return np.where(inside, out, 0.0)
+
+    def stitch_heights(self) -> list[tuple[np.ndarray, np.ndarray]]:
+        """(x along the line, height) of every stitch wire under the window at its nodes inside it: the
+        section's static design plus the window's displacement (its own dof, the messenger's where it is
+        hinged: its clamps, a window end that cuts it)."""
+        sysw = self.system
+        D, a = sysw.dofs_per_node, self.s0 * sysw.nodes_per_span
+        live = np.ones(sysw.n, dtype=bool)
+        live[self.config.dead] = False
+        out = []
+        for x, z in sysw.stitch_statics:
+            i = np.searchsorted(sysw.full_mesh.x, x - 1e-9) - a
+            inside = (i >= 0) & (i < sysw.mesh.n_nodes)
+            if not inside.any():
+                continue
+            i = i[inside]
+            ws, wm = D * i + WS, D * i + sysw.layout[2]
+            out.append((x[inside], z[inside] + self.u[np.where(live[ws], ws, wm)]))
+        return out
 
     # --- FMU state ---------------------------------------------------------------------------------
     def get_state(self) -> dict:

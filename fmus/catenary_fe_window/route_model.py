@@ -33,7 +33,7 @@ import math
 import numpy as np
 
 from ..catenary_fe.route import section_statics
-from ..common.fe.assembly import Statics
+from ..common.fe.assembly import NDOF_NODE, WM, Statics
 from ..common.fe.contacts import checked_contact_points, checked_speed, read_forces
 from ..common.fe.parameters import FEParameters
 from ..common.ports import MAX_CONTACTS, MAX_WIRE_HEIGHT, contact
@@ -158,6 +158,21 @@ class FERouteWindowCatenary:
     v = property(lambda self: self._cat("v"))
     acc = property(lambda self: self._cat("acc"))
     seg = property(lambda self: self._cat("seg"))
+
+    @property
+    def dof_kind(self) -> np.ndarray | None:
+        """The kind (WC, TC, WM, TM) of every entry of `u`, a stitch wire's deflection counted as WM (the
+        FMU's range checks); None where every open window has 4 dofs per node."""
+        parts = [self.windows[j].system for j in sorted(self.windows)]
+        if all(s.dofs_per_node == NDOF_NODE for s in parts):
+            return None
+        out = []
+        for s in parts:
+            kind = np.full((s.mesh.n_nodes, s.dofs_per_node), WM, dtype=np.int64)
+            for c, col in enumerate(s.layout):
+                kind[:, col] = c
+            out.append(kind.ravel())
+        return np.concatenate(out)
 
     @property
     def n_slack(self) -> int:

@@ -203,6 +203,9 @@ def route_windows(route, fe, window):
                 systems.append(section_window_system(sec, fe, window))
             except (FEWindowError, WindowAssemblyError) as e:
                 raise NativeBuildError(f"route {route.name!r}: {e}") from None
+            if systems[-1].stitch is not None:
+                raise NativeBuildError(f"route {route.name!r}, section {sec.name!r}: stitch wires make the window's "
+                                       "half-bandwidth 6 and the native step solves 5; use the numba window (fe-window)")
         index.append(keys.index(key))
     return systems, np.asarray(index, dtype=np.int64)
 
