@@ -7,8 +7,9 @@ step (what the FMU's doStep does), best of several repeats (the machine is share
 places: in section A alone before anything else was touched (1 section stepped), in overlap AB with
 both wires loaded (2), and in section C after every section was touched (3: a section once touched
 is stepped for the rest of the run; the window: the windows of the sections under the pantograph
-only). Then a stitched section (en50318-stitched, half-bandwidth 6) against the same section
-without its stitch wires. Printed as ms per step, the fraction of the 0.5 ms budget and
+only). Then a stitched section (en50318-stitched, half-bandwidth 6; the window's 5 dofs per node)
+against the same section without its stitch wires, in the FE and the window (their ratio of CPU
+time per step). Printed as ms per step, the fraction of the 0.5 ms budget and
 the process CPU time per step (on a loaded machine the wall time includes waiting for a core).
 
 Then the FE window on the long route en50318-48sections (48 sections, 3 distinct geometries): the
@@ -18,7 +19,7 @@ by `reset`, a `shift`), each best of --repeats x 50, and whole steps over six st
 (four entries, shifts in sections' middles), each step timed and sorted as an entry step, a shift
 step or a plain one with one or two windows (median and largest per kind).
 
-    python benchmarks/bench_route_fe.py [--steps N] [--repeats R] [--long-only]
+    python benchmarks/bench_route_fe.py [--steps N] [--repeats R] [--long-only | --stitched-only]
 """
 
 from __future__ import annotations
@@ -98,12 +99,43 @@ def long_route(repeats: int) -> None:
     print(f"windows kept after {len(m.entered)} entries: {kept} (open and waiting; built with the model)")
 
 
+def stitched_section(steps: int, repeats: int) -> None:
+    """The stitched section against the same section without its stitch wires, in the FE and the window."""
+    stitched = R.load("en50318-stitched")
+    plain = R.Route(name="unstitched", sections=tuple(
+        R.Section(name=s.name, line=s.line, position=s.position, spans=s.spans, height_offset=s.height_offset,
+                  encumbrance=s.encumbrance) for s in stitched.sections))
+    ratio = {}
+    for label, model, route in (("FE, one section unstitched", FERouteCatenary, plain),
+                                ("FE, the same section stitched", FERouteCatenary, stitched),
+                                ("window, one section unstitched", FERouteWindowCatenary, plain),
+                                ("window, the same section stitched", FERouteWindowCatenary, stitched)):
+        best = (float("inf"), float("inf"))
+        m = model(route, x_start=290.0, speed=V)
+        state0 = m.get_state()
+        for _ in range(repeats):
+            m.set_state(state0)
+            run(m, 10)  # warm
+            w, c = time.perf_counter(), time.process_time()
+            run(m, steps)
+            best = min(best, ((time.perf_counter() - w) / steps, (time.process_time() - c) / steps))
+        ratio.setdefault(label.split(",")[0], []).append(best[1])
+        print(f"{label:<44}{best[0] * 1e3:>9.3f}{best[0] / STEP:>9.2f}{best[1] * 1e3:>9.3f}")
+    for kind, (a, b) in ratio.items():
+        print(f"{kind}: stitched / unstitched step (cpu) {b / a:.2f}")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=400)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--long-only", action="store_true", help="only the long route")
+    ap.add_argument("--stitched-only", action="store_true", help="only the stitched section against the unstitched")
     args = ap.parse_args(argv)
+    if args.stitched_only:
+        print(f"{'case':<44}{'ms/step':>9}{'budget':>9}{'cpu ms':>9}")
+        stitched_section(args.steps, args.repeats)
+        return 0
     if args.long_only:
         long_route(args.repeats)
         return 0
@@ -135,21 +167,7 @@ def main(argv=None) -> int:
             run(win, args.steps)
             best = min(best, ((time.perf_counter() - w) / args.steps, (time.process_time() - c) / args.steps))
         print(f"{label:<44}{best[0] * 1e3:>9.3f}{best[0] / STEP:>9.2f}{best[1] * 1e3:>9.3f}")
-    stitched = R.load("en50318-stitched")
-    plain = R.Route(name="unstitched", sections=tuple(
-        R.Section(name=s.name, line=s.line, position=s.position, spans=s.spans, height_offset=s.height_offset,
-                  encumbrance=s.encumbrance) for s in stitched.sections))
-    for label, route in (("FE, one section unstitched", plain), ("FE, the same section stitched", stitched)):
-        best = (float("inf"), float("inf"))
-        m = FERouteCatenary(route, x_start=290.0, speed=V)
-        state0 = m.get_state()
-        for _ in range(args.repeats):
-            m.set_state(state0)
-            run(m, 10)  # warm
-            w, c = time.perf_counter(), time.process_time()
-            run(m, args.steps)
-            best = min(best, ((time.perf_counter() - w) / args.steps, (time.process_time() - c) / args.steps))
-        print(f"{label:<44}{best[0] * 1e3:>9.3f}{best[0] / STEP:>9.2f}{best[1] * 1e3:>9.3f}")
+    stitched_section(args.steps, args.repeats)
     long_route(args.repeats)
     return 0
 
