@@ -3,7 +3,8 @@ stitch strings on the window's 5-dof layout) against the full FE of the same rou
 (fmus/catenary_fe/route_model.py) at the same element length: exactly the full FE while no wave has
 reached a window end, within the route goal (1 % in every band) over a run through the section with
 the window entering at the section's first support and ending at its last; its static stitch wire
-the FE design, the closed form of a string under its tension; what it still refuses."""
+the FE design, the closed form of a string under its tension; its state restored across a shift;
+what it and the native window still refuse."""
 
 from __future__ import annotations
 
@@ -16,6 +17,7 @@ from fmus.catenary_fe_window.model import FEWindowError
 from fmus.catenary_fe_window.parameters import WindowParameters
 from fmus.catenary_fe_window.route_model import FERouteWindowCatenary
 from fmus.common import route as R
+from fmus.common.fe.parameters import FEParameters
 from fmus.common.line import GRAVITY
 from fmus.pantograph_lumped.model import LumpedPantograph
 from fmus.pantograph_lumped.parameters import preset as pantograph_preset
@@ -24,6 +26,7 @@ from orchestrator.analysis.stats import force_stats
 V, H = 300 / 3.6, 0.5e-3
 ROUTE = "en50318-stitched"  # one section of 12 spans of 60 m from x = 0, stitched at every interior support
 WINDOW = WindowParameters(window_spans=5, spans_ahead=2)  # as the unstitched route's test
+FE = FEParameters(element_length=0.5)  # both models on one mesh (the window's default element length)
 TOL_M = 1e-9  # m: sparse solves of heights ~1 m, round-off ~1e-12
 
 
@@ -58,13 +61,18 @@ def fe_stitch_heights(fe: FERouteCatenary):
     return [(x, z + sec.u[d]) for (x, z), (_, d) in zip(st.stitches, sec.system.strings)]
 
 
+def fe_stitch_design(sec):
+    """(x, height) of every stitch wire of the FE's static design of section `sec`."""
+    return fe_route.section_statics(sec, FE).stitches
+
+
 def test_the_window_on_a_stitched_route_is_the_full_fe_until_a_wave_reaches_its_ends():
     # the window of spans 2..7 (120 - 420 m) with the pantograph from 240 m: for 0.7 s no wave of any
     # size has come back from a window end (it shifts at 300 m), so the window is the full FE on the same dofs, its stitch
     # wires included, and the two differ by the solves' round-off only (1e-12 a step, grown over 1300
     # steps): contact forces and stitch-wire heights agree far below any physical effect
-    fe = FERouteCatenary(ROUTE, x_start=240.0, speed=V)
-    win = FERouteWindowCatenary(ROUTE, window=WINDOW, x_start=240.0, speed=V)
+    fe = FERouteCatenary(ROUTE, FE, x_start=240.0, speed=V)
+    win = FERouteWindowCatenary(ROUTE, FE, WINDOW, x_start=240.0, speed=V)
     xf, ff = coupled(fe, 295.0)
     xw, fw = coupled(win, 295.0)
     np.testing.assert_array_equal(xf, xw)
@@ -73,13 +81,12 @@ def test_the_window_on_a_stitched_route_is_the_full_fe_until_a_wave_reaches_its_
     assert w.s0 == 2 and w.shifts == 0
     heights = {round(float(x[0]), 6): (x, z) for x, z in w.stitch_heights()}
     moved = 0.0
-    for x, z in fe_stitch_heights(fe):
+    for (x, z), (_, z_static) in zip(fe_stitch_heights(fe), fe_stitch_design(fe.sections[0].section)):
         if 120.0 < x[0] and x[-1] < 420.0:  # every stitch wire wholly inside the window
             xw_, zw = heights[round(float(x[0]), 6)]
             np.testing.assert_array_equal(xw_, x)
-            st0 = fe_route.section_statics(fe.sections[0].section, fe.params)
-            moved = max(moved, float(np.max(np.abs(z - [s for s in st0.stitches if s[0][0] == x[0]][0][1]))))
-            np.testing.assert_allclose(zw, z, rtol=0, atol=1e-6 * 0.1)
+            np.testing.assert_allclose(zw, z, rtol=0, atol=1e-7)  # m: 1e-4 of the largest displacement
+            moved = max(moved, float(np.max(np.abs(z - z_static))))
     assert moved > 1e-3  # the stitch wires near the pantograph move by mm: the check sees their dynamics
 
 
@@ -89,8 +96,8 @@ def test_the_window_on_a_stitched_route_is_within_the_goal_of_the_full_fe_in_eve
     # deviation and every band (0-2, 7-18, 0-20 Hz), over the scenario's analysis window (spans 3 to 9;
     # past 540 m this 5-span window, stopped at the anchor, strays by several % stitched or not)
     x0, x1 = 100.0, 650.0
-    xf, ff = coupled(FERouteCatenary(ROUTE, x_start=x0, speed=V), x1)
-    win = FERouteWindowCatenary(ROUTE, window=WINDOW, x_start=x0, speed=V)
+    xf, ff = coupled(FERouteCatenary(ROUTE, FE, x_start=x0, speed=V), x1)
+    win = FERouteWindowCatenary(ROUTE, FE, WINDOW, x_start=x0, speed=V)
     xw, fw = coupled(win, x1)
     np.testing.assert_array_equal(xf, xw)
     w = win.windows[0]
@@ -104,14 +111,13 @@ def test_the_window_on_a_stitched_route_is_within_the_goal_of_the_full_fe_in_eve
 def test_the_windows_static_stitch_wire_is_the_fe_design_and_the_closed_form():
     route = R.load(ROUTE)
     sec = route.sections[0]
-    win = FERouteWindowCatenary(route, x_start=300.0, speed=0.0)
+    win = FERouteWindowCatenary(route, FE, x_start=300.0, speed=0.0)
     w = win.windows[0]
-    fe = FERouteCatenary(route, x_start=300.0, speed=0.0)
-    design = {round(float(x[0]), 6): z for x, z in fe_stitch_heights(fe)}
+    design = {round(float(x[0]), 6): z for x, z in fe_stitch_design(sec)}
     st = sec.stitch
     mm = sec.per_dropper("messenger_clamp_mass")
     xd = sec.dropper_x()
-    sfe = fe_route.section_statics(sec, fe.params)
+    sfe = fe_route.section_statics(sec, FE)
     seen = 0
     for x, z in w.stitch_heights():
         whole = design.get(round(float(x[0]), 6))
@@ -140,6 +146,30 @@ def stitched_route(supports):
 def test_a_section_stitched_at_some_supports_only_or_with_pinned_window_ends_is_refused_with_the_reason():
     with pytest.raises(FEWindowError, match=r"section 'S': stitch.supports = \[2, 3\]: the moving window repeats span "
                                             r"by span, so it needs a stitch wire at every interior support"):
-        FERouteWindowCatenary(stitched_route([2, 3]), x_start=100.0)
+        FERouteWindowCatenary(stitched_route([2, 3]), FE, x_start=100.0)
     with pytest.raises(FEWindowError, match=r"window_ends = 'pinned': a pinned window end would cut a stitch wire"):
-        FERouteWindowCatenary(stitched_route(list(range(1, 8))), window=WindowParameters(window_ends="pinned"), x_start=100.0)
+        FERouteWindowCatenary(stitched_route(list(range(1, 8))), FE, WindowParameters(window_ends="pinned"), x_start=100.0)
+
+
+def test_a_stitched_windows_state_restored_across_a_shift_repeats_the_run_bit_for_bit():
+    # the FMU state of the route window (get_state / set_state) with the stitch dofs and the dummy ones
+    # held at rest: restored before a shift, the run through it repeats exactly
+    win = FERouteWindowCatenary(ROUTE, FE, WINDOW, x_start=285.0, speed=V)
+    coupled(win, 290.0)
+    state = win.get_state()
+    xa, fa = coupled(win, 310.0)
+    assert win.windows[0].shifts == 1
+    dead = win.windows[0].config.dead
+    assert dead.size and not np.any(win.windows[0].u[dead]) and not np.any(win.windows[0].v[dead])
+    win.set_state(state)
+    xb, fb = coupled(win, 310.0)
+    np.testing.assert_array_equal(xa, xb)
+    np.testing.assert_array_equal(fa, fb)
+
+
+def test_the_native_window_refuses_a_stitched_route_with_the_reason():
+    from fmus.catenary_fe_window.native.build import NativeBuildError, route_windows
+
+    with pytest.raises(NativeBuildError, match=r"route 'en50318-stitched', section 'S': stitch wires make the window's "
+                                               r"half-bandwidth 6 and the native step solves 5; use the numba window"):
+        route_windows(R.load(ROUTE), FE, WINDOW)
