@@ -2,7 +2,7 @@
 (the FE library's fmus/common/fe/assembly.py, used as is) on a window of N whole spans.
 
 Dofs: the window mesh is `build_mesh` of an N-span line, node i carrying (w_c, theta_c, w_m,
-theta_m) as in the FE model, and every node keeps its four dofs, so the state of every window
+theta_m) as in the FE model (five with stitch wires, below), and every node keeps its dofs, so the state of every window
 position has the same layout and the shift is a copy. Half-bandwidth 5, as the FE model.
 
 The line repeats span by span, so the wire elements, clamps, steady arms, messenger supports and

@@ -4,9 +4,10 @@ The Newmark step itself is the FE library's kernel (fmus/common/fe/kernels.py: a
 contact_outputs), called on the window's arrays. Arrays and scalars only; imports only numpy
 and numba (loaded through fmus/common/numba_cache.py).
 
-Shift forward by m entries (one span: m = 4 x nodes per span for the nodal state, droppers per
-span for the dropper set): x[i] = x[i + m] for the part that stays, the entering part at rest
-(0, or its static value taken from the whole section's arrays). A copy, no projection.
+Shift forward by m entries (one span: m = dofs per node (4, or 5 stitched) x nodes per span for
+the nodal state, droppers per span for the dropper set): x[i] = x[i + m] for the part that stays,
+the entering part at rest (0, or its static value taken from the whole section's arrays). A copy,
+no projection.
 """
 
 from numba import njit
