@@ -167,9 +167,51 @@ def test_a_stitched_windows_state_restored_across_a_shift_repeats_the_run_bit_fo
     np.testing.assert_array_equal(fa, fb)
 
 
-def test_the_native_window_refuses_a_stitched_route_with_the_reason():
-    from fmus.catenary_fe_window.native.build import NativeBuildError, route_windows
+@pytest.fixture(scope="module")
+def lib(tmp_path_factory):
+    from fmus.catenary_fe_window.native.binding import NativeBuildError, compile_library, load_library
 
-    with pytest.raises(NativeBuildError, match=r"route 'en50318-stitched', section 'S': stitch wires make the window's "
-                                               r"half-bandwidth 6 and the native step solves 5; use the numba window"):
-        route_windows(R.load(ROUTE), FE, WINDOW)
+    try:
+        return load_library(compile_library(tmp_path_factory.mktemp("fewin_stitched")))
+    except NativeBuildError as e:
+        if "no C compiler" in str(e):
+            pytest.skip(str(e))
+        raise
+
+
+def test_the_native_window_steps_a_stitched_route_as_the_numba_window(lib):
+    # the C route window (half-bandwidth 6: its rows summed and its twisted factor solved in plain loops)
+    # from the section's first span through two shifts (the stitch wire at the left end cut, its dof
+    # held at rest), the same forces: z, vz and the state within the round-off bounds of the
+    # unstitched route's parity test (tests/test_route_fe_window_native.py)
+    import math
+
+    from fmus.catenary_fe_window.native import build
+    from fmus.catenary_fe_window.native.binding import NativeRouteWindow
+    from fmus.common.ports import MAX_WIRE_HEIGHT
+
+    x0, dt = 100.0, 2e-3
+    py = FERouteWindowCatenary(ROUTE, FE, WINDOW, x_start=x0, speed=V)
+    systems, index = build.route_windows(py.route, py.params, py.window)
+    assert systems[0].dofs_per_node == 5
+    c = NativeRouteWindow(py.route, py.params, py.window, systems, index, lib, x_start=x0, speed=V,
+                          no_wire=MAX_WIRE_HEIGHT, n_contacts=1, offsets=py.offsets)
+    zmax = vmax = 0.0
+    for i in range(int((250.0 - x0) / V / dt)):
+        _, z, vz, _, _, assign = py.contact_wires()
+        py._assign = assign
+        cz, cvz, _, _, cassign = c.contact_wires()
+        np.testing.assert_array_equal(cassign, assign)
+        zmax, vmax = max(zmax, np.abs(z).max()), max(vmax, np.abs(vz).max())
+        np.testing.assert_allclose(cz, z, rtol=0, atol=1e-10 * max(zmax, 1e-3))
+        np.testing.assert_allclose(cvz, vz, rtol=0, atol=1e-9 * max(vmax, 1e-2))
+        f1 = [150.0 + 50.0 * math.sin(2 * math.pi * 2 * i * dt)]
+        py.advance(dt, V, f1, [0.0])
+        assert c.advance(dt, V, f1, [0.0]) == 0
+    w = py.windows[0]
+    assert w.shifts == 2
+    s0, u, v, acc = c.state(0)
+    assert s0 == w.s0
+    np.testing.assert_allclose(u, w.u, rtol=0, atol=1e-10 * np.abs(w.u).max())
+    np.testing.assert_allclose(v, w.v, rtol=0, atol=1e-9 * np.abs(w.v).max())
+    assert not np.any(u[w.config.dead])

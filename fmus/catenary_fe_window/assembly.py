@@ -44,7 +44,7 @@ from ..common.fe.assembly import (NDOF_NODE, TC, TM, WC, WM, Statics, System, _a
                                   design_statics)
 from ..common.fe.droppers import DropperLaw
 from ..common.fe.mesh import Mesh, build_mesh, mesh_on
-from ..common.fe.newmark import BANDWIDTH, Integrator, make_integrator, to_lower_band
+from ..common.fe.newmark import BANDWIDTH, Integrator, bandwidth, make_integrator, to_lower_band
 from ..common.fe.parameters import FEParameters
 from ..common.line import Line
 from .parameters import WindowParameters, check_size
@@ -67,16 +67,16 @@ class EndConfig:
     integ: Integrator
     dw: np.ndarray  # (n_nodes,) dof of w_c per window node, -1 where pinned
     dt: np.ndarray  # (n_nodes,) dof of theta_c per window node
-    twisted: "TwistedFactor | None"  # the same K_eff factorised from both ends (the C step's solve; None stitched)
-    blocks: "SpanBlocks | None"  # M, beta K_wires and c span by span, each distinct span once (the C step's product)
+    twisted: "TwistedFactor"  # the same K_eff factorised from both ends (the C step's solve)
+    blocks: "SpanBlocks"  # M, beta K_wires and c span by span, each distinct span once (the C step's product)
     dead: np.ndarray  # dummy dofs (no stitch wire there), held at rest
     drop_m: np.ndarray  # window dof of each dropper's upper end (the messenger's or a stitch wire's)
 
 
 @dataclass
 class SpanBlocks:
-    """The banded M_band, KwB_band and c_diag of an integrator cut into the window's spans (P = 4 x nodes
-    per span dofs each, then the last node's 4), every span whose three parts equal an earlier span's bit
+    """The banded M_band, KwB_band and c_diag of an integrator cut into the window's spans (P = dofs per node
+    x nodes per span dofs each, then the last node's), every span whose three parts equal an earlier span's bit
     for bit stored once: the line repeats span by span, so a window's interior spans share one block and
     the product M p + K q streams a few blocks instead of all of it. Column j of span s is column
     span_of[s] * P + j % P of M, K, c; the last node's columns follow the distinct spans."""
@@ -115,19 +115,21 @@ class TwistedFactor:
     that a solve runs two independent elimination chains of n/2 rows and meets in a 5 x 5 system
     (Schur complement S of I). Row j of `L`: 1/D_j, then l(j, j -+ i) for i = 1..5 (top: j - i,
     bottom: j + i; rows of I zero). `iface`: P_T, P_B (the top's and bottom's elimination seen by I, on
-    the 5 dofs next to I), Q_T, Q_B (I's solution seen by them) and S^-1, each 5 x 5."""
+    the 5 dofs next to I), Q_T, Q_B (I's solution seen by them) and S^-1, each 5 x 5 (w x w and a
+    separator of w dofs for a half-bandwidth w above 5: stitch wires)."""
 
     m: int
     L: np.ndarray  # (n, 6)
     iface: np.ndarray  # (5, 5, 5): P_T, P_B, Q_T, Q_B, S^-1
 
 
-def _ldl_rows(A: sp.spmatrix) -> tuple[np.ndarray, np.ndarray]:
-    """(l (k, 6) with l[j, i] = l(j, j - i), 1/D (k)) of the banded l D l^T factor of the SPD matrix A."""
-    chol = sla.cholesky_banded(to_lower_band(A), lower=True)
+def _ldl_rows(A: sp.spmatrix, w: int = BANDWIDTH) -> tuple[np.ndarray, np.ndarray]:
+    """(l (k, w + 1) with l[j, i] = l(j, j - i), 1/D (k)) of the banded l D l^T factor of the SPD matrix A
+    of half-bandwidth w."""
+    chol = sla.cholesky_banded(to_lower_band(A, w), lower=True)
     k = A.shape[0]
-    l = np.zeros((k, BANDWIDTH + 1))
-    for i in range(1, BANDWIDTH + 1):
+    l = np.zeros((k, w + 1))
+    for i in range(1, w + 1):
         l[i:, i] = chol[i, :k - i] / chol[0, :k - i]
     return l, 1.0 / chol[0] ** 2
 
@@ -138,21 +140,22 @@ def _unit_lower(l: np.ndarray, rows: slice) -> np.ndarray:
     out = np.eye(r.size)
     for a in range(r.size):
         for b in range(a):
-            out[a, b] = l[r[a], a - b] if a - b <= BANDWIDTH else 0.0
+            out[a, b] = l[r[a], a - b] if a - b <= l.shape[1] - 1 else 0.0
     return out
 
 
 def twisted_factor(K_eff: sp.spmatrix) -> TwistedFactor:
-    """Factorise K_eff from both ends towards a separator in its middle (TwistedFactor)."""
-    w = BANDWIDTH
+    """Factorise K_eff from both ends towards a separator in its middle (TwistedFactor); a half-bandwidth w
+    above 5 (stitch wires: 6) gives rows of w + 1 and a separator of w dofs."""
+    w = bandwidth(K_eff)
     A = sp.csr_matrix(K_eff)
     n = A.shape[0]
     if n < 4 * w:
         raise WindowAssemblyError(f"{n} dofs: the twisted factor needs at least {4 * w}")
     m = (n - w) // 2
     top, sep, bot = np.arange(m), np.arange(m, m + w), np.arange(n - 1, m + w - 1, -1)  # bottom reversed
-    lt, idt = _ldl_rows(A[top][:, top])
-    lb, idb = _ldl_rows(A[bot][:, bot])
+    lt, idt = _ldl_rows(A[top][:, top], w)
+    lb, idb = _ldl_rows(A[bot][:, bot], w)
     L = np.zeros((n, w + 1))
     L[:m, 0], L[:m, 1:] = idt, lt[:, 1:]
     L[bot, 0], L[bot, 1:] = idb, lb[:, 1:]
@@ -417,11 +420,10 @@ def end_config(sysw: WindowSystem, left_pinned: bool, right_pinned: bool) -> End
         dw[ends[0]] = -1
     if right_pinned:
         dw[ends[1]] = -1
-    native = sysw.stitch is None  # the C step solves half-bandwidth 5 only
     return EndConfig(left_pinned=left_pinned, right_pinned=right_pinned, integ=integ,
                      dw=np.ascontiguousarray(dw, dtype=np.int64),
                      dt=np.ascontiguousarray(D * nodes + sysw.layout[TC], dtype=np.int64),
-                     twisted=twisted_factor(K_eff) if native else None,
-                     blocks=span_blocks(integ.M_band, integ.KwB_band, integ.c_diag, NDOF_NODE * sysw.nodes_per_span)
-                     if native else None, dead=np.ascontiguousarray(dead, dtype=np.int64),
+                     twisted=twisted_factor(K_eff),
+                     blocks=span_blocks(integ.M_band, integ.KwB_band, integ.c_diag, D * sysw.nodes_per_span),
+                     dead=np.ascontiguousarray(dead, dtype=np.int64),
                      drop_m=np.ascontiguousarray(drop_m, dtype=np.int64))

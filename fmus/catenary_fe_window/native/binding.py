@@ -40,7 +40,7 @@ class FewinData(ctypes.Structure):
                [(name, P * 4) for name in ("rb_M", "rb_K", "rb_c", "rb_span")] + [("rb_n", I64 * 4)] + \
                [(name, P * 4) for name in ("tw_L", "tw_iface")] + [("tw_m", I64 * 4)] + \
                [(name, P * 4) for name in ("Z", "G", "z_lo", "z_hi", "dw", "dt")] + \
-               [("pinned_ends", I64)]
+               [("pinned_ends", I64), ("dpn", I64), ("bw", I64), ("dm", P * 4), ("dead", P * 4), ("n_dead", I64 * 4)]
 
 
 class Fewin(ctypes.Structure):
@@ -89,14 +89,16 @@ def fewin_data(sysw, fe, window, ptr, x_max: float = 1e300) -> FewinData:
     for (left, right), cfg in sysw.configs.items():
         c, ig = 2 * int(left) + int(right), cfg.integ
         d.a[:] = list(ig.a)
-        d.tw_m[c], d.rb_n[c] = cfg.twisted.m, cfg.blocks.c.size
+        d.tw_m[c], d.rb_n[c], d.n_dead[c] = cfg.twisted.m, cfg.blocks.c.size, cfg.dead.size
         rb = cfg.blocks
         for name, a, t in (("rb_M", rb.M, np.float64), ("rb_K", rb.K, np.float64), ("rb_c", rb.c, np.float64),
                            ("rb_span", rb.span_of, np.int64), ("tw_L", cfg.twisted.L, np.float64),
                            ("tw_iface", cfg.twisted.iface, np.float64), ("Z", ig.Z, np.float64), ("G", ig.G, np.float64), ("z_lo", ig.z_lo, np.int64),
-                           ("z_hi", ig.z_hi, np.int64), ("dw", cfg.dw, np.int64), ("dt", cfg.dt, np.int64)):
+                           ("z_hi", ig.z_hi, np.int64), ("dw", cfg.dw, np.int64), ("dt", cfg.dt, np.int64),
+                           ("dm", cfg.drop_m, np.int64), ("dead", np.append(cfg.dead, -1), np.int64)):
             getattr(d, name)[c] = ptr(a, t)
     d.pinned_ends = int(window.window_ends == "pinned")
+    d.dpn, d.bw = sysw.dofs_per_node, cfg.twisted.L.shape[1] - 1
     return d
 
 
@@ -152,7 +154,7 @@ class NativeWindow:
         m.offsets[:model.n_contacts] = list(model.offsets)
         m.off_max = float(model.offsets.max())
         n, nn, nd = d.n, d.nn, d.nd
-        slack = room * 4 * d.nps
+        slack = room * d.dpn * d.nps
         self.u, self.v, self.acc = (np.concatenate([a, np.zeros(slack)]) for a in (model.u, model.v, model.acc))
         self.seg = model.seg.astype(np.int64).copy()
         self._work = {name: np.zeros(size, dtype=t) for name, size, t in (
@@ -234,7 +236,7 @@ class NativeRouteWindow:
         nn = max(s.mesh.n_nodes for s in windows)
         nd = max(window.window_spans * s.droppers_per_span for s in windows)
         room = max(s.max_start_span for s in windows)
-        nps = max(s.nodes_per_span for s in windows)
+        dps = max(s.dofs_per_node * s.nodes_per_span for s in windows)  # dofs per span
         # scratch of a step (rhs, p, q and the slack system) shared: the windows step one after the other
         shared = {name: np.zeros(size, dtype=t) for name, size, t in (
             ("rhs", n, np.float64), ("p", n, np.float64), ("q", n, np.float64), ("wA", nd * nd, np.float64),
@@ -244,8 +246,8 @@ class NativeRouteWindow:
             w = r.slot[i]
             r.slot_sec[i] = -1
             arrays = {name: np.zeros(size, dtype=t) for name, size, t in (
-                ("u0", n + room * 4 * nps, np.float64), ("v0", n + room * 4 * nps, np.float64),
-                ("acc0", n + room * 4 * nps, np.float64), ("seg", nd, np.int64), ("zs_w", nn, np.float64),
+                ("u0", n + room * dps, np.float64), ("v0", n + room * dps, np.float64),
+                ("acc0", n + room * dps, np.float64), ("seg", nd, np.int64), ("zs_w", nn, np.float64),
                 ("zs_t", nn, np.float64), ("T0", nd, np.float64), ("e0", nd, np.float64), ("seg0", nd, np.int64))}
             arrays.update(shared)
             for name, a in arrays.items():

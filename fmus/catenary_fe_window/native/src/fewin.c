@@ -32,12 +32,13 @@ static int avx2_usable(void) {
  * block of the span blocks and vectorise, the few others look their columns up. */
 static STEP_INLINE void newmark_rhs(const FewinData *d, int c, const double *restrict p, const double *restrict q,
                                      double *restrict y) {
-    const int64_t w = FEWIN_BW, n = d->n, P = 4 * d->nps, N = n / P, nc = d->rb_n[c];
+    const int64_t w = d->bw, n = d->n, P = d->dpn * d->nps, N = n / P, nc = d->rb_n[c];
     const double *restrict M = d->rb_M[c], *restrict K = d->rb_K[c], *restrict cd = d->rb_c[c];
     int64_t s, j;
     for (s = 0; s <= N; s++) {
         const int64_t j0 = s * P, j1 = s < N ? j0 + P : n;
-        const int64_t f0 = j0 + w, f1 = s < N && j1 <= n - w ? j1 : j1 - w; /* the fast rows */
+        /* the fast rows (half-bandwidth FEWIN_BW; a wider band sums every row in the loop below) */
+        const int64_t f0 = j0 + w, f1 = w != FEWIN_BW ? f0 : s < N && j1 <= n - w ? j1 : j1 - w;
         /* column of dof j0 in the blocks, and of dof j0 - P (the span before) */
         const int64_t o0 = s < N ? d->rb_span[c][s] * P : nc - (n - j0), ob = s > 0 ? d->rb_span[c][s - 1] * P : 0;
         for (j = j0; j < j1; j++) {
@@ -179,6 +180,56 @@ static STEP_INLINE void twisted_solve(const double *L, const double *iface, int6
 #undef FWD
 #undef BWD
 
+/* twisted_solve for any half-bandwidth w (stitch wires: 6), a separator of w dofs: the same chains and
+ * separator system in plain loops, each row's sum in the order of twisted_solve's (oldest value first). */
+static void twisted_solve_any(const double *L, const double *iface, int64_t m, double *b, int64_t n, int64_t w) {
+    const int64_t r = w + 1, ww = w * w;
+    const double *PT = iface, *PB = iface + ww, *QT = iface + 2 * ww, *QB = iface + 3 * ww, *Si = iface + 4 * ww;
+    double rr[16], x[16];
+    int64_t k, i, a, c;
+    for (k = 0; k < m; k++) { /* top chain down */
+        double t = b[k];
+        for (i = w; i >= 1; i--)
+            if (k - i >= 0) t -= L[k * r + i] * b[k - i];
+        b[k] = t;
+    }
+    for (k = n - 1; k >= m + w; k--) { /* bottom chain up */
+        double t = b[k];
+        for (i = w; i >= 1; i--)
+            if (k + i < n) t -= L[k * r + i] * b[k + i];
+        b[k] = t;
+    }
+    for (a = 0; a < w; a++) {
+        double s = b[m + a];
+        for (c = 0; c < w; c++) s -= PT[a * w + c] * b[m - w + c] + PB[a * w + c] * b[m + w + c];
+        rr[a] = s;
+    }
+    for (a = 0; a < w; a++) {
+        double s = 0.0;
+        for (c = 0; c < w; c++) s += Si[a * w + c] * rr[c];
+        x[a] = s;
+    }
+    for (a = 0; a < w; a++) {
+        b[m + a] = x[a];
+        for (c = 0; c < w; c++) {
+            b[m - w + a] -= QT[a * w + c] * x[c];
+            b[m + w + a] -= QB[a * w + c] * x[c];
+        }
+    }
+    for (k = m - 1; k >= 0; k--) { /* top back-substitution up */
+        double t = L[k * r] * b[k];
+        for (i = w; i >= 1; i--)
+            if (k + i < m) t -= L[(k + i) * r + i] * b[k + i];
+        b[k] = t;
+    }
+    for (k = m + w; k < n; k++) { /* bottom back-substitution down */
+        double t = L[k * r] * b[k];
+        for (i = w; i >= 1; i--)
+            if (k - i >= m + w) t -= L[(k - i) * r + i] * b[k - i];
+        b[k] = t;
+    }
+}
+
 static int64_t locate(const double *xn, int64_t nn, double x) {
     int64_t lo = 0, hi = nn - 1;
     if (x <= xn[0]) return 0;
@@ -253,7 +304,7 @@ static int64_t assemble_active(Fewin *m, const double *uL, const double *G) {
         law_coefficients(d, m->seg[jp], m->T0[jp], m->e0[jp], d->kj[jp], &al, &be);
         for (int64_t q = 0; q < s; q++) m->wA[p * nd + q] = be * G[jp * nd + m->widx[q]];
         m->wA[p * nd + p] += 1.0;
-        m->wg[p] = -al - be * (uL[d->drop_m[jp]] - uL[d->drop_c[jp]]);
+        m->wg[p] = -al - be * (uL[d->dm[m->cfg][jp]] - uL[d->drop_c[jp]]);
     }
     if (s > 0) small_solve(m->wA, nd, m->wg, s);
     return s;
@@ -268,7 +319,7 @@ static int64_t dropper_correction(Fewin *m, double *uL) {
         s = assemble_active(m, uL, G);
         int changed = 0;
         for (int64_t j = 0; j < nd; j++) {
-            double dd = uL[d->drop_m[j]] - uL[d->drop_c[j]];
+            double dd = uL[d->dm[c][j]] - uL[d->drop_c[j]];
             for (int64_t p = 0; p < s; p++) dd += G[j * nd + m->widx[p]] * m->wg[p];
             int64_t now = segment(d->eb, d->nseg, m->e0[j] + dd);
             if (now != m->seg[j]) {
@@ -319,7 +370,10 @@ static STEP_INLINE int64_t kernel_body(Fewin *m, int64_t n_steps, double dx_step
                     if (idx[j] >= 0) rhs[idx[j]] += m->forces[k] * N[j];
             }
         }
-        twisted_solve(d->tw_L[c], d->tw_iface[c], d->tw_m[c], rhs, n);
+        if (d->bw == FEWIN_BW)
+            twisted_solve(d->tw_L[c], d->tw_iface[c], d->tw_m[c], rhs, n);
+        else
+            twisted_solve_any(d->tw_L[c], d->tw_iface[c], d->tw_m[c], rhs, n, d->bw);
         if (dropper_correction(m, rhs) > d->max_it) bad++;
         nonfinite = 0; /* no early exit: the loop vectorises */
         for (int64_t i = 0; i < n; i++) {
@@ -410,7 +464,7 @@ void fewin_slide_reset(Fewin *m, int keep) {
 
 void fewin_shift(Fewin *m) {
     const FewinData *d = &m->d;
-    int64_t k = 4 * d->nps, n = d->n, nd = d->nd, kd = d->ndps;
+    int64_t k = d->dpn * d->nps, n = d->n, nd = d->nd, kd = d->ndps;
     if (m->room > 0) {
         /* the state moves by its pointers; only the entering span is written (at rest). Once the room is
          * used up the state is copied back to the start, the cost every shift had without room */
@@ -428,6 +482,10 @@ void fewin_shift(Fewin *m) {
     }
     for (int64_t i = n - k; i < n; i++) m->u[i] = m->v[i] = m->acc[i] = 0.0;
     fewin_place(m, m->s0 + 1);
+    for (int64_t i = 0; i < d->n_dead[m->cfg]; i++) { /* a stitch wire cut at the window's end: held at rest */
+        const int64_t j = d->dead[m->cfg][i];
+        m->u[j] = m->v[j] = m->acc[j] = 0.0;
+    }
     for (int64_t j = 0; j < nd - kd; j++) m->seg[j] = m->seg[j + kd];
     for (int64_t j = nd - kd; j < nd; j++) m->seg[j] = m->seg0[j];
     m->shifts++;

@@ -19,7 +19,7 @@
 
 typedef struct {
     /* sizes */
-    int64_t n, nn, nd;      /* window dofs (4 per node), nodes, droppers */
+    int64_t n, nn, nd;      /* window dofs (dpn per node), nodes, droppers */
     int64_t nps, ndps;      /* nodes, droppers per span */
     int64_t n_spans, spans_behind, max_start_span, max_it, nseg;
     double span, alpha, wave_speed, x_max, step;
@@ -44,6 +44,12 @@ typedef struct {
     const double *Z[4], *G[4];                          /* (nd, n), (nd, nd) */
     const int64_t *z_lo[4], *z_hi[4], *dw[4], *dt[4];
     int64_t pinned_ends; /* 1: window ends pinned everywhere (window_ends = "pinned") */
+    /* stitch wires (assembly.py): 5 dofs per node, half-bandwidth 6 (rb_* rows, tw_L rows bw + 1, tw_iface
+     * 5 bw x bw, a separator of bw dofs); the droppers' upper dofs and the dummy dofs held at rest per end
+     * configuration. A line: dpn 4, bw FEWIN_BW, dm[c] = drop_m, no dead dofs. */
+    int64_t dpn, bw;
+    const int64_t *dm[4], *dead[4];
+    int64_t n_dead[4];
 } FewinData;
 
 typedef struct {

@@ -67,9 +67,10 @@ static int read_sizes(FewinData *d, const StepData *sd, const char *tag, char *e
     char nm[SD_NAME_BYTES];
     if (sd_int(sd, TN("n"), 8, 10000000, &d->n, err, errlen) || sd_int(sd, TN("nn"), 2, 2500000, &d->nn, err, errlen) ||
         sd_int(sd, TN("nd"), 0, 100000, &d->nd, err, errlen) || sd_int(sd, TN("nps"), 1, 2500000, &d->nps, err, errlen) ||
-        sd_int(sd, TN("ndps"), 0, 100000, &d->ndps, err, errlen))
+        sd_int(sd, TN("ndps"), 0, 100000, &d->ndps, err, errlen) || sd_int(sd, TN("dpn"), 4, 5, &d->dpn, err, errlen) ||
+        sd_int(sd, TN("bw"), FEWIN_BW, 15, &d->bw, err, errlen))
         return -1;
-    if (d->n != 4 * d->nn || d->nn < 2 * d->nps || d->nd < d->ndps || d->n < 4 * d->nps + FEWIN_BW + 1) {
+    if (d->n != d->dpn * d->nn || d->nn < 2 * d->nps || d->nd < d->ndps || d->n < d->dpn * d->nps + d->bw + 1) {
         snprintf(err, errlen, "step data sizes disagree: n %lld, nodes %lld, droppers %lld, per span %lld nodes and "
                  "%lld droppers", (long long)d->n, (long long)d->nn, (long long)d->nd, (long long)d->nps,
                  (long long)d->ndps);
@@ -86,12 +87,12 @@ static size_t line_words(int64_t n) { return ((size_t)n + ALIGN / 8u - 1u) / (AL
 /* doubles of state and work, each array on its own cache lines: u0, v0, acc0 (n + slide room), rhs, p, q (n),
  * zs_w, zs_t (nn), T0, e0, wg, seg, seg0, widx (nd), wA (nd^2) */
 static size_t work_words(const FewinData *d, int64_t room) {
-    return 3u * line_words(d->n + room * 4 * d->nps) + 3u * line_words(d->n) + 2u * line_words(d->nn) +
+    return 3u * line_words(d->n + room * d->dpn * d->nps) + 3u * line_words(d->n) + 2u * line_words(d->nn) +
            6u * line_words(d->nd) + line_words(d->nd * d->nd);
 }
 
 typedef struct {
-    int64_t n, nn, nd, nps, room, n_sections, n_windows;
+    int64_t n, nn, nd, nps, room, n_sections, n_windows; /* nps: the most dofs per span */
 } RouteSizes;
 
 /* the largest window of a route build's step data (every slot holds any of them) */
@@ -112,7 +113,7 @@ static int route_sizes(const StepData *sd, RouteSizes *z, char *err, size_t errl
         if (d.n > z->n) z->n = d.n;
         if (d.nn > z->nn) z->nn = d.nn;
         if (d.nd > z->nd) z->nd = d.nd;
-        if (d.nps > z->nps) z->nps = d.nps;
+        if (d.dpn * d.nps > z->nps) z->nps = d.dpn * d.nps;
         if (slide_spans(&d) > z->room) z->room = slide_spans(&d);
     }
     return 0;
@@ -121,7 +122,7 @@ static int route_sizes(const StepData *sd, RouteSizes *z, char *err, size_t errl
 /* doubles of a route build's memory: the windows' FewinData, each slot's state and static slices, the
  * step's scratch (shared: the windows step one after the other), the sections' status */
 static size_t route_words(const RouteSizes *z) {
-    const size_t slot = 3u * line_words(z->n + z->room * 4 * z->nps) + 2u * line_words(z->nn) + 4u * line_words(z->nd);
+    const size_t slot = 3u * line_words(z->n + z->room * z->nps) + 2u * line_words(z->nn) + 4u * line_words(z->nd);
     return line_words((int64_t)(((size_t)z->n_windows * sizeof(FewinData) + 7u) / 8u)) + FEWIN_MAX_OPEN * slot +
            3u * line_words(z->n) + 2u * line_words(z->nd) + line_words(z->nd * z->nd) + line_words(z->n_sections);
 }
@@ -174,7 +175,7 @@ static unsigned touch(const void *p, size_t bytes, int lock) {
  * not in a step) and locked where the process may (`lock`). */
 static void prefault(Model *m, int lock) {
     const FewinData *d = &m->w.d;
-    const size_t n = (size_t)d->n, nd = (size_t)d->nd, nn = (size_t)d->nn, w6 = FEWIN_BW + 1, F = sizeof(double),
+    const size_t n = (size_t)d->n, nd = (size_t)d->nd, nn = (size_t)d->nn, w6 = (size_t)d->bw + 1, F = sizeof(double),
                  I = sizeof(int64_t), nfull = (size_t)(d->max_start_span * d->nps) + nn;
     unsigned s = 0;
     int c;
@@ -185,10 +186,11 @@ static void prefault(Model *m, int lock) {
         const size_t rb = (size_t)d->rb_n[c];
         if (!d->rb_M[c]) continue;
         s += touch(d->rb_M[c], w6 * rb * F, lock) + touch(d->rb_K[c], w6 * rb * F, lock) + touch(d->rb_c[c], rb * F, lock) +
-             touch(d->tw_L[c], w6 * n * F, lock) + touch(d->tw_iface[c], 125 * F, lock) + touch(d->Z[c], nd * n * F, lock) +
+             touch(d->tw_L[c], w6 * n * F, lock) + touch(d->tw_iface[c], 5 * (w6 - 1) * (w6 - 1) * F, lock) +
+             touch(d->Z[c], nd * n * F, lock) + touch(d->dm[c], nd * I, lock) +
              touch(d->G[c], nd * nd * F, lock) + touch(d->dw[c], nn * I, lock) + touch(d->dt[c], nn * I, lock) +
              touch(d->z_lo[c], nd * I, lock) + touch(d->z_hi[c], nd * I, lock) +
-             touch(d->rb_span[c], n / (size_t)(4 * d->nps) * I, lock);
+             touch(d->rb_span[c], n / (size_t)(d->dpn * d->nps) * I, lock);
     }
     m->sink = s;
 }
@@ -197,15 +199,19 @@ static int bind_config(FewinData *d, const StepData *sd, const char *tag, int c,
     char name[SD_NAME_BYTES];
     const int64_t n = d->n, nd = d->nd, nn = d->nn;
 #define NAME(s) (snprintf(name, sizeof(name), "%s%s%s", tag, CONFIG_TAGS[c], s), name)
-    const int64_t P = 4 * d->nps, nspan = n / P;
-    if (sd_int(sd, NAME("rb_n"), 1, 10000000, &d->rb_n[c], err, errlen)) return -1;
-    if (!(d->rb_M[c] = sd_array(sd, NAME("rb_M"), 'f', 2, FEWIN_BW + 1, d->rb_n[c], err, errlen)) ||
-        !(d->rb_K[c] = sd_array(sd, NAME("rb_K"), 'f', 2, FEWIN_BW + 1, d->rb_n[c], err, errlen)) ||
+    const int64_t P = d->dpn * d->nps, nspan = n / P, bw = d->bw;
+    if (sd_int(sd, NAME("rb_n"), 1, 10000000, &d->rb_n[c], err, errlen) ||
+        sd_int(sd, NAME("n_dead"), 0, 10000000, &d->n_dead[c], err, errlen))
+        return -1;
+    if (!(d->rb_M[c] = sd_array(sd, NAME("rb_M"), 'f', 2, bw + 1, d->rb_n[c], err, errlen)) ||
+        !(d->rb_K[c] = sd_array(sd, NAME("rb_K"), 'f', 2, bw + 1, d->rb_n[c], err, errlen)) ||
         !(d->rb_c[c] = sd_array(sd, NAME("rb_c"), 'f', 1, d->rb_n[c], 0, err, errlen)) ||
         !(d->rb_span[c] = sd_array(sd, NAME("rb_span"), 'i', 1, nspan, 0, err, errlen)) ||
-        !(d->tw_L[c] = sd_array(sd, NAME("tw_L"), 'f', 2, n, FEWIN_BW + 1, err, errlen)) ||
-        !(d->tw_iface[c] = sd_array(sd, NAME("tw_iface"), 'f', 1, 5 * FEWIN_BW * FEWIN_BW, 0, err, errlen)) ||
-        sd_int(sd, NAME("tw_m"), FEWIN_BW, 5000000, &d->tw_m[c], err, errlen) ||
+        !(d->tw_L[c] = sd_array(sd, NAME("tw_L"), 'f', 2, n, bw + 1, err, errlen)) ||
+        !(d->tw_iface[c] = sd_array(sd, NAME("tw_iface"), 'f', 1, 5 * bw * bw, 0, err, errlen)) ||
+        sd_int(sd, NAME("tw_m"), bw, 5000000, &d->tw_m[c], err, errlen) ||
+        !(d->dm[c] = sd_array(sd, NAME("dm"), 'i', 1, nd, 0, err, errlen)) ||
+        !(d->dead[c] = sd_array(sd, NAME("dead"), 'i', 1, d->n_dead[c] + 1, 0, err, errlen)) ||
         !(d->Z[c] = sd_array(sd, NAME("Z"), 'f', 2, nd, n, err, errlen)) ||
         !(d->G[c] = sd_array(sd, NAME("G"), 'f', 2, nd, nd, err, errlen)) ||
         !(d->z_lo[c] = sd_array(sd, NAME("z_lo"), 'i', 1, nd, 0, err, errlen)) ||
@@ -214,9 +220,9 @@ static int bind_config(FewinData *d, const StepData *sd, const char *tag, int c,
         !(d->dt[c] = sd_array(sd, NAME("dt"), 'i', 1, nn, 0, err, errlen)))
         return -1;
 #undef NAME
-    if (n - d->tw_m[c] - FEWIN_BW != d->tw_m[c] && n - d->tw_m[c] - FEWIN_BW != d->tw_m[c] + 1) {
-        snprintf(err, errlen, "step data %stw_m = %lld does not split %lld dofs into two halves around a %d-dof "
-                 "separator", CONFIG_TAGS[c], (long long)d->tw_m[c], (long long)n, FEWIN_BW);
+    if (n - d->tw_m[c] - bw != d->tw_m[c] && n - d->tw_m[c] - bw != d->tw_m[c] + 1) {
+        snprintf(err, errlen, "step data %stw_m = %lld does not split %lld dofs into two halves around a %lld-dof "
+                 "separator", CONFIG_TAGS[c], (long long)d->tw_m[c], (long long)n, (long long)bw);
         return -1;
     }
     {
@@ -231,6 +237,18 @@ static int bind_config(FewinData *d, const StepData *sd, const char *tag, int c,
             if (d->rb_span[c][j] < 0 || d->rb_span[c][j] >= blocks) {
                 snprintf(err, errlen, "step data %srb_span[%lld] = %lld outside 0..%lld", CONFIG_TAGS[c], (long long)j,
                          (long long)d->rb_span[c][j], (long long)(blocks - 1));
+                return -1;
+            }
+        for (j = 0; j < nd; j++)
+            if (d->dm[c][j] < 0 || d->dm[c][j] >= n) {
+                snprintf(err, errlen, "step data %sdm of dropper %lld outside 0..%lld", CONFIG_TAGS[c], (long long)j,
+                         (long long)(n - 1));
+                return -1;
+            }
+        for (j = 0; j < d->n_dead[c]; j++)
+            if (d->dead[c][j] < 0 || d->dead[c][j] >= n) {
+                snprintf(err, errlen, "step data %sdead[%lld] outside 0..%lld", CONFIG_TAGS[c], (long long)j,
+                         (long long)(n - 1));
                 return -1;
             }
         for (j = 0; j < nd; j++)
@@ -363,7 +381,7 @@ static int bind_route(Model *m, const StepData *sd, char *err, size_t errlen) {
     r->no_wire = CFG_MAX_WIRE_HEIGHT;
     for (i = 0; i < FEWIN_MAX_OPEN; i++) {
         Fewin *s = &r->slot[i];
-        const size_t ns = line_words(z.n + z.room * 4 * z.nps);
+        const size_t ns = line_words(z.n + z.room * z.nps);
         s->u0 = w;
         s->v0 = s->u0 + ns;
         s->acc0 = s->v0 + ns;
@@ -413,7 +431,7 @@ int CFG_PREFIX(model_bind)(void *mem, const StepData *sd, char *err, size_t errl
         return -1;
     {
         const int64_t room = slide_spans(d);
-        const size_t ns = line_words(d->n + room * 4 * d->nps), n1 = line_words(d->n), nn1 = line_words(d->nn),
+        const size_t ns = line_words(d->n + room * d->dpn * d->nps), n1 = line_words(d->n), nn1 = line_words(d->nn),
                      nd1 = line_words(d->nd);
         uintptr_t a = (uintptr_t)((char *)mem + round8(sizeof(Model)));
         a += (ALIGN - a % ALIGN) % ALIGN;

@@ -83,7 +83,7 @@ static void warm(FewinRoute *r, int64_t j) {
 }
 
 void fewin_route_clear(Fewin *w) {
-    const size_t n = (size_t)(w->d.n + w->slide * 4 * w->d.nps); /* all the state has slid through */
+    const size_t n = (size_t)(w->d.n + w->slide * w->d.dpn * w->d.nps); /* all the state has slid through */
     memset(w->u0, 0, n * sizeof(double));
     memset(w->v0, 0, n * sizeof(double));
     memset(w->acc0, 0, n * sizeof(double));
