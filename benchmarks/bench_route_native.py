@@ -6,10 +6,13 @@ The C core is called through its ctypes binding (binding.NativeRouteWindow), one
 and one advance per step as the FMU's doStep does, at 300 km/h with 150 N on wire 1 and 40 N on wire 2
 where it is within 50 mm; each step timed with perf_counter_ns (the ctypes calls' own cost, about
 2 us, is in every figure). The route is the reference route (en50318-3sections) or, with --sections N,
-N sections of its pattern (A's, B's and C's height offsets: first, middle, last) 540 m apart.
+N sections of its pattern (A's, B's and C's height offsets: first, middle, last) 540 m apart. With
+--stitched: the stitched section en50318-stitched (5 dofs per node, half-bandwidth 6) and the same
+section without its stitch wires, and the ratio of their median steps.
 
     python benchmarks/bench_route_native.py
     python benchmarks/bench_route_native.py --sections 12 --json out.json
+    python benchmarks/bench_route_native.py --stitched
 """
 
 from __future__ import annotations
@@ -69,17 +72,13 @@ def measure(route, window: WindowParameters, x0: float, x1: float):
     return kinds, t_build, len(systems), int(systems[0].n)
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--sections", type=int, default=0, help="a route of N sections of the reference pattern")
-    ap.add_argument("--window-spans", type=int, default=WindowParameters.window_spans)
-    ap.add_argument("--spans-ahead", type=int, default=WindowParameters.spans_ahead)
-    ap.add_argument("--json", help="write the figures here")
-    a = ap.parse_args(argv)
-    route = pattern_route(a.sections) if a.sections else R.load("en50318-3sections")
-    window = WindowParameters(window_spans=a.window_spans, spans_ahead=a.spans_ahead)
-    x0, x1 = route.start + 60.0, route.end - 60.0
-    kinds, t_build, n_win, n = measure(route, window, x0, x1)
+def unstitched(route: R.Route) -> R.Route:
+    """`route` with its sections' stitch wires taken off."""
+    return R.Route(**{**route.__dict__, "name": f"{route.name}-unstitched",
+                      "sections": tuple(R.Section(**{**s.__dict__, "stitch": None}) for s in route.sections)})
+
+
+def report(route, window, x0, x1, kinds, t_build, n_win, n) -> dict:
     print(f"route {route.name}: {len(route.sections)} sections, {n_win} distinct section windows assembled in "
           f"{t_build:.2f} s; window {window.window_spans} spans ({window.spans_ahead} ahead), {n} dofs; "
           f"{x0:g}-{x1:g} m at 300 km/h")
@@ -94,6 +93,29 @@ def main(argv=None) -> int:
         out[k] = row
         print(f"{k:<9}{v.size:>7}{row['median_ms']:>11.4f}{row['p99_ms']:>9.4f}{row['max_ms']:>9.4f}"
               f"{row['median_ms'] / 0.5:>14.3f}{row['max_ms'] / 0.5:>11.3f}")
+    return out
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--sections", type=int, default=0, help="a route of N sections of the reference pattern")
+    ap.add_argument("--window-spans", type=int, default=WindowParameters.window_spans)
+    ap.add_argument("--spans-ahead", type=int, default=WindowParameters.spans_ahead)
+    ap.add_argument("--json", help="write the figures here")
+    ap.add_argument("--stitched", action="store_true", help="the stitched section against the same unstitched")
+    a = ap.parse_args(argv)
+    window = WindowParameters(window_spans=a.window_spans, spans_ahead=a.spans_ahead)
+    if a.stitched:
+        medians = []
+        for route in (unstitched(R.load("en50318-stitched")), R.load("en50318-stitched")):
+            x0, x1 = route.start + 60.0, route.end - 60.0
+            out = report(route, window, x0, x1, *measure(route, window, x0, x1))
+            medians.append(out["plain"]["median_ms"])
+        print(f"stitched / unstitched median plain step: {medians[1] / medians[0]:.2f}")
+        return 0
+    route = pattern_route(a.sections) if a.sections else R.load("en50318-3sections")
+    x0, x1 = route.start + 60.0, route.end - 60.0
+    out = report(route, window, x0, x1, *measure(route, window, x0, x1))
     if a.json:
         with open(a.json, "w") as f:
             json.dump({"route": route.name, "sections": len(route.sections), "steps": out}, f, indent=1)

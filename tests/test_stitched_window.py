@@ -4,7 +4,7 @@ stitch strings on the window's 5-dof layout) against the full FE of the same rou
 reached a window end, within the route goal (1 % in every band) over a run through the section with
 the window entering at the section's first support and ending at its last; its static stitch wire
 the FE design, the closed form of a string under its tension; its state restored across a shift;
-what it and the native window still refuse."""
+what it still refuses; the native window (src/fewin.c at half-bandwidth 6) stepping as the numba one."""
 
 from __future__ import annotations
 
@@ -30,7 +30,7 @@ FE = FEParameters(element_length=0.5)  # both models on one mesh (the window's d
 TOL_M = 1e-9  # m: sparse solves of heights ~1 m, round-off ~1e-12
 
 
-def coupled(cat, x_end, probe=None):
+def coupled(cat, x_end):
     """The EN 50318 pantograph (one strip) on the catenary, pantograph-first at H, to x_end."""
     pan = LumpedPantograph(pantograph_preset("en50318", n_strips=1), [cat.outputs()["contact[1].z"]], V)
     xs, f = [], []

@@ -33,7 +33,7 @@ from ...common.native.spec import NativeSpec
 from ...common.fe.parameters import FEParameters
 from ...common.ports import LINE_OVERRIDES, MAX_CONTACTS, Port, catenary_ports, catenary_route_ports
 from ...common.route import load as load_route
-from ..assembly import WindowAssemblyError, assemble_window
+from ..assembly import NDOF_NODE, WindowAssemblyError, assemble_window
 from ..fmu import CatenaryFEWindow
 from ..model import TRAILING_MARGIN_SPANS, FEWindowError
 from ..parameters import WindowParameterError, WindowParameters, preset as window_preset
@@ -144,7 +144,6 @@ def step_data(line, fe, window, system=None) -> tuple[dict, dict]:
         "ndps": i64(sysw.droppers_per_span), "n_spans": i64(line.n_spans), "spans_behind": i64(window.spans_behind),
         "max_start_span": i64(sysw.max_start_span), "max_it": i64(fe.max_slack_iterations),
         "nseg": i64(law.eb.size), "pinned_ends": i64(window.window_ends == "pinned"),
-        "dpn": i64(sysw.dofs_per_node), "bw": i64(next(iter(sysw.configs.values())).twisted.L.shape[1] - 1),
         "span": np.float64(L), "alpha": np.float64(line.damping_alpha), "wave_speed": np.float64(line.wave_speed()),
         "x_max": np.float64((line.n_spans - 1) * L), "step": np.float64(fe.step),
         # FEWindowCatenary: every trailing contact point keeps TRAILING_MARGIN_SPANS of window behind it
@@ -165,14 +164,14 @@ def step_data(line, fe, window, system=None) -> tuple[dict, dict]:
         a = np.asarray(ig.a, dtype=float)
         out[f"c{c}:tw_m"] = i64(cfg.twisted.m)
         out[f"c{c}:rb_n"] = i64(cfg.blocks.c.size)
-        out[f"c{c}:n_dead"] = i64(cfg.dead.size)
+        if sysw.dofs_per_node != NDOF_NODE:  # stitch wires: the droppers' upper dofs, then the dummy dofs
+            out[f"c{c}:stitch"] = np.concatenate([cfg.drop_m, cfg.dead]).astype(i64)
         rb = cfg.blocks
         for name, arr, t in (("rb_M", rb.M, float), ("rb_K", rb.K, float), ("rb_c", rb.c, float),
                              ("rb_span", rb.span_of, i64), ("tw_L", cfg.twisted.L, float),
                              ("tw_iface", cfg.twisted.iface.ravel(), float), ("Z", ig.Z, float), ("G", ig.G, float),
                              ("z_lo", ig.z_lo, i64), ("z_hi", ig.z_hi, i64), ("dw", cfg.dw, i64),
-                             ("dt", cfg.dt, i64), ("dm", cfg.drop_m, i64),
-                             ("dead", np.append(cfg.dead, -1), i64)):  # -1 ends it (never empty)
+                             ("dt", cfg.dt, i64)):
             out[f"c{c}:{name}"] = f64(arr, dtype=t)
     out["configs"] = has
     out["newmark_a"] = a

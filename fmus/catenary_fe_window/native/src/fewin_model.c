@@ -67,10 +67,11 @@ static int read_sizes(FewinData *d, const StepData *sd, const char *tag, char *e
     char nm[SD_NAME_BYTES];
     if (sd_int(sd, TN("n"), 8, 10000000, &d->n, err, errlen) || sd_int(sd, TN("nn"), 2, 2500000, &d->nn, err, errlen) ||
         sd_int(sd, TN("nd"), 0, 100000, &d->nd, err, errlen) || sd_int(sd, TN("nps"), 1, 2500000, &d->nps, err, errlen) ||
-        sd_int(sd, TN("ndps"), 0, 100000, &d->ndps, err, errlen) || sd_int(sd, TN("dpn"), 4, 5, &d->dpn, err, errlen) ||
-        sd_int(sd, TN("bw"), FEWIN_BW, 15, &d->bw, err, errlen))
+        sd_int(sd, TN("ndps"), 0, 100000, &d->ndps, err, errlen))
         return -1;
-    if (d->n != d->dpn * d->nn || d->nn < 2 * d->nps || d->nd < d->ndps || d->n < d->dpn * d->nps + d->bw + 1) {
+    d->dpn = d->n / d->nn; /* 4 dofs per node, 5 with stitch wires */
+    if ((d->dpn != 4 && d->dpn != 5) || d->n != d->dpn * d->nn || d->nn < 2 * d->nps || d->nd < d->ndps ||
+        d->n < d->dpn * d->nps + FEWIN_BW + 1) {
         snprintf(err, errlen, "step data sizes disagree: n %lld, nodes %lld, droppers %lld, per span %lld nodes and "
                  "%lld droppers", (long long)d->n, (long long)d->nn, (long long)d->nd, (long long)d->nps,
                  (long long)d->ndps);
@@ -199,10 +200,37 @@ static int bind_config(FewinData *d, const StepData *sd, const char *tag, int c,
     char name[SD_NAME_BYTES];
     const int64_t n = d->n, nd = d->nd, nn = d->nn;
 #define NAME(s) (snprintf(name, sizeof(name), "%s%s%s", tag, CONFIG_TAGS[c], s), name)
-    const int64_t P = d->dpn * d->nps, nspan = n / P, bw = d->bw;
-    if (sd_int(sd, NAME("rb_n"), 1, 10000000, &d->rb_n[c], err, errlen) ||
-        sd_int(sd, NAME("n_dead"), 0, 10000000, &d->n_dead[c], err, errlen))
-        return -1;
+    const int64_t P = d->dpn * d->nps, nspan = n / P;
+    int64_t bw;
+    if (sd_int(sd, NAME("rb_n"), 1, 10000000, &d->rb_n[c], err, errlen)) return -1;
+    { /* the half-bandwidth: the span blocks' rows less one (5; 6 with stitch wires), every configuration's */
+        const int64_t any[2] = {-1, d->rb_n[c]};
+        const SdArray *a = CFG_PREFIX(sd_get)(sd, NAME("rb_M"), 'f', 2, any, err, errlen);
+        if (!a) return -1;
+        bw = a->shape[0] - 1;
+        if (bw < FEWIN_BW || bw > 15 || (d->bw && bw != d->bw)) {
+            snprintf(err, errlen, "step data %srb_M has %lld rows: a half-bandwidth of %d..15, the same in every end "
+                     "configuration", CONFIG_TAGS[c], (long long)(bw + 1), FEWIN_BW);
+            return -1;
+        }
+        d->bw = bw;
+    }
+    if (d->dpn == 4) { /* no stitch wire: the droppers hang from the messenger, no dummy dof */
+        d->dm[c] = d->drop_m;
+        d->n_dead[c] = 0;
+    } else { /* the droppers' upper dofs, then the dummy dofs */
+        const int64_t any[1] = {-1};
+        const SdArray *a = CFG_PREFIX(sd_get)(sd, NAME("stitch"), 'i', 1, any, err, errlen);
+        if (!a) return -1;
+        if (a->shape[0] < nd) {
+            snprintf(err, errlen, "step data %sstitch has %lld values, fewer than the %lld droppers", CONFIG_TAGS[c],
+                     (long long)a->shape[0], (long long)nd);
+            return -1;
+        }
+        d->dm[c] = (const int64_t *)a->data;
+        d->dead[c] = d->dm[c] + nd;
+        d->n_dead[c] = a->shape[0] - nd;
+    }
     if (!(d->rb_M[c] = sd_array(sd, NAME("rb_M"), 'f', 2, bw + 1, d->rb_n[c], err, errlen)) ||
         !(d->rb_K[c] = sd_array(sd, NAME("rb_K"), 'f', 2, bw + 1, d->rb_n[c], err, errlen)) ||
         !(d->rb_c[c] = sd_array(sd, NAME("rb_c"), 'f', 1, d->rb_n[c], 0, err, errlen)) ||
@@ -210,8 +238,6 @@ static int bind_config(FewinData *d, const StepData *sd, const char *tag, int c,
         !(d->tw_L[c] = sd_array(sd, NAME("tw_L"), 'f', 2, n, bw + 1, err, errlen)) ||
         !(d->tw_iface[c] = sd_array(sd, NAME("tw_iface"), 'f', 1, 5 * bw * bw, 0, err, errlen)) ||
         sd_int(sd, NAME("tw_m"), bw, 5000000, &d->tw_m[c], err, errlen) ||
-        !(d->dm[c] = sd_array(sd, NAME("dm"), 'i', 1, nd, 0, err, errlen)) ||
-        !(d->dead[c] = sd_array(sd, NAME("dead"), 'i', 1, d->n_dead[c] + 1, 0, err, errlen)) ||
         !(d->Z[c] = sd_array(sd, NAME("Z"), 'f', 2, nd, n, err, errlen)) ||
         !(d->G[c] = sd_array(sd, NAME("G"), 'f', 2, nd, nd, err, errlen)) ||
         !(d->z_lo[c] = sd_array(sd, NAME("z_lo"), 'i', 1, nd, 0, err, errlen)) ||
@@ -273,6 +299,7 @@ static int bind_data(FewinData *d, const StepData *sd, const char *tag, char *er
     const int64_t *has;
     int64_t j, nfull, ndfull, s;
     if (read_sizes(d, sd, tag, err, errlen)) return -1;
+    d->bw = 0; /* set by the first end configuration (bind_config) */
     if (sd_int(sd, TN("n_spans"), 1, 100000, &d->n_spans, err, errlen) ||
         sd_int(sd, TN("spans_behind"), 0, 6, &d->spans_behind, err, errlen) ||
         sd_int(sd, TN("max_start_span"), 0, 100000, &d->max_start_span, err, errlen) ||
