@@ -37,8 +37,8 @@ static STEP_INLINE void newmark_rhs(const FewinData *d, int c, const double *res
     int64_t s, j;
     for (s = 0; s <= N; s++) {
         const int64_t j0 = s * P, j1 = s < N ? j0 + P : n;
-        /* the fast rows (half-bandwidth FEWIN_BW; a wider band sums every row in the loop below) */
-        const int64_t f0 = j0 + w, f1 = w != FEWIN_BW ? f0 : s < N && j1 <= n - w ? j1 : j1 - w;
+        /* the fast rows (half-bandwidth FEWIN_BW or 6; a wider band sums every row in the loop below) */
+        const int64_t f0 = j0 + w, f1 = w > FEWIN_BW + 1 ? f0 : s < N && j1 <= n - w ? j1 : j1 - w;
         /* column of dof j0 in the blocks, and of dof j0 - P (the span before) */
         const int64_t o0 = s < N ? d->rb_span[c][s] * P : nc - (n - j0), ob = s > 0 ? d->rb_span[c][s - 1] * P : 0;
         for (j = j0; j < j1; j++) {
@@ -57,7 +57,25 @@ static STEP_INLINE void newmark_rhs(const FewinData *d, int c, const double *res
             }
             y[j] = t;
         }
-        if (s < N && f0 < f1) {
+        if (s < N && f0 < f1 && w == FEWIN_BW + 1) { /* stitch wires: 13 entries a row */
+            const int64_t base = d->rb_span[c][s] * P - j0;
+            const double *restrict c0 = cd + base;
+            const double *restrict mb[FEWIN_BW + 2], *restrict kb[FEWIN_BW + 2];
+            for (int64_t i = 0; i <= w; i++) {
+                mb[i] = M + i * nc + base;
+                kb[i] = K + i * nc + base;
+            }
+            for (j = f0; j < f1; j++) {
+                double t = c0[j] * q[j] + mb[0][j] * p[j] + kb[0][j] * q[j];
+                t += mb[1][j - 1] * p[j - 1] + kb[1][j - 1] * q[j - 1] + mb[1][j] * p[j + 1] + kb[1][j] * q[j + 1];
+                t += mb[2][j - 2] * p[j - 2] + kb[2][j - 2] * q[j - 2] + mb[2][j] * p[j + 2] + kb[2][j] * q[j + 2];
+                t += mb[3][j - 3] * p[j - 3] + kb[3][j - 3] * q[j - 3] + mb[3][j] * p[j + 3] + kb[3][j] * q[j + 3];
+                t += mb[4][j - 4] * p[j - 4] + kb[4][j - 4] * q[j - 4] + mb[4][j] * p[j + 4] + kb[4][j] * q[j + 4];
+                t += mb[5][j - 5] * p[j - 5] + kb[5][j - 5] * q[j - 5] + mb[5][j] * p[j + 5] + kb[5][j] * q[j + 5];
+                t += mb[6][j - 6] * p[j - 6] + kb[6][j - 6] * q[j - 6] + mb[6][j] * p[j + 6] + kb[6][j] * q[j + 6];
+                y[j] = t;
+            }
+        } else if (s < N && f0 < f1) {
             const int64_t base = d->rb_span[c][s] * P - j0; /* column j of this span is base + j */
             const double *restrict m0 = M + base, *restrict m1 = M + nc + base, *restrict m2 = M + 2 * nc + base,
                          *restrict m3 = M + 3 * nc + base, *restrict m4 = M + 4 * nc + base,
@@ -180,24 +198,25 @@ static STEP_INLINE void twisted_solve(const double *L, const double *iface, int6
 #undef FWD
 #undef BWD
 
-/* twisted_solve for any half-bandwidth w (stitch wires: 6), a separator of w dofs: the same chains and
- * separator system in plain loops, each row's sum in the order of twisted_solve's (oldest value first). */
+/* twisted_solve for any half-bandwidth w (stitch wires: 6), a separator of w dofs: the same two chains
+ * (in one loop each way) and separator system in plain loops, each row's sum in twisted_solve's order
+ * (oldest value first). The bottom chain has n - m - w rows, m or m + 1. */
 static void twisted_solve_any(const double *L, const double *iface, int64_t m, double *b, int64_t n, int64_t w) {
     const int64_t r = w + 1, ww = w * w;
     const double *PT = iface, *PB = iface + ww, *QT = iface + 2 * ww, *QB = iface + 3 * ww, *Si = iface + 4 * ww;
     double rr[16], x[16];
     int64_t k, i, a, c;
-    for (k = 0; k < m; k++) { /* top chain down */
-        double t = b[k];
+    for (k = 0; k < n - m - w; k++) { /* the top chain down and the bottom chain up, in one loop */
+        const int64_t e = n - 1 - k;
+        double t = b[k], u = b[e];
+        if (k < m) {
+            for (i = w; i >= 1; i--)
+                if (k - i >= 0) t -= L[k * r + i] * b[k - i];
+            b[k] = t;
+        }
         for (i = w; i >= 1; i--)
-            if (k - i >= 0) t -= L[k * r + i] * b[k - i];
-        b[k] = t;
-    }
-    for (k = n - 1; k >= m + w; k--) { /* bottom chain up */
-        double t = b[k];
-        for (i = w; i >= 1; i--)
-            if (k + i < n) t -= L[k * r + i] * b[k + i];
-        b[k] = t;
+            if (e + i < n) u -= L[e * r + i] * b[e + i];
+        b[e] = u;
     }
     for (a = 0; a < w; a++) {
         double s = b[m + a];
@@ -216,17 +235,20 @@ static void twisted_solve_any(const double *L, const double *iface, int64_t m, d
             b[m + w + a] -= QB[a * w + c] * x[c];
         }
     }
-    for (k = m - 1; k >= 0; k--) { /* top back-substitution up */
-        double t = L[k * r] * b[k];
-        for (i = w; i >= 1; i--)
-            if (k + i < m) t -= L[(k + i) * r + i] * b[k + i];
-        b[k] = t;
-    }
-    for (k = m + w; k < n; k++) { /* bottom back-substitution down */
-        double t = L[k * r] * b[k];
-        for (i = w; i >= 1; i--)
-            if (k - i >= m + w) t -= L[(k - i) * r + i] * b[k - i];
-        b[k] = t;
+    for (k = 0; k < n - m - w; k++) { /* both back-substitutions outwards, in one loop */
+        const int64_t j = m - 1 - k, e = m + w + k;
+        if (j >= 0) {
+            double t = L[j * r] * b[j];
+            for (i = w; i >= 1; i--)
+                if (j + i < m) t -= L[(j + i) * r + i] * b[j + i];
+            b[j] = t;
+        }
+        {
+            double u = L[e * r] * b[e];
+            for (i = w; i >= 1; i--)
+                if (e - i >= m + w) u -= L[(e - i) * r + i] * b[e - i];
+            b[e] = u;
+        }
     }
 }
 
