@@ -344,8 +344,9 @@ def stitched_matrices(sysw: WindowSystem, left_end: bool, right_end: bool):
     dn, sn, x = mesh.dropper_nodes, mesh.support_nodes, mesh.x
     d4c, d4m = NDOF_NODE * dn + WC, NDOF_NODE * dn + WM
     ident = np.arange(n4)
+    # the window's wires as a System of free dofs for add_strings (which forms its own damping: C unused)
     base = System(line=line, params=sysw.fe, mesh=mesh, free=ident, dof=ident.reshape(nn, NDOF_NODE), M=sysw.M,
-                  K_wires=sysw.K_wires, K=sysw.K, C=sysw.K, drop_c=d4c, drop_m=d4m, dropper_law=sysw.dropper_law,
+                  K_wires=sysw.K_wires, K=sysw.K, C=None, drop_c=d4c, drop_m=d4m, dropper_law=sysw.dropper_law,
                   dropper_e0=sysw.dropper_e0, dropper_k=sysw.dropper_k, dropper_seg0=sysw.dropper_seg0,
                   statics=sysw.statics)
     strings = []
