@@ -144,6 +144,15 @@ def stitched_route(supports):
 
 
 def test_a_section_stitched_at_some_supports_only_or_with_pinned_window_ends_is_refused_with_the_reason():
+    # droppers by EA (this line's): the stitch wires' shorter droppers are stiffer in the FE than the
+    # line's the window repeats
+    t = {"name": "ea", "line": "highspeed-27kn-65m", "section": [
+        {"name": "S", "position": 0.0, "n_spans": 8,
+         "stitch": {"length": 18.0, "tension": 2800.0, "mass_per_length": 0.31}}]}
+    with pytest.raises(FEWindowError, match=r"section 'S': its droppers' stiffness \(EA / L of line "
+                                            r"'highspeed-27kn-65m'\) changes with the stitch wires' shorter droppers "
+                                            r"by up to 2\d %"):
+        FERouteWindowCatenary(R.from_table(t), FE, x_start=100.0)
     with pytest.raises(FEWindowError, match=r"section 'S': stitch.supports = \[2, 3\]: the moving window repeats span "
                                             r"by span, so it needs a stitch wire at every interior support"):
         FERouteWindowCatenary(stitched_route([2, 3]), FE, x_start=100.0)

@@ -22,9 +22,10 @@ every window support that is a stitched support of the section. A stitch wire at
 lies inside the section is cut there, at its support, and hinged to the messenger there (the
 part beyond is outside the window, as the wires beyond an absorbing end). Every node then carries
 4 + 1 dofs (w_c, theta_c, w_s the stitch wire's deflection, w_m, theta_m: half-bandwidth 6 with a
-stitch wire hinged at a node beside it), w_s a dummy (decoupled: zero in M, a unit diagonal in K) where no stitch wire passes, so every window
-position still has the same layout and the shift is a copy of 5 x nodes per span. The strings
-depend on which window ends are section ends, so each end configuration assembles its own.
+stitch wire hinged at a node beside it), w_s a dummy (decoupled: zero in M, a unit diagonal in K)
+where no stitch wire passes, so every window position still has the same layout and the shift is a
+copy of 5 x nodes per span. The strings depend on which window ends are section ends, so each end
+configuration assembles its own.
 
 The static design is the FE model's (`design_statics`) on the whole section, so that the static
 contact-wire profile, dropper tensions and elongations under the window are the full model's at
@@ -40,8 +41,8 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from ..common.fe.assembly import (NDOF_NODE, TC, TM, WC, WM, Statics, System, _assemble_wires, add_strings, add_supports,
-                                  design_statics)
+from ..common.fe.assembly import (NDOF_NODE, TC, TM, WC, WM, Statics, System, _assemble_wires, add_strings,
+                                  add_supports, design_statics)
 from ..common.fe.droppers import DropperLaw
 from ..common.fe.mesh import Mesh, build_mesh, mesh_on
 from ..common.fe.newmark import BANDWIDTH, Integrator, bandwidth, make_integrator, to_lower_band
@@ -287,10 +288,10 @@ def assemble_window(line: Line, fe: FEParameters, window: WindowParameters, stit
     if stitch is not None:
         for s0 in range(line.n_spans - N + 1):
             if not np.allclose(full.x[s0 * nps:s0 * nps + mesh.n_nodes] - full.x[s0 * nps], mesh.x, atol=1e-9):
-                raise WindowAssemblyError(f"line {line.name!r}, element_length = {fe.element_length:g} m: the section's "
-                                          f"spans {s0 + 1}..{s0 + N} mesh differently from the window (a stitch clamp "
-                                          "between nodes of the unstitched end span); take an element length that "
-                                          "divides the clamp's distances to its droppers")
+                raise WindowAssemblyError(f"line {line.name!r}, element_length = {fe.element_length:g} m: the "
+                                          f"section's spans {s0 + 1}..{s0 + N} mesh differently from the window (a "
+                                          "stitch clamp between nodes of the unstitched end span); take an element "
+                                          "length that divides the clamp's distances to its droppers")
     nn = mesh.n_nodes
     n = NDOF_NODE * nn
     K_w, M_w, _ = _assemble_wires(mesh, line)
@@ -391,7 +392,8 @@ def end_config(sysw: WindowSystem, left_pinned: bool, right_pinned: bool) -> End
     D = sysw.dofs_per_node
     ends = (mesh.support_nodes[0], mesh.support_nodes[-1])
     if sysw.stitch is None:
-        M, K, Kw, c_disc, dead, drop_m = sysw.M, sysw.K, sysw.K_wires, sysw.c_disc, np.zeros(0, dtype=np.int64), sysw.drop_m
+        M, K, Kw, c_disc, drop_m = sysw.M, sysw.K, sysw.K_wires, sysw.c_disc, sysw.drop_m
+        dead = np.zeros(0, dtype=np.int64)
     else:  # absorbing window ends (checked): a pinned end is the section's own
         M, K, Kw, c_disc, dead, drop_m = stitched_matrices(sysw, left_pinned, right_pinned)
     c_diag = c_disc.copy()

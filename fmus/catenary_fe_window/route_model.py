@@ -32,7 +32,7 @@ import math
 
 import numpy as np
 
-from ..catenary_fe.route import section_statics
+from ..catenary_fe.route import _law as section_law, section_statics
 from ..common.fe.assembly import NDOF_NODE, WM, Statics
 from ..common.fe.contacts import checked_contact_points, checked_speed, read_forces
 from ..common.fe.parameters import FEParameters
@@ -68,6 +68,15 @@ def section_window_system(sec, fe: FEParameters, window: WindowParameters):
         raise FEWindowError(f"section {sec.name!r}: its mesh differs from the line's; the window cannot hold it")
     law = sysw.dropper_law
     e0 = law.elongation(st.dropper_tension)
+    if sec.stitch is not None:  # the window's dropper stiffness repeats the line's; the FE's is the section's own
+        own = section_law(sec, fe)
+        k_fe = own.tangent(own.segment(own.elongation(st.dropper_tension)).astype(np.int64))
+        k_win = np.tile(sysw.dropper_k[:sysw.droppers_per_span], sec.n_spans)
+        if not np.allclose(k_win, k_fe, rtol=1e-12, atol=0.0):
+            off = 100 * np.max(np.abs(k_fe / k_win - 1))
+            raise FEWindowError(f"section {sec.name!r}: its droppers' stiffness (EA / L of line {line.name!r}) changes "
+                                f"with the stitch wires' shorter droppers by up to {off:.0f} % and the window repeats "
+                                "the line's; use the full FE (fe)")
     sysw.statics = Statics(contact=st.contact, messenger=st.messenger, dropper_tension=st.dropper_tension,
                            dropper_length=st.dropper_length, steady_arm_force=st.steady_arm_force,
                            messenger_support_force=st.messenger_support_force)
