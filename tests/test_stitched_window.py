@@ -4,7 +4,8 @@ stitch strings on the window's 5-dof layout) against the full FE of the same rou
 reached a window end, within the route goal (1 % in every band) over a run through the section with
 the window entering at the section's first support and ending at its last; its static stitch wire
 the FE design, the closed form of a string under its tension; its state restored across a shift;
-what it still refuses; the native window (src/fewin.c at half-bandwidth 6) stepping as the numba one."""
+what it still refuses; the native window (src/fewin.c at half-bandwidth 6) and its FMU stepping as the
+numba one."""
 
 from __future__ import annotations
 
@@ -224,3 +225,38 @@ def test_the_native_window_steps_a_stitched_route_as_the_numba_window(lib):
     np.testing.assert_allclose(u, w.u, rtol=0, atol=1e-10 * np.abs(w.u).max())
     np.testing.assert_allclose(v, w.v, rtol=0, atol=1e-9 * np.abs(w.v).max())
     assert not np.any(u[w.config.dead])
+
+
+def test_the_native_fmu_on_a_stitched_route_steps_as_the_numba_window(tmp_path):
+    # the FMU's step data (fewin_model.c: the dofs per node from the sizes, the half-bandwidth from the
+    # span blocks, the stitched end configurations' dropper and dummy dofs) through a shift, against
+    # the numba window, within the route FMU's parity bounds (tests/test_route_fe_window_native.py)
+    from fmpy import extract
+
+    from fmu_instance import Instance
+    from fmus.catenary_fe_window.native import build
+    from fmus.common.compiler import CompilerError, host_compiler
+
+    try:
+        host_compiler()
+    except CompilerError as e:
+        pytest.skip(str(e))
+    fmu = build.build(tmp_path / "fmu", overrides={"route": ROUTE, "element_length": 0.5}, platforms=("linux64",))
+    c = Instance(extract(str(fmu), str(tmp_path / "a")))
+    x0, dt = 225.0, 5e-3
+    c.init(x_start=x0, speed=V)
+    py = FERouteWindowCatenary(ROUTE, FE, WindowParameters(), x_start=x0, speed=V)
+    names = ["contact[1].z", "contact[1].vz", "uplift_support"]
+    scale, worst = np.zeros(3), np.zeros(3)
+    for _ in range(int(30.0 / V / dt)):
+        o = py.outputs()
+        got = np.array([c.get(n) for n in names])
+        want = np.array([o[n] for n in names])
+        scale, worst = np.maximum(scale, np.abs(want)), np.maximum(worst, np.abs(got - want))
+        py.advance(dt, V, [150.0], [0.0])
+        c.setv("contact[1].force", 150.0)
+        c.step(dt)
+    assert py.windows[0].shifts == 1
+    assert np.all(worst[[0, 2]] <= 1e-10 * np.maximum(scale[[0, 2]], 1e-3)), (worst, scale)
+    assert worst[1] <= 1e-9 * max(scale[1], 1e-2), (worst, scale)
+    c.close()
