@@ -41,7 +41,7 @@ from ..common.fe.parameters import FEParameters
 from ..common.line import Line
 from ..common.numba_cache import load_kernels
 from ..common.ports import MAX_CONTACTS, contact
-from .assembly import NDOF_NODE, WindowSystem, assemble_window
+from .assembly import WS, WindowSystem, assemble_window
 from .parameters import TRAILING_MARGIN_SPANS, WindowParameters, default_fe, holding, preset as window_preset  # noqa: F401
 
 
@@ -172,7 +172,7 @@ class FEWindowCatenary(ContactOutputs):
         self._kargs_a = (ig.a, self.u, self.v, self.acc, ig.M_band, ig.KwB_band, ig.c_diag, self.line.damping_alpha,
                          ig.chol_R, ig.chol_C, ig.chol_invd, self._xn, cfg.dw, cfg.dt)
         self._law = (self._T0, self._e0, self._kj, law.eb, law.Fb, law.ks, self._seg0)
-        self._kargs_b = (sysw.drop_c, sysw.drop_m, *self._law, ig.Z, ig.z_lo, ig.z_hi, ig.G, self.seg,
+        self._kargs_b = (sysw.drop_c, cfg.drop_m, *self._law, ig.Z, ig.z_lo, ig.z_hi, ig.G, self.seg,
                          self.params.max_slack_iterations, self._rhs, self._p, self._q, self._widx, self._wA, self._wg)
 
     def shift(self) -> None:
@@ -180,8 +180,10 @@ class FEWindowCatenary(ContactOutputs):
         if self.s0 >= self._smax:
             raise FEWindowError(f"the window already ends at the section's last support (first span {self.s0})")
         sysw = self.system
-        self._kw.shift_state(NDOF_NODE * sysw.nodes_per_span, self.u, self.v, self.acc)
+        self._kw.shift_state(sysw.dofs_per_node * sysw.nodes_per_span, self.u, self.v, self.acc)
         self._place(self.s0 + 1)
+        dead = self.config.dead  # a stitch wire cut at the window's end: its dof there is held at rest
+        self.u[dead], self.v[dead], self.acc[dead] = 0.0, 0.0, 0.0
         self._kw.shift_droppers(sysw.droppers_per_span, self.seg, self._seg0)
         self.shifts += 1
 
@@ -259,15 +261,35 @@ class FEWindowCatenary(ContactOutputs):
         """Displacement from the static design (m) of a wire at positions x along the line; 0 outside the window."""
         if wire not in ("contact", "messenger"):
             raise FEWindowError(f"wire = {wire!r} must be 'contact' or 'messenger'")
-        off = 0 if wire == "contact" else 2
+        off = self.system.layout[0 if wire == "contact" else 2]
         xl = np.atleast_1d(np.asarray(x, dtype=float)) - self.s0 * self.L
         xn = self._xn
         out = np.zeros(xl.size)
         inside = (xl >= 0) & (xl <= xn[-1])
         e, N = shape_at(xn, xl)
+        D = self.system.dofs_per_node
         for Nm, nodes, c in zip(N, (e, e, e + 1, e + 1), (0, 1, 0, 1)):
-            out += Nm * self.u[NDOF_NODE * nodes + off + c]
+            out += Nm * self.u[D * nodes + off + c]
         return np.where(inside, out, 0.0)
+
+    def stitch_heights(self) -> list[tuple[np.ndarray, np.ndarray]]:
+        """(x along the line, height) of every stitch wire under the window at its nodes inside it: the
+        section's static design plus the window's displacement (its own dof, the messenger's where it is
+        hinged: its clamps, a window end that cuts it)."""
+        sysw = self.system
+        D, a = sysw.dofs_per_node, self.s0 * sysw.nodes_per_span
+        live = np.ones(sysw.n, dtype=bool)
+        live[self.config.dead] = False
+        out = []
+        for x, z in sysw.stitch_statics:
+            i = np.searchsorted(sysw.full_mesh.x, x - 1e-9) - a
+            inside = (i >= 0) & (i < sysw.mesh.n_nodes)
+            if not inside.any():
+                continue
+            i = i[inside]
+            ws, wm = D * i + WS, D * i + sysw.layout[2]
+            out.append((x[inside], z[inside] + self.u[np.where(live[ws], ws, wm)]))
+        return out
 
     # --- FMU state ---------------------------------------------------------------------------------
     def get_state(self) -> dict:

@@ -32,13 +32,13 @@ import math
 
 import numpy as np
 
-from ..catenary_fe.route import section_statics
-from ..common.fe.assembly import Statics
+from ..catenary_fe.route import _law as section_law, section_statics
+from ..common.fe.assembly import NDOF_NODE, WM, Statics
 from ..common.fe.contacts import checked_contact_points, checked_speed, read_forces
 from ..common.fe.parameters import FEParameters
 from ..common.ports import MAX_CONTACTS, MAX_WIRE_HEIGHT, contact
 from ..common.route import Route, load as load_route
-from .assembly import assemble_window
+from .assembly import WindowAssemblyError, assemble_window
 from ..common.fe.kernels_loader import kernels as fe_kernels
 from .model import FEWindowCatenary, FEWindowError, window_kernels
 from .parameters import WindowParameters, check_size, holding
@@ -55,22 +55,32 @@ def geometry_key(sec) -> tuple:
 def section_window_system(sec, fe: FEParameters, window: WindowParameters):
     """The window system of a route section: the line's window matrices, the section's static design."""
     line = sec.line
-    if sec.stitch is not None:
-        raise FEWindowError(f"section {sec.name!r}: stitch = {sec.stitch.length:g} m at supports {list(sec.stitch.supports)}: "
-                            "the moving window shifts 4 dofs per node and a stitch wire adds its own; use the full FE (fe)")
     if any(abs(L - line.span_length) > 1e-9 for L in sec.spans):
         raise FEWindowError(f"section {sec.name!r}: spans {sorted(set(sec.spans))} m differ from the span of its line "
                             f"{line.name!r} ({line.span_length:g} m): the moving window repeats the line's span; use the "
                             "full FE (fe)")
-    sysw = assemble_window(line.with_overrides(n_spans=sec.n_spans), fe, window)
+    try:
+        sysw = assemble_window(line.with_overrides(n_spans=sec.n_spans), fe, window, sec.stitch)
+    except WindowAssemblyError as e:
+        raise FEWindowError(f"section {sec.name!r}: {e}") from None
     st = section_statics(sec, fe)
     if st.mesh.n_nodes != sysw.full_mesh.n_nodes or not np.allclose(st.mesh.x - sec.start, sysw.full_mesh.x, atol=1e-9):
         raise FEWindowError(f"section {sec.name!r}: its mesh differs from the line's; the window cannot hold it")
     law = sysw.dropper_law
     e0 = law.elongation(st.dropper_tension)
+    if sec.stitch is not None:  # the window's dropper stiffness repeats the line's; the FE's is the section's own
+        own = section_law(sec, fe)
+        k_fe = own.tangent(own.segment(own.elongation(st.dropper_tension)).astype(np.int64))
+        k_win = np.tile(sysw.dropper_k[:sysw.droppers_per_span], sec.n_spans)
+        if not np.allclose(k_win, k_fe, rtol=1e-12, atol=0.0):
+            off = 100 * np.max(np.abs(k_fe / k_win - 1))
+            raise FEWindowError(f"section {sec.name!r}: its droppers' stiffness (EA / L of line {line.name!r}) changes "
+                                f"with the stitch wires' shorter droppers by up to {off:.0f} % and the window repeats "
+                                "the line's; use the full FE (fe)")
     sysw.statics = Statics(contact=st.contact, messenger=st.messenger, dropper_tension=st.dropper_tension,
                            dropper_length=st.dropper_length, steady_arm_force=st.steady_arm_force,
                            messenger_support_force=st.messenger_support_force)
+    sysw.stitch_statics = tuple((x - sec.start, z) for x, z in st.stitches)
     sysw.dropper_e0 = e0
     sysw.dropper_seg0 = law.segment(e0).astype(np.int64)
     return sysw
@@ -157,6 +167,21 @@ class FERouteWindowCatenary:
     v = property(lambda self: self._cat("v"))
     acc = property(lambda self: self._cat("acc"))
     seg = property(lambda self: self._cat("seg"))
+
+    @property
+    def dof_kind(self) -> np.ndarray | None:
+        """The kind (WC, TC, WM, TM) of every entry of `u`, a stitch wire's deflection counted as WM (the
+        FMU's range checks); None where every open window has 4 dofs per node."""
+        parts = [self.windows[j].system for j in sorted(self.windows)]
+        if all(s.dofs_per_node == NDOF_NODE for s in parts):
+            return None
+        out = []
+        for s in parts:
+            kind = np.full((s.mesh.n_nodes, s.dofs_per_node), WM, dtype=np.int64)
+            for c, col in enumerate(s.layout):
+                kind[:, col] = c
+            out.append(kind.ravel())
+        return np.concatenate(out)
 
     @property
     def n_slack(self) -> int:

@@ -36,7 +36,7 @@ from ...common.native.spec import NativeSpec
 from ...common.fe.parameters import FEParameterError, FEParameters
 from ...common.ports import LINE_OVERRIDES, MAX_CONTACTS, Port, catenary_ports, catenary_route_ports
 from ...common.route import load as load_route
-from ..assembly import WindowAssemblyError, assemble_window
+from ..assembly import NDOF_NODE, WindowAssemblyError, assemble_window
 from ..fmu import CatenaryFEWindow
 from ..model import TRAILING_MARGIN_SPANS, FEWindowError
 from ..parameters import WindowParameterError, WindowParameters, check_size, holding, preset as window_preset
@@ -193,6 +193,8 @@ def step_data(line, fe, window, system=None) -> tuple[dict, dict]:
         a = np.asarray(ig.a, dtype=float)
         out[f"c{c}:tw_m"] = i64(cfg.twisted.m)
         out[f"c{c}:rb_n"] = i64(cfg.blocks.c.size)
+        if sysw.dofs_per_node != NDOF_NODE:  # stitch wires: the droppers' upper dofs, then the dummy dofs
+            out[f"c{c}:stitch"] = np.concatenate([cfg.drop_m, cfg.dead]).astype(i64)
         rb = cfg.blocks
         for name, arr, t in (("rb_M", rb.M, float), ("rb_K", rb.K, float), ("rb_c", rb.c, float),
                              ("rb_span", rb.span_of, i64), ("tw_L", cfg.twisted.L, float),

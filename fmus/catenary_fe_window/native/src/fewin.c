@@ -32,12 +32,13 @@ static int avx2_usable(void) {
  * block of the span blocks and vectorise, the few others look their columns up. */
 static STEP_INLINE void newmark_rhs(const FewinData *d, int c, const double *restrict p, const double *restrict q,
                                      double *restrict y) {
-    const int64_t w = FEWIN_BW, n = d->n, P = 4 * d->nps, N = n / P, nc = d->rb_n[c];
+    const int64_t w = d->bw, n = d->n, P = d->dpn * d->nps, N = n / P, nc = d->rb_n[c];
     const double *restrict M = d->rb_M[c], *restrict K = d->rb_K[c], *restrict cd = d->rb_c[c];
     int64_t s, j;
     for (s = 0; s <= N; s++) {
         const int64_t j0 = s * P, j1 = s < N ? j0 + P : n;
-        const int64_t f0 = j0 + w, f1 = s < N && j1 <= n - w ? j1 : j1 - w; /* the fast rows */
+        /* the fast rows (half-bandwidth FEWIN_BW or 6; a wider band sums every row in the loop below) */
+        const int64_t f0 = j0 + w, f1 = w > FEWIN_BW + 1 ? f0 : s < N && j1 <= n - w ? j1 : j1 - w;
         /* column of dof j0 in the blocks, and of dof j0 - P (the span before) */
         const int64_t o0 = s < N ? d->rb_span[c][s] * P : nc - (n - j0), ob = s > 0 ? d->rb_span[c][s - 1] * P : 0;
         for (j = j0; j < j1; j++) {
@@ -56,7 +57,25 @@ static STEP_INLINE void newmark_rhs(const FewinData *d, int c, const double *res
             }
             y[j] = t;
         }
-        if (s < N && f0 < f1) {
+        if (s < N && f0 < f1 && w == FEWIN_BW + 1) { /* stitch wires: 13 entries a row */
+            const int64_t base = d->rb_span[c][s] * P - j0;
+            const double *restrict c0 = cd + base;
+            const double *restrict mb[FEWIN_BW + 2], *restrict kb[FEWIN_BW + 2];
+            for (int64_t i = 0; i <= w; i++) {
+                mb[i] = M + i * nc + base;
+                kb[i] = K + i * nc + base;
+            }
+            for (j = f0; j < f1; j++) {
+                double t = c0[j] * q[j] + mb[0][j] * p[j] + kb[0][j] * q[j];
+                t += mb[1][j - 1] * p[j - 1] + kb[1][j - 1] * q[j - 1] + mb[1][j] * p[j + 1] + kb[1][j] * q[j + 1];
+                t += mb[2][j - 2] * p[j - 2] + kb[2][j - 2] * q[j - 2] + mb[2][j] * p[j + 2] + kb[2][j] * q[j + 2];
+                t += mb[3][j - 3] * p[j - 3] + kb[3][j - 3] * q[j - 3] + mb[3][j] * p[j + 3] + kb[3][j] * q[j + 3];
+                t += mb[4][j - 4] * p[j - 4] + kb[4][j - 4] * q[j - 4] + mb[4][j] * p[j + 4] + kb[4][j] * q[j + 4];
+                t += mb[5][j - 5] * p[j - 5] + kb[5][j - 5] * q[j - 5] + mb[5][j] * p[j + 5] + kb[5][j] * q[j + 5];
+                t += mb[6][j - 6] * p[j - 6] + kb[6][j - 6] * q[j - 6] + mb[6][j] * p[j + 6] + kb[6][j] * q[j + 6];
+                y[j] = t;
+            }
+        } else if (s < N && f0 < f1) {
             const int64_t base = d->rb_span[c][s] * P - j0; /* column j of this span is base + j */
             const double *restrict m0 = M + base, *restrict m1 = M + nc + base, *restrict m2 = M + 2 * nc + base,
                          *restrict m3 = M + 3 * nc + base, *restrict m4 = M + 4 * nc + base,
@@ -179,6 +198,60 @@ static STEP_INLINE void twisted_solve(const double *L, const double *iface, int6
 #undef FWD
 #undef BWD
 
+/* twisted_solve for any half-bandwidth w (stitch wires: 6), a separator of w dofs: the same two chains
+ * (in one loop each way) and separator system in plain loops, each row's sum in twisted_solve's order
+ * (oldest value first). The bottom chain has n - m - w rows, m or m + 1. */
+static void twisted_solve_any(const double *L, const double *iface, int64_t m, double *b, int64_t n, int64_t w) {
+    const int64_t r = w + 1, ww = w * w;
+    const double *PT = iface, *PB = iface + ww, *QT = iface + 2 * ww, *QB = iface + 3 * ww, *Si = iface + 4 * ww;
+    double rr[16], x[16];
+    int64_t k, i, a, c;
+    for (k = 0; k < n - m - w; k++) { /* the top chain down and the bottom chain up, in one loop */
+        const int64_t e = n - 1 - k;
+        double t = b[k], u = b[e];
+        if (k < m) {
+            for (i = w; i >= 1; i--)
+                if (k - i >= 0) t -= L[k * r + i] * b[k - i];
+            b[k] = t;
+        }
+        for (i = w; i >= 1; i--)
+            if (e + i < n) u -= L[e * r + i] * b[e + i];
+        b[e] = u;
+    }
+    for (a = 0; a < w; a++) {
+        double s = b[m + a];
+        for (c = 0; c < w; c++) s -= PT[a * w + c] * b[m - w + c] + PB[a * w + c] * b[m + w + c];
+        rr[a] = s;
+    }
+    for (a = 0; a < w; a++) {
+        double s = 0.0;
+        for (c = 0; c < w; c++) s += Si[a * w + c] * rr[c];
+        x[a] = s;
+    }
+    for (a = 0; a < w; a++) {
+        b[m + a] = x[a];
+        for (c = 0; c < w; c++) {
+            b[m - w + a] -= QT[a * w + c] * x[c];
+            b[m + w + a] -= QB[a * w + c] * x[c];
+        }
+    }
+    for (k = 0; k < n - m - w; k++) { /* both back-substitutions outwards, in one loop */
+        const int64_t j = m - 1 - k, e = m + w + k;
+        if (j >= 0) {
+            double t = L[j * r] * b[j];
+            for (i = w; i >= 1; i--)
+                if (j + i < m) t -= L[(j + i) * r + i] * b[j + i];
+            b[j] = t;
+        }
+        {
+            double u = L[e * r] * b[e];
+            for (i = w; i >= 1; i--)
+                if (e - i >= m + w) u -= L[(e - i) * r + i] * b[e - i];
+            b[e] = u;
+        }
+    }
+}
+
 static int64_t locate(const double *xn, int64_t nn, double x) {
     int64_t lo = 0, hi = nn - 1;
     if (x <= xn[0]) return 0;
@@ -253,7 +326,7 @@ static int64_t assemble_active(Fewin *m, const double *uL, const double *G) {
         law_coefficients(d, m->seg[jp], m->T0[jp], m->e0[jp], d->kj[jp], &al, &be);
         for (int64_t q = 0; q < s; q++) m->wA[p * nd + q] = be * G[jp * nd + m->widx[q]];
         m->wA[p * nd + p] += 1.0;
-        m->wg[p] = -al - be * (uL[d->drop_m[jp]] - uL[d->drop_c[jp]]);
+        m->wg[p] = -al - be * (uL[d->dm[m->cfg][jp]] - uL[d->drop_c[jp]]);
     }
     if (s > 0) small_solve(m->wA, nd, m->wg, s);
     return s;
@@ -268,7 +341,7 @@ static int64_t dropper_correction(Fewin *m, double *uL) {
         s = assemble_active(m, uL, G);
         int changed = 0;
         for (int64_t j = 0; j < nd; j++) {
-            double dd = uL[d->drop_m[j]] - uL[d->drop_c[j]];
+            double dd = uL[d->dm[c][j]] - uL[d->drop_c[j]];
             for (int64_t p = 0; p < s; p++) dd += G[j * nd + m->widx[p]] * m->wg[p];
             int64_t now = segment(d->eb, d->nseg, m->e0[j] + dd);
             if (now != m->seg[j]) {
@@ -319,7 +392,10 @@ static STEP_INLINE int64_t kernel_body(Fewin *m, int64_t n_steps, double dx_step
                     if (idx[j] >= 0) rhs[idx[j]] += m->forces[k] * N[j];
             }
         }
-        twisted_solve(d->tw_L[c], d->tw_iface[c], d->tw_m[c], rhs, n);
+        if (d->bw == FEWIN_BW)
+            twisted_solve(d->tw_L[c], d->tw_iface[c], d->tw_m[c], rhs, n);
+        else
+            twisted_solve_any(d->tw_L[c], d->tw_iface[c], d->tw_m[c], rhs, n, d->bw);
         if (dropper_correction(m, rhs) > d->max_it) bad++;
         nonfinite = 0; /* no early exit: the loop vectorises */
         for (int64_t i = 0; i < n; i++) {
@@ -410,7 +486,7 @@ void fewin_slide_reset(Fewin *m, int keep) {
 
 void fewin_shift(Fewin *m) {
     const FewinData *d = &m->d;
-    int64_t k = 4 * d->nps, n = d->n, nd = d->nd, kd = d->ndps;
+    int64_t k = d->dpn * d->nps, n = d->n, nd = d->nd, kd = d->ndps;
     if (m->room > 0) {
         /* the state moves by its pointers; only the entering span is written (at rest). Once the room is
          * used up the state is copied back to the start, the cost every shift had without room */
@@ -428,6 +504,10 @@ void fewin_shift(Fewin *m) {
     }
     for (int64_t i = n - k; i < n; i++) m->u[i] = m->v[i] = m->acc[i] = 0.0;
     fewin_place(m, m->s0 + 1);
+    for (int64_t i = 0; i < d->n_dead[m->cfg]; i++) { /* a stitch wire cut at the window's end: held at rest */
+        const int64_t j = d->dead[m->cfg][i];
+        m->u[j] = m->v[j] = m->acc[j] = 0.0;
+    }
     for (int64_t j = 0; j < nd - kd; j++) m->seg[j] = m->seg[j + kd];
     for (int64_t j = nd - kd; j < nd; j++) m->seg[j] = m->seg0[j];
     m->shifts++;

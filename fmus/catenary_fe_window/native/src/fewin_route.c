@@ -9,7 +9,7 @@ static int holds(const FewinRoute *r, int64_t j, double x) {
 }
 
 /* values of each of u0, v0, acc0 the slot's state has been through since it was last at its start */
-static size_t slid_extent(const Fewin *w) { return (size_t)(w->d.n + w->slide * 4 * w->d.nps); }
+static size_t slid_extent(const Fewin *w) { return (size_t)(w->d.n + w->slide * w->d.dpn * w->d.nps); }
 
 /* section j's window at its first support at rest: its step data bound, placed as FEWindowCatenary places
  * a window starting at x_train - start. A free slot's state is zero already (zeroed by the read-ahead while
