@@ -204,9 +204,11 @@ def test_resource_format_rules(tmp_path, unzipped):
         stepdata.write(tmp_path / "bad.bin", {"a": np.array([np.nan])})
     with pytest.raises(stepdata.StepDataError, match="at most"):
         stepdata.write(tmp_path / "many.bin", {f"a{i}": np.float64(i) for i in range(stepdata.MAX_ARRAYS + 1)})
-    # the limit and the version are the C reader's: config.h gives it stepdata.py's, stepdata.h no number
+    # the version is the C reader's from config.h (stepdata.py's, stepdata.h no number), and so is the size
+    # of its index: the arrays of the build's own step data, however many a model has
     config = (Path(unzipped) / "sources" / "config.h").read_text()
-    assert f"#define CFG_SD_MAX_ARRAYS {stepdata.MAX_ARRAYS}\n" in config
+    own = stepdata.read(next((Path(unzipped) / "resources").glob("*.bin")))
+    assert f"#define CFG_SD_MAX_ARRAYS {len(own)}\n" in config
     assert f"#define CFG_SD_FORMAT_VERSION {stepdata.FORMAT_VERSION}u\n" in config
     header = (Path(stepdata.__file__).parent / "stepdata.h").read_text()
     assert "#define SD_FORMAT_VERSION CFG_SD_FORMAT_VERSION" in header and "CATHILSD" not in header

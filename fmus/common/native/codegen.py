@@ -173,7 +173,7 @@ def config_h(model: NativeModel, embedded: bool) -> str:
            "/* the bounds of fmus/common/ports.py (CFG_MAX_SUBSTEPS: internal steps one doStep may ask for) */",
            *[f"#define CFG_{name} {getattr(_ports, name)!r}" for name in PORT_CONSTANTS],
            "/* the step data format of stepdata.py, which stepdata.c reads */",
-           *[f"#define CFG_SD_{name} {value}" for name, value in stepdata.c_constants().items()],
+           *[f"#define CFG_SD_{name} {value}" for name, value in stepdata.c_constants(n_arrays(model)).items()],
            f"#define CFG_N_VARS {len(model.ports)}", ""]
     for typ in ("Real", "Integer", "Boolean"):
         struct, ctype, _ = _STRUCTS[typ]
@@ -229,6 +229,11 @@ def _range_attrs(model: NativeModel, port: Port) -> str:
         return ""
     lo, hi, _ = bounds(port, model.limits.get(port.name))
     return (f' min="{lo!r}"' if lo > -UNBOUNDED else "") + (f' max="{hi!r}"' if hi < UNBOUNDED else "")
+
+
+def n_arrays(model: NativeModel) -> int:
+    """The arrays of the build's step data: the model's, the layer's and the GUID (stage_sources)."""
+    return len({**model.arrays, **layer_arrays(model), "guid": None})
 
 
 def layer_arrays(model: NativeModel) -> dict:

@@ -63,7 +63,7 @@ int CFG_PREFIX(sd_index)(StepData *sd, const void *blob, size_t size, const char
         return -1;
     }
     if (n > SD_MAX_ARRAYS || HEADER_SIZE + (uint64_t)n * ENTRY_SIZE > total) {
-        snprintf(err, errlen, "%s: %u arrays, at most %d fit", where, (unsigned)n, SD_MAX_ARRAYS);
+        snprintf(err, errlen, "%s: %u arrays, at most %d fit (those of this build's own step data)", where, (unsigned)n, SD_MAX_ARRAYS);
         return -1;
     }
     for (i = 0; i < n; i++) {

@@ -44,16 +44,19 @@ HEADER = struct.Struct("<8sIIQ")
 ENTRY = struct.Struct("<48sBB6x4qQQ")
 ENTRY_SIZE = ENTRY.size  # 104
 MAX_NDIM = 4
-MAX_ARRAYS = 256  # what the C reader indexes
+MAX_ARRAYS = 65535  # the most arrays one step data file holds; a build's C reader indexes its own count
 NAME_BYTES = 47  # the longest array name; its field has one byte more, for the NUL
 DTYPES = {b"f"[0]: np.dtype("<f8"), b"i"[0]: np.dtype("<i8"), b"u"[0]: np.dtype("u1")}
 
 
-def c_constants() -> dict[str, str]:
+def c_constants(n_arrays: int) -> dict[str, str]:
     """The format's constants as C text, which config.h gives stepdata.c and stepdata.h as
-    CFG_SD_<NAME> (codegen.config_h): the reader and this writer hold each of them once, here."""
+    CFG_SD_<NAME> (codegen.config_h): the reader and this writer hold each of them once, here.
+    `n_arrays`: the arrays of the build's own step data, the most its reader indexes."""
+    if not 1 <= n_arrays <= MAX_ARRAYS:
+        raise StepDataError(f"{n_arrays} arrays: a step data file holds 1 to {MAX_ARRAYS}")
     return {"MAGIC": '"' + MAGIC.decode("ascii") + '"', "FORMAT_VERSION": f"{FORMAT_VERSION}u",
-            "MAX_ARRAYS": str(MAX_ARRAYS), "MAX_NDIM": str(MAX_NDIM), "NAME_BYTES": str(NAME_BYTES + 1),
+            "MAX_ARRAYS": str(n_arrays), "MAX_NDIM": str(MAX_NDIM), "NAME_BYTES": str(NAME_BYTES + 1),
             "HEADER_SIZE": f"{HEADER.size}u", "ENTRY_SIZE": f"{ENTRY.size}u"}
 
 
@@ -81,7 +84,7 @@ def write(path: str | Path, arrays: dict[str, np.ndarray | float | int | str]) -
 def encode(arrays: dict[str, np.ndarray | float | int | str]) -> bytes:
     """The step data `arrays` (name -> array, scalar or str) in format FORMAT_VERSION."""
     if len(arrays) > MAX_ARRAYS:
-        raise StepDataError(f"{len(arrays)} arrays: the C reader (stepdata.h, SD_MAX_ARRAYS) indexes at most {MAX_ARRAYS}")
+        raise StepDataError(f"{len(arrays)} arrays: a step data file holds at most {MAX_ARRAYS}")
     items = []
     for name, value in arrays.items():
         raw = name.encode("utf-8")
