@@ -22,13 +22,19 @@ dropper layout). Sections of one geometry (line, spans, height offsets, encumbra
 `geometry_key`) share one window system, and every distinct one is assembled when the model is
 built, with as many windows on it as can be open at once (two where sections of one geometry follow
 each other). A section entering takes a window waiting for its geometry and sets it back to rest
-(`reset`, cheaper than a shift); a section leaving gives its window back. The memory is bounded by
-the distinct geometries, not by the route's length.
+(`reset`); a section leaving gives its window back. The memory is bounded by the distinct
+geometries, not by the route's length.
+
+An entry costs no more than a shift: a few steps before the leading contact point reaches the next
+section (in a step that did not shift), its window is taken and set to rest where it will start
+(`rest`); at the entry only its clocks are set (`set_clocks`). Nothing steps a waiting window, so it
+enters exactly as `reset` would have left it.
 """
 
 from __future__ import annotations
 
 import math
+from bisect import bisect_left, bisect_right
 
 import numpy as np
 
@@ -44,6 +50,7 @@ from .model import FEWindowCatenary, FEWindowError, window_kernels
 from .parameters import WindowParameters, check_size, holding
 
 EDGE = 1e-9  # m
+PREPARE_STEPS = 8  # steps of the leading contact point before an entry from which its window is made ready
 
 
 def geometry_key(sec) -> tuple:
@@ -79,12 +86,27 @@ def section_window_system(sec, fe: FEParameters, window: WindowParameters):
 def reset(w: FEWindowCatenary, x_local: float, speed: float) -> None:
     """A window set back to what FEWindowCatenary builds at x_train = x_local: at rest at the static
     design, its first span where a new window would start, its clocks and counters at zero."""
-    w.x_train = float(x_local)
+    rest(w, start_span(w, x_local))
+    set_clocks(w, x_local, speed)
+
+
+def start_span(w: FEWindowCatenary, x_local: float) -> int:
+    """The first span of a window that starts with the train at x_local (FEWindowCatenary's)."""
+    return w._start_span(float(x_local) + w._off_max)
+
+
+def rest(w: FEWindowCatenary, s0: int) -> None:
+    """A window's arrays as FEWindowCatenary builds them with first span s0: at rest at the static design."""
     w.u[:], w.v[:], w.acc[:] = 0.0, 0.0, 0.0
     w.forces[:] = 0.0
-    w.time, w.speed, w.unconverged_steps, w.shifts = 0.0, float(speed), 0, 0
-    w._place(w._start_span(w.x_train + w._off_max))
+    w._place(s0)
     w.seg[:] = w._seg0
+
+
+def set_clocks(w: FEWindowCatenary, x_local: float, speed: float) -> None:
+    """A window's position, clocks and counters as FEWindowCatenary builds them at x_train = x_local."""
+    w.x_train = float(x_local)
+    w.time, w.speed, w.unconverged_steps, w.shifts = 0.0, float(speed), 0, 0
 
 
 class FERouteWindowCatenary:
@@ -126,8 +148,12 @@ class FERouteWindowCatenary:
             pool = self._spare.setdefault(id(sysw), [])
             while len(pool) < need:
                 pool.append(self._new_window(sysw))
-        self._starts = np.array([sec.start for sec in route.sections])
-        self._ends = np.array([sec.end for sec in route.sections])
+        self._ready: dict[int, FEWindowCatenary] = {}  # section index -> its window at rest, waiting to enter
+        self.preparation_steps = 0  # steps that set a window at rest ahead of its entry
+        self._lead = float(self.offsets.max())
+        # the sections' extents as floats, read every step (Section.end sums its spans at each call)
+        self._starts = [float(sec.start) for sec in route.sections]
+        self._ends = [float(sec.end) for sec in route.sections]
         self.windows: dict[int, FEWindowCatenary] = {}
         self.left: set[int] = set()
         self._assign = None
@@ -183,6 +209,7 @@ class FERouteWindowCatenary:
                                 f"{self.route.name!r} (0..{n - 1})")
         for j in list(self.windows):
             self._release(j)
+        self._unready()
         for j in open_:
             w = self._window(j)
             w.set_state({k.split(".", 1)[1]: v for k, v in s.items() if k.startswith(f"window{j}.")})
@@ -206,20 +233,25 @@ class FERouteWindowCatenary:
                                     "support and the last span of its last section")
 
     def _holds(self, j: int, x: float) -> bool:
-        s = self.route.sections[j]
-        return s.start - EDGE <= x <= s.end + EDGE
+        return self._starts[j] - EDGE <= x <= self._ends[j] + EDGE
 
     def _window(self, j: int) -> FEWindowCatenary:
-        """Section j's window, entering it (placed at its first support, at rest) the first time: a
-        window its geometry left, set back to rest, or a new one on the shared system."""
+        """Section j's window, entering it (placed at its first support, at rest) the first time: the
+        window made ready for it, or a window its geometry left set back to rest, or a new one on the
+        shared system."""
         w = self.windows.get(j)
         if w is None:
             sec = self.route.sections[j]
-            sysw = self._systems[j]
             x_local = max(self.x_train - sec.start, 0.0)
-            spare = self._spare.get(id(sysw))
-            w = spare.pop() if spare else self._new_window(sysw)
-            reset(w, x_local, self.speed)
+            w = self._ready.pop(j, None)
+            if w is not None and w.s0 == start_span(w, x_local):
+                set_clocks(w, x_local, self.speed)
+            else:
+                if w is not None:
+                    self._spare[id(w.system)].append(w)
+                spare = self._spare.get(id(self._systems[j]))
+                w = spare.pop() if spare else self._new_window(self._systems[j])
+                reset(w, x_local, self.speed)
             w.x_train = self.x_train - sec.start
             self.windows[j] = w
             self.entered.append((j, self.x_train))
@@ -231,6 +263,30 @@ class FERouteWindowCatenary:
         return FEWindowCatenary(sysw.line, self.params, self.window, n_contacts=self.n_contacts, offsets=self.offsets,
                                 x_start=max(-float(self.offsets.min()), 0.0), speed=self.speed, system=sysw,
                                 bounded=False)  # a route runs through its sections' last spans and beyond
+
+    def _unready(self, *keep: int) -> None:
+        """The windows made ready for sections other than those in keep go back to wait for their geometry."""
+        for j in [j for j in self._ready if j not in keep]:
+            w = self._ready.pop(j)
+            self._spare[id(w.system)].append(w)
+
+    def _prepare(self, dx: float, shifted: bool) -> None:
+        """The next section's window set at rest where it will start, PREPARE_STEPS steps of dx before the
+        leading contact point reaches its first support (module docstring); not in a step that shifted
+        (a shift step stays a shift step: the next step does it)."""
+        hi = self.x_train + self._lead
+        j = bisect_right(self._starts, hi + EDGE)  # the first section ahead of every contact point
+        if self._ready and not self._ready.keys() <= {j - 1, j}:  # j - 1 enters at the next contact_wires
+            self._unready(j - 1, j)
+        if shifted or j >= len(self._starts) or j in self._ready or not dx > 0.0 or \
+                self._starts[j] - EDGE - hi > PREPARE_STEPS * dx:
+            return
+        spare = self._spare.get(id(self._systems[j]))
+        if spare and j not in self.windows and j not in self.left:
+            w = spare.pop()
+            rest(w, start_span(w, max(-self._lead, 0.0)))  # it enters with the leading point at its start
+            self._ready[j] = w
+            self.preparation_steps += 1
 
     def _release(self, j: int) -> None:
         """Section j's window closes; it waits for the next section of its geometry."""
@@ -245,8 +301,8 @@ class FERouteWindowCatenary:
             self.left.add(j)
         # the sections whose extent may hold a contact point: starts up to the leading one's, ends
         # from the trailing one's on (sections are in order of position, their ends too)
-        first = int(np.searchsorted(self._ends, lo - EDGE, side="left"))
-        last = int(np.searchsorted(self._starts, hi + EDGE, side="right"))
+        first = bisect_left(self._ends, lo - EDGE)
+        last = bisect_right(self._starts, hi + EDGE)
         for j in range(first, last):
             if j not in self.left and j not in self.windows and any(self._holds(j, float(x)) for x in xc):
                 self._window(j)
@@ -306,14 +362,17 @@ class FERouteWindowCatenary:
                     continue
                 if self._holds(j, float(x_end[k])):
                     per[j][k] += f
+        shifted = False
         for j, w in self.windows.items():
-            before = w.unconverged_steps
+            before, shifts = w.unconverged_steps, w.shifts
             w.advance(dt, speed, per[j])
             self.unconverged_steps += w.unconverged_steps - before
+            shifted |= w.shifts != shifts
         self.speed = speed
         self.forces[:], self.forces2[:] = f1, f2
         self.x_train += n_sub * speed * h
         self.time += n_sub * h
         self._assign = None
         for j, w in self.windows.items():  # the windows' clocks follow the route's, no drift between them
-            w.x_train = self.x_train - self.route.sections[j].start
+            w.x_train = self.x_train - self._starts[j]
+        self._prepare(n_sub * speed * h, shifted)
