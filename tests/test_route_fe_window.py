@@ -13,6 +13,7 @@ from fmus.catenary_fe_window.model import FEWindowError
 from fmus.catenary_fe_window.parameters import WindowParameters
 from fmus.catenary_fe_window.route_model import FERouteWindowCatenary
 from fmus.common import route as R
+from fmus.common.ports import MAX_WIRE_HEIGHT
 from fmus.pantograph_lumped.model import LumpedPantograph
 from fmus.pantograph_lumped.parameters import preset as pantograph_preset
 from orchestrator.analysis.stats import force_stats
@@ -150,3 +151,47 @@ def test_identical_sections_share_one_assembly_and_a_reused_window_is_a_new_one_
     assert sum(len(v) for v in win._spare.values()) + len(win.windows) == 4
     longer = FERouteWindowCatenary(repeated_route(12), window=WINDOW, x_start=700.0, speed=V)
     assert sum(len(v) for v in longer._spare.values()) + len(longer.windows) == 4
+
+
+
+class ResetAtEntry(FERouteWindowCatenary):
+    """The route window that sets a window back to rest only when its section enters."""
+
+    def _prepare(self, dx, shifted):
+        pass
+
+
+def run_loaded(cat, x_to, save_at=np.inf):
+    """Steps to x_to with 120 N on wire 1 and 30 N on wire 2 where there is one: the outputs of every step,
+    and (number of steps, state, sections with a window made ready) when the train first passes save_at."""
+    rows, saved = [], None
+    while cat.x_train < x_to:
+        o = cat.outputs()
+        rows.append([o[k] for k in sorted(o)])
+        cat.advance(H, V, [120.0], [30.0 if o["contact[1].z2"] < MAX_WIRE_HEIGHT else 0.0])
+        if saved is None and cat.x_train >= save_at:
+            saved = (len(rows), cat.get_state(), sorted(cat._ready))
+    return np.array(rows), saved
+
+
+def test_a_window_made_ready_before_its_entry_steps_as_one_reset_at_the_entry_also_from_a_restored_state():
+    route = repeated_route(3)  # B-3 enters at 900 m in the window B-1 left at 780 m
+    ref = ResetAtEntry(route, window=WINDOW, x_start=760.0, speed=V)
+    win = FERouteWindowCatenary(route, window=WINDOW, x_start=760.0, speed=V)
+    rows_ref, _ = run_loaded(ref, 930.0)
+    rows, (n, saved, ready) = run_loaded(win, 930.0, save_at=900.0 - 2 * V * H)
+    assert ready == [3] and win.preparation_steps == 1 and ref.preparation_steps == 0
+    assert [j for j, _ in win.entered] == [1, 2, 3] and win.left == {1} and win.entered == ref.entered
+    z2 = rows_ref[:, sorted(win.outputs()).index("contact[1].z2")]
+    assert np.any(z2 < MAX_WIRE_HEIGHT)  # B-3's wire reached and loaded
+    np.testing.assert_array_equal(rows, rows_ref)
+    a, b = win.get_state(), ref.get_state()
+    assert a.keys() == b.keys()
+    for k in a:
+        np.testing.assert_array_equal(np.asarray(a[k]), np.asarray(b[k]), err_msg=k)
+    # the state taken while B-3's window waits at rest, restored in the same model and in a new one
+    for cat in (win, FERouteWindowCatenary(route, window=WINDOW, x_start=760.0, speed=V)):
+        cat.set_state(saved)
+        again, _ = run_loaded(cat, 930.0)
+        np.testing.assert_array_equal(again, rows[n:])
+        assert cat.entered == ref.entered
