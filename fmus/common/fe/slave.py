@@ -23,6 +23,8 @@ from .assembly import NDOF_NODE, TC, TM, WC, WM
 from .kernels_loader import kernels as fe_kernels
 from .parameters import FEParameters
 
+WARM_STEPS = 16  # more steps of the throwaway copy: by then the interpreter has specialised the step's code
+
 
 def _bounds(m) -> tuple[float, float, float, float, int]:
     """(lower wire tension N, shortest element m, longest span m, wave speed m/s, dropper law segments)
@@ -101,7 +103,11 @@ class FESlave:
         m = self.model
         self._x_start = float(m.x_train)
         keep = {id(k): k for k in (getattr(m, a) for a in self.KERNELS)}
-        copy.deepcopy(m, keep).advance(m.params.step, self.values["speed"], *self._forces())
+        c = copy.deepcopy(m, keep)
+        c.advance(m.params.step, self.values["speed"], *self._forces())
+        for _ in range(WARM_STEPS):  # at speed 0: the copy stays where it is, whatever the line's end
+            c.outputs()
+            c.advance(m.params.step, 0.0, *self._forces())
         fe_kernels().sum_squares(m.u)  # the step's range pre-check
 
     def step(self, t: float, dt: float, n_sub: int) -> None:
