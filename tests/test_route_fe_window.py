@@ -180,7 +180,7 @@ def test_a_window_made_ready_before_its_entry_steps_as_one_reset_at_the_entry_al
     win = FERouteWindowCatenary(route, window=WINDOW, x_start=760.0, speed=V)
     rows_ref, _ = run_loaded(ref, 930.0)
     rows, (n, saved, ready) = run_loaded(win, 930.0, save_at=900.0 - 2 * V * H)
-    assert ready == [3] and win.preparation_steps == 1 and ref.preparation_steps == 0
+    assert ready == [3] and win.preparation_steps == 2 and ref.preparation_steps == 0  # zeroed, placed
     assert [j for j, _ in win.entered] == [1, 2, 3] and win.left == {1} and win.entered == ref.entered
     z2 = rows_ref[:, sorted(win.outputs()).index("contact[1].z2")]
     assert np.any(z2 < MAX_WIRE_HEIGHT)  # B-3's wire reached and loaded

@@ -26,9 +26,9 @@ each other). A section entering takes a window waiting for its geometry and sets
 geometries, not by the route's length.
 
 An entry costs no more than a shift: a few steps before the leading contact point reaches the next
-section (in a step that did not shift), its window is taken and set to rest where it will start
-(`rest`); at the entry only its clocks are set (`set_clocks`). Nothing steps a waiting window, so it
-enters exactly as `reset` would have left it.
+section, its window is taken and set to rest where it will start in two steps that did not shift
+(`Ready`: its state zeroed, then placed); at the entry only its clocks are set (`set_clocks`).
+Nothing steps a waiting window, so it enters exactly as `reset` would have left it.
 """
 
 from __future__ import annotations
@@ -86,7 +86,8 @@ def section_window_system(sec, fe: FEParameters, window: WindowParameters):
 def reset(w: FEWindowCatenary, x_local: float, speed: float) -> None:
     """A window set back to what FEWindowCatenary builds at x_train = x_local: at rest at the static
     design, its first span where a new window would start, its clocks and counters at zero."""
-    rest(w, start_span(w, x_local))
+    zero_state(w)
+    place_at_rest(w, start_span(w, x_local))
     set_clocks(w, x_local, speed)
 
 
@@ -95,10 +96,14 @@ def start_span(w: FEWindowCatenary, x_local: float) -> int:
     return w._start_span(float(x_local) + w._off_max)
 
 
-def rest(w: FEWindowCatenary, s0: int) -> None:
-    """A window's arrays as FEWindowCatenary builds them with first span s0: at rest at the static design."""
+def zero_state(w: FEWindowCatenary) -> None:
+    """A window's displacement, velocity, acceleration (from the static design) and forces at zero."""
     w.u[:], w.v[:], w.acc[:] = 0.0, 0.0, 0.0
     w.forces[:] = 0.0
+
+
+def place_at_rest(w: FEWindowCatenary, s0: int) -> None:
+    """A window placed at first span s0 (its static slices and ends), its droppers on their static segments."""
     w._place(s0)
     w.seg[:] = w._seg0
 
@@ -107,6 +112,19 @@ def set_clocks(w: FEWindowCatenary, x_local: float, speed: float) -> None:
     """A window's position, clocks and counters as FEWindowCatenary builds them at x_train = x_local."""
     w.x_train = float(x_local)
     w.time, w.speed, w.unconverged_steps, w.shifts = 0.0, float(speed), 0, 0
+
+
+class Ready:
+    """A window made ready for a section's entry, one piece per step: its state zeroed (here), then
+    placed at rest at first span s0 (`place`)."""
+
+    def __init__(self, w: FEWindowCatenary, s0: int):
+        zero_state(w)
+        self.window, self.s0, self.placed = w, s0, False
+
+    def place(self) -> None:
+        place_at_rest(self.window, self.s0)
+        self.placed = True
 
 
 class FERouteWindowCatenary:
@@ -148,8 +166,8 @@ class FERouteWindowCatenary:
             pool = self._spare.setdefault(id(sysw), [])
             while len(pool) < need:
                 pool.append(self._new_window(sysw))
-        self._ready: dict[int, FEWindowCatenary] = {}  # section index -> its window at rest, waiting to enter
-        self.preparation_steps = 0  # steps that set a window at rest ahead of its entry
+        self._ready: dict[int, Ready] = {}  # section index -> its window made ready, waiting to enter
+        self.preparation_steps = 0  # steps that did a piece of it
         self._lead = float(self.offsets.max())
         # the sections' extents as floats, read every step (Section.end sums its spans at each call)
         self._starts = [float(sec.start) for sec in route.sections]
@@ -243,12 +261,13 @@ class FERouteWindowCatenary:
         if w is None:
             sec = self.route.sections[j]
             x_local = max(self.x_train - sec.start, 0.0)
-            w = self._ready.pop(j, None)
-            if w is not None and w.s0 == start_span(w, x_local):
+            ready = self._ready.pop(j, None)
+            if ready is not None and ready.placed and ready.s0 == start_span(ready.window, x_local):
+                w = ready.window
                 set_clocks(w, x_local, self.speed)
             else:
-                if w is not None:
-                    self._spare[id(w.system)].append(w)
+                if ready is not None:
+                    self._spare[id(ready.window.system)].append(ready.window)
                 spare = self._spare.get(id(self._systems[j]))
                 w = spare.pop() if spare else self._new_window(self._systems[j])
                 reset(w, x_local, self.speed)
@@ -267,25 +286,31 @@ class FERouteWindowCatenary:
     def _unready(self, *keep: int) -> None:
         """The windows made ready for sections other than those in keep go back to wait for their geometry."""
         for j in [j for j in self._ready if j not in keep]:
-            w = self._ready.pop(j)
+            w = self._ready.pop(j).window
             self._spare[id(w.system)].append(w)
 
     def _prepare(self, dx: float, shifted: bool) -> None:
-        """The next section's window set at rest where it will start, PREPARE_STEPS steps of dx before the
-        leading contact point reaches its first support (module docstring); not in a step that shifted
-        (a shift step stays a shift step: the next step does it)."""
+        """One piece of making the next section's window ready (`Ready`), from PREPARE_STEPS steps of dx
+        before the leading contact point reaches its first support; nothing in a step that shifted (a
+        shift step stays a shift step)."""
         hi = self.x_train + self._lead
         j = bisect_right(self._starts, hi + EDGE)  # the first section ahead of every contact point
         if self._ready and not self._ready.keys() <= {j - 1, j}:  # j - 1 enters at the next contact_wires
             self._unready(j - 1, j)
-        if shifted or j >= len(self._starts) or j in self._ready or not dx > 0.0 or \
-                self._starts[j] - EDGE - hi > PREPARE_STEPS * dx:
+        if shifted or not dx > 0.0:
+            return
+        for k in (j - 1, j):
+            ready = self._ready.get(k)
+            if ready is not None and not ready.placed:
+                ready.place()
+                self.preparation_steps += 1
+                return
+        if j >= len(self._starts) or j in self._ready or self._starts[j] - EDGE - hi > PREPARE_STEPS * dx:
             return
         spare = self._spare.get(id(self._systems[j]))
         if spare and j not in self.windows and j not in self.left:
             w = spare.pop()
-            rest(w, start_span(w, max(-self._lead, 0.0)))  # it enters with the leading point at its start
-            self._ready[j] = w
+            self._ready[j] = Ready(w, start_span(w, max(-self._lead, 0.0)))  # enters with the lead at its start
             self.preparation_steps += 1
 
     def _release(self, j: int) -> None:
