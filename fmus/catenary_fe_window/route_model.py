@@ -25,10 +25,11 @@ each other). A section entering takes a window waiting for its geometry and sets
 (`reset`); a section leaving gives its window back. The memory is bounded by the distinct
 geometries, not by the route's length.
 
-An entry costs no more than a shift: a few steps before the leading contact point reaches the next
-section, its window is taken and set to rest where it will start in two steps that did not shift
-(`Ready`: its state zeroed, then placed); at the entry only its clocks are set (`set_clocks`).
-Nothing steps a waiting window, so it enters exactly as `reset` would have left it.
+An entry's own work is kept out of the entry step: a few steps before the leading contact point
+reaches the next section, its window is taken and set to rest where it will start, in two steps that
+did not shift (`Ready`: its state zeroed, then placed); at the entry only its clocks are set
+(`set_clocks`). Nothing steps a waiting window, so it enters exactly as `reset` would have left it.
+The entering window's first advances stay slower than its later ones (benchmarks/bench_route_entry.py).
 """
 
 from __future__ import annotations
