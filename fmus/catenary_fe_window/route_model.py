@@ -51,7 +51,7 @@ from .model import FEWindowCatenary, FEWindowError, window_kernels
 from .parameters import WindowParameters, check_size, holding
 
 EDGE = 1e-9  # m
-PREPARE_STEPS = 8  # steps of the leading contact point before an entry from which its window is made ready
+PREPARE_STEPS = 3  # steps before an entry from which its window is made ready (late: its arrays stay in cache)
 
 
 def geometry_key(sec) -> tuple:
