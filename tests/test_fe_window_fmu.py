@@ -101,6 +101,15 @@ def test_first_step_is_not_slower_than_the_others(fmu):
     assert first < 20 * median or first < 5e-3, (first, median)
 
 
+def test_first_step_on_a_route_is_not_slower_than_the_others(fmu):
+    """As on a line, on en50318-3sections 0.1 m before section B's first support: its window is made
+    ready and enters within the first 3 steps. Measured: first step 0.47-0.55 ms, median of the next
+    100 0.27-0.29 ms (with the kernels loaded in the first doStep it would take tens of ms)."""
+    times = step_times_in_a_fresh_process(fmu, {"route": "en50318-3sections", "x_start": 539.9, "speed": V})
+    first, median = times[0], float(np.median(times[1:]))
+    assert first < 20 * median or first < 5e-3, (first, median)
+
+
 @pytest.mark.parametrize("params, words", [
     (dict(window_spans=9), ("window_spans = 9", "3..7")),
     (dict(window_spans=5, spans_ahead=5), ("spans_ahead = 5",)),
