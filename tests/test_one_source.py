@@ -109,10 +109,11 @@ def test_a_native_build_runs_the_default_experiment_of_its_pythonfmu_twin(slave,
 
 
 def test_the_step_data_reader_takes_the_writers_format_constants():
-    config = codegen.config_h(modal_native.model(), embedded=False)
-    for name, value in stepdata.c_constants().items():
+    model = modal_native.model()
+    config = codegen.config_h(model, embedded=False)
+    for name, value in stepdata.c_constants(codegen.n_arrays(model)).items():
         assert f"#define CFG_SD_{name} {value}\n" in config, name
-    c = stepdata.c_constants()
+    c = stepdata.c_constants(codegen.n_arrays(model))
     assert stepdata.ENTRY.format.startswith(f"<{c['NAME_BYTES']}s")  # an entry starts with its name field
     assert (c["HEADER_SIZE"], c["ENTRY_SIZE"]) == (f"{stepdata.HEADER.size}u", f"{stepdata.ENTRY.size}u")
     here = ROOT / "fmus" / "common" / "native"

@@ -249,6 +249,28 @@ def _check_stitch(line: Line, window: WindowParameters, stitch) -> None:
                                   "at a held messenger; a stitched section takes absorbing window ends")
 
 
+def _window_mesh(line: Line, fe: FEParameters, N: int, nps: int, full, stitch):
+    """The mesh of an N-span window of `line` (`full`: the section's mesh, `nps` nodes a span), checked
+    to repeat the section's spans wherever the window stands."""
+    wline = line.with_overrides(n_spans=N)
+    if stitch is not None:  # a clamp point at every window support: the mesh of the section's interior spans
+        wsx = wline.support_positions()
+        mesh = mesh_on(wsx, wline.dropper_x(), fe.element_length, [x for x in _clamps(stitch, wsx) if 0 < x < wsx[-1]])
+    else:
+        mesh = build_mesh(wline, fe.element_length)
+    if mesh.n_nodes != N * nps + 1:
+        raise WindowAssemblyError(f"line {line.name!r}: a {N}-span window meshes to {mesh.n_nodes} nodes, not "
+                                  f"{N} x {nps} + 1 as the section's spans")
+    if stitch is not None:
+        for s0 in range(line.n_spans - N + 1):
+            if not np.allclose(full.x[s0 * nps:s0 * nps + mesh.n_nodes] - full.x[s0 * nps], mesh.x, atol=1e-9):
+                raise WindowAssemblyError(f"line {line.name!r}, element_length = {fe.element_length:g} m: the "
+                                          f"section's spans {s0 + 1}..{s0 + N} mesh differently from the window (a "
+                                          "stitch clamp between nodes of the unstitched end span); take an element "
+                                          "length that divides the clamp's distances to its droppers")
+    return mesh
+
+
 def assemble_window(line: Line, fe: FEParameters, window: WindowParameters, stitch=None) -> WindowSystem:
     """The window system of `line`'s tension section; `stitch`: its stitch wires (a route section's, module
     docstring), None for none."""
@@ -276,22 +298,7 @@ def assemble_window(line: Line, fe: FEParameters, window: WindowParameters, stit
     _span_periodic("dropper law segments at the static elongation", seg0, ndps, line.n_spans, line)
     _span_periodic("dropper stiffnesses at the static elongation", law.tangent(seg0), ndps, line.n_spans, line)
 
-    wline = line.with_overrides(n_spans=N)
-    if stitch is not None:  # a clamp point at every window support: the mesh of the section's interior spans
-        wsx = wline.support_positions()
-        mesh = mesh_on(wsx, wline.dropper_x(), fe.element_length, [x for x in _clamps(stitch, wsx) if 0 < x < wsx[-1]])
-    else:
-        mesh = build_mesh(wline, fe.element_length)
-    if mesh.n_nodes != N * nps + 1:
-        raise WindowAssemblyError(f"line {line.name!r}: a {N}-span window meshes to {mesh.n_nodes} nodes, not "
-                                  f"{N} x {nps} + 1 as the section's spans")
-    if stitch is not None:
-        for s0 in range(line.n_spans - N + 1):
-            if not np.allclose(full.x[s0 * nps:s0 * nps + mesh.n_nodes] - full.x[s0 * nps], mesh.x, atol=1e-9):
-                raise WindowAssemblyError(f"line {line.name!r}, element_length = {fe.element_length:g} m: the "
-                                          f"section's spans {s0 + 1}..{s0 + N} mesh differently from the window (a "
-                                          "stitch clamp between nodes of the unstitched end span); take an element "
-                                          "length that divides the clamp's distances to its droppers")
+    mesh = _window_mesh(line, fe, N, nps, full, stitch)
     nn = mesh.n_nodes
     n = NDOF_NODE * nn
     K_w, M_w, _ = _assemble_wires(mesh, line)
