@@ -49,22 +49,20 @@ NATIVE_SEQUENCES = 4 * SEQUENCES  # a native sequence takes milliseconds
 
 
 @pytest.fixture(scope="module")
-def unzipped(tmp_path_factory):
-    out = tmp_path_factory.mktemp("fmus")
+def unzipped(fmu_cache):
     names = list(PYTHONFMU)
     if build.REGISTRY[NATIVE].missing() is None:
         names.append(NATIVE)
-    return {n: extract(str(p)) for n, p in build.ensure(names, out).items()}
+    return {n: extract(str(p)) for n, p in build.ensure(names, fmu_cache).items()}
 
 
 @pytest.fixture(scope="module")
-def variants(tmp_path_factory):
+def variants(fmu_cache):
     """{variant: (unzipped folder, driver flags)} of the native FMI 3.0 and embedded builds."""
-    out = tmp_path_factory.mktemp("variants")
     found = {}
     for key, (name, opts, flags) in NATIVE_VARIANTS.items():
         if build.REGISTRY[name].missing() is None:
-            found[key] = (extract(str(build.ensure([name], out, opts)[name])), flags)
+            found[key] = (extract(str(build.ensure([name], fmu_cache, opts)[name])), flags)
     return found
 
 

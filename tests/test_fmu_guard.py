@@ -87,9 +87,8 @@ CHILD = textwrap.dedent(r'''
 
 
 @pytest.fixture(scope="module")
-def unzipped(tmp_path_factory):
-    out = tmp_path_factory.mktemp("fmus")
-    return {n: extract(str(p), str(tmp_path_factory.mktemp(n))) for n, p in build.ensure(PYTHONFMU, out).items()}
+def unzipped(tmp_path_factory, fmu_cache):
+    return {n: extract(str(p), str(tmp_path_factory.mktemp(n))) for n, p in build.ensure(PYTHONFMU, fmu_cache).items()}
 
 
 @pytest.mark.parametrize("name", PYTHONFMU)

@@ -41,8 +41,8 @@ NAMES = ("pantograph_lumped", "catenary_modal", "catenary_fe")
 
 
 @pytest.fixture(scope="module")
-def fmus(tmp_path_factory):
-    return build.ensure(list(NAMES), tmp_path_factory.mktemp("fmus"))
+def fmus(fmu_cache):
+    return build.ensure(list(NAMES), fmu_cache)
 
 
 @pytest.fixture(scope="module")
@@ -175,8 +175,8 @@ def test_fe_state_with_dropper_segments_outside_the_law_is_refused(instance):
 
 
 @pytest.fixture(scope="module")
-def window_unzipped(tmp_path_factory):
-    fmu = build.ensure(["catenary_fe_window"], tmp_path_factory.mktemp("fewin"))["catenary_fe_window"]
+def window_unzipped(fmu_cache):
+    fmu = build.ensure(["catenary_fe_window"], fmu_cache)["catenary_fe_window"]
     return extract(str(fmu))
 
 

@@ -188,7 +188,7 @@ def test_a_whole_section_fe_window_on_the_irregular_line_is_the_full_fe():
     assert np.abs(zf - zp).max() > 1e-3
 
 
-def test_the_modal_fmu_sees_the_installed_profile_of_a_line_given_as_text(tmp_path):
+def test_the_modal_fmu_sees_the_installed_profile_of_a_line_given_as_text(fmu_cache):
     """The pythonfmu modal FMU takes a line with installation errors as its `line` text and starts on
     the installed profile (the FE's static design, which the FMU carries for it): at rest and
     unloaded its contact height is the model's."""
@@ -196,7 +196,7 @@ def test_the_modal_fmu_sees_the_installed_profile_of_a_line_given_as_text(tmp_pa
 
     from fmus.build import ensure
 
-    fmu = ensure(["catenary_modal"], tmp_path)["catenary_modal"]
+    fmu = ensure(["catenary_modal"], fmu_cache)["catenary_modal"]
     line = _line(std=0.004, seed=11, n_spans=12)
     x_start = 5.5 * line.span_length
     start = {"line": line.to_toml(), "x_start": x_start, "contact[1].force": 0.0, "speed": 0.0}

@@ -30,8 +30,8 @@ IMPORTER = Path(__file__).resolve().parent / "c" / "importer.c"
 
 
 @pytest.fixture(scope="module")
-def fmu_path(tmp_path_factory):
-    return native_fmu(tmp_path_factory)
+def fmu_path():
+    return native_fmu()
 
 
 @pytest.fixture(scope="module")

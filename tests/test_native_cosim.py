@@ -15,7 +15,7 @@ from test_native_fmu import native_fmu  # noqa: E402  (one build per session)
 libcosimpy = pytest.importorskip("libcosimpy", reason="libcosimpy is in the test extra (pip install -e '.[test]')")
 
 
-def test_libcosimpy_runs_native_catenary_with_pantograph_like_our_master(tmp_path_factory, tmp_path):
+def test_libcosimpy_runs_native_catenary_with_pantograph_like_our_master(fmu_cache, tmp_path):
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
     from libcosimpy.CosimObserver import CosimObserver
@@ -26,8 +26,8 @@ def test_libcosimpy_runs_native_catenary_with_pantograph_like_our_master(tmp_pat
     from orchestrator.cosim import master
     from orchestrator.exports import ssp
 
-    fmus = ensure(["pantograph_lumped"], tmp_path_factory.getbasetemp() / "pantograph")
-    fmus["catenary_modal_native"] = native_fmu(tmp_path_factory)
+    fmus = ensure(["pantograph_lumped"], fmu_cache)
+    fmus["catenary_modal_native"] = native_fmu()
     sc = scenario.load("default").with_changes(catenary="native", coupling="jacobi")
     sc.x_end_m = sc.x_start_m + 1.2 * 57.0 * 1.5  # 1.5 spans: through a shift forward
     sc.analysis_from_m = sc.analysis_to_m = None
@@ -62,7 +62,7 @@ def test_libcosimpy_runs_native_catenary_with_pantograph_like_our_master(tmp_pat
     assert np.max(np.abs(f - fm)) <= 1e-8 * np.max(np.abs(fm))
 
 
-def test_our_master_gives_the_same_run_with_catenary_native_or_modal(tmp_path_factory, tmp_path):
+def test_our_master_gives_the_same_run_with_catenary_native_or_modal(fmu_cache, tmp_path):
     """`--catenary native` switches FMUs, not results: the coupled run with the pantograph is the
     same with the native and the pythonfmu modal catenary (Gauss-Seidel, one span and a half)."""
     from fmus.build import ensure
@@ -70,10 +70,8 @@ def test_our_master_gives_the_same_run_with_catenary_native_or_modal(tmp_path_fa
     from orchestrator.analysis import results
     from orchestrator.cosim import master
 
-    base = tmp_path_factory.getbasetemp()
-    fmus = ensure(["pantograph_lumped"], base / "pantograph")
-    fmus.update(ensure(["catenary_modal"], base / "pythonfmu"))
-    fmus["catenary_modal_native"] = native_fmu(tmp_path_factory)
+    fmus = ensure(["pantograph_lumped", "catenary_modal"], fmu_cache)
+    fmus["catenary_modal_native"] = native_fmu()
     runs = {}
     for model in ("native", "modal"):
         sc = scenario.load("default").with_changes(catenary=model)

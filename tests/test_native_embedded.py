@@ -53,13 +53,13 @@ def undefined(obj: Path) -> set[str]:
     return {line.split()[-1].split("@")[0] for line in out.splitlines() if line.strip()}
 
 
-def test_embedded_build_equals_the_resource_build_bit_for_bit(embedded, tmp_path_factory):
+def test_embedded_build_equals_the_resource_build_bit_for_bit(embedded):
     fmu, d = embedded
     names = zipfile.ZipFile(fmu).namelist()
     assert not any(n.startswith("resources/") for n in names) and "sources/stepdata_embedded.c" in names
     md = read_model_description(str(fmu), validate=True)
     assert "stepdata_embedded.c" in md.buildConfigurations[0].sourceFileSets[0].sourceFiles
-    ref = native_fmu(tmp_path_factory)
+    ref = native_fmu()
     start = {"contact[1].force": 180.0}  # slack droppers
     a = fmpy.simulate_fmu(str(fmu), stop_time=2.0, output_interval=1e-3, start_values=start)
     b = fmpy.simulate_fmu(str(ref), stop_time=2.0, output_interval=1e-3, start_values=start)
@@ -93,7 +93,7 @@ def test_the_c_importer_runs_the_embedded_fmu_without_files_or_allocation_in_the
 @pytest.fixture(scope="module")
 def unzipped_ref(tmp_path_factory):
     d = tmp_path_factory.mktemp("embedded-ref")
-    with zipfile.ZipFile(native_fmu(tmp_path_factory)) as z:
+    with zipfile.ZipFile(native_fmu()) as z:
         z.extractall(d)
     return d
 

@@ -19,6 +19,7 @@ from fmpy.fmi3 import FMU3Slave
 from fmpy.model_description import read_model_description
 
 from fmus.catenary_modal.native import build as nb
+from fmus import build
 from fmus.catenary_modal.parameters import modal_catenary_ports
 from fmus.common.compiler import host_compiler
 
@@ -27,8 +28,8 @@ from test_native_fmu import native_fmu  # noqa: E402  (one build per session)
 
 
 @pytest.fixture(scope="module")
-def fmu3(tmp_path_factory):
-    return nb.build(tmp_path_factory.mktemp("fmi3"), platforms=("linux64",), fmi_version=3)
+def fmu3(fmu_cache):
+    return build.ensure(["catenary_modal_native"], fmu_cache, {"fmi_version": 3})["catenary_modal_native"]
 
 
 def test_fmi3_build_declares_the_fmi2_ports_in_order(fmu3):
@@ -47,10 +48,10 @@ def test_fmi3_build_declares_the_fmi2_ports_in_order(fmu3):
     assert "binaries/x86_64-linux/catenary_modal_native.so" in names and "sources/buildDescription.xml" in names
 
 
-def test_fmi3_build_gives_the_fmi2_numbers_bit_for_bit(fmu3, tmp_path_factory):
+def test_fmi3_build_gives_the_fmi2_numbers_bit_for_bit(fmu3):
     start = {"contact[1].force": 200.0}  # slack droppers, shifts forward
     a = fmpy.simulate_fmu(str(fmu3), stop_time=2.0, output_interval=1e-3, start_values=start)
-    b = fmpy.simulate_fmu(str(native_fmu(tmp_path_factory)), stop_time=2.0, output_interval=1e-3,
+    b = fmpy.simulate_fmu(str(native_fmu()), stop_time=2.0, output_interval=1e-3,
                           start_values=start)
     assert b["n_slack"].max() >= 1 and np.ptp(b["x_support"]) >= 2 * 57.0
     assert a.dtype.names == b.dtype.names
@@ -102,8 +103,7 @@ def test_fmi3_state_repeats_a_run_and_refusals_are_logged(fmu3, tmp_path):
 IMPORTER3 = Path(__file__).resolve().parent / "c" / "importer3.c"
 
 
-def test_c_fmi3_importer_in_an_empty_environment_gives_the_fmi2_numbers_without_allocating(
-        fmu3, importer, tmp_path_factory, tmp_path):
+def test_c_fmi3_importer_in_an_empty_environment_gives_the_fmi2_numbers_without_allocating(fmu3, importer, tmp_path):
     """tests/c/importer3.c (FMI 3.0, no Python, env -i) steps the default experiment of the FMI 3.0
     build: its CSV is that of the FMI 2.0 importer on the FMI 2.0 build byte for byte, and
     fmi3DoStep neither allocates nor opens a file (instantiation does: the count works)."""
@@ -114,7 +114,7 @@ def test_c_fmi3_importer_in_an_empty_environment_gives_the_fmi2_numbers_without_
     md = read_model_description(str(fmu3))
     stop, dt = float(md.defaultExperiment.stopTime), float(md.defaultExperiment.stepSize)
     dirs = {}
-    for tag, fmu in (("fmi3", fmu3), ("fmi2", native_fmu(tmp_path_factory))):
+    for tag, fmu in (("fmi3", fmu3), ("fmi2", native_fmu())):
         dirs[tag] = tmp_path / tag
         with zipfile.ZipFile(fmu) as z:
             z.extractall(dirs[tag])

@@ -36,14 +36,14 @@ from fmus.common.ports import MAX_CONTACTS, fmi_initial, static_force_ports
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
 
 
-def native_fmu(tmp_path_factory, name="default", preset=None, overrides=None) -> Path:
-    """A linux64-only build, once per session (shared with the other test_native_* modules through
-    the base temp dir); the cross-compiled binaries come from `full_fmu()`."""
-    out = tmp_path_factory.getbasetemp() / f"native-{name}"
-    fmu = out / "catenary_modal_native.fmu"
-    if not fmu.is_file():
-        nb.build(out, preset=preset, overrides=overrides, platforms=("linux64",))
-    return fmu
+def native_fmu(preset=None, overrides=None) -> Path:
+    """The host platform's (linux64) build of these options in the session's FMU folder
+    (tests/conftest.py: once a session, shared with the other test modules and the runs); the
+    cross-compiled binaries come from `full_fmu()`."""
+    from fmus.build import ensure, options
+    from orchestrator.run import fmu_dir
+
+    return ensure(["catenary_modal_native"], fmu_dir().absolute(), options(preset, overrides))["catenary_modal_native"]
 
 
 # The complete build (linux64, win64, darwin64) starts in a child process when this module is
@@ -79,8 +79,8 @@ def full_fmu() -> Path:
 
 
 @pytest.fixture(scope="session")
-def fmu_path(tmp_path_factory):
-    return native_fmu(tmp_path_factory)
+def fmu_path():
+    return native_fmu()
 
 
 @pytest.fixture(scope="session")
@@ -286,11 +286,11 @@ def test_default_experiment_matches_the_numba_model_with_shifts_and_slack(fmu_pa
 
 
 @pytest.mark.parametrize("preset", [p for p in PRESETS if p != "3s-75-115"])
-def test_every_table2_preset_matches_the_numba_model(preset, tmp_path_factory):
+def test_every_table2_preset_matches_the_numba_model(preset):
     """The other Table 2 configurations (3 and 5 spans, shift under the mast and at mid-span) and
     rt-best (absorbing window ends), 200 N so that droppers slacken (paper Fig. 4), 2 s through
     several shifts."""
-    fmu = native_fmu(tmp_path_factory, preset, preset=preset)
+    fmu = native_fmu(preset=preset)
     dt = 2e-3
     r = fmpy.simulate_fmu(str(fmu), stop_time=2.0, output_interval=dt, start_values={"contact[1].force": 200.0})
     ref, m = reference_run(ModalParameters.preset(preset), 2.0, dt, 300 / 3.6, [200.0])
@@ -300,10 +300,10 @@ def test_every_table2_preset_matches_the_numba_model(preset, tmp_path_factory):
     assert np.array_equal(r["n_slack"], ref[:, 3 + 2 * MAX_CONTACTS].astype(int))
 
 
-def test_absorbing_shift_scheme_matches_the_numba_model(tmp_path_factory):
+def test_absorbing_shift_scheme_matches_the_numba_model():
     """shift_scheme 'absorbing' (kernels.advance_absorbing: the classic step, then the end layers'
     dashpots): the native build carries the layers' rows and steps them in the same order."""
-    fmu = native_fmu(tmp_path_factory, "absorbing", overrides={"shift_scheme": "absorbing"})
+    fmu = native_fmu(overrides={"shift_scheme": "absorbing"})
     md = read_model_description(str(fmu))
     assert next(v.start for v in md.modelVariables if v.name == "shift_scheme") == "absorbing"
     dt = 2e-3
@@ -321,7 +321,7 @@ def test_absorbing_shift_scheme_matches_the_numba_model(tmp_path_factory):
 def test_two_contacts_and_an_overridden_build_match_the_numba_model(tmp_path_factory):
     over = {"contact_wire.tension": 25000.0, "n_modes_contact": 60, "n_modes_messenger": 30, "window_spans": 5,
             "shift": "tms"}
-    fmu = native_fmu(tmp_path_factory, "override", preset="5s-75-115", overrides=over)
+    fmu = native_fmu(preset="5s-75-115", overrides=over)
     md = read_model_description(str(fmu))
     start = {v.name: v.start for v in md.modelVariables}
     assert start["n_modes_contact"] == "60" and start["contact_wire.tension"] == "25000.0" and start["shift"] == "tms"
@@ -348,10 +348,10 @@ def test_two_contacts_and_an_overridden_build_match_the_numba_model(tmp_path_fac
         assert rel_err(got[:, j], ref[:, col]) <= 1e-9, j
 
 
-def test_default_experiment_matches_the_pythonfmu_fmu(fmu_path, tmp_path_factory):
+def test_default_experiment_matches_the_pythonfmu_fmu(fmu_path, fmu_cache):
     from fmus.build import ensure
 
-    py = ensure(["catenary_modal"], tmp_path_factory.getbasetemp() / "pythonfmu")["catenary_modal"]
+    py = ensure(["catenary_modal"], fmu_cache)["catenary_modal"]
     dt = 2e-3
     a = fmpy.simulate_fmu(str(fmu_path), output_interval=dt)
     b = fmpy.simulate_fmu(str(py), output_interval=dt)
@@ -366,7 +366,7 @@ def test_default_experiment_matches_the_pythonfmu_fmu(fmu_path, tmp_path_factory
             assert np.all(a[name] == 0), name
 
 
-def test_a_line_file_build_matches_the_pythonfmu_fmu_given_the_lines_toml_text(tmp_path, tmp_path_factory,
+def test_a_line_file_build_matches_the_pythonfmu_fmu_given_the_lines_toml_text(tmp_path, fmu_cache,
                                                                                 monkeypatch):
     """`catenary-hil build --line FILE` for a line with its own stiffness and clamp masses per
     dropper (the conventional presag line under a name that is no preset): the native FMU fixes
@@ -404,7 +404,7 @@ def test_a_line_file_build_matches_the_pythonfmu_fmu_given_the_lines_toml_text(t
     assert "(line)" in s.last_error()
     s.close()
 
-    py = ensure(["catenary_modal"], tmp_path_factory.getbasetemp() / "pythonfmu")["catenary_modal"]
+    py = ensure(["catenary_modal"], fmu_cache)["catenary_modal"]
     dt, stop, force = 2e-3, 2.0, 200.0
     a = fmpy.simulate_fmu(str(fmu), stop_time=stop, output_interval=dt, start_values={"contact[1].force": force})
     b = fmpy.simulate_fmu(str(py), stop_time=stop, output_interval=dt,
@@ -606,7 +606,7 @@ def test_a_state_restores_only_into_the_same_build_and_reset_repeats_a_run(unzip
     s.start()
     assert np.array_equal(_run(s, 0.0, 200, 1e-3), first)
     s.close()
-    other = native_fmu(tmp_path_factory, "override", preset="5s-75-115",
+    other = native_fmu(preset="5s-75-115",
                        overrides={"contact_wire.tension": 25000.0, "n_modes_contact": 60, "n_modes_messenger": 30,
                                   "window_spans": 5, "shift": "tms"})
     d = tmp_path_factory.mktemp("other")
@@ -631,7 +631,7 @@ def test_fixed_strings_accept_every_spelling_the_pythonfmu_fmu_accepts(tmp_path_
     takes 'preset' = '5s-75-115' or '5S-75-115-TUM' like the pythonfmu FMU, and no other preset."""
     from fmpy.fmi1 import FMICallException
 
-    fmu = native_fmu(tmp_path_factory, "alias", preset="5s-75-115", overrides={"n_modes_contact": 40,
+    fmu = native_fmu(preset="5s-75-115", overrides={"n_modes_contact": 40,
                                                                                "n_modes_messenger": 20})
     d = tmp_path_factory.mktemp("alias")
     with zipfile.ZipFile(fmu) as z:

@@ -34,9 +34,8 @@ HEAD = struct.Struct("<8sQIIQQQQdd")  # StateHead up to the variables (fmu_core.
 
 
 @pytest.fixture(scope="module")
-def unzipped(tmp_path_factory):
-    out = tmp_path_factory.mktemp("fmus")
-    return {n: extract(str(p), str(tmp_path_factory.mktemp(n))) for n, p in build.ensure(NATIVE, out).items()}
+def unzipped(tmp_path_factory, fmu_cache):
+    return {n: extract(str(p), str(tmp_path_factory.mktemp(n))) for n, p in build.ensure(NATIVE, fmu_cache).items()}
 
 
 def _instance(folder, **params) -> Instance:
@@ -213,14 +212,14 @@ def test_a_restored_state_must_be_one_the_model_could_reach(unzipped, name):
 PANTOGRAPH = "pantograph_lumped_native"
 
 
-def test_a_restored_pantograph_state_must_be_one_the_pantograph_could_reach(tmp_path_factory):
+def test_a_restored_pantograph_state_must_be_one_the_pantograph_could_reach(tmp_path_factory, fmu_cache):
     """The native pantograph's model doubles (n_strips, x[3], v[3], strip z, vz, tilt, tilt rate,
     lateral wire, pneumatic force and reference, head start height, strip forces, contact flags,
     losses, time out of contact, forces on wire 2): a forged body or strip position, velocity, force
     or time out of contact beyond any run is refused, naming it; the state as saved is accepted."""
     if build.REGISTRY[PANTOGRAPH].missing() is not None:
         pytest.skip("no native pantograph here")
-    fmu = build.ensure([PANTOGRAPH], tmp_path_factory.mktemp("fmus"))[PANTOGRAPH]
+    fmu = build.ensure([PANTOGRAPH], fmu_cache)[PANTOGRAPH]
     folder = extract(str(fmu), str(tmp_path_factory.mktemp("unzip")))
     inst = _instance(folder)
     for _ in range(40):

@@ -50,8 +50,8 @@ def native(tmp_path_factory, name="3mass-hs", **kw):
 
 
 @pytest.fixture(scope="module")
-def pythonfmu(tmp_path_factory):
-    return registry.ensure(["pantograph_lumped"], tmp_path_factory.getbasetemp() / "fmus")["pantograph_lumped"]
+def pythonfmu(fmu_cache):
+    return registry.ensure(["pantograph_lumped"], fmu_cache)["pantograph_lumped"]
 
 
 def unzip(fmu, d):

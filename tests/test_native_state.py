@@ -28,7 +28,7 @@ CTYPES = {"double": ("d", 8), "int32_t": ("i", 4)}
 @pytest.fixture(scope="module")
 def unzipped(tmp_path_factory):
     d = tmp_path_factory.mktemp("native-state")
-    with zipfile.ZipFile(native_fmu(tmp_path_factory)) as z:
+    with zipfile.ZipFile(native_fmu()) as z:
         z.extractall(d)
     return d
 

@@ -36,7 +36,7 @@ def full_unzipped(tmp_path_factory):
     return d
 
 
-def test_complete_build_validates_and_carries_three_platforms(tmp_path_factory):
+def test_complete_build_validates_and_carries_three_platforms():
     from fmpy.validation import validate_fmu
 
     full = full_fmu()
@@ -46,7 +46,7 @@ def test_complete_build_validates_and_carries_three_platforms(tmp_path_factory):
     for plat, (_, suffix) in nb.PLATFORMS.items():
         assert f"binaries/{plat}/catenary_modal_native{suffix}" in names
     # same identity and step data as the linux64 build the other tests ran
-    with zipfile.ZipFile(full) as a, zipfile.ZipFile(native_fmu(tmp_path_factory)) as b:
+    with zipfile.ZipFile(full) as a, zipfile.ZipFile(native_fmu()) as b:
         assert a.read("resources/catenary_modal.bin") == b.read("resources/catenary_modal.bin")
         assert a.read("modelDescription.xml") == b.read("modelDescription.xml")
 

@@ -17,8 +17,8 @@ V300 = 300 / 3.6
 
 
 @pytest.fixture(scope="module")
-def fmu(tmp_path_factory):
-    return build.ensure(["pantograph_lumped"], tmp_path_factory.mktemp("fmus"))["pantograph_lumped"]
+def fmu(fmu_cache):
+    return build.ensure(["pantograph_lumped"], fmu_cache)["pantograph_lumped"]
 
 
 _LIVE = []

@@ -77,8 +77,8 @@ def test_the_analysis_section_must_lie_on_the_line(tmp_path):
 
 
 @pytest.fixture(scope="module")
-def fmus(tmp_path_factory):
-    return ensure(["catenary_fe", "catenary_modal"], tmp_path_factory.mktemp("fmus"))
+def fmus(fmu_cache):
+    return ensure(["catenary_fe", "catenary_modal"], fmu_cache)
 
 
 def test_the_fmus_take_the_line_as_toml_text_and_run_as_the_models_do(fmus):

@@ -24,9 +24,9 @@ N_STEPS = round((X_END - 114.0) / (300.0 / 3.6) / 0.5e-3)
 
 
 @pytest.fixture(scope="module")
-def scenario(tmp_path_factory):
+def scenario(tmp_path_factory, fmu_cache):
     d = tmp_path_factory.mktemp("stop")
-    fmus = build.ensure(["catenary_modal", "pantograph_lumped"], d / "fmus")
+    fmus = build.ensure(["catenary_modal", "pantograph_lumped"], fmu_cache)
     toml = d / "s.toml"
     toml.write_text(f"""
 name = "stop"
@@ -136,12 +136,12 @@ def test_a_command_without_a_run_is_interrupted_at_once():
     assert proc.returncode == 130 and "Traceback" not in err and err.strip().startswith("interrupted"), err
 
 
-def test_a_signal_inside_an_fmu_call_is_held_wherever_it_lands(tmp_path):
+def test_a_signal_inside_an_fmu_call_is_held_wherever_it_lands(tmp_path, fmu_cache):
     """A timer interrupts a pythonfmu FMU's steps every 0.2 ms (4000 steps): wherever it lands in the FMU's own
     code (its slave or its model, called from C through fmpy), the process handler's rule says "in an FMU call",
     so it would only be held there (an exception there would corrupt pythonfmu's instance); it also lands
     between the calls, where the rule lets it interrupt."""
-    fmu = build.ensure(["pantograph_lumped"], tmp_path / "fmus")["pantograph_lumped"]
+    fmu = build.ensure(["pantograph_lumped"], fmu_cache)["pantograph_lumped"]
     script = f"""
 import json, signal, sys
 sys.path.insert(0, {str(Path(__file__).parent)!r})
