@@ -8,7 +8,9 @@ the findings are about those points, and second differences over 0.5 m around dr
 Dynamic (Figures 5-7, Table 3, sec. 4.2): the command's own coupled runs through the master (FMUs,
 fmpy; 12 analysis spans after 2 lead-in spans), without 5s-50-135, which the paper drops after
 Figure 4. A 4-span section was tried and is too short: 0-2 Hz holds barely three span periods and
-TUM and TMS then differ by 20 % there, against 2 % over 12 spans.
+TUM and TMS then differ by 20 % there, against 2 % over 12 spans. The study's jobs run on the
+session's Dask cluster (tests/conftest.py), as `paper --scheduler` runs them: the same jobs, in
+workers that load the project once a session instead of a process started for each job.
 
 A claim that holds only within the round-off spread of the runs (the order of the two 5-span
 configurations in 7-18 Hz) is checked as such: the spread measured by perturbed repeats.
@@ -52,9 +54,10 @@ def _no_failed_jobs(res: dict) -> None:
 
 
 @pytest.fixture(scope="module")
-def stiffness(tmp_path_factory):
+def stiffness(tmp_path_factory, dask_scheduler):
     study = paper.Study(stiffness_s_m=POINTS)
-    res = paper.run_study(study, tmp_path_factory.mktemp("paper-stiffness"), jobs=None, progress=False, coupled=False)
+    res = paper.run_study(study, tmp_path_factory.mktemp("paper-stiffness"), progress=False, coupled=False,
+                          scheduler=dask_scheduler)
     _no_failed_jobs(res)
     return res["stiffness"]
 
@@ -150,9 +153,9 @@ def runs_folder(tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
-def table(runs_folder):
+def table(runs_folder, dask_scheduler):
     study = paper.Study(coupled_configs=DYNAMIC)
-    res = paper.run_study(study, runs_folder, jobs=None, progress=False, stiffness=False)
+    res = paper.run_study(study, runs_folder, progress=False, stiffness=False, scheduler=dask_scheduler)
     _no_failed_jobs(res)
     return {r["config"]: r for r in paper.table3(res["runs"])}, res["runs"]
 
@@ -162,7 +165,7 @@ REPEATS = 2  # perturbed repeats of each 5-span run (orchestrator.run.perturbed)
 
 
 @pytest.fixture(scope="module")
-def five_span_spread(table, runs_folder):
+def five_span_spread(table, runs_folder, dask_scheduler):
     """{label: [statistics of the nominal run and of each repeat perturbed at round-off level]} of
     the two 5-span configurations (the nominal runs are the table's, read back)."""
     from orchestrator.study import executor
@@ -173,7 +176,7 @@ def five_span_spread(table, runs_folder):
     configs = [(c, *paper.COUPLED_CONFIGS[c], None) for c in FIVE_SPAN]
     jobs = [j for j in paper.run_jobs(study, configs, fmus, runs_folder / "runs", spread=REPEATS + 1)
             if paper.SPREAD_MARK in j.label]
-    outcomes = executor.execute(jobs, progress=False)
+    outcomes = executor.execute(jobs, progress=False, scheduler=dask_scheduler)
     failed = [f"{o.job.label}: {o.reason}" for o in outcomes if not o.ok]
     if failed:
         raise RuntimeError(f"5-span repeats failed: {failed}")

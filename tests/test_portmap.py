@@ -377,17 +377,18 @@ def _study(tmp_path: Path, name: str, sc) -> Path:
     return study
 
 
-def test_a_sweep_of_their_pantograph_gives_ours(tmp_path, theirs, monkeypatch):
+def test_a_sweep_of_their_pantograph_gives_ours(tmp_path, theirs, monkeypatch, fmu_cache, dask_scheduler):
     """`sweep`: the FMU file and its map reach the Dask job (the map in the scenario, the file by its
     absolute path, its content in the job's key); every run's statistics are our pantograph's."""
     import shutil
 
     shutil.copyfile(theirs, tmp_path / theirs.name)
+    monkeypatch.setenv("CATENARY_HIL_FMUS", str(fmu_cache))  # our FMUs: the session's, not a build in tmp_path
     monkeypatch.chdir(tmp_path)
     tables = {}
     for name, sc in (("ours", _scenario()), ("theirs", _scenario(pantograph=tmp_path / theirs.name, ports=MAP))):
         study = sweep.load(_study(tmp_path, name, sc))
-        sweep.run_study(study, tmp_path / f"out-{name}", workers=1)
+        sweep.run_study(study, tmp_path / f"out-{name}", scheduler=dask_scheduler, progress=False)
         tables[name] = sweep.read_table(tmp_path / f"out-{name}")
     ours, mapped = tables["ours"], tables["theirs"]
     assert [r["status"] for r in mapped] == ["completed", "completed"], [r.get("reason") for r in mapped]
@@ -399,11 +400,12 @@ def test_a_sweep_of_their_pantograph_gives_ours(tmp_path, theirs, monkeypatch):
                 assert value == pytest.approx(b[col], rel=STATS_RTOL, abs=1e-9), col
 
 
-def test_the_sweep_jobs_key_holds_their_fmus_content_not_its_place(tmp_path, theirs, monkeypatch):
+def test_the_sweep_jobs_key_holds_their_fmus_content_not_its_place(tmp_path, theirs, monkeypatch, fmu_cache):
     import shutil
     import zipfile
 
     built = []
+    monkeypatch.setenv("CATENARY_HIL_FMUS", str(fmu_cache))  # our FMUs: the session's, not a build in tmp_path
 
     def digests(folder: Path) -> list[str]:
         monkeypatch.chdir(folder)  # the study's relative fmu = "their_pantograph_kn.fmu" is found here

@@ -126,9 +126,10 @@ def test_a_bad_key_is_one_error_before_anything_runs(tmp_path, capsys, key, valu
 # --- real studies ----------------------------------------------------------------------------
 
 @pytest.fixture(scope="module")
-def resumed(tmp_path_factory):
+def resumed(tmp_path_factory, dask_scheduler):
     """The quick study started in a subprocess (one worker), killed with its cluster once two runs
-    have finished, and started again in this process (two workers) into the same folder."""
+    have finished, and started again from this process (on the session's cluster, a worker a
+    core, tests/conftest.py) into the same folder."""
     tmp = tmp_path_factory.mktemp("sweep")
     study, out = _study(tmp, QUICK), tmp / "out"
     proc = subprocess.Popen([sys.executable, "-m", "orchestrator.cli", "sweep", str(study), "--out", str(out),
@@ -147,7 +148,7 @@ def resumed(tmp_path_factory):
         proc.wait()
     before = {f: {n: (f / n).stat().st_mtime_ns for n in ("job.json", results.META)} for f in _completed(out)}
     assert len(before) < len(SPEEDS), "the study finished before it was killed"
-    res = sweep.run_study(sweep.load(study), out, workers=2, progress=False)
+    res = sweep.run_study(sweep.load(study), out, scheduler=dask_scheduler, progress=False)
     return {"study": study, "out": out, "before": before, "res": res}
 
 
@@ -323,14 +324,14 @@ plots = false
 '''
 
 
-def test_a_study_over_a_route_tabulates_the_statistics_of_each_window(tmp_path):
+def test_a_study_over_a_route_tabulates_the_statistics_of_each_window(tmp_path, dask_scheduler):
     import json
 
     (tmp_path / "base.toml").write_text(ROUTE_BASE)
     study = _study(tmp_path, 'name = "route-study"\nbase = "base.toml"\n[grid]\n'
                              '"pantograph[1].parameters.static_force" = [100.0, 150.0]\n')
     out = tmp_path / "out"
-    sweep.run_study(sweep.load(study), out, workers=1, progress=False)
+    sweep.run_study(sweep.load(study), out, scheduler=dask_scheduler, progress=False)
     table = sweep.read_table(out)
     assert [r["status"] for r in table] == ["completed"] * 2
     ov, sec = "pantograph1.windows.overlap-AB.", "pantograph1.windows.B."
