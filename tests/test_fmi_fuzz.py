@@ -150,8 +150,10 @@ def test_native_builds_fmi2_fmi3_embedded_call_sequences_and_instantiate_argumen
     if variant not in targets:
         pytest.skip(f"{variant}: the native FMU's sources are not there")
     folder, flags = targets[variant]
-    results = run_driver(folder, SEED + 2000, flags, count=NATIVE_SEQUENCES)
-    results += run_driver(folder, SEED + 3000, flags + ["--instantiate"], count=NATIVE_SEQUENCES)
+    with ThreadPoolExecutor(max_workers=2) as pool:  # the call sequences and instantiate's arguments, side by side
+        sequences = pool.submit(run_driver, folder, SEED + 2000, flags, count=NATIVE_SEQUENCES)
+        instantiate = pool.submit(run_driver, folder, SEED + 3000, flags + ["--instantiate"], count=NATIVE_SEQUENCES)
+        results = sequences.result() + instantiate.result()
     problems = [r for r in results if "problem" in r]
     assert not problems, f"{variant}: reproduce with python {DRIVER} <unzipped> <seed> {CALLS} {' '.join(flags)}: {problems}"
     statuses = {}

@@ -132,9 +132,14 @@ def test_fmu_loading_cached_kernels_exits_cleanly(tmp_path):
     env.pop("NUMBA_CACHE_DIR", None)
     script = ("from fmpy import simulate_fmu; r = simulate_fmu(%r, stop_time=0.1, step_size=0.01, output_interval=0.01); "
               "print(float(r['x'][-1]))" % str(fmu))
-    xs = []
-    for _ in range(5):  # the first run compiles and fills the cache, the others load from it
+    from concurrent.futures import ThreadPoolExecutor
+
+    def importer(_=None) -> float:
         res = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True, cwd=tmp_path)
         assert res.returncode == 0, f"importer exited with {res.returncode}: {res.stderr[-2000:]}"
-        xs.append(float(res.stdout.strip().splitlines()[-1]))
+        return float(res.stdout.strip().splitlines()[-1])
+
+    xs = [importer()]  # the first run compiles and fills the cache, the other four load from it, two at a time
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        xs += list(pool.map(importer, range(4)))
     assert len(set(xs)) == 1 and abs(xs[0] - np.cos(0.2)) < 1e-2  # x'' = -4 x: cos(2 t) at t = 0.1
