@@ -3,6 +3,8 @@ fmus/common/fe/element.py, Newmark kernel of its kernels.py) against analytic re
 
 - the shape functions: nodal values, rigid lift and rotation interpolated exactly, and the
   kernels' numba copy (shape, shape_dx) equal to element.hermite and its derivative;
+- the assembly: a wire's matrices and load (all elements at once) are its elements' ones summed
+  node by node, bit for bit, on a mesh of unequal elements;
 
 - static point load: the modal series of the pinned tensioned beam, and the string formula
   F a (L - a) / (T L) less the bending boundary-layer term F / (2 T lambda), lambda = sqrt(T / EJ);
@@ -16,9 +18,10 @@ import pytest
 import scipy.linalg as sla
 import scipy.sparse.linalg as spla
 
-from fmus.common.fe.element import hermite, wire_matrices
+from fmus.common.fe.element import beam_mass, beam_stiffness, beam_uniform_load, hermite, wire_matrices
 from fmus.common.fe.kernels_loader import kernels
 from fmus.common.fe.newmark import make_integrator
+from fmus.common.line import GRAVITY
 
 T, RHO, EJ, L = 20000.0, 1.35, 195.0, 60.0  # EN 50318 contact wire over one 60 m span
 C = np.sqrt(T / RHO)
@@ -49,6 +52,19 @@ def field(x, free, u, xs):
         e = min(int(xi // h), x.size - 2)
         out[i] = hermite((xi - x[e]) / h, h) @ full[2 * e:2 * e + 4]
     return out
+
+
+def test_a_wires_matrices_are_its_elements_summed_node_by_node():
+    x = np.cumsum(np.r_[0.0, np.random.default_rng(7).uniform(0.1, 2.0, 40)])
+    K, M, fg = wire_matrices(x, T, RHO, EJ)
+    k, m, f = np.zeros((2 * x.size,) * 2), np.zeros((2 * x.size,) * 2), np.zeros(2 * x.size)
+    for e, l in enumerate(np.diff(x)):
+        d = np.arange(2 * e, 2 * e + 4)
+        k[np.ix_(d, d)] += beam_stiffness(l, T, EJ)
+        m[np.ix_(d, d)] += beam_mass(l, RHO)
+        f[d] += beam_uniform_load(l, -RHO * GRAVITY)
+    assert beam_stiffness(x[1] - x[0], T, EJ).shape == beam_mass(1.0, RHO).shape == (4, 4)
+    assert np.array_equal(K.toarray(), k) and np.array_equal(M.toarray(), m) and np.array_equal(fg, f)
 
 
 def test_hermite_shape_functions_and_the_kernels_copy_agree():

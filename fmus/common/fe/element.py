@@ -31,50 +31,59 @@ def shape_at(xn: np.ndarray, x):
     return e, hermite((x - xn[e]) / l, l)
 
 
-def beam_stiffness(l: float, tension: float, ej: float) -> np.ndarray:
+def _stack(rows, l: np.ndarray) -> np.ndarray:
+    """The 4x4 matrix of these entries (numbers, or arrays over the element lengths l): shape
+    l.shape + (4, 4)."""
+    return np.stack([np.stack([np.broadcast_to(v, l.shape) for v in r], axis=-1) for r in rows], axis=-2)
+
+
+def beam_stiffness(l, tension: float, ej: float) -> np.ndarray:
     """4x4 stiffness of a tensioned beam element [w1, t1, w2, t2]: bending EJ w'''' plus the tension
-    (geometric) part -T w'', both from the Hermite cubics."""
-    kb = ej / l**3 * np.array([[12, 6 * l, -12, 6 * l],
-                               [6 * l, 4 * l * l, -6 * l, 2 * l * l],
-                               [-12, -6 * l, 12, -6 * l],
-                               [6 * l, 2 * l * l, -6 * l, 4 * l * l]])
-    kt = tension / (30 * l) * np.array([[36, 3 * l, -36, 3 * l],
-                                        [3 * l, 4 * l * l, -3 * l, -l * l],
-                                        [-36, -3 * l, 36, -3 * l],
-                                        [3 * l, -l * l, -3 * l, 4 * l * l]])
+    (geometric) part -T w'', both from the Hermite cubics (one per element for an array of lengths l)."""
+    l = np.asarray(l, dtype=float)
+    kb = (ej / l**3)[..., None, None] * _stack([[12, 6 * l, -12, 6 * l],
+                                               [6 * l, 4 * l * l, -6 * l, 2 * l * l],
+                                               [-12, -6 * l, 12, -6 * l],
+                                               [6 * l, 2 * l * l, -6 * l, 4 * l * l]], l)
+    kt = (tension / (30 * l))[..., None, None] * _stack([[36, 3 * l, -36, 3 * l],
+                                                         [3 * l, 4 * l * l, -3 * l, -l * l],
+                                                         [-36, -3 * l, 36, -3 * l],
+                                                         [3 * l, -l * l, -3 * l, 4 * l * l]], l)
     return kb + kt
 
 
-def beam_mass(l: float, rho_a: float) -> np.ndarray:
-    """4x4 consistent mass of a Hermite beam element."""
-    return rho_a * l / 420.0 * np.array([[156, 22 * l, 54, -13 * l],
-                                         [22 * l, 4 * l * l, 13 * l, -3 * l * l],
-                                         [54, 13 * l, 156, -22 * l],
-                                         [-13 * l, -3 * l * l, -22 * l, 4 * l * l]])
+def beam_mass(l, rho_a: float) -> np.ndarray:
+    """4x4 consistent mass of a Hermite beam element (one per element for an array of lengths l)."""
+    l = np.asarray(l, dtype=float)
+    return (rho_a * l / 420.0)[..., None, None] * _stack([[156, 22 * l, 54, -13 * l],
+                                                          [22 * l, 4 * l * l, 13 * l, -3 * l * l],
+                                                          [54, 13 * l, 156, -22 * l],
+                                                          [-13 * l, -3 * l * l, -22 * l, 4 * l * l]], l)
 
 
-def beam_uniform_load(l: float, q: float) -> np.ndarray:
-    """Consistent nodal loads of a uniform load q (N/m) on one element."""
-    return q * l * np.array([0.5, l / 12.0, 0.5, -l / 12.0])
+def beam_uniform_load(l, q: float) -> np.ndarray:
+    """Consistent nodal loads of a uniform load q (N/m) on one element (a row per element for an
+    array of lengths l)."""
+    l = np.asarray(l, dtype=float)
+    half = np.broadcast_to(0.5, l.shape)
+    return (q * l)[..., None] * np.stack([half, l / 12.0, half, -l / 12.0], axis=-1)
 
 
 def wire_matrices(x: np.ndarray, tension: float, mass_per_length: float, bending_stiffness: float):
     """Stiffness, consistent mass (sparse, 2 dofs per node: deflection, rotation) and gravity load
-    vector of one tensioned beam on the nodes x."""
+    vector of one tensioned beam on the nodes x: the matrices of all elements at once, entered
+    element after element (two elements' entries at a shared node summed in that order)."""
     nn = x.size
     lengths = np.diff(x)
-    rows, cols, kv, mv = [], [], [], []
+    idx = 2 * np.arange(lengths.size)[:, None] + np.arange(4)  # the dofs of each element
+    r = np.repeat(idx, 4, axis=1).ravel()
+    c = np.tile(idx, (1, 4)).ravel()
+    kv = beam_stiffness(lengths, tension, bending_stiffness).reshape(-1)
+    mv = beam_mass(lengths, mass_per_length).reshape(-1)
     fg = np.zeros(2 * nn)
-    for e, l in enumerate(lengths):
-        idx = np.array([2 * e, 2 * e + 1, 2 * e + 2, 2 * e + 3])
-        rows.append(np.repeat(idx, 4))
-        cols.append(np.tile(idx, 4))
-        kv.append(beam_stiffness(l, tension, bending_stiffness).ravel())
-        mv.append(beam_mass(l, mass_per_length).ravel())
-        fg[idx] += beam_uniform_load(l, -mass_per_length * GRAVITY)
-    r, c = np.concatenate(rows), np.concatenate(cols)
-    K = sp.coo_matrix((np.concatenate(kv), (r, c)), shape=(2 * nn, 2 * nn)).tocsc()
-    M = sp.coo_matrix((np.concatenate(mv), (r, c)), shape=(2 * nn, 2 * nn)).tocsc()
+    np.add.at(fg, idx.ravel(), beam_uniform_load(lengths, -mass_per_length * GRAVITY).ravel())
+    K = sp.coo_matrix((kv, (r, c)), shape=(2 * nn, 2 * nn)).tocsc()
+    M = sp.coo_matrix((mv, (r, c)), shape=(2 * nn, 2 * nn)).tocsc()
     return K, M, fg
 
 
