@@ -290,10 +290,10 @@ def test_state_round_trip_replays_the_same_samples():
 
 # --- the FMU's saved state: the checked format, the rig's own ranges -----------------------------
 @pytest.fixture(scope="module")
-def rig_fmu(tmp_path_factory):
+def rig_fmu(fmu_cache):
     from fmpy import extract
     from fmus import build
-    return extract(str(build.ensure(["hil_rig"], tmp_path_factory.mktemp("fmus"))["hil_rig"]))
+    return extract(str(build.ensure(["hil_rig"], fmu_cache)["hil_rig"]))
 
 
 def _rig_instance(folder):
