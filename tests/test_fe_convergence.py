@@ -4,24 +4,23 @@ The EN 50318 line and 2-mass reference pantograph at 300 km/h, coupled by the pr
 (orchestrator) through the FMUs, over a short run (60 -> 300 m, statistics over 180 - 300 m), with
 elements of 2, 1, 0.5 and 0.25 m: the statistics settle as the elements shrink (the 0.25 m default
 is converged to a fraction of a percent) while the coarsest mesh is visibly off, so the check can
-see a discretisation error. The four runs are jobs of orchestrator.study.executor on the session's
-Dask cluster (tests/conftest.py), each the master's run of orchestrator.run.run_scenario."""
+see a discretisation error."""
 
 import copy
 
 import pytest
 
+from orchestrator.run import run_scenario
 from orchestrator.scenario import from_dict, load
-from orchestrator.study import executor, jobs
 
 LENGTHS = (2.0, 1.0, 0.5, 0.25)
 KEYS = ("mean_N", "std_N", "max_N", "min_N", "rms_7_18_N")
 
 
 @pytest.fixture(scope="module")
-def runs(tmp_path_factory, dask_scheduler):
+def runs(tmp_path_factory):
     base = load("en50318-300").to_dict()
-    scenarios = {}
+    out = {}
     for h in LENGTHS:
         d = copy.deepcopy(base)
         d["name"] = f"fe-mesh-{h:g}"
@@ -30,16 +29,10 @@ def runs(tmp_path_factory, dask_scheduler):
         d["run"]["x_end_m"] = 300.0
         d["analysis"] = {"x_from_m": 180.0, "x_to_m": 300.0}
         d["outputs"]["plots"] = False
-        scenarios[h] = from_dict(d)
-    fmus = jobs.fmus_for(list(scenarios.values()))
-    todo = [executor.Job(jobs.scenario_job, {"scenario": sc, "folder": str(tmp_path_factory.mktemp(f"mesh{h:g}")),
-                                             "fmus": f, "loop": "master"}, f"{h:g} m")
-            for (h, sc), f in zip(scenarios.items(), fmus)]
-    out = {}
-    for h, o in zip(LENGTHS, executor.execute(todo, scheduler=dask_scheduler, progress=False)):
-        assert o.ok, (h, o.reason)
-        st = o.value["stats"]["pantograph1"]
-        out[h] = {k: st[k] for k in KEYS} | {"uplift_mm": o.value["stats"]["uplift_at_support_max_mm"]}
+        res = run_scenario(from_dict(d), tmp_path_factory.mktemp(f"mesh{h:g}"), progress=False, plots=False)
+        assert res.report.ok, res.report.reason
+        st = res.stats["pantograph1"]
+        out[h] = {k: st[k] for k in KEYS} | {"uplift_mm": res.stats["uplift_at_support_max_mm"]}
     return out
 
 

@@ -171,39 +171,26 @@ def test_recommended_window_agrees_with_the_full_fe_on_a_coupled_run():
     assert abs(d["rms_0_2_N"]) < 0.015, d
 
 
-def paper_run_stats(model: str, element_length: float | None) -> dict:
-    """The paper run (C270, 20 spans, 3mass-hs, 300 km/h, 114 -> 912 m) of the full FE ('fe', at this
-    element length) or the default window ('window', element_length None: its own): the force statistics
-    over 228 - 912 m, the element length used and the window's shifts (a job of orchestrator.study.executor)."""
-    from orchestrator.analysis.stats import force_stats
-
-    line = preset("c270")
-    cat = (FECatenary(line, FEParameters(element_length=element_length), x_start=2 * L, speed=V) if model == "fe"
-           else FEWindowCatenary(line, None, WindowParameters(), x_start=2 * L, speed=V))
-    force, x = coupled_force(cat, 16 * L)
-    return {"stats": force_stats(force, 1 / H, (x >= 4 * L) & (x <= 16 * L)).as_dict(),
-            "element_length": cat.params.element_length, "shifts": getattr(cat, "shifts", 0)}
-
-
-def test_the_windows_default_element_length_is_converged_to_the_full_fe(dask_scheduler):
+def test_the_windows_default_element_length_is_converged_to_the_full_fe():
     """The paper run (C270, 20 spans, 3mass-hs, 300 km/h, 114 -> 912 m, statistics over 228 - 912 m): the
     default window (7 spans, 3 ahead, ELEMENT_LENGTH = 0.5 m) and the full FE at 0.5 m, each against the full
     FE at its 0.25 m, in std and the 0-2, 7-18, 0-20 Hz r.m.s. Measured (bench_fe_window.py --convergence):
     window +0.17 / +0.23 / +0.00 / +0.17 %, full FE +0.21 / +0.05 / +0.29 / +0.21 %. Bound: half the
     window's 1 % goal in every band (the other half the margin for runs the choice was not made on), the
-    rule ELEMENT_LENGTH was chosen by; the halving from 0.5 to 0.25 m moves the FE less than the bound.
-    The three runs are independent: jobs on the session's Dask cluster (tests/conftest.py)."""
+    rule ELEMENT_LENGTH was chosen by; the halving from 0.5 to 0.25 m moves the FE less than the bound."""
     from fmus.catenary_fe_window.parameters import ELEMENT_LENGTH, default_fe
-    from orchestrator.study import executor
+    from orchestrator.analysis.stats import force_stats
 
+    line = preset("c270")
     assert default_fe().element_length == ELEMENT_LENGTH == 0.5
     assert FEWindowCatenary("c270").params.element_length == ELEMENT_LENGTH
-    runs = {"fe 0.25": ("fe", 0.25), "fe 0.5": ("fe", 0.5), "window": ("window", None)}
-    todo = [executor.Job(paper_run_stats, {"model": m, "element_length": h}, name) for name, (m, h) in runs.items()]
-    done = {o.job.label: o for o in executor.execute(todo, scheduler=dask_scheduler, progress=False)}
-    assert all(o.ok for o in done.values()), {k: o.reason for k, o in done.items()}
-    stats = {name: o.value["stats"] for name, o in done.items()}
-    assert done["window"].value["element_length"] == ELEMENT_LENGTH and done["window"].value["shifts"] >= 10
+    stats = {}
+    for name, cat in (("fe 0.25", FECatenary(line, FEParameters(element_length=0.25), x_start=2 * L, speed=V)),
+                      ("fe 0.5", FECatenary(line, FEParameters(element_length=0.5), x_start=2 * L, speed=V)),
+                      ("window", FEWindowCatenary(line, None, WindowParameters(), x_start=2 * L, speed=V))):
+        force, x = coupled_force(cat, 16 * L)
+        stats[name] = force_stats(force, 1 / H, (x >= 4 * L) & (x <= 16 * L)).as_dict()
+    assert cat.params.element_length == ELEMENT_LENGTH and cat.shifts >= 10
     for name in ("window", "fe 0.5"):
         d = {k: 100 * (stats[name][k] / stats["fe 0.25"][k] - 1) for k in ("std_N", "rms_0_2_N", "rms_7_18_N",
                                                                             "rms_0_20_N")}
