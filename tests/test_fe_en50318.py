@@ -1,8 +1,7 @@
 """The EN 50318:2002 acceptance test of the FE reference catenary, through the project's own
 validation (orchestrator.study.validate.run_en50318: the shipped en50318-250/-300 scenarios, the FE and
 pantograph FMUs coupled by the master, contact force low-pass filtered at 20 Hz over the central
-spans; the two runs on the session's Dask cluster, tests/conftest.py). Every row of the standard's
-ranges must hold at both speeds."""
+spans). Every row of the standard's ranges must hold at both speeds."""
 
 import pytest
 
@@ -10,8 +9,8 @@ from orchestrator.study.validate import run_en50318, table
 
 
 @pytest.fixture(scope="module")
-def result(tmp_path_factory, dask_scheduler):
-    return run_en50318(catenary="fe", out=tmp_path_factory.mktemp("en50318"), scheduler=dask_scheduler)
+def result(tmp_path_factory):
+    return run_en50318(catenary="fe", out=tmp_path_factory.mktemp("en50318"))
 
 
 @pytest.mark.parametrize("speed", [250, 300])
