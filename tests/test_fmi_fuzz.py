@@ -52,22 +52,20 @@ NATIVE_SEQUENCES = 4 * SEQUENCES  # a native sequence takes milliseconds
 
 
 @pytest.fixture(scope="module")
-def unzipped(tmp_path_factory):
-    out = tmp_path_factory.mktemp("fmus")
+def unzipped(fmu_cache):
     names = list(PYTHONFMU)
     if build.REGISTRY[NATIVE].missing() is None:
         names.append(NATIVE)
-    return {n: extract(str(p)) for n, p in build.ensure(names, out).items()}
+    return {n: extract(str(p)) for n, p in build.ensure(names, fmu_cache).items()}
 
 
 @pytest.fixture(scope="module")
-def variants(tmp_path_factory):
+def variants(fmu_cache):
     """{variant: (unzipped folder, driver flags)} of the native FMI 3.0 and embedded builds."""
-    out = tmp_path_factory.mktemp("variants")
     found = {}
     for key, (name, opts, flags) in NATIVE_VARIANTS.items():
         if build.REGISTRY[name].missing() is None:
-            found[key] = (extract(str(build.ensure([name], out, opts)[name])), flags)
+            found[key] = (extract(str(build.ensure([name], fmu_cache, opts)[name])), flags)
     return found
 
 
@@ -155,8 +153,10 @@ def test_native_builds_fmi2_fmi3_embedded_call_sequences_and_instantiate_argumen
     if variant not in targets:
         pytest.skip(f"{variant}: the native FMU's sources are not there")
     folder, flags = targets[variant]
-    results = run_driver(folder, SEED + 2000, flags, count=NATIVE_SEQUENCES)
-    results += run_driver(folder, SEED + 3000, flags + ["--instantiate"], count=NATIVE_SEQUENCES)
+    with ThreadPoolExecutor(max_workers=2) as pool:  # the call sequences and instantiate's arguments, side by side
+        sequences = pool.submit(run_driver, folder, SEED + 2000, flags, count=NATIVE_SEQUENCES)
+        instantiate = pool.submit(run_driver, folder, SEED + 3000, flags + ["--instantiate"], count=NATIVE_SEQUENCES)
+        results = sequences.result() + instantiate.result()
     problems = [r for r in results if "problem" in r]
     assert not problems, f"{variant}: reproduce with python {DRIVER} <unzipped> <seed> {CALLS} {' '.join(flags)}: {problems}"
     statuses = {}
