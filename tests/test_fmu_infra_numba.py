@@ -15,6 +15,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 KERNELS = '''
 import numpy as np
@@ -143,3 +144,35 @@ def test_fmu_loading_cached_kernels_exits_cleanly(tmp_path):
     with ThreadPoolExecutor(max_workers=2) as pool:
         xs += list(pool.map(importer, range(4)))
     assert len(set(xs)) == 1 and abs(xs[0] - np.cos(0.2)) < 1e-2  # x'' = -4 x: cos(2 t) at t = 0.1
+
+
+def test_kernels_first_needed_after_the_fmus_first_folder_is_gone_still_load(fmu_cache, tmp_path):
+    """An importer unpacks an FMU, runs it and removes the folder (fmpy's simulate_fmu); the one
+    interpreter keeps the model's modules from that first folder. A later instance that needs kernels
+    the first run never loaded (the FE statics of a line given as text, here) still gets them: a
+    model's kernels file is copied to the per-user cache when its module is imported."""
+    from fmus.build import ensure
+
+    fmu = ensure(["catenary_modal"], fmu_cache)["catenary_modal"]
+    script = f"""
+import shutil, sys
+from fmpy import extract, simulate_fmu
+sys.path.insert(0, {str(Path(__file__).resolve().parents[1])!r})
+from fmus.common.line import preset
+first = extract({str(fmu)!r}, {str(tmp_path / "first")!r})
+simulate_fmu(first, stop_time=0.001)  # the default line: no FE statics in this process yet
+shutil.rmtree(first)
+line = preset("en50318").with_overrides(n_spans=12, dropper_height_error_std=0.004, dropper_height_error_seed=11)
+res = simulate_fmu({str(fmu)!r}, stop_time=0.001, output=["contact[1].z"],
+                   start_values={{"line": line.to_toml(), "x_start": 5.5 * line.span_length, "speed": 0.0}})
+print(float(res["contact[1].z"][0]))
+"""
+    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    from fmus.catenary_modal.model import ModalCatenary
+    from fmus.catenary_modal.parameters import ModalParameters
+    from fmus.common.line import preset
+
+    line = preset("en50318").with_overrides(n_spans=12, dropper_height_error_std=0.004, dropper_height_error_seed=11)
+    model = ModalCatenary(ModalParameters.preset("3s-75-115", line=line, x_start=5.5 * line.span_length))
+    assert float(proc.stdout.strip().splitlines()[-1]) == pytest.approx(float(model.outputs()["contact_z"][0]), abs=1e-12)

@@ -29,8 +29,6 @@ spans behind itself and the waves between the two stay inside, as in the full FE
 from __future__ import annotations
 
 import math
-from functools import cache
-from pathlib import Path
 
 import numpy as np
 
@@ -39,7 +37,7 @@ from ..common.fe.element import shape_at
 from ..common.fe.kernels_loader import kernels as fe_kernels
 from ..common.fe.parameters import FEParameters
 from ..common.line import Line
-from ..common.numba_cache import load_kernels
+from ..common.numba_cache import KernelsFile
 from ..common.ports import MAX_CONTACTS, contact
 from .assembly import WS, WindowSystem, assemble_window
 from .parameters import TRAILING_MARGIN_SPANS, WindowParameters, default_fe, holding, preset as window_preset  # noqa: F401
@@ -49,9 +47,7 @@ class FEWindowError(ValueError):
     """A refused input or setting; the message names the quantity, its value and the rule."""
 
 
-@cache  # once per process: a second FMU instance may come from a folder the importer has removed since
-def window_kernels():
-    return load_kernels(Path(__file__).with_name("kernels.py"))
+window_kernels = KernelsFile(__file__)  # copied at import: a later instance's folder may be gone
 
 
 class FEWindowCatenary(ContactOutputs):

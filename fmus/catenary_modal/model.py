@@ -25,16 +25,14 @@ import math
 import numpy as np
 
 from ..common import fmu_state
-from ..common.numba_cache import kernels_beside
+from ..common.numba_cache import KernelsFile
 from ..common.ports import MAX_CONTACTS
 from ..common.timestep import step_count
 from .assembly import StepData, absorbing_layers, assemble, stability_bound
 from .parameters import ModalParameterError, ModalParameters
 
 
-def kernels():
-    """The numba kernels (kernels.py), loaded once through the per-user cache (fmus/common/numba_cache.py)."""
-    return kernels_beside(__file__)
+kernels = KernelsFile(__file__)  # the numba kernels (kernels.py) through the per-user cache (fmus/common/numba_cache.py)
 
 
 _RANGE_Q2, _RANGE_V2 = fmu_state.MAX_STATE_HEIGHT ** 2, fmu_state.MAX_STATE_VELOCITY ** 2

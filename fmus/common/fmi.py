@@ -77,7 +77,7 @@ model in ``self.model`` only annotates its type: the base's ``model`` is None un
 Building: ``fmus.common.fmu_build.build_fmu(model_dir, class_name, out)`` or, for the registered
 FMUs, ``fmus.build.ensure([name], out)``. The builder also works around pythonfmu 0.7.0's
 reference bug in its class lookup (see SLAVE_SCRIPT there): slaves need no workaround of their own.
-Kernels: ``fmus.common.numba_cache.kernels_beside(__file__)`` in the model, called in setup.
+Kernels: ``kernels = fmus.common.numba_cache.KernelsFile(__file__)`` in the model, called in setup.
 
 How failures reach the importer
 -------------------------------

@@ -15,10 +15,13 @@ unset, NUMBA_CACHE_DIR is pointed at `<cache>/numba` as well, so nothing lands e
 
 Usage (in fmus/<model>/model.py)::
 
-    from ..common.numba_cache import kernels_beside
+    from ..common.numba_cache import KernelsFile
 
-    def kernels():
-        return kernels_beside(__file__)   # fmus/<model>/kernels.py, loaded once per process
+    kernels = KernelsFile(__file__)   # fmus/<model>/kernels.py: kernels() loads it once per process
+
+The handle copies the file when the model module is imported: an importer may remove an FMU's
+unpacked folder while the process goes on, and the one interpreter keeps the module imported from
+the first folder (pythonfmu), so a kernels file first needed later is read from the copy.
 
 A kernels.py must be self-contained: it imports only numpy, numba and math (no relative
 imports), because it is loaded outside its package.
@@ -26,7 +29,6 @@ imports), because it is loaded outside its package.
 
 from __future__ import annotations
 
-import functools
 import hashlib
 import importlib.util
 import os
@@ -76,8 +78,12 @@ def load_kernels(path) -> ModuleType:
     src = Path(path)
     if not src.is_file():
         raise FileNotFoundError(f"kernels file {src} does not exist")
-    dest, digest = stable_copy(src)
-    name = f"cathil_kernels_{src.stem}_{digest}"
+    return _import_copy(src.stem, *stable_copy(src))
+
+
+def _import_copy(stem: str, dest: Path, digest: str) -> ModuleType:
+    """Import the stable copy `dest` of kernels file `stem` (content hash `digest`), once per process."""
+    name = f"cathil_kernels_{stem}_{digest}"
     if name in sys.modules:
         return sys.modules[name]
     if "numba" not in sys.modules and not os.environ.get("NUMBA_CACHE_DIR"):
@@ -93,7 +99,19 @@ def load_kernels(path) -> ModuleType:
     return module
 
 
-@functools.cache
-def kernels_beside(module_file: str, name: str = "kernels.py") -> ModuleType:
-    """The kernels file `name` in the folder of `module_file`, loaded once per process (load_kernels)."""
-    return load_kernels(Path(module_file).with_name(name))
+class KernelsFile:
+    """The kernels file `name` beside `module_file`, copied to its stable place now (stable_copy);
+    calling the handle imports it from there once per process (load_kernels), even after the
+    folder it came from is gone."""
+
+    def __init__(self, module_file: str, name: str = "kernels.py"):
+        self.source = Path(module_file).with_name(name)
+        self._copy = stable_copy(self.source) if self.source.is_file() else None
+        self._module: ModuleType | None = None
+
+    def __call__(self) -> ModuleType:
+        if self._module is None:
+            if self._copy is None:
+                raise FileNotFoundError(f"kernels file {self.source} does not exist")
+            self._module = _import_copy(self.source.stem, *self._copy)
+        return self._module

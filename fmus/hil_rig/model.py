@@ -50,24 +50,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
-from pathlib import Path
 
 import numpy as np
 from scipy.linalg import expm
 
-from ..common.numba_cache import load_kernels
+from ..common.numba_cache import KernelsFile
 from ..common.ports import MAX_WIRE_HEIGHT, strip_values
 from .parameters import IDENTIFY_PERIOD_HZ, RigParameterError, RigParameters
 
-_kernels = None
-
-
-def kernels():
-    """The numba kernels, loaded once through the per-user cache (fmus/common/numba_cache.py)."""
-    global _kernels
-    if _kernels is None:
-        _kernels = load_kernels(Path(__file__).with_name("kernels.py"))
-    return _kernels
+kernels = KernelsFile(__file__)  # the numba kernels through the per-user cache (fmus/common/numba_cache.py)
 
 
 class RigSafetyStop(RuntimeError):

@@ -24,14 +24,12 @@ import math
 
 import numpy as np
 
-from ..common.numba_cache import kernels_beside
+from ..common.numba_cache import KernelsFile
 from ..common.ports import MAX_WIRE_HEIGHT, strip_values
 from . import assembly
 from .parameters import PantographParameterError, PantographParameters
 
-def kernels():
-    """The numba kernels, loaded once through the per-user cache (fmus/common/numba_cache.py)."""
-    return kernels_beside(__file__)
+kernels = KernelsFile(__file__)  # the numba kernels through the per-user cache (fmus/common/numba_cache.py)
 
 
 def head_height_at_rest(p: PantographParameters, z_wire, force: float) -> tuple[float, np.ndarray]:

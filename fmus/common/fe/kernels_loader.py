@@ -3,8 +3,7 @@ fmus/common/numba_cache.py, so numba's on-disk cache survives a fresh FMU unpack
 
 from __future__ import annotations
 
-from ..numba_cache import kernels_beside
+from ..numba_cache import KernelsFile
 
 
-def kernels():
-    return kernels_beside(__file__)
+kernels = KernelsFile(__file__)
