@@ -61,8 +61,8 @@ def pantograph_columns(meta: dict, p: int) -> dict:
     """The columns of pantograph p's signals: 'force' (its strips' force on wire 1, summed), 'x' and
     'z' (the contact point of its first strip); with the second wire linked (run.json
     `second_wire`) also 'force2' (its strips' force on wire 2) and 'z2', 'vz', 'vz2' (the wires at its
-    first strip's contact point). Behind a HIL rig the forces on each wire are those the catenary
-    receives from the rig."""
+    first strip's contact point), and 'wire1', 'wire2' (the force on each wire: its strips', or behind a
+    HIL rig the shares the catenary receives from the rig)."""
     cs = [c for c in meta["contacts"] if c["pantograph"] == p]
     if not cs:
         raise KeyError(f"the run has no pantograph {p}; it has {pantographs(meta)}")
@@ -72,16 +72,16 @@ def pantograph_columns(meta: dict, p: int) -> dict:
     if meta.get("second_wire"):
         out.update(force2=[column("pantograph", ports.strip(c["strip"], "force2"), p) for c in cs],
                    z2=contact_column(k, "z2"), vz=contact_column(k, "vz"), vz2=contact_column(k, "vz2"))
-        if RIG in meta.get("fmus", {}):  # the pantograph meets the rig's one surface: each wire's force is
-            # the share the rig gives the catenary (their sum is the rig's measured force)
-            out.update(force=[contact_column(c["k"], "force") for c in cs],
-                       force2=[contact_column(c["k"], "force2") for c in cs])
+        behind_rig = RIG in meta.get("fmus", {})  # the pantograph meets the rig's one surface: each wire's
+        # force is the share of the measured force the rig gives the catenary
+        out.update(wire1=[contact_column(c["k"], "force") for c in cs] if behind_rig else out["force"],
+                   wire2=[contact_column(c["k"], "force2") for c in cs] if behind_rig else out["force2"])
     return out
 
 
 def wire_columns(c: dict) -> list[str]:
     """The second wire's columns of pantograph_columns (none without the second wire)."""
-    return c.get("force2", []) + [c[n] for n in ("z2", "vz", "vz2") if n in c]
+    return c.get("force2", []) + c.get("wire1", []) + c.get("wire2", []) + [c[n] for n in ("z2", "vz", "vz2") if n in c]
 
 
 def columns_for_statistics(meta: dict) -> list[str]:
@@ -132,10 +132,11 @@ def pantograph_signals(data, meta: dict, p: int) -> Signals:
     mask = (x >= a) & (x <= b)
     if "force2" not in c:
         return Signals(x=x, force=force1, z=z, mask=mask)
-    force2 = sum(np.asarray(data[f], dtype=float) for f in c["force2"])
+    total = force1 + sum(np.asarray(data[f], dtype=float) for f in c["force2"])
+    on1, on2 = (sum(np.asarray(data[f], dtype=float) for f in c[w]) for w in ("wire1", "wire2"))
     wires = {"z": z, **{n: np.asarray(data[c[n]], dtype=float) for n in ("z2", "vz", "vz2")},
-             "f1": np.asarray(data[c["force"][0]], dtype=float), "f2": np.asarray(data[c["force2"][0]], dtype=float)}
-    return Signals(x=x, force=force1 + force2, z=z, mask=mask, force1=force1, force2=force2, wires=wires)
+             "f1": np.asarray(data[c["wire1"][0]], dtype=float), "f2": np.asarray(data[c["wire2"][0]], dtype=float)}
+    return Signals(x=x, force=total, z=z, mask=mask, force1=on1, force2=on2, wires=wires)
 
 
 def windows(meta: dict) -> list[tuple[str, float, float]]:
