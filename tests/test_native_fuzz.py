@@ -164,7 +164,11 @@ def native_rig(tmp_path_factory):
     return build(tmp_path_factory)
 
 
-FMUS = {"catenary_modal_native": native_fmu, "pantograph_lumped_native": native_pantograph,
+def native_modal(tmp_path_factory):
+    return native_fmu()  # the session's FMU folder (tests/conftest.py)
+
+
+FMUS = {"catenary_modal_native": native_modal, "pantograph_lumped_native": native_pantograph,
         "hil_rig_native": native_rig}
 
 
