@@ -513,11 +513,13 @@ void fewin_shift(Fewin *m) {
     m->shifts++;
 }
 
-int64_t fewin_advance(Fewin *m, int64_t n_sub, double speed, const double *forces) {
+/* n_sub steps at `speed` with the forces set, the window shifting where the contact points need it;
+ * `stepped` 0: the window's clock and placement only (a window at rest under no force: every step
+ * would give its zero state again) */
+static int64_t advance(Fewin *m, int64_t n_sub, double speed, int stepped) {
     const FewinData *d = &m->d;
     const double h = d->step, L = d->span, dx_step = speed * h;
     int64_t bad = 0, left = n_sub;
-    for (int64_t k = 0; k < m->n_contacts; k++) m->forces[k] = forces[k];
     m->speed = speed;
     m->nonfinite = 0;
     while (left > 0) {
@@ -532,14 +534,26 @@ int64_t fewin_advance(Fewin *m, int64_t n_sub, double speed, const double *force
             fewin_shift(m);
             continue;
         }
-        for (int64_t k = 0; k < m->n_contacts; k++) m->xc[k] = (m->x_train - (double)m->s0 * L) + m->offsets[k];
-        bad += kernel(m, steps, dx_step);
+        if (stepped) {
+            for (int64_t k = 0; k < m->n_contacts; k++) m->xc[k] = (m->x_train - (double)m->s0 * L) + m->offsets[k];
+            bad += kernel(m, steps, dx_step);
+        }
         m->x_train += (double)steps * dx_step;
         m->time += (double)steps * h;
         left -= steps;
     }
     m->unconverged += bad;
     return bad;
+}
+
+int64_t fewin_advance(Fewin *m, int64_t n_sub, double speed, const double *forces) {
+    for (int64_t k = 0; k < m->n_contacts; k++) m->forces[k] = forces[k];
+    return advance(m, n_sub, speed, 1);
+}
+
+void fewin_advance_at_rest(Fewin *m, int64_t n_sub, double speed) {
+    for (int64_t k = 0; k < m->n_contacts; k++) m->forces[k] = 0.0;
+    advance(m, n_sub, speed, 0);
 }
 
 void fewin_contact_outputs(const Fewin *m, double *z_out, double *vz_out) {

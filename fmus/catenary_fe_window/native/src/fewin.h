@@ -92,6 +92,9 @@ void fewin_slide_reset(Fewin *m, int keep);
  * leading contact point crosses a support. Returns the steps whose dropper iterations did not
  * converge; sets nonfinite when the displacements are no longer finite. Inputs are checked by the caller. */
 int64_t fewin_advance(Fewin *m, int64_t n_sub, double speed, const double *forces);
+/* The same steps of a window at rest under no force: its clock, placement and shifts, no kernel (exact:
+ * such a window's state stays zero). */
+void fewin_advance_at_rest(Fewin *m, int64_t n_sub, double speed);
 /* Run n_steps internal steps at rest (no force, no speed) and leave the window at rest (u = v = acc = 0,
  * segments static, counters and clock unchanged): the step's code and data are loaded, its branches seen,
  * before the first real step. For initialisation, with the window placed and its state at rest. */

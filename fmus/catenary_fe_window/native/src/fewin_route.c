@@ -49,33 +49,6 @@ static int enter(FewinRoute *r, int64_t j) {
     return 0;
 }
 
-/* fewin_advance for a window at rest under no force: the same steps, clock and shifts, without the kernel,
- * whose every step would give the zero state again (the state stays +0.0, the segments static) */
-static void advance_at_rest(Fewin *m, int64_t n_sub, double speed) {
-    const FewinData *d = &m->d;
-    const double h = d->step, L = d->span, dx_step = speed * h;
-    int64_t k, left = n_sub;
-    for (k = 0; k < m->n_contacts; k++) m->forces[k] = 0.0;
-    m->speed = speed;
-    m->nonfinite = 0;
-    while (left > 0) {
-        int64_t steps = left;
-        if (m->s0 < d->max_start_span && dx_step > 0.0) {
-            double xb = (double)(m->s0 + d->spans_behind + 1) * L;
-            double c = ceil((xb - (m->x_train + m->off_max)) / dx_step - 1e-9) - 1.0;
-            if (c < 0.0) c = 0.0;
-            if (c < (double)steps) steps = (int64_t)c;
-        }
-        if (steps == 0) {
-            fewin_shift(m);
-            continue;
-        }
-        m->x_train += (double)steps * dx_step;
-        m->time += (double)steps * h;
-        left -= steps;
-    }
-}
-
 /* read one byte a cache line of [from, to) of array p (bytes), offsets counted from `base` */
 static unsigned touch_part(const void *p, size_t bytes, size_t base, size_t from, size_t to) {
     const unsigned char *b = (const unsigned char *)p;
@@ -241,7 +214,7 @@ int64_t fewin_route_advance(FewinRoute *r, int64_t n_sub, double speed, const do
         for (k = 0; k < r->n_contacts && r->rest[i]; k++)
             if (r->per[i][k] != 0.0) r->rest[i] = 0;
         if (r->rest[i]) {
-            advance_at_rest(&r->slot[i], n_sub, speed);
+            fewin_advance_at_rest(&r->slot[i], n_sub, speed);
             continue;
         }
         bad += fewin_advance(&r->slot[i], n_sub, speed, r->per[i]);
