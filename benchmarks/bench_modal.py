@@ -91,8 +91,11 @@ def fmu_dostep_times(presets, n: int) -> dict[str, float]:
     return out
 
 
-def largest_stable(n_spans: int, lo: int = 190, hi: int = 8000) -> int:
-    """Largest Nc + Nm (ratio 115:75) whose stability bound admits a 0.5 ms step (bisection)."""
+def largest_stable(n_spans: int, lo: int = 190) -> int:
+    """Largest Nc + Nm (ratio 115:75) whose stability bound admits a 0.5 ms step (bisection), at most
+    the largest the parameters take (MAX_MODES per wire)."""
+    hi = int(MAX_MODES * 190 / 115)
+
     def stable(n):
         nc = int(round(n * 115 / 190))
         p = ModalParameters.preset("3s-75-115", n_spans=n_spans, n_modes_contact=nc, n_modes_messenger=n - nc)
@@ -100,6 +103,8 @@ def largest_stable(n_spans: int, lo: int = 190, hi: int = 8000) -> int:
 
     if not stable(lo):
         return 0
+    if stable(hi):
+        return hi
     while hi - lo > 10:
         mid = (lo + hi) // 2
         lo, hi = (mid, hi) if stable(mid) else (lo, mid)
@@ -171,7 +176,9 @@ def main() -> None:
                 continue
             x = np.interp(np.log(BUDGET), np.log(t[i - 1:i + 1]), np.log(n[i - 1:i + 1]))
             print(f"  {n_spans} spans, {label}: about {int(np.exp(x))} coordinates")
-        print(f"  {n_spans} spans: a 0.5 ms step is stable up to {largest_stable(n_spans)} coordinates "
+        n_stable = largest_stable(n_spans)
+        limit = " (the parameters' limit, MAX_MODES per wire)" if n_stable == int(MAX_MODES * 190 / 115) else ""
+        print(f"  {n_spans} spans: a 0.5 ms step is stable up to {n_stable} coordinates{limit} "
               f"(semi-implicit Euler bound of the highest mode)")
 
 

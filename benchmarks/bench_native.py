@@ -31,7 +31,7 @@ import numpy as np
 
 from fmus.catenary_modal.assembly import assemble, stability_bound
 from fmus.catenary_modal.native import build as nb
-from fmus.catenary_modal.parameters import PRESETS
+from fmus.catenary_modal.parameters import MAX_MODES, PRESETS
 from fmus.common.compiler import host_compiler
 
 BUDGET = 0.5e-3
@@ -142,6 +142,7 @@ def main() -> None:
             print(f"{name:>16s} {nc + nm:6d} {frac(t['median'])} {frac(t['p99'])} {frac(t['shift'])} {frac(tf)} "
                   f"{frac(tp):>9s} {h_max * 1e3:10.3f}")
         sizes = [100, 190, 400, 800, 1200, 1600] + ([] if args.quick else [2400, 3200, 4000])
+        sizes = [n for n in sizes if round(n * 115 / 190) <= MAX_MODES]  # what the parameters take per wire
         print("\ngrowing coordinates, 3 spans, Nc:Nm = 115:75 (run with step = min(0.5 ms, 0.9 h_max))")
         print(f"{'Nc+Nm':>6s} {head} {'h_max (ms)':>10s}")
         ns, regular, shifts, stable = [], [], [], []
