@@ -62,7 +62,9 @@ class SectionStatics:
     stitches: tuple  # per stitch wire: (node x, height) over its nodes
 
 
-def _law(section: Section, params: FEParameters) -> DropperLaw:
+def section_law(section: Section, params: FEParameters) -> DropperLaw:
+    """The dropper law of a route section's own droppers (their stiffness from its line, or the FE
+    parameters' curve)."""
     n = section.dropper_x().size
     if params.dropper_curve is not None:
         pts = np.asarray(params.dropper_curve, dtype=float)
@@ -144,7 +146,7 @@ def section_statics(section: Section, params: FEParameters | None = None) -> Sec
     um, rm = _prescribed_solve(K, f, 2 * sn, off + np.asarray(section.encumbrance))
     upper = um[upper_dof]
     stretched = upper - zc
-    length = stretched - _law(section, params).elongation(tension)
+    length = stretched - section_law(section, params).elongation(tension)
     if np.any(length <= 0):
         bad = int(np.argmin(length))
         raise RouteError(f"{where}: the dropper at x = {xd[bad]:.3f} m gets a non-positive length "
@@ -159,7 +161,7 @@ def assemble_section(section: Section, params: FEParameters | None = None) -> Sy
     """The FE system of one section about its static design (module docstring)."""
     params = params or FEParameters()
     st = section_statics(section, params)
-    law = _law(section, params)
+    law = section_law(section, params)
     statics = Statics(contact=st.contact, messenger=st.messenger, dropper_tension=st.dropper_tension,
                       dropper_length=st.dropper_length, steady_arm_force=st.steady_arm_force,
                       messenger_support_force=st.messenger_support_force)

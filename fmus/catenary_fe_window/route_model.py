@@ -39,7 +39,7 @@ from bisect import bisect_left, bisect_right
 
 import numpy as np
 
-from ..catenary_fe.route import _law as section_law, section_statics
+from ..catenary_fe.route import section_law, section_statics
 from ..common.fe.assembly import NDOF_NODE, WM, Statics
 from ..common.fe.contacts import checked_contact_points, checked_speed, read_forces
 from ..common.fe.parameters import FEParameters
