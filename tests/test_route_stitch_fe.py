@@ -64,7 +64,7 @@ def test_the_fe_stitch_wire_sags_under_its_tension_as_the_closed_form(h, line):
         np.testing.assert_allclose(s.dropper_upper_height[idx], closed_form(
             xd[idx], x[0], z[0], x[-1], z[-1], STITCH.mass_per_length * GRAVITY, STITCH.tension, xd[idx], P),
             atol=TOL_M, rtol=0)
-    law = fe_route._law(sec, FEParameters(element_length=h))
+    law = fe_route.section_law(sec, FEParameters(element_length=h))
     np.testing.assert_allclose(s.dropper_length, s.dropper_upper_height - sec.design_height(xd)
                                - law.elongation(s.dropper_tension), atol=TOL_M, rtol=0)
     np.testing.assert_allclose(s.contact[s.mesh.dropper_nodes, 0], sec.design_height(xd), atol=TOL_M, rtol=0)
