@@ -23,6 +23,7 @@ from fmus.common.line import GRAVITY
 from fmus.pantograph_lumped.model import LumpedPantograph
 from fmus.pantograph_lumped.parameters import preset as pantograph_preset
 from orchestrator.analysis.stats import force_stats
+from test_route_stitch_fe import closed_form  # the stitch wire's sag, the FE test's closed form
 
 V, H = 300 / 3.6, 0.5e-3
 ROUTE = "en50318-stitched"  # one section of 12 spans of 60 m from x = 0, stitched at every interior support
@@ -42,17 +43,6 @@ def coupled(cat, x_end):
         xs.append(cat.x_train)
         f.append(float(pan.force[0]))
     return np.array(xs), np.array(f)
-
-
-def closed_form(x, xa, za, xb, zb, w, T, xp, P):
-    """Height at x of a string of tension T between (xa, za) and (xb, zb) under its weight w per metre
-    and point loads P at xp: the chord minus M(x) / T, M the simply supported beam's moment."""
-    l, s = xb - xa, np.asarray(x) - xa
-    M = 0.5 * w * s * (l - s)
-    for xj, pj in zip(xp, P):
-        sj = xj - xa
-        M = M + pj * np.where(s <= sj, s * (l - sj), sj * (l - s)) / l
-    return za + (zb - za) * s / l - M / T
 
 
 def fe_stitch_heights(fe: FERouteCatenary):

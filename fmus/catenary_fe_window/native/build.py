@@ -72,6 +72,19 @@ def window_ports() -> list[Port]:
 
 # --- parameters ------------------------------------------------------------------------------
 
+
+def _fe_settings(value: dict, overrides: dict) -> dict:
+    """The FE parameters a build sets: its step, and the element length and Newmark gamma (beta from
+    it, for the least dissipation at that gamma) where the overrides give them."""
+    out = {"step": float(value["step"])}
+    if "element_length" in overrides:
+        out["element_length"] = float(overrides["element_length"])
+    if "newmark_gamma" in overrides:
+        g = float(overrides["newmark_gamma"])
+        out["newmark_gamma"], out["newmark_beta"] = g, 0.25 * (g + 0.5) ** 2
+    return out
+
+
 def parameters(overrides: dict | None = None, port_list: list[Port] | None = None):
     """(line, fe, window, runtime values) of a build, read as the pythonfmu FMU reads its parameters
     (fmu.py: CatenaryFEWindow.build_model); an override counts as set. Raises NativeBuildError
@@ -88,13 +101,7 @@ def parameters(overrides: dict | None = None, port_list: list[Port] | None = Non
         over["n_spans"] = int(overrides["n_spans"])
     try:
         line = line.with_overrides(**over) if over else line
-        fe_over = {"step": float(value["step"])}
-        if "element_length" in overrides:
-            fe_over["element_length"] = float(overrides["element_length"])
-        if "newmark_gamma" in overrides:
-            g = float(overrides["newmark_gamma"])
-            fe_over["newmark_gamma"], fe_over["newmark_beta"] = g, 0.25 * (g + 0.5) ** 2
-        fe = replace(fe, **fe_over)
+        fe = replace(fe, **_fe_settings(value, overrides))
         win = {k: int(overrides[k]) for k in ("window_spans", "spans_ahead") if k in overrides}
         window = replace(window, **win) if win else window
     except (LineError, ValueError, TypeError, WindowParameterError) as e:
@@ -255,14 +262,8 @@ def route_parameters(overrides: dict, port_list: list[Port]):
         route = load_route(str(value["route"]))
     except ValueError as e:
         raise NativeBuildError(f"route = {shown!r}: {e}") from None
-    fe_over = {"step": float(value["step"])}
-    if "element_length" in overrides:
-        fe_over["element_length"] = float(overrides["element_length"])
-    if "newmark_gamma" in overrides:
-        g = float(overrides["newmark_gamma"])
-        fe_over["newmark_gamma"], fe_over["newmark_beta"] = g, 0.25 * (g + 0.5) ** 2
     try:
-        fe = replace(FEParameters(), **fe_over)
+        fe = replace(FEParameters(), **_fe_settings(value, overrides))
         window = WindowParameters(**{k: int(overrides[k]) for k in ("window_spans", "spans_ahead") if k in overrides})
     except (ValueError, TypeError, WindowParameterError) as e:
         raise NativeBuildError(f"overrides {overrides}: {e}") from None
